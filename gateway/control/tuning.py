@@ -1,0 +1,193 @@
+"""MPC tunings, their presets, and the checks every tuning passes before it may fly.
+
+A tuning is refused, with the check that failed, by how much and what to change, when
+  * Q or P is not symmetric,
+  * H = C^T Qbar C + Pbar (eq. 34) is not positive definite (the cost has no minimum), or
+  * the nominal sampled-data loop is unstable: the exact zero-order-hold plant at the tuning's
+    rate, driven by the first move of the MPC, has spectral radius >= ``max_spectral_radius``.
+
+Presets:
+  * ``paper``: Section 5 as printed (N = 5, beta = 0.1, c̄ = 0.01, P = I, the printed Q) with the
+    Euler model of Remark 1. The printed Q is indefinite (its position-velocity blocks have
+    determinant 150 - 200^2 < 0) and its weights are absolute, so the loop it gives depends on
+    the mass: at 16 Hz it is stable only for roughly 0.025-0.15 kg and is refused elsewhere.
+  * ``default``: positive definite weights on position, velocity, F/m and u/m, so the closed loop
+    is the same for every mass; stable with margin for every shipped vehicle preset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gateway.control.errors import TuningRejected
+from gateway.control.frames import FloatArray
+from gateway.control.model import DiscreteModel, Discretisation, continuous_model, discretise
+from gateway.control.mpc import MpcLaw, build_mpc
+from gateway.control.vehicle import VehicleParams
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Tuning:
+    """Everything about the controller that is chosen rather than measured.
+
+    q (9x9) weights the state error [zeta_xyz, v_xyz, F_xyz]; p (3x3) weights u - u_d. With
+    ``weights_per_unit_mass`` the F and u weights apply to F/m and u/m instead.
+    """
+
+    name: str
+    horizon: int
+    rate_hz: float
+    beta_per_s: float
+    q: FloatArray
+    p: FloatArray
+    discretisation: Discretisation = Discretisation.ZOH
+    weights_per_unit_mass: bool = False
+    drag_cbar_override_s_per_m: float | None = None
+    yaw_kp_per_s: float = 2.0
+    yaw_ki_per_s2: float = 0.2
+    yaw_integral_limit_rad_s: float = 0.5
+    max_tilt_rate_rad_s: float = 6.0
+    max_yaw_rate_rad_s: float = 3.0
+    thrust_norm_min: float = 0.05
+    thrust_norm_max: float = 0.95
+    max_spectral_radius: float = 0.999
+    sigma_derivative_step_s: float = 1e-4
+
+    @property
+    def period_s(self) -> float:
+        """The control period, which is also the MPC's model step and the setpoint hold."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True, slots=True)
+class TuningReport:
+    """What the load-time checks measured."""
+
+    spectral_radius: float
+    hessian_min_eigenvalue: float
+    q_min_eigenvalue: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ControlDesign:
+    """A vehicle and a tuning that passed the checks, with the model and the gain built from them."""
+
+    vehicle: VehicleParams
+    tuning: Tuning
+    drag_cbar_s_per_m: float
+    model: DiscreteModel
+    law: MpcLaw
+    report: TuningReport
+
+
+def _axis_weights(pos: float, vel: float, force: float) -> FloatArray:
+    return np.kron(np.diag([pos, vel, force]), np.eye(3)).astype(np.float64)
+
+
+def paper_tuning() -> Tuning:
+    """Section 5 of the paper, exactly as printed, with the Euler model of Remark 1."""
+    q = np.eye(9)
+    for axis, (pos, cross) in enumerate(((150.0, 200.0), (150.0, 200.0), (1300.0, 500.0))):
+        q[axis, axis] = pos
+        q[axis, axis + 3] = q[axis + 3, axis] = cross
+        q[axis, axis + 6] = q[axis + 6, axis] = 1.0
+    return Tuning(
+        name="paper",
+        horizon=5,
+        rate_hz=16.0,
+        beta_per_s=0.1,
+        q=q,
+        p=np.eye(3),
+        discretisation=Discretisation.EULER,
+        drag_cbar_override_s_per_m=0.01,
+    )
+
+
+def default_tuning(rate_hz: float = 16.0) -> Tuning:
+    """Positive definite, mass-normalised weights: the same closed loop for every vehicle."""
+    return Tuning(
+        name="default",
+        horizon=12,
+        rate_hz=rate_hz,
+        beta_per_s=1.0,
+        q=_axis_weights(400.0, 20.0, 0.5),
+        p=0.02 * np.eye(3),
+        discretisation=Discretisation.ZOH,
+        weights_per_unit_mass=True,
+    )
+
+
+PRESETS = {"paper": paper_tuning, "default": default_tuning}
+
+
+def preset(name: str) -> Tuning:
+    """A tuning preset by name (see ``PRESETS``)."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise KeyError(f"unknown tuning preset {name!r}; known: {sorted(PRESETS)}") from None
+
+
+def _scaled_weights(tuning: Tuning, mass_kg: float) -> tuple[FloatArray, FloatArray]:
+    if not tuning.weights_per_unit_mass:
+        return tuning.q, tuning.p
+    scale = np.concatenate((np.ones(6), np.full(3, 1.0 / mass_kg)))
+    return tuning.q * np.outer(scale, scale), tuning.p / mass_kg**2
+
+
+def _asymmetry(matrix: FloatArray) -> float:
+    return float(np.max(np.abs(matrix - matrix.T)) / max(1.0, float(np.max(np.abs(matrix)))))
+
+
+def design(vehicle: VehicleParams, tuning: Tuning) -> ControlDesign:
+    """Build the MPC for this vehicle and tuning, or raise TuningRejected saying why not."""
+
+    def reject(check: str, detail: str, advice: str) -> TuningRejected:
+        return TuningRejected(tuning.name, vehicle.name, check, detail, advice)
+
+    if tuning.horizon < 2:
+        raise reject("horizon", f"N = {tuning.horizon}", "Use N >= 2: the first input moves x(k+1) only")
+    if not tuning.rate_hz > 0:
+        raise reject("rate", f"rate_hz = {tuning.rate_hz}", "Use a positive control rate")
+    if tuning.q.shape != (9, 9) or tuning.p.shape != (3, 3):
+        raise reject("shape", f"Q is {tuning.q.shape}, P is {tuning.p.shape}", "Q must be 9x9 and P 3x3")
+    for label, matrix in (("Q", tuning.q), ("P", tuning.p)):
+        if not np.all(np.isfinite(matrix)):
+            raise reject(f"{label} finite", f"{label} has non-finite entries", f"Give {label} finite numbers")
+        asym = _asymmetry(matrix)
+        if asym > 1e-12:
+            raise reject(
+                f"{label} symmetric",
+                f"max |{label} - {label}^T| is {asym:.3g} of its largest entry",
+                f"Make {label} symmetric: set each [j, i] entry equal to [i, j]",
+            )
+    cbar = vehicle.drag_cbar_s_per_m if tuning.drag_cbar_override_s_per_m is None else tuning.drag_cbar_override_s_per_m
+    q, p = _scaled_weights(tuning, vehicle.mass_kg)
+    a, b = continuous_model(vehicle.mass_kg, cbar, tuning.beta_per_s, vehicle.gravity_m_s2)
+    model = discretise(a, b, tuning.period_s, tuning.discretisation)
+    law = build_mpc(model, q, p, tuning.horizon)
+    h_min = float(np.linalg.eigvalsh(law.hessian)[0])
+    h_scale = float(np.max(np.abs(law.hessian)))
+    if not h_min > 1e-12 * h_scale:
+        raise reject(
+            "H positive definite",
+            f"smallest eigenvalue of H is {h_min:.3g} (largest entry {h_scale:.3g})",
+            "Make P positive definite, or Q positive semi-definite, so the cost has a unique minimum",
+        )
+    plant = (
+        model if tuning.discretisation is Discretisation.ZOH else discretise(a, b, tuning.period_s, Discretisation.ZOH)
+    )
+    closed_loop = plant.a - plant.b @ law.feedback_gain
+    rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop))))
+    if not rho < tuning.max_spectral_radius:
+        raise reject(
+            "nominal closed loop stable",
+            f"spectral radius {rho:.4f} >= {tuning.max_spectral_radius} at {tuning.rate_hz:g} Hz with N = "
+            f"{tuning.horizon} for m = {vehicle.mass_kg:g} kg",
+            "Weigh F and u per unit mass (weights_per_unit_mass = true, as the 'default' preset does), "
+            "lengthen the horizon, or make Q positive definite",
+        )
+    report = TuningReport(rho, h_min, float(np.linalg.eigvalsh(0.5 * (tuning.q + tuning.q.T))[0]))
+    return ControlDesign(vehicle, tuning, cbar, model, law, report)

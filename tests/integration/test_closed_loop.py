@@ -1,0 +1,49 @@
+"""The control core flies the paper's figure-8 against the independent reference plant at 16 Hz."""
+
+from __future__ import annotations
+
+import pytest
+
+from gateway.config import shipped_vehicle
+from gateway.control.controller import Controller
+from gateway.control.trajectory import FigureEight
+from gateway.control.tuning import default_tuning, paper_tuning
+from gateway.control.vehicle import VehicleParams
+from tests.support.closed_loop import FlightRecord, fly
+from tests.support.plant import PlantParams, PlantState, ReferencePlant
+
+
+def _fly(vehicle: VehicleParams, drop_fraction: float, laps: float = 2.0, paper: bool = False) -> FlightRecord:
+    ref = FigureEight()
+    start = ref.sample(0.0)
+    truth = PlantParams(
+        mass_kg=vehicle.mass_kg,
+        cbar_s_per_m=vehicle.drag_cbar_s_per_m,
+        bbar_s_per_m=0.0,
+        max_thrust_n=vehicle.thrust_curve.max_thrust_n,
+        thrust_model_factor=vehicle.thrust_curve.model_factor,
+    )
+    plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
+    ctl = Controller(vehicle, paper_tuning() if paper else default_tuning())
+    return fly(ctl, plant, ref, laps * ref.period_s, drop_fraction=drop_fraction, seed=4)
+
+
+@pytest.mark.slow
+def test_figure_eight_at_16_hz_tracks_within_5_mm_rms() -> None:
+    record = _fly(shipped_vehicle("iris"), drop_fraction=0.0)
+    assert record.rms_error_m() <= 0.005
+    assert record.singular == 0
+
+
+@pytest.mark.slow
+def test_figure_eight_stays_bounded_with_a_fifth_of_setpoints_dropped() -> None:
+    record = _fly(shipped_vehicle("hummingbird"), drop_fraction=0.2)
+    assert 0.15 < record.dropped / (record.sent + record.dropped) < 0.25
+    assert record.max_error_m() <= 0.05
+    assert record.rms_error_m() <= 0.01
+
+
+@pytest.mark.slow
+def test_paper_preset_flies_the_30_gram_vehicle() -> None:
+    record = _fly(shipped_vehicle("crazyflie"), drop_fraction=0.0, laps=1.0, paper=True)
+    assert record.rms_error_m() <= 0.03

@@ -1,0 +1,128 @@
+"""The controller object on fixed inputs: equilibrium, feedforward, yaw, limits, bad estimates."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gateway.control.controller import Controller, Estimate, Setpoint
+from gateway.control.frames import quaternion_from_rotation, rotation_exp, rotation_from_euler
+from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
+from gateway.control.trajectory import FigureEight, ReferencePoint
+from gateway.control.tuning import default_tuning
+from gateway.control.vehicle import ThrustCurve, VehicleParams
+
+G = 9.80665
+VEHICLE = VehicleParams("test", 0.8, 0.02, ThrustCurve(3.0 * 0.8 * G, 0.6))
+
+
+def _level(position: list[float], yaw: float = 0.0) -> Estimate:
+    q = quaternion_from_rotation(rotation_from_euler(0.0, 0.0, yaw))
+    return Estimate(np.array(position), np.zeros(3), q)
+
+
+def test_hover_is_an_equilibrium() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    hover = ReferencePoint(np.array([1.0, 2.0, -1.5]))
+    for k in range(20):
+        out = ctl.update(_level([1.0, 2.0, -1.5]), hover, k * 0.0625)
+        assert isinstance(out, Setpoint)
+        np.testing.assert_allclose(out.body_rates_frd_rad_s, 0.0, atol=1e-12)
+        np.testing.assert_allclose(out.u_n_s, 0.0, atol=1e-12)
+        assert out.thrust_n == pytest.approx(VEHICLE.hover_thrust_n, rel=1e-12)
+        assert out.thrust_norm == pytest.approx(VEHICLE.thrust_curve.normalise(VEHICLE.hover_thrust_n))
+
+
+def test_below_the_reference_it_climbs_and_beside_it_it_tilts_toward_it() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    out = ctl.update(_level([0.0, 0.0, 0.0]), ReferencePoint(np.array([0.0, 0.5, -0.5])), 0.0)
+    assert isinstance(out, Setpoint)
+    assert out.thrust_n > VEHICLE.hover_thrust_n  # up is -z: more thrust
+    assert out.body_rates_frd_rad_s[0] > 0  # east of us: roll right
+
+
+def test_yaw_turns_the_short_way_across_the_wrap() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    here = _level([0.0, 0.0, -1.0], yaw=math.radians(179.0))
+    ref = ReferencePoint(np.array([0.0, 0.0, -1.0]), yaw_rad=math.radians(-179.0))
+    out = ctl.update(here, ref, 0.0)
+    assert isinstance(out, Setpoint)
+    rate = out.body_rates_frd_rad_s[2]
+    assert 0 < rate < 0.2  # +2 degrees, not -358
+
+
+def test_thrust_integrator_is_clamped_and_reports_saturation() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    far_above = ReferencePoint(np.array([0.0, 0.0, -50.0]))
+    out = None
+    for k in range(40):
+        out = ctl.update(_level([0.0, 0.0, 0.0]), far_above, k * 0.0625)
+    assert isinstance(out, Setpoint)
+    assert out.saturated
+    assert ctl.thrust_state_n == pytest.approx(VEHICLE.thrust_curve.thrust_n(default_tuning().thrust_norm_max))
+    assert out.thrust_norm <= default_tuning().thrust_norm_max + 1e-12
+    # Anti-windup: the integrator is at the limit, not beyond it, so it leaves it at once.
+    back = ctl.update(_level([0.0, 0.0, -60.0]), ReferencePoint(np.array([0.0, 0.0, -50.0])), 3.0)
+    assert isinstance(back, Setpoint)
+    assert ctl.thrust_state_n < VEHICLE.thrust_curve.thrust_n(default_tuning().thrust_norm_max)
+
+
+def test_reset_starts_from_the_given_thrust() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    ctl.reset(thrust_n=5.0)
+    assert ctl.thrust_state_n == 5.0
+
+
+def test_non_finite_estimate_is_refused() -> None:
+    ctl = Controller(VEHICLE, default_tuning())
+    bad = Estimate(np.array([np.nan, 0.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0, 0]))
+    with pytest.raises(ValueError, match="not finite"):
+        ctl.update(bad, ReferencePoint(np.zeros(3)), 0.0)
+
+
+def test_singular_state_is_returned_not_raised() -> None:
+    """Thrust driven to zero: the next tick reports the singular set instead of a NaN setpoint."""
+    ctl = Controller(VEHICLE, replace(default_tuning(), thrust_norm_min=0.0))
+    ctl.reset(thrust_n=0.0)
+    out = ctl.update(_level([0.0, 0.0, -1.0]), ReferencePoint(np.array([0.0, 0.0, -1.0])), 0.0)
+    assert isinstance(out, SigmaSingular)
+
+
+def test_rate_feedforward_is_the_derivative_of_sigma_along_the_motion() -> None:
+    """Ω̇_d equals the rate of change of Σ's Ω when state and u move as predicted."""
+    ctl = Controller(VEHICLE, default_tuning())
+    ref = FigureEight(speed=4.0)
+    start = ref.sample(0.3)
+    r = rotation_from_euler(0.2, -0.1, 0.4)
+    est = Estimate(start.position_ned_m + 0.05, start.velocity_ned_m_s, quaternion_from_rotation(r))
+    thrust = ctl.thrust_state_n
+    out = ctl.update(est, ref, 0.3)
+    assert isinstance(out, Setpoint)
+    params = SigmaParams(VEHICLE.mass_kg, VEHICLE.drag_cbar_s_per_m, default_tuning().beta_per_s, G)
+    w = (ctl.thrust_state_n - thrust) / default_tuning().period_s
+    rates = out.body_rates_frd_rad_s
+
+    def omega_at(h: float) -> np.ndarray:
+        # Exact small motion: R exp(Ω h), v + v' h, T + W h, with u + u' h.
+        accel = (
+            force_state(r, est.velocity_ned_m_s, thrust, params) - VEHICLE.mass_kg * G * 0.02 * est.velocity_ned_m_s
+        ) / VEHICLE.mass_kg
+        r_h = r @ rotation_exp(rates * h)
+        v_h = est.velocity_ned_m_s + accel * h
+        sol = solve_sigma(
+            r_h,
+            v_h,
+            thrust + w * h,
+            force_state(r_h, v_h, thrust + w * h, params),
+            out.u_n_s + out.u_dot_n_s2 * h,
+            params,
+        )
+        assert isinstance(sol, SigmaSolution)
+        return np.array([sol.rate_x_rad_s, sol.rate_y_rad_s])
+
+    slope = (omega_at(2e-3) - omega_at(-2e-3)) / 4e-3
+    np.testing.assert_allclose(out.body_rate_accel_frd_rad_s2[:2], slope, rtol=1e-4, atol=1e-6)
+    assert out.body_rate_accel_frd_rad_s2[2] == 0.0
