@@ -1,5 +1,8 @@
 """Rotation helpers for the control core: quaternions [w, x, y, z] body->NED, FRD body axes.
 
+Every function but quaternion_from_rotation broadcasts over leading axes, so one vehicle and a
+batch of vehicles go through the same code.
+
 One module owns these conversions so that every other control module speaks rotation
 matrices (``r_body_to_ned``: a vector in FRD times R gives the vector in NED) and never
 re-derives Euler angles or quaternion algebra on its own.
@@ -13,22 +16,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 def rotation_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> FloatArray:
-    """Rotation matrix (3x3) of a unit quaternion [w, x, y, z]; the input is normalised here."""
+    """Rotation matrices (..., 3, 3) of quaternions (..., 4) [w, x, y, z]; each is normalised here."""
     q = np.asarray(q_wxyz_body_to_ned, dtype=np.float64)
-    norm = float(np.linalg.norm(q))
-    if not math.isfinite(norm) or norm == 0.0:
-        raise ValueError(f"quaternion {q!r} has no direction (norm {norm})")
-    w, x, y, z = q / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(norm)) or np.any(norm == 0.0):
+        raise ValueError(f"quaternion {q!r} has no direction (norm {norm.ravel()})")
+    w, x, y, z = np.moveaxis(q / norm, -1, 0)
+    r = np.empty((*q.shape[:-1], 3, 3))
+    r[..., 0, 0], r[..., 0, 1], r[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r[..., 1, 0], r[..., 1, 1], r[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    r[..., 2, 0], r[..., 2, 1], r[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return r
 
 
 def quaternion_from_rotation(r_body_to_ned: FloatArray) -> FloatArray:
@@ -65,29 +67,38 @@ def rotation_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Fl
     )
 
 
-def euler_from_rotation(r_body_to_ned: FloatArray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) in radians of the ZYX convention; pitch is clipped to [-pi/2, pi/2]."""
-    r = r_body_to_ned
-    pitch = -math.asin(max(-1.0, min(1.0, float(r[2, 0]))))
-    roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
-    yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
+def euler_from_rotation(r_body_to_ned: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(roll, pitch, yaw) in radians, each of shape (...), of rotations (..., 3, 3) in the ZYX convention."""
+    r = np.asarray(r_body_to_ned, dtype=np.float64)
+    pitch = -np.arcsin(np.clip(r[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
+    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
     return roll, pitch, yaw
 
 
-def wrap_angle(angle_rad: float) -> float:
-    """The same angle in [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+def wrap_angle(angle_rad: FloatArray | float) -> FloatArray:
+    """The same angle(s) in [-pi, pi)."""
+    return np.asarray((np.asarray(angle_rad) + math.pi) % (2.0 * math.pi) - math.pi, dtype=np.float64)
 
 
 def skew(w: FloatArray) -> FloatArray:
-    """The matrix w_x with w_x @ a == cross(w, a)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    """The matrices w_x (..., 3, 3) with w_x @ a == cross(w, a), for vectors w (..., 3)."""
+    w = np.asarray(w, dtype=np.float64)
+    k = np.zeros((*w.shape[:-1], 3, 3))
+    k[..., 0, 1], k[..., 0, 2] = -w[..., 2], w[..., 1]
+    k[..., 1, 0], k[..., 1, 2] = w[..., 2], -w[..., 0]
+    k[..., 2, 0], k[..., 2, 1] = -w[..., 1], w[..., 0]
+    return k
 
 
 def rotation_exp(rotation_vector: FloatArray) -> FloatArray:
-    """exp(phi_x) by Rodrigues' formula: the rotation about phi by |phi| radians."""
-    angle = float(np.linalg.norm(rotation_vector))
-    k = skew(rotation_vector)
-    if angle < 1e-9:
-        return np.eye(3) + k + 0.5 * k @ k
-    return np.eye(3) + (math.sin(angle) / angle) * k + ((1 - math.cos(angle)) / angle**2) * k @ k
+    """exp(phi_x) (..., 3, 3) by Rodrigues' formula: the rotation about phi (..., 3) by |phi| radians."""
+    phi = np.asarray(rotation_vector, dtype=np.float64)
+    angle = np.linalg.norm(phi, axis=-1)[..., None, None]
+    k = skew(phi)
+    small = angle < 1e-6
+    safe = np.where(small, 1.0, angle)
+    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    rotation: FloatArray = np.eye(3) + a * k + b * (k @ k)
+    return rotation

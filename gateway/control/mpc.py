@@ -68,12 +68,12 @@ class MpcLaw:
     @property
     def feedback_gain(self) -> FloatArray:
         """The (3, 9) state feedback of the first move: u0 = -feedback_gain @ x0 when references are 0."""
-        first_move: FloatArray = -self.gain[:3, :9]
-        return first_move
+        return -self.gain[:3, :9]
 
     def solve(self, x0: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> FloatArray:
         """Optimal input sequence (N, 3) from the state x0 (9,), references x_ref (N, 9) and u_ref (N, 3)."""
-        return self.solve_batch(x0[None, :], x_ref[None, :, :], u_ref[None, :, :])[0]
+        sequence: FloatArray = self.solve_batch(x0[None, :], x_ref[None, :, :], u_ref[None, :, :])[0]
+        return sequence
 
     def solve_batch(self, x0: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> FloatArray:
         """Many independent problems with the same law: x0 (B, 9), x_ref (B, N, 9), u_ref (B, N, 3) -> (B, N, 3)."""

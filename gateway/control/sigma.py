@@ -6,7 +6,10 @@ Derived from eq. 2 and 4 in docs/derivation.md, with the paper's sign slips corr
     equation has the matrix M = (1 - c̄ V_z) I - c̄ R e3 v^T in its place.
 In body axes the 3x3 system for (W, Ω_x, Ω_y) has the closed form used below. Σ is singular when
 T = 0 (no thrust to steer) or s = 1 - c̄ V_z <= 0 (drag cancels the thrust's effect); those
-states return ``SigmaSingular`` instead of a number, so no NaN ever leaves this module.
+states are flagged instead of computed, so no NaN ever leaves this module.
+
+The ``*_batch`` functions take a leading axis of vehicles; the others are one-vehicle views of
+the same code.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.frames import FloatArray, rotation_exp
+from gateway.control.frames import BoolArray, FloatArray, rotation_exp
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -54,16 +57,77 @@ class SigmaSingular:
     drag_factor: float
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class SigmaBatch:
+    """Σ for B vehicles: W (B,), (Ω_x, Ω_y) (B, 2), and which are singular (B,) with s (B,).
+
+    Singular rows hold zeros, never NaN; ``singular_reason(i)`` explains row i.
+    """
+
+    thrust_rate_n_s: FloatArray
+    rates_xy_rad_s: FloatArray
+    singular: BoolArray
+    thrust_n: FloatArray
+    drag_factor: FloatArray
+
+    def singular_reason(self, i: int) -> SigmaSingular:
+        """Why row i is singular."""
+        thrust, s = float(self.thrust_n[i]), float(self.drag_factor[i])
+        if thrust < MIN_THRUST_N:
+            return SigmaSingular(f"thrust {thrust:.3g} N is below {MIN_THRUST_N:g} N", thrust, s)
+        return SigmaSingular(f"1 - c̄ V_z = {s:.3g} is below {MIN_DRAG_FACTOR:g}", thrust, s)
+
+
 def force_state(
-    r_body_to_ned: FloatArray, velocity_ned_m_s: FloatArray, thrust_n: float, params: SigmaParams
+    r_body_to_ned: FloatArray, velocity_ned_m_s: FloatArray, thrust_n: FloatArray | float, params: SigmaParams
 ) -> FloatArray:
-    """F = m g e3 - T̄ R e3 - (T c̄ - m g c̄) v with T̄ = T (1 - c̄ V_z) (eq. 17, corrected eq. 6)."""
+    """F = m g e3 - T̄ R e3 - (T c̄ - m g c̄) v with T̄ = T (1 - c̄ V_z) (eq. 17, corrected eq. 6).
+
+    Shapes broadcast: R (..., 3, 3), v (..., 3), T (...) -> F (..., 3).
+    """
     c = params.drag_cbar_s_per_m
     mg = params.mass_kg * params.gravity_m_s2
-    thrust_axis = r_body_to_ned[:, 2]
-    vz_body = float(thrust_axis @ velocity_ned_m_s)
-    t_bar = thrust_n * (1.0 - c * vz_body)
-    return mg * E3 - t_bar * thrust_axis - (thrust_n - mg) * c * velocity_ned_m_s
+    thrust = np.asarray(thrust_n, dtype=np.float64)[..., None]
+    thrust_axis = r_body_to_ned[..., :, 2]
+    vz_body = np.sum(thrust_axis * velocity_ned_m_s, axis=-1, keepdims=True)
+    t_bar = thrust * (1.0 - c * vz_body)
+    force: FloatArray = mg * E3 - t_bar * thrust_axis - (thrust - mg) * c * velocity_ned_m_s
+    return force
+
+
+def solve_sigma_batch(
+    r_body_to_ned: FloatArray,
+    velocity_ned_m_s: FloatArray,
+    thrust_n: FloatArray,
+    force_n: FloatArray,
+    u_n_s: FloatArray,
+    params: SigmaParams,
+) -> SigmaBatch:
+    """Solve -W γ - T M R Ω_x e3 = -beta F + u - λ for (W, Ω_x, Ω_y), per vehicle; docs/derivation.md."""
+    c = params.drag_cbar_s_per_m
+    mg = params.mass_kg * params.gravity_m_s2
+    r_t = np.swapaxes(r_body_to_ned, -1, -2)
+    v_body = np.einsum("bij,bj->bi", r_t, velocity_ned_m_s)
+    s = 1.0 - c * v_body[:, 2]
+    singular = (thrust_n < MIN_THRUST_N) | (s < MIN_DRAG_FACTOR)
+    thrust = np.where(singular, 1.0, thrust_n)
+    s_safe = np.where(singular, 1.0, s)
+    accel_body = np.einsum("bij,bj->bi", r_t, (force_n - mg * c * velocity_ned_m_s) / params.mass_kg)
+    # λ in body axes: T c̄ (e3·R^T v') e3 - (T - m g) c̄ R^T v'.
+    lam_body = -((thrust - mg) * c)[:, None] * accel_body
+    lam_body[:, 2] += thrust * c * accel_body[:, 2]
+    rhs = np.einsum("bij,bj->bi", r_t, -params.beta_per_s * force_n + u_n_s) - lam_body
+    vx, vy = v_body[:, 0], v_body[:, 1]
+    w = -(s_safe * rhs[:, 2] + c * (vx * rhs[:, 0] + vy * rhs[:, 1])) / (s_safe + c * c * (vx * vx + vy * vy))
+    denom = thrust * s_safe
+    rates = np.stack(((rhs[:, 1] + w * c * vy) / denom, -(rhs[:, 0] + w * c * vx) / denom), axis=-1)
+    return SigmaBatch(
+        thrust_rate_n_s=np.where(singular, 0.0, w),
+        rates_xy_rad_s=np.where(singular[:, None], 0.0, rates),
+        singular=singular,
+        thrust_n=np.asarray(thrust_n, dtype=np.float64),
+        drag_factor=s,
+    )
 
 
 def solve_sigma(
@@ -74,62 +138,46 @@ def solve_sigma(
     u_n_s: FloatArray,
     params: SigmaParams,
 ) -> SigmaSolution | SigmaSingular:
-    """Solve -W γ - T M R Ω_x e3 = -beta F + u - λ for (W, Ω_x, Ω_y); see docs/derivation.md."""
-    c = params.drag_cbar_s_per_m
-    v_body = r_body_to_ned.T @ velocity_ned_m_s
-    s = 1.0 - c * float(v_body[2])
-    if thrust_n < MIN_THRUST_N:
-        return SigmaSingular(f"thrust {thrust_n:.3g} N is below {MIN_THRUST_N:g} N", thrust_n, s)
-    if s < MIN_DRAG_FACTOR:
-        return SigmaSingular(
-            f"1 - c̄ V_z = {s:.3g} is below {MIN_DRAG_FACTOR:g} (body-z speed {v_body[2]:.3g} m/s)",
-            thrust_n,
-            s,
-        )
-    mg = params.mass_kg * params.gravity_m_s2
-    accel_body = r_body_to_ned.T @ ((force_n - mg * c * velocity_ned_m_s) / params.mass_kg)
-    # λ in body axes: T c̄ (e3·R^T v') e3 - (T - m g) c̄ R^T v'.
-    lam_body = -(thrust_n - mg) * c * accel_body
-    lam_body[2] += thrust_n * c * float(accel_body[2])
-    rhs = r_body_to_ned.T @ (-params.beta_per_s * force_n + u_n_s) - lam_body
-    vx, vy = float(v_body[0]), float(v_body[1])
-    w = -(s * rhs[2] + c * (vx * rhs[0] + vy * rhs[1])) / (s + c * c * (vx * vx + vy * vy))
-    denom = thrust_n * s
+    """Σ for one vehicle: R (3, 3), v, F, u (3,), T scalar."""
+    batch = solve_sigma_batch(
+        r_body_to_ned[None], velocity_ned_m_s[None], np.array([thrust_n]), force_n[None], u_n_s[None], params
+    )
+    if batch.singular[0]:
+        return batch.singular_reason(0)
     return SigmaSolution(
-        thrust_rate_n_s=float(w),
-        rate_x_rad_s=float((rhs[1] + w * c * vy) / denom),
-        rate_y_rad_s=float(-(rhs[0] + w * c * vx) / denom),
+        float(batch.thrust_rate_n_s[0]), float(batch.rates_xy_rad_s[0, 0]), float(batch.rates_xy_rad_s[0, 1])
     )
 
 
 def rate_derivative_along_prediction(
     r_body_to_ned: FloatArray,
     velocity_ned_m_s: FloatArray,
-    thrust_n: float,
+    thrust_n: FloatArray,
     body_rates_frd_rad_s: FloatArray,
-    thrust_rate_n_s: float,
+    thrust_rate_n_s: FloatArray,
     u_n_s: FloatArray,
     u_dot_n_s2: FloatArray,
     params: SigmaParams,
     step_s: float,
 ) -> FloatArray:
-    """Ω̇_d (x, y; z = 0) for the rate loop's feedforward: an equivalent of eq. 30.
+    """Ω̇_d (B, 3) for the rate loop's feedforward, z = 0: an equivalent of eq. 30.
 
     Σ is evaluated a small ``step_s`` ahead of and behind the present along the predicted motion
     of eq. 15 (R' = R Ω_x, v' from eq. 18, T' = W) with the MPC input moving as u + u' t, and
-    differenced centrally. If either side is singular there is no feedforward (zeros).
+    differenced centrally. A vehicle for which either side is singular gets no feedforward (zeros).
     """
-    accel = (
-        force_state(r_body_to_ned, velocity_ned_m_s, thrust_n, params)
-        - params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m * velocity_ned_m_s
-    ) / params.mass_kg
-    rates = []
-    for h in (step_s, -step_s):
-        r_h = r_body_to_ned @ rotation_exp(body_rates_frd_rad_s * h)
-        v_h = velocity_ned_m_s + accel * h
-        t_h = thrust_n + thrust_rate_n_s * h
-        sol = solve_sigma(r_h, v_h, t_h, force_state(r_h, v_h, t_h, params), u_n_s + u_dot_n_s2 * h, params)
-        if isinstance(sol, SigmaSingular):
-            return np.zeros(3)
-        rates.append(np.array([sol.rate_x_rad_s, sol.rate_y_rad_s]))
-    return np.array([*((rates[0] - rates[1]) / (2.0 * step_s)), 0.0])
+    mg_c = params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m
+    accel = (force_state(r_body_to_ned, velocity_ned_m_s, thrust_n, params) - mg_c * velocity_ned_m_s) / params.mass_kg
+    # Both sides in one batch of 2B: rows [0, B) step ahead, rows [B, 2B) step behind.
+    count = len(thrust_n)
+    h = np.repeat([step_s, -step_s], count)
+    twice = np.concatenate
+    r_h = twice((r_body_to_ned, r_body_to_ned)) @ rotation_exp(twice((body_rates_frd_rad_s,) * 2) * h[:, None])
+    v_h = twice((velocity_ned_m_s, velocity_ned_m_s)) + twice((accel, accel)) * h[:, None]
+    t_h = twice((thrust_n, thrust_n)) + twice((thrust_rate_n_s, thrust_rate_n_s)) * h
+    u_h = twice((u_n_s, u_n_s)) + twice((u_dot_n_s2, u_dot_n_s2)) * h[:, None]
+    sides = solve_sigma_batch(r_h, v_h, t_h, force_state(r_h, v_h, t_h, params), u_h, params)
+    rate_accel = np.zeros_like(body_rates_frd_rad_s)
+    rate_accel[:, :2] = (sides.rates_xy_rad_s[:count] - sides.rates_xy_rad_s[count:]) / (2.0 * step_s)
+    rate_accel[sides.singular[:count] | sides.singular[count:]] = 0.0
+    return rate_accel

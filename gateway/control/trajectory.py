@@ -1,7 +1,8 @@
 """References with analytic derivatives up to jerk, sampled at absolute times.
 
-The MPC previews the reference over its whole horizon, so a reference is anything with
-``sample(t)``; a single ``ReferencePoint`` is a reference that never changes. The full trajectory
+The MPC previews the reference over its whole horizon, so a reference answers ``preview(times)``
+with every derivative at once (vectorised: one call per vehicle per tick), and ``sample(t)`` for
+one instant. A single ``ReferencePoint`` is a reference that never changes. The full trajectory
 library (min-jerk goto, circle, missions) belongs to the gateway; the paper's figure-8 lives here
 because the control core's own tests fly it.
 """
@@ -15,6 +16,18 @@ from typing import Protocol
 import numpy as np
 
 from gateway.control.frames import FloatArray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ReferenceWindow:
+    """A reference at K instants: NED position/velocity/acceleration/jerk (K, 3), yaw and yaw rate (K,)."""
+
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    acceleration_ned_m_s2: FloatArray
+    jerk_ned_m_s3: FloatArray
+    yaw_rad: FloatArray
+    yaw_rate_rad_s: FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -32,11 +45,33 @@ class ReferencePoint:
         """A fixed point is its own sample at every time."""
         return self
 
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """The same point at every requested time."""
+        k = len(times_s)
+
+        def rows(vector: FloatArray) -> FloatArray:
+            return np.broadcast_to(np.asarray(vector, dtype=np.float64), (k, 3))
+
+        return ReferenceWindow(
+            rows(self.position_ned_m),
+            rows(self.velocity_ned_m_s),
+            rows(self.acceleration_ned_m_s2),
+            rows(self.jerk_ned_m_s3),
+            np.full(k, self.yaw_rad),
+            np.full(k, self.yaw_rate_rad_s),
+        )
+
 
 class Reference(Protocol):
-    """Anything the controller can preview: a reference point at any absolute time t (s)."""
+    """Anything the controller can preview; times are absolute seconds on the caller's clock."""
 
-    def sample(self, t: float) -> ReferencePoint: ...
+    def sample(self, t: float) -> ReferencePoint:
+        """The reference at one instant."""
+        ...
+
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """The reference at each of ``times_s`` (K,)."""
+        ...
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -59,17 +94,30 @@ class FigureEight:
         """Time for one full figure-8."""
         return 2.0 * math.pi / (self.omega_rad_s * self.speed)
 
-    def sample(self, t: float) -> ReferencePoint:
-        """Position, velocity, acceleration and jerk of the figure-8 at absolute time t."""
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """Position, velocity, acceleration and jerk of the figure-8 at each absolute time."""
         w = self.omega_rad_s * self.speed
         a = self.amplitude_m
-        tau = t - self.t0_s
-        c1, s1 = math.cos(w * tau), math.sin(w * tau)
-        c2, s2 = math.cos(2 * w * tau), math.sin(2 * w * tau)
+        tau = np.asarray(times_s, dtype=np.float64) - self.t0_s
+        c1, s1 = np.cos(w * tau), np.sin(w * tau)
+        c2, s2 = np.cos(2 * w * tau), np.sin(2 * w * tau)
+        # One (4, K, 3) block: position, velocity, acceleration, jerk; z derivatives stay 0.
+        out = np.zeros((4, tau.size, 3))
+        out[0, :, 0], out[0, :, 1] = a * c1, a * s2
+        out[1, :, 0], out[1, :, 1] = -a * w * s1, 2 * a * w * c2
+        out[2, :, 0], out[2, :, 1] = -a * w * w * c1, -4 * a * w * w * s2
+        out[3, :, 0], out[3, :, 1] = a * w**3 * s1, -8 * a * w**3 * c2
+        out[0] += self.center_ned_m
+        return ReferenceWindow(out[0], out[1], out[2], out[3], np.full(tau.size, self.yaw_rad), np.zeros(tau.size))
+
+    def sample(self, t: float) -> ReferencePoint:
+        """The figure-8 at one instant."""
+        window = self.preview(np.array([t]))
         return ReferencePoint(
-            position_ned_m=self.center_ned_m + np.array([a * c1, a * s2, 0.0]),
-            velocity_ned_m_s=np.array([-a * w * s1, 2 * a * w * c2, 0.0]),
-            acceleration_ned_m_s2=np.array([-a * w * w * c1, -4 * a * w * w * s2, 0.0]),
-            jerk_ned_m_s3=np.array([a * w**3 * s1, -8 * a * w**3 * c2, 0.0]),
-            yaw_rad=self.yaw_rad,
+            window.position_ned_m[0],
+            window.velocity_ned_m_s[0],
+            window.acceleration_ned_m_s2[0],
+            window.jerk_ned_m_s3[0],
+            float(window.yaw_rad[0]),
+            float(window.yaw_rate_rad_s[0]),
         )

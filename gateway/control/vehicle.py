@@ -11,6 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
 GRAVITY_M_S2 = 9.80665
 """Standard gravity; the NED z axis points down, so gravity is +g along e3."""
 
@@ -40,12 +45,17 @@ class ThrustCurve:
 
     def normalise(self, thrust_n: float) -> float:
         """The normalised command in [0, 1] that produces ``thrust_n`` (clipped)."""
-        ratio = min(1.0, max(0.0, thrust_n / self.max_thrust_n))
+        return float(self.normalise_many(np.array([thrust_n]))[0])
+
+    def normalise_many(self, thrust_n: FloatArray) -> FloatArray:
+        """``normalise`` for an array of thrusts."""
+        ratio = np.clip(np.asarray(thrust_n, dtype=np.float64) / self.max_thrust_n, 0.0, 1.0)
         f = self.model_factor
         if f < 1e-9:
             return ratio
         # Root of f s^2 + (1 - f) s - ratio = 0 in [0, 1], written to avoid cancellation.
-        return 2.0 * ratio / ((1.0 - f) + math.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio))
+        root: FloatArray = 2.0 * ratio / ((1.0 - f) + np.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio))
+        return root
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,40 +3,53 @@
 The PI acts on the wrapped yaw error, so a reference of +179° seen from -179° turns 2°, not 358°.
 Its output is a yaw-angle rate, converted to the body rate Ω_z through the ZYX kinematics
 psi' = (sin(phi) Ω_y + cos(phi) Ω_z) / cos(theta), so tilting does not disturb the yaw.
+Both work on arrays of vehicles.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+import numpy as np
 
-from gateway.control.frames import wrap_angle
+from gateway.control.frames import BoolArray, FloatArray, wrap_angle
+
+MIN_COS_ROLL = 0.2
+"""Below this |cos(roll)| the kinematic conversion is ill-conditioned; the yaw rate is used as is."""
 
 
-@dataclass(slots=True)
 class YawLoop:
-    """PI on the yaw angle with a clamped integral (anti-windup)."""
+    """PI on the yaw angle of B vehicles with a clamped integral (anti-windup)."""
 
-    kp_per_s: float
-    ki_per_s2: float
-    integral_limit_rad_s: float
-    integral_rad_s: float = 0.0
+    def __init__(self, kp_per_s: float, ki_per_s2: float, integral_limit_rad_s: float, count: int) -> None:
+        self.kp_per_s = kp_per_s
+        self.ki_per_s2 = ki_per_s2
+        self.integral_limit_rad_s = integral_limit_rad_s
+        self.integral_rad_s = np.zeros(count)
 
-    def reset(self) -> None:
-        """Forget the integral (at engagement)."""
-        self.integral_rad_s = 0.0
+    def reset(self, mask: BoolArray | None = None) -> None:
+        """Forget the integral (at engagement), for all vehicles or those in ``mask``."""
+        if mask is None:
+            self.integral_rad_s[:] = 0.0
+        else:
+            self.integral_rad_s[mask] = 0.0
 
-    def yaw_rate(self, yaw_rad: float, yaw_ref_rad: float, yaw_rate_ref_rad_s: float, dt_s: float) -> float:
-        """Desired yaw-angle rate psi' (rad/s): feedforward + P + I on the wrapped error."""
+    def yaw_rate(
+        self, yaw_rad: FloatArray, yaw_ref_rad: FloatArray, yaw_rate_ref_rad_s: FloatArray, dt_s: FloatArray
+    ) -> FloatArray:
+        """Desired yaw-angle rates psi' (rad/s): feedforward + P + I on the wrapped error."""
         error = wrap_angle(yaw_ref_rad - yaw_rad)
         limit = self.integral_limit_rad_s
-        self.integral_rad_s = max(-limit, min(limit, self.integral_rad_s + self.ki_per_s2 * error * dt_s))
-        return yaw_rate_ref_rad_s + self.kp_per_s * error + self.integral_rad_s
+        self.integral_rad_s = np.clip(self.integral_rad_s + self.ki_per_s2 * error * dt_s, -limit, limit)
+        rate: FloatArray = yaw_rate_ref_rad_s + self.kp_per_s * error + self.integral_rad_s
+        return rate
 
 
-def body_yaw_rate(yaw_rate_rad_s: float, roll_rad: float, pitch_rad: float, rate_y_rad_s: float) -> float:
+def body_yaw_rate(
+    yaw_rate_rad_s: FloatArray, roll_rad: FloatArray, pitch_rad: FloatArray, rate_y_rad_s: FloatArray
+) -> FloatArray:
     """Ω_z that produces the yaw-angle rate psi' given roll, pitch and Ω_y (ZYX kinematics)."""
-    cos_roll = math.cos(roll_rad)
-    if abs(cos_roll) < 0.2:
-        return yaw_rate_rad_s
-    return (yaw_rate_rad_s * math.cos(pitch_rad) - math.sin(roll_rad) * rate_y_rad_s) / cos_roll
+    cos_roll = np.cos(roll_rad)
+    well_posed = np.abs(cos_roll) >= MIN_COS_ROLL
+    safe = np.where(well_posed, cos_roll, 1.0)
+    exact = (yaw_rate_rad_s * np.cos(pitch_rad) - np.sin(roll_rad) * rate_y_rad_s) / safe
+    result: FloatArray = np.where(well_posed, exact, yaw_rate_rad_s)
+    return result

@@ -1,0 +1,79 @@
+"""The batched FleetController is the single Controller, row by row."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gateway.control.controller import Controller, Estimate, FleetController, FleetEstimate, Setpoint
+from gateway.control.sigma import SigmaSingular
+from gateway.control.trajectory import FigureEight, ReferencePoint
+from gateway.control.tuning import default_tuning
+from gateway.control.vehicle import ThrustCurve, VehicleParams
+
+G = 9.80665
+VEHICLE = VehicleParams("test", 0.6, 0.03, ThrustCurve(3.0 * 0.6 * G, 0.4))
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_fleet_rows_equal_independent_controllers() -> None:
+    rng = np.random.default_rng(1)
+    count = 5
+    refs = [FigureEight(t0_s=float(i), speed=1.0 + i) for i in range(count)]
+    singles = [Controller(VEHICLE, default_tuning()) for _ in range(count)]
+    fleet = FleetController(VEHICLE, default_tuning(), count)
+    for k in range(6):
+        now = 0.0625 * k
+        pos = rng.normal(0, 0.3, (count, 3))
+        vel = rng.normal(0, 0.5, (count, 3))
+        quat = rng.normal(0, 0.05, (count, 4)) + np.array([1.0, 0, 0, 0])
+        out = fleet.update(FleetEstimate(pos, vel, quat), refs, now)
+        for i, single in enumerate(singles):
+            one = single.update(Estimate(pos[i], vel[i], quat[i]), refs[i], now)
+            assert isinstance(one, Setpoint)
+            np.testing.assert_allclose(out.body_rates_frd_rad_s[i], one.body_rates_frd_rad_s, atol=1e-12)
+            np.testing.assert_allclose(out.body_rate_accel_frd_rad_s2[i], one.body_rate_accel_frd_rad_s2, atol=1e-9)
+            assert out.thrust_norm[i] == pytest.approx(one.thrust_norm, abs=1e-12)
+
+
+def test_one_singular_vehicle_does_not_stop_the_others() -> None:
+    fleet = FleetController(VEHICLE, replace(default_tuning(), thrust_norm_min=0.0), 3)
+    fleet.reset(thrust_n=np.array([VEHICLE.hover_thrust_n, 0.0, VEHICLE.hover_thrust_n]))
+    hover = ReferencePoint(np.array([0.0, 0.0, -1.0]))
+    est = FleetEstimate(np.tile([0.0, 0.0, -1.0], (3, 1)), np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (3, 1)))
+    out = fleet.update(est, [hover] * 3, 0.0)
+    assert list(out.sigma.singular) == [False, True, False]
+    assert isinstance(out.sigma.singular_reason(1), SigmaSingular)
+    assert np.all(np.isfinite(out.body_rates_frd_rad_s)) and out.thrust_n[1] == 0.0
+    assert fleet.thrust_state_n[1] == 0.0  # not advanced
+    assert out.thrust_n[0] == pytest.approx(VEHICLE.hover_thrust_n)
+
+
+def test_wrong_fleet_size_is_refused() -> None:
+    fleet = FleetController(VEHICLE, default_tuning(), 2)
+    est = FleetEstimate(np.zeros((3, 3)), np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (3, 1)))
+    with pytest.raises(ValueError, match="expected 2 vehicles"):
+        fleet.update(est, [ReferencePoint(np.zeros(3))] * 3, 0.0)
+
+
+def test_control_tick_bench_prints_json_lines() -> None:
+    """The bench's output format (not its speed) is part of the contract with docs/performance.md."""
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "control_tick.py"), "--repeats", "20", "--fleet", "4"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    records = [json.loads(line) for line in out.splitlines()]
+    seen = {(r["case"], r["metric"]) for r in records}
+    for case in ("n=1", "n=4"):
+        for metric in ("update_us_median", "update_us_p99", "baseline_us_median", "ratio_update_over_baseline"):
+            assert (case, metric) in seen
+    assert all(r["bench"] == "control_tick" and r["value"] > 0 for r in records)
