@@ -30,7 +30,9 @@ unit: $(STAMP)
 test: lint typecheck unit
 
 bench: $(STAMP)
-	$(PY) bench/control_tick.py
+	mkdir -p runs/bench
+	$(PY) bench/control_tick.py > runs/bench/control_tick.jsonl
+	$(PY) bench/render_performance.py runs/bench/*.jsonl > docs/performance.md
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

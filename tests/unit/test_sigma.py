@@ -141,3 +141,36 @@ def test_sigma_never_returns_a_non_finite_number(
         assert np.all(np.isfinite([result.thrust_rate_n_s, result.rate_x_rad_s, result.rate_y_rad_s]))
     else:
         assert isinstance(result, SigmaSingular)
+
+
+def _printed_sigma(s: FlightState, force: Array) -> tuple[float, float, float]:
+    """Eq. 28 exactly as printed (γ, η, λ with the paper's signs), solved as a 3x3 system."""
+    c, m = s.cbar, s.mass_kg
+    vz = float(E3 @ s.r.T @ s.v)
+    gamma = (1 + c * vz) * s.r @ E3 + c * s.v
+    eta = -c * float(s.v @ s.r @ E3) + (1 + c * vz)
+    v_dot = (force - m * G * c * s.v) / m
+    lam = -(s.thrust_n * c - m * G * c) / m * (force - m * G * c * s.v) - s.thrust_n * c * float(E3 @ s.r.T @ v_dot) * (
+        s.r @ E3
+    )
+    # R Ω_x e3 = Ω_y r1 - Ω_x r2, so the unknowns (W, Ω_x, Ω_y) enter linearly.
+    a = np.column_stack((-gamma, s.thrust_n * eta * s.r[:, 1], -s.thrust_n * eta * s.r[:, 0]))
+    w, ox, oy = np.linalg.solve(a, -s.beta * force + s.u - lam)
+    return float(w), float(ox), float(oy)
+
+
+def test_the_check_rejects_the_printed_algebra() -> None:
+    """The same finite-difference check fails for eq. 26-28 as printed: it can tell right from wrong."""
+    h = 1e-4
+    worst = 0.0
+    for s in random_states(50, seed=7, g=G):
+        force = _force(s.r, s.v, s.thrust_n, s.mass_kg, s.cbar)
+        w, ox, oy = _printed_sigma(s, force)
+        rates = np.array([ox, oy, 0.0])
+        f_dot = (
+            _force(*_simulate(s, rates, w, h), s.mass_kg, s.cbar)
+            - _force(*_simulate(s, rates, w, -h), s.mass_kg, s.cbar)
+        ) / (2 * h)
+        want = -s.beta * force + s.u
+        worst = max(worst, float(np.linalg.norm(f_dot - want) / np.linalg.norm(want)))
+    assert worst > 1e-2
