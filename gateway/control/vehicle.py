@@ -54,7 +54,9 @@ class ThrustCurve:
         if f < 1e-9:
             return ratio
         # Root of f s^2 + (1 - f) s - ratio = 0 in [0, 1], written to avoid cancellation.
-        root: FloatArray = 2.0 * ratio / ((1.0 - f) + np.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio))
+        # The denominator vanishes only at ratio = 0 with f = 1, where the root is 0.
+        denominator = np.maximum((1.0 - f) + np.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio), 1e-300)
+        root: FloatArray = 2.0 * ratio / denominator
         return root
 
 

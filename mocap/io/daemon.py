@@ -1,0 +1,264 @@
+"""The mocap process: one Zenoh session, one pose source chosen by name, one publisher.
+
+Composition root: an asyncio TaskGroup owns the source task and the stats task; a crash in
+either takes the process down loudly. Threads (Zenoh callbacks, the SDK supervisor) stop at
+this layer and hand over with ``loop.call_soon_threadsafe``. SIGTERM and SIGINT stop it cleanly.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import signal
+import threading
+from collections import Counter
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from mocap.config import SDK_KINDS, MocapConfig
+from mocap.errors import PoseDecodeError
+from mocap.gate import PoseGate
+from mocap.io.sdk_bridge import SdkBridge
+from mocap.io.zenoh_session import open_session
+from mocap.pose import PoseSample
+from mocap.replay import ReplayCore, read_log
+from mocap.sim_source import SimulatedMocap
+from mocap.wire import (
+    CDR_ENCODING,
+    JSON_ENCODING,
+    NATIVE_ENCODING,
+    decode_cdr,
+    decode_truth,
+    encode_cdr,
+    encode_json,
+    encode_native,
+    pose_key,
+    rmw_zenoh_key,
+    rmw_zenoh_key_any_hash,
+    ros2dds_key,
+    truth_key,
+)
+
+log = logging.getLogger("mocap")
+
+STATS_KEY = "stats/mocap"
+
+
+class PosePublisher:
+    """Declares one Zenoh publisher per body in the configured wire form and counts what it sends."""
+
+    def __init__(self, session: zenoh.Session, config: MocapConfig) -> None:
+        self._form = config.publish.encoding
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        prefix = config.publish.ros_topic_prefix.strip("/")
+        for body in config.bodies:
+            topic = f"{prefix}/{body.name}/pose" if prefix else f"{body.name}/pose"
+            if self._form == "native":
+                key, encoding = pose_key(body.name), NATIVE_ENCODING
+            elif self._form == "json":
+                key, encoding = pose_key(body.name), JSON_ENCODING
+            elif self._form == "ros2dds":
+                key, encoding = ros2dds_key(topic), CDR_ENCODING
+            else:
+                key, encoding = rmw_zenoh_key(topic, config.publish.ros_domain_id), CDR_ENCODING
+            self._publishers[body.name] = session.declare_publisher(key, encoding=zenoh.Encoding(encoding))
+        self.counters: Counter[str] = Counter()
+
+    def publish(self, sample: PoseSample) -> None:
+        """Send one sample (ROS 2 forms carry only valid ones: PoseStamped has no validity flag)."""
+        if self._form == "native":
+            payload = encode_native(sample)
+        elif self._form == "json":
+            payload = encode_json(sample)
+        elif not sample.valid:
+            self.counters["invalid_not_sent_as_ros2"] += 1
+            return
+        else:
+            payload = encode_cdr(sample)
+        self._publishers[sample.body].put(payload)
+        self.counters["poses_published"] += 1
+
+
+SourceRunner = Callable[
+    [MocapConfig, zenoh.Session, PosePublisher, asyncio.Event, Counter[str]], Coroutine[Any, Any, None]
+]
+
+
+def _handing_over(
+    loop: asyncio.AbstractEventLoop, handler: Callable[[str, bytes], None], body: str
+) -> Callable[[zenoh.Sample], None]:
+    """A Zenoh callback (runs on Zenoh's thread) that passes the payload to ``handler`` on the loop."""
+
+    def callback(sample: zenoh.Sample) -> None:
+        loop.call_soon_threadsafe(handler, body, sample.payload.to_bytes())
+
+    return callback
+
+
+async def _run_sim(
+    config: MocapConfig, session: zenoh.Session, publisher: PosePublisher, stop: asyncio.Event, counters: Counter[str]
+) -> None:
+    loop = asyncio.get_running_loop()
+    core = SimulatedMocap(config.sim, [b.name for b in config.bodies], np.random.default_rng(config.seed))
+    wake = asyncio.Event()
+
+    def on_truth(body: str, payload: bytes) -> None:
+        try:
+            truth = decode_truth(body, payload)
+        except PoseDecodeError as err:
+            counters["truth_rejected"] += 1
+            log.warning("sim source: %s", err)
+            return
+        core.receive_truth(body, truth, loop.time())
+        wake.set()
+
+    subscribers = [
+        session.declare_subscriber(truth_key(body.vehicle), _handing_over(loop, on_truth, body.name))
+        for body in config.bodies
+    ]
+    try:
+        while not stop.is_set():
+            for sample in core.poses_to_send(loop.time()):
+                publisher.publish(sample)
+            due = core.get_timer()
+            wake.clear()
+            timeout = None if due is None else max(0.0, due - loop.time())
+            await _wait_any(wake, stop, timeout)
+            counters.update(core.counters)
+            core.counters.clear()
+    finally:
+        for subscriber in subscribers:
+            subscriber.undeclare()
+
+
+async def _wait_any(wake: asyncio.Event, stop: asyncio.Event, timeout: float | None) -> None:
+    waiters = {asyncio.ensure_future(wake.wait()), asyncio.ensure_future(stop.wait())}
+    try:
+        await asyncio.wait(waiters, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for waiter in waiters:
+            waiter.cancel()
+
+
+async def _run_replay(
+    config: MocapConfig, session: zenoh.Session, publisher: PosePublisher, stop: asyncio.Event, counters: Counter[str]
+) -> None:
+    loop = asyncio.get_running_loop()
+    names = {b.source_name: b.name for b in config.bodies}
+    gate = PoseGate(names, f"replay {config.replay.path}")
+    core = ReplayCore(read_log(config.replay.path, config.replay.frame), config.replay.speed)
+    core.start(loop.time())
+    while not stop.is_set() and not core.finished:
+        for raw in core.poses_to_send(loop.time()):
+            body = gate.body_for(raw.body)
+            if body is None:
+                continue
+            sample = PoseSample(body, raw.seq, raw.capture_time_ns, raw.position_m, raw.q_wxyz, raw.frame, raw.valid)
+            if gate.admit(sample):
+                publisher.publish(sample)
+        due = core.get_timer()
+        if due is not None:
+            await _wait_any(asyncio.Event(), stop, max(0.0, due - loop.time()))
+        counters.update(gate.counters)
+        gate.counters.clear()
+    log.info("replay of %s finished", config.replay.path)
+
+
+async def _run_ros2(
+    config: MocapConfig, session: zenoh.Session, publisher: PosePublisher, stop: asyncio.Event, counters: Counter[str]
+) -> None:
+    loop = asyncio.get_running_loop()
+    gate = PoseGate({b.name: b.name for b in config.bodies}, f"ros2 ({config.ros2.convention})")
+    seqs: dict[str, int] = {}
+
+    def on_pose(body: str, payload: bytes) -> None:
+        seqs[body] = seqs.get(body, -1) + 1
+        try:
+            sample = decode_cdr(body, payload, seqs[body] % 2**32, config.ros2.frame)
+        except PoseDecodeError as err:
+            counters["cdr_rejected"] += 1
+            log.warning("ros2 input: %s", err)
+            return
+        if gate.admit(sample):
+            publisher.publish(sample)
+
+    subscribers = []
+    for body in config.bodies:
+        if config.ros2.convention == "ros2dds":
+            key = ros2dds_key(body.source_name)
+        else:
+            key = rmw_zenoh_key_any_hash(body.source_name, config.ros2.domain_id)
+        subscribers.append(session.declare_subscriber(key, _handing_over(loop, on_pose, body.name)))
+    try:
+        while not stop.is_set():
+            await _wait_any(asyncio.Event(), stop, 1.0)
+            counters.update(gate.counters)
+            gate.counters.clear()
+    finally:
+        for subscriber in subscribers:
+            subscriber.undeclare()
+
+
+async def _run_sdk(
+    config: MocapConfig, session: zenoh.Session, publisher: PosePublisher, stop: asyncio.Event, counters: Counter[str]
+) -> None:
+    loop = asyncio.get_running_loop()
+    gate = PoseGate({b.source_name: b.name for b in config.bodies}, f"{config.source} at {config.sdk.hostname}")
+
+    def hand_over(sample: PoseSample) -> None:
+        loop.call_soon_threadsafe(publisher.publish, sample)
+
+    bridge = SdkBridge(config.source, config.sdk, gate, hand_over)
+    halt = threading.Event()
+    worker = loop.run_in_executor(None, bridge.run, halt)
+    try:
+        await stop.wait()
+    finally:
+        halt.set()
+        await worker
+        counters.update(gate.counters)
+        counters.update(bridge.counters)
+
+
+SOURCES: dict[str, SourceRunner] = {"sim": _run_sim, "replay": _run_replay, "ros2": _run_ros2}
+SOURCES.update(dict.fromkeys(SDK_KINDS, _run_sdk))
+
+
+async def _report_stats(
+    session: zenoh.Session, period_s: float, snapshot: Callable[[], dict[str, Any]], stop: asyncio.Event
+) -> None:
+    publisher = session.declare_publisher(STATS_KEY, encoding=zenoh.Encoding.APPLICATION_JSON)
+    while not stop.is_set():
+        await _wait_any(asyncio.Event(), stop, period_s)
+        publisher.put(json.dumps(snapshot()))
+
+
+async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
+    """Run until stopped (or, for a replay, until the log ends). Returns the exit code."""
+    stop = stop or asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(signum, stop.set)
+    session = open_session(config.zenoh)
+    counters: Counter[str] = Counter()
+    try:
+        publisher = PosePublisher(session, config)
+
+        def snapshot() -> dict[str, Any]:
+            return {"source": config.source, **counters, **publisher.counters}
+
+        log.info(
+            "mocap source %r publishing %d bodies as %s", config.source, len(config.bodies), config.publish.encoding
+        )
+        async with asyncio.TaskGroup() as group:
+            group.create_task(_report_stats(session, config.publish.stats_period_s, snapshot, stop))
+            source = group.create_task(SOURCES[config.source](config, session, publisher, stop, counters))
+            source.add_done_callback(lambda _task: stop.set())
+        log.info("mocap stopped: %s", json.dumps(snapshot()))
+    finally:
+        session.close()
+    return 0

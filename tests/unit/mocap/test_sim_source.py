@@ -1,0 +1,173 @@
+"""The simulated source's statistics match its configuration within sampling error (fixed seeds)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from mocap.frames import WorldFrame, pose_from_ned, quat_to_matrix
+from mocap.pose import PoseSample
+from mocap.sim_source import SimSourceParams, SimulatedMocap
+from tests.support.truth import circle_truth
+
+CLEAN = SimSourceParams(
+    position_noise_std_m=0.0,
+    orientation_noise_std_rad=0.0,
+    latency_s=0.0,
+    jitter_s=0.0,
+    dropout_probability=0.0,
+    occlusion_rate_per_s=0.0,
+    outlier_probability=0.0,
+)
+
+
+def _drive(
+    params: SimSourceParams, duration_s: float, seed: int = 0, truth_hz: float = 1000.0
+) -> tuple[SimulatedMocap, list[tuple[float, PoseSample]]]:
+    """Feed circle truth at truth_hz on a virtual clock, delivering frames exactly when due."""
+    core = SimulatedMocap(params, ["cf1"], np.random.default_rng(seed))
+    out: list[tuple[float, PoseSample]] = []
+    steps = round(duration_s * truth_hz)
+    for k in range(steps + 1):
+        t = k / truth_hz
+        while (due := core.get_timer()) is not None and due < t:
+            out += [(due, s) for s in core.poses_to_send(due)]
+        core.receive_truth("cf1", circle_truth(k, t), t)
+        out += [(t, s) for s in core.poses_to_send(t)]
+    return core, out
+
+
+def _truth_in_frame(sample: PoseSample) -> tuple[np.ndarray, np.ndarray]:
+    truth = circle_truth(0, sample.capture_time_ns * 1e-9)
+    return pose_from_ned(truth.position_ned_m, truth.q_wxyz_frd_to_ned, sample.frame)
+
+
+def _within(observed: float, expected: float, std_error: float, sigmas: float = 4.0) -> bool:
+    return abs(observed - expected) <= sigmas * std_error
+
+
+@pytest.mark.parametrize("rate", [50.0, 200.0, 360.0])
+def test_clean_source_publishes_every_frame_at_the_rate_without_error(rate: float) -> None:
+    _, out = _drive(dataclasses.replace(CLEAN, rate_hz=rate), 2.0)
+    assert len(out) == 2_000_000_000 // round(1e9 / rate) + 1  # instants 0, T, 2T, ... up to 2 s
+    seqs = [s.seq for _, s in out]
+    assert seqs == list(range(len(out)))
+    gaps = np.diff([s.capture_time_ns for _, s in out])
+    assert np.all(np.abs(gaps - 1e9 / rate) <= 1)  # ns rounding of the period
+    for _, s in out:
+        p, q = _truth_in_frame(s)
+        np.testing.assert_allclose(s.position_m, p, atol=1e-6)
+        np.testing.assert_allclose(quat_to_matrix(s.q_wxyz), quat_to_matrix(q), atol=1e-6)
+
+
+def test_position_and_orientation_noise_match_their_standard_deviations() -> None:
+    sigma_p, sigma_q = 0.0005, math.radians(0.3)
+    _, out = _drive(
+        dataclasses.replace(CLEAN, position_noise_std_m=sigma_p, orientation_noise_std_rad=sigma_q), 20.0, seed=3
+    )
+    errors, angles = [], []
+    for _, s in out:
+        p, q = _truth_in_frame(s)
+        errors.append(s.position_m - p)
+        relative = quat_to_matrix(q).T @ quat_to_matrix(s.q_wxyz)
+        angles.append(math.acos(max(-1.0, min(1.0, (np.trace(relative) - 1) / 2))))
+    errors_a = np.array(errors)
+    n = len(errors_a)
+    for axis in range(3):
+        assert _within(float(np.std(errors_a[:, axis])), sigma_p, sigma_p / math.sqrt(2 * n))
+    # A rotation vector with N(0, s^2) per axis has mean squared angle 3 s^2.
+    rms_per_axis = math.sqrt(np.mean(np.square(angles)) / 3)
+    assert _within(rms_per_axis, sigma_q, sigma_q / math.sqrt(6 * n))
+    assert abs(float(np.mean(errors_a))) < 4 * sigma_p / math.sqrt(3 * n)
+
+
+def test_latency_is_fixed_plus_uniform_jitter() -> None:
+    latency, jitter = 0.004, 0.002
+    _, out = _drive(dataclasses.replace(CLEAN, latency_s=latency, jitter_s=jitter), 20.0, seed=5)
+    delays = np.array([release - s.capture_time_ns * 1e-9 for release, s in out])
+    n = len(delays)
+    assert delays.min() >= latency - 1e-9
+    assert delays.max() <= latency + jitter + 1e-9
+    assert _within(float(delays.mean()), latency + jitter / 2, jitter / math.sqrt(12 * n))
+    assert _within(float(delays.std()), jitter / math.sqrt(12), jitter / math.sqrt(12) / math.sqrt(n / 2) * 1.2)
+    assert all(b[0] >= a[0] for a, b in itertools.pairwise(out))  # never reordered
+
+
+def test_dropouts_are_iid_at_the_configured_probability() -> None:
+    p = 0.05
+    core, out = _drive(dataclasses.replace(CLEAN, dropout_probability=p), 30.0, seed=7)
+    captured = core.counters["frames_captured"]
+    dropped = core.counters["frames_dropped"]
+    assert dropped + len(out) == captured
+    assert _within(dropped / captured, p, math.sqrt(p * (1 - p) / captured))
+    seqs = [s.seq for _, s in out]
+    assert seqs[-1] + 1 == captured  # frame numbers count the lost frames too
+
+
+def test_occlusions_come_in_bursts_of_the_configured_rate_and_length() -> None:
+    rate, mean = 1.0, 0.2
+    params = dataclasses.replace(CLEAN, occlusion_rate_per_s=rate, occlusion_mean_duration_s=mean)
+    core, out = _drive(params, 300.0, seed=11, truth_hz=200.0)
+    invalid = np.array([not s.valid for _, s in out])
+    expected = rate * mean / (1 + rate * mean)
+    bursts = int(np.sum(np.diff(invalid.astype(int)) == 1))
+    assert _within(float(invalid.mean()), expected, expected * math.sqrt(2 / max(1, bursts)))
+    assert _within(bursts / 300.0, rate / (1 + rate * mean), math.sqrt(bursts) / 300.0)
+    assert core.counters["frames_occluded"] == int(invalid.sum())
+
+
+def test_occluded_frames_can_be_withheld_instead() -> None:
+    params = dataclasses.replace(CLEAN, occlusion_rate_per_s=2.0, occlusion_mean_duration_s=0.2, report_occluded=False)
+    core, out = _drive(params, 20.0, seed=2)
+    assert all(s.valid for _, s in out)
+    assert len(out) + core.counters["frames_occluded"] == core.counters["frames_captured"]
+
+
+def test_outliers_jump_by_the_configured_magnitude_for_one_frame() -> None:
+    p, magnitude = 0.01, 0.05
+    core, out = _drive(dataclasses.replace(CLEAN, outlier_probability=p, outlier_magnitude_m=magnitude), 30.0, seed=13)
+    jumps = [float(np.linalg.norm(s.position_m - _truth_in_frame(s)[0])) for _, s in out]
+    flagged = [j for j in jumps if j > 1e-6]
+    assert len(flagged) == core.counters["outliers_injected"]
+    np.testing.assert_allclose(flagged, magnitude, rtol=1e-9)
+    n = len(out)
+    assert _within(len(flagged) / n, p, math.sqrt(p * (1 - p) / n))
+
+
+def test_same_seed_same_frames_other_seed_other_frames() -> None:
+    params = SimSourceParams()
+    _, a = _drive(params, 3.0, seed=21)
+    _, b = _drive(params, 3.0, seed=21)
+    _, c = _drive(params, 3.0, seed=22)
+    assert [(t, s.position_m.tolist()) for t, s in a] == [(t, s.position_m.tolist()) for t, s in b]
+    assert [s.position_m.tolist() for _, s in a] != [s.position_m.tolist() for _, s in c]
+
+
+def test_y_up_frame() -> None:
+    _, out = _drive(dataclasses.replace(CLEAN, frame=WorldFrame.Y_UP), 0.5)
+    assert all(s.frame is WorldFrame.Y_UP for _, s in out)
+    assert all(s.position_m[1] == pytest.approx(1.0) for _, s in out)  # 1 m up is +y
+
+
+def test_truth_gaps_and_reordered_truth_produce_no_frames() -> None:
+    core = SimulatedMocap(CLEAN, ["cf1"], np.random.default_rng(0))
+    core.receive_truth("cf1", circle_truth(0, 0.0), 0.0)
+    core.receive_truth("cf1", circle_truth(1, 0.5), 0.5)  # a 0.5 s hole in the truth
+    core.receive_truth("cf1", circle_truth(2, 0.4), 0.5)  # older than the last one
+    core.receive_truth("ghost", circle_truth(3, 0.6), 0.6)
+    out = core.poses_to_send(1.0)
+    assert [s.capture_time_ns for s in out] == [0]
+    assert core.counters["truth_gap_frames_skipped"] == 100
+    assert core.counters["truth_not_increasing"] == 1
+    assert core.counters["truth_unknown_body"] == 1
+
+
+def test_bad_parameters_are_refused() -> None:
+    with pytest.raises(ValueError, match="rate_hz = 400"):
+        SimSourceParams(rate_hz=400.0)
+    with pytest.raises(ValueError, match="dropout_probability"):
+        SimSourceParams(dropout_probability=1.0)
