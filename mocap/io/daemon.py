@@ -237,13 +237,34 @@ async def _report_stats(
         publisher.put(json.dumps(snapshot()))
 
 
+async def _join_zenoh(config: MocapConfig, stop: asyncio.Event) -> zenoh.Session | None:
+    """Open the session, retrying with back-off while the router is not up yet (None if stopped first)."""
+    delay = 0.5
+    while not stop.is_set():
+        try:
+            return open_session(config.zenoh)
+        except zenoh.ZError as err:
+            log.warning(
+                "cannot join Zenoh (%s, connect %s): %s; retrying in %.1f s",
+                config.zenoh.mode,
+                list(config.zenoh.connect),
+                err,
+                delay,
+            )
+        await _wait_any(asyncio.Event(), stop, delay)
+        delay = min(5.0, 2 * delay)
+    return None
+
+
 async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
     """Run until stopped (or, for a replay, until the log ends). Returns the exit code."""
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()
     for signum in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(signum, stop.set)
-    session = open_session(config.zenoh)
+    session = await _join_zenoh(config, stop)
+    if session is None:
+        return 0
     counters: Counter[str] = Counter()
     try:
         publisher = PosePublisher(session, config)

@@ -1,0 +1,152 @@
+"""System tests of the ROS 2 and replay sources: real mocap processes over a router on loopback."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from mocap.frames import WorldFrame
+from mocap.pose import PoseSample
+from mocap.wire import decode_native, encode_cdr, rmw_zenoh_key, ros2dds_key
+from tests.support.processes import free_tcp_port, started
+
+
+@contextmanager
+def _router_and_session(tmp_path: Path) -> Iterator[tuple[str, zenoh.Session]]:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
+        time.sleep(1.0)
+        config = zenoh.Config()
+        config.insert_json5("mode", '"client"')
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        session = zenoh.open(config)
+        try:
+            yield endpoint, session
+        finally:
+            session.close()
+
+
+class _Collector:
+    """Native poses and the latest stats record, gathered from Zenoh's callback thread."""
+
+    def __init__(self, session: zenoh.Session, body: str) -> None:
+        self.poses: list[PoseSample] = []
+        self.stats: dict[str, object] = {}
+        self._lock = threading.Lock()
+        session.declare_subscriber(f"mocap/{body}/pose", self._on_pose)
+        session.declare_subscriber("stats/mocap", self._on_stats)
+
+    def _on_pose(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            self.poses.append(decode_native("vehicle1", sample.payload.to_bytes()))
+
+    def _on_stats(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            self.stats = json.loads(sample.payload.to_bytes())
+
+    def wait_for(self, count: int, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and len(self.poses) < count:
+            time.sleep(0.05)
+
+
+def _ros2_config(path: Path, endpoint: str, convention: str) -> Path:
+    path.write_text(
+        f"""
+[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+[publish]
+stats_period_s = 0.3
+[source]
+kind = "ros2"
+[[bodies]]
+name = "vehicle1"
+source_name = "/vrpn_mocap/cf1/pose"
+[ros2]
+convention = "{convention}"
+frame = "y_up"
+"""
+    )
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("convention", ["ros2dds", "rmw_zenoh"])
+def test_ros2_posestamped_input_is_republished_natively(tmp_path: Path, convention: str) -> None:
+    with _router_and_session(tmp_path) as (endpoint, session):
+        collector = _Collector(session, "vehicle1")
+        config = _ros2_config(tmp_path / "mocap.toml", endpoint, convention)
+        key = ros2dds_key("/vrpn_mocap/cf1/pose") if convention == "ros2dds" else rmw_zenoh_key("/vrpn_mocap/cf1/pose")
+        with started(["-m", "mocap", "--config", str(config)], tmp_path / "mocap.log") as mocap:
+            time.sleep(2.0)
+            publisher = session.declare_publisher(key)
+            for k in range(20):
+                pose = PoseSample(
+                    "cf1",
+                    0,
+                    1_000_000_000 + k * 10_000_000,
+                    np.array([0.1 * k, 1.0, 2.0]),
+                    np.array([1.0, 0, 0, 0]),
+                    WorldFrame.Z_UP,
+                )
+                publisher.put(encode_cdr(pose, frame_id="world"))
+                time.sleep(0.01)
+            publisher.put(b"\x00\x01\x00\x00garbage")
+            collector.wait_for(20, 5.0)
+            time.sleep(0.8)
+            assert mocap.poll() is None, (tmp_path / "mocap.log").read_text()
+    poses = collector.poses
+    assert len(poses) == 20, (tmp_path / "mocap.log").read_text()
+    assert [p.seq for p in poses] == list(range(20))
+    assert all(p.frame is WorldFrame.Y_UP for p in poses)  # frame_id 'world' is not a label: configured frame
+    np.testing.assert_allclose([p.position_m[0] for p in poses], [0.1 * k for k in range(20)])
+    assert poses[3].capture_time_ns == 1_030_000_000
+    assert collector.stats.get("cdr_rejected") == 1
+
+
+@pytest.mark.slow
+def test_replay_plays_a_log_and_exits(tmp_path: Path) -> None:
+    log = tmp_path / "flight.csv"
+    rows = ["t_s,body,x,y,z,qw,qx,qy,qz"]
+    rows += [f"{5 + k * 0.01:.2f},cf1,{k * 0.01:.2f},0,1,1,0,0,0" for k in range(50)]
+    rows.insert(10, "5.085,cf1,nan,0,1,1,0,0,0")  # a driver's lost-body NaN: refused, counted
+    log.write_text("\n".join(rows) + "\n")
+    with _router_and_session(tmp_path) as (endpoint, session):
+        collector = _Collector(session, "vehicle1")
+        config = tmp_path / "mocap.toml"
+        config.write_text(
+            f"""
+[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+[publish]
+stats_period_s = 0.2
+[source]
+kind = "replay"
+[[bodies]]
+name = "vehicle1"
+source_name = "cf1"
+[replay]
+path = "flight.csv"
+speed = 1.0
+"""
+        )
+        with started(["-m", "mocap", "--config", str(config)], tmp_path / "mocap.log") as mocap:
+            mocap.wait(timeout=30.0)
+            assert mocap.returncode == 0
+        text = (tmp_path / "mocap.log").read_text()
+    assert "replay of" in text and "finished" in text
+    assert '"non_finite": 1' in text
+    assert '"poses_published": 50' in text
+    times = [p.capture_time_ns for p in collector.poses]
+    assert times == sorted(times) and len(times) <= 50
