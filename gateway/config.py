@@ -33,6 +33,7 @@ PARAM_UNITS: Mapping[str, str] = {
     "rotor_drag_coeff": "N s/(rad m)",
     "drag_cbar": "s/m",
     "drag_bbar": "s/m",
+    "rotor_inertia": "kg m^2",
 }
 """Every parameter a preset may hold, with the only unit accepted for it."""
 

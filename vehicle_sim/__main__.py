@@ -1,0 +1,37 @@
+"""``python -m vehicle_sim [--config FILE]``: PX4-like simulated quadrotors on PX4 SITL's ports.
+
+With no arguments: one default vehicle (iris), offboard link on UDP 14580 sending to 14540,
+GCS link 18570 -> 14550, truth on Zenoh in peer mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import sys
+from pathlib import Path
+
+from vehicle_sim.config import load_config
+from vehicle_sim.errors import SimConfigError
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, load the config, run the simulator."""
+    parser = argparse.ArgumentParser(prog="python -m vehicle_sim", description=__doc__)
+    parser.add_argument("--config", type=Path, help="vehicle_sim TOML config (default: built-in defaults)")
+    parser.add_argument("--log-level", default="INFO")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        config = load_config(args.config)
+    except SimConfigError as err:
+        print(f"vehicle_sim: bad config: {err}", file=sys.stderr)
+        return 2
+    from vehicle_sim.io.runner import run  # noqa: PLC0415 - sockets and zenoh load only once the config is good
+
+    return asyncio.run(run(config))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

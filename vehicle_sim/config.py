@@ -1,0 +1,253 @@
+"""The vehicle_sim process's config tree (one TOML file), validated once at start.
+
+Sections: [sim] (vehicles, preset, seed, estimator), [mavlink] (ports, GCS link, signing key
+file), [link] (a profile from configs/links plus per-direction overrides), [disturbance]
+(wind, gusts, truth-vs-nominal mass and thrust errors) and [zenoh] (where truth is published).
+Errors name the file, the key and the rule.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vehicle_sim.errors import SimConfigError
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import PRESETS_DIR, load_model
+from vehicle_sim.px4 import DEFAULT_PARAMS
+from vehicle_sim.sim import SimSettings, VehicleSpec
+
+CONFIG_ROOT = Path(__file__).resolve().parent.parent / "configs"
+LINKS_DIR = CONFIG_ROOT / "links"
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohSettings:
+    """Where ground truth goes; ``enabled = false`` runs without Zenoh."""
+
+    enabled: bool = True
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    truth_hz: float = 200.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SimProcessConfig:
+    """The validated config: the vehicles, the simulation settings, and the process's own options."""
+
+    file: str
+    vehicles: tuple[VehicleSpec, ...]
+    settings: SimSettings
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    bind_host: str = "127.0.0.1"
+    realtime: bool = True
+
+
+def _get(file: str, table: Mapping[str, Any], prefix: str, name: str, kind: type, default: Any) -> Any:
+    if name not in table:
+        return default
+    value = table[name]
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+        raise SimConfigError(file, f"{prefix}.{name}", f"must be {kind.__name__}, got {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SimConfigError(file, f"{prefix}.{name}", f"must be finite, got {value!r}")
+    return value
+
+
+def _check_keys(file: str, table: Mapping[str, Any], prefix: str, known: set[str]) -> None:
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise SimConfigError(file, f"{prefix}.{unknown[0]}" if prefix else unknown[0], "unknown key (a typo?)")
+
+
+def load_link_profiles(name_or_path: str, relative_to: Path) -> tuple[LinkProfile, LinkProfile]:
+    """(uplink, downlink) of a named profile (configs/links/<name>.toml) or a profile file."""
+    path = LINKS_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        path = relative_to / name_or_path
+    file = str(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError:
+        known = sorted(p.stem for p in LINKS_DIR.glob("*.toml"))
+        raise SimConfigError(file, "link.profile", f"no such profile; shipped: {', '.join(known)}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SimConfigError(file, "-", f"is not valid TOML: {err}") from None
+    _check_keys(file, doc, "", {"uplink", "downlink"})
+    return _profile(file, doc.get("uplink", {}), "uplink"), _profile(file, doc.get("downlink", {}), "downlink")
+
+
+def _profile(file: str, table: Mapping[str, Any], key: str, base: LinkProfile | None = None) -> LinkProfile:
+    try:
+        profile = LinkProfile.from_table(dict(table))
+    except (KeyError, ValueError, TypeError) as err:
+        raise SimConfigError(file, key, str(err).strip('"')) from None
+    if base is None:
+        return profile
+    overrides = {f.name: getattr(profile, f.name) for f in fields(LinkProfile) if f.name in table}
+    merged = {f.name: getattr(base, f.name) for f in fields(LinkProfile)} | overrides
+    return LinkProfile(**merged)
+
+
+def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
+    """Validate a parsed document."""
+    _check_keys(file, doc, "", {"sim", "mavlink", "link", "disturbance", "zenoh", "params"})
+    here = Path(file).parent
+    sim = doc.get("sim", {})
+    _check_keys(
+        file,
+        sim,
+        "sim",
+        {"vehicles", "preset", "seed", "position_estimate", "rate_feedforward", "realtime", "spacing_m"},
+    )
+    count = _get(file, sim, "sim", "vehicles", int, 1)
+    if not 1 <= count <= 50:
+        raise SimConfigError(file, "sim.vehicles", f"must be 1..50, got {count}")
+    preset_name = _get(file, sim, "sim", "preset", str, "iris")
+    preset_path = PRESETS_DIR / f"{preset_name}.toml"
+    if not preset_path.exists():
+        preset_path = here / preset_name
+    if not preset_path.exists():
+        known = sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
+        raise SimConfigError(file, "sim.preset", f"no preset {preset_name!r}; shipped: {', '.join(known)}")
+    spacing = _get(file, sim, "sim", "spacing_m", float, 2.0)
+
+    dist = doc.get("disturbance", {})
+    _check_keys(
+        file,
+        dist,
+        "disturbance",
+        {"wind_ned_m_s", "gust_std_m_s", "gust_time_constant_s", "mass_scale", "thrust_scale"},
+    )
+    wind = _get(file, dist, "disturbance", "wind_ned_m_s", list, [0.0, 0.0, 0.0])
+    if len(wind) != 3 or not all(isinstance(c, int | float) and math.isfinite(c) for c in wind):
+        raise SimConfigError(file, "disturbance.wind_ned_m_s", "must be three numbers (m/s, NED)")
+    mass_scale = _get(file, dist, "disturbance", "mass_scale", float, 1.0)
+    thrust_scale = _get(file, dist, "disturbance", "thrust_scale", float, 1.0)
+    if not (0.5 <= mass_scale <= 2.0 and 0.5 <= thrust_scale <= 2.0):
+        raise SimConfigError(file, "disturbance", "mass_scale and thrust_scale must lie in 0.5..2")
+    model = load_model(preset_path).scaled(mass_scale, thrust_scale)
+
+    ml = doc.get("mavlink", {})
+    _check_keys(
+        file,
+        ml,
+        "mavlink",
+        {
+            "offboard_port",
+            "offboard_remote_port",
+            "gcs_port",
+            "gcs_remote_port",
+            "gcs_link",
+            "signing_key_file",
+            "bind_host",
+        },
+    )
+    offboard_port = _get(file, ml, "mavlink", "offboard_port", int, 14580)
+    remote_port = _get(file, ml, "mavlink", "offboard_remote_port", int, 14540)
+    gcs_link = _get(file, ml, "mavlink", "gcs_link", bool, True)
+    gcs_port = _get(file, ml, "mavlink", "gcs_port", int, 18570)
+    gcs_remote = _get(file, ml, "mavlink", "gcs_remote_port", int, 14550)
+    bind_host = _get(file, ml, "mavlink", "bind_host", str, "127.0.0.1")
+    key_file = _get(file, ml, "mavlink", "signing_key_file", str, "")
+    key = _read_key(file, here / key_file) if key_file else None
+
+    vehicles = []
+    for i in range(count):
+        vehicles.append(
+            VehicleSpec(
+                name=f"vehicle{i + 1}",
+                model=model,
+                start_ned_m=np.array([0.0, spacing * i, 0.0]),
+                sysid=i + 1,
+                offboard_local_port=offboard_port + i,
+                offboard_remote=("127.0.0.1", remote_port + i if i <= 9 else remote_port + 9),
+                gcs_local_port=gcs_port + i if gcs_link else None,
+                gcs_remote=("127.0.0.1", gcs_remote) if gcs_link else None,
+            )
+        )
+
+    link = doc.get("link", {})
+    _check_keys(file, link, "link", {"profile", "uplink", "downlink"})
+    uplink, downlink = load_link_profiles(_get(file, link, "link", "profile", str, "ideal"), here)
+    uplink = _profile(file, link.get("uplink", {}), "link.uplink", uplink)
+    downlink = _profile(file, link.get("downlink", {}), "link.downlink", downlink)
+
+    params = doc.get("params", {})
+    for name, value in params.items():
+        if name not in DEFAULT_PARAMS:
+            raise SimConfigError(
+                file, f"params.{name}", f"unknown PX4 parameter; known: {', '.join(sorted(DEFAULT_PARAMS))}"
+            )
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SimConfigError(file, f"params.{name}", f"must be a number, got {value!r}")
+
+    z = doc.get("zenoh", {})
+    _check_keys(file, z, "zenoh", {"enabled", "mode", "connect", "listen", "multicast_scouting", "truth_hz"})
+    mode = _get(file, z, "zenoh", "mode", str, "peer")
+    if mode not in ("peer", "client"):
+        raise SimConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
+    truth_hz = _get(file, z, "zenoh", "truth_hz", float, 200.0)
+    if not 200.0 <= truth_hz <= 1000.0:
+        raise SimConfigError(file, "zenoh.truth_hz", f"must lie in 200..1000, got {truth_hz}")
+    zenoh = ZenohSettings(
+        enabled=_get(file, z, "zenoh", "enabled", bool, True),
+        mode=mode,
+        connect=tuple(_get(file, z, "zenoh", "connect", list, [])),
+        listen=tuple(_get(file, z, "zenoh", "listen", list, [])),
+        multicast_scouting=_get(file, z, "zenoh", "multicast_scouting", bool, False),
+        truth_hz=truth_hz,
+    )
+    settings = SimSettings(
+        uplink=uplink,
+        downlink=downlink,
+        wind_ned_m_s=np.array(wind, dtype=float),
+        gust_std_m_s=_get(file, dist, "disturbance", "gust_std_m_s", float, 0.0),
+        gust_time_constant_s=_get(file, dist, "disturbance", "gust_time_constant_s", float, 2.0),
+        position_estimate=_get(file, sim, "sim", "position_estimate", bool, True),
+        rate_feedforward=_get(file, sim, "sim", "rate_feedforward", bool, True),
+        seed=_get(file, sim, "sim", "seed", int, 0),
+        signing_key=key,
+        params={k: float(v) for k, v in params.items()},
+    )
+    return SimProcessConfig(
+        file, tuple(vehicles), settings, zenoh, bind_host, _get(file, sim, "sim", "realtime", bool, True)
+    )
+
+
+def _read_key(file: str, path: Path) -> bytes:
+    """PX4's key file: 32-byte key then a little-endian uint64 timestamp (40 bytes)."""
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise SimConfigError(file, "mavlink.signing_key_file", f"{path} cannot be read: {err.strerror}") from None
+    if len(data) != 40:
+        raise SimConfigError(
+            file, "mavlink.signing_key_file", f"{path} must hold 40 bytes (32 key + 8 timestamp), has {len(data)}"
+        )
+    if not any(data[:32]) and not any(data[32:]):
+        raise SimConfigError(file, "mavlink.signing_key_file", f"{path} holds an all-zero key, which means no signing")
+    return data[:32]
+
+
+def load_config(path: Path | None) -> SimProcessConfig:
+    """Read and validate a config file; None gives the defaults (one vehicle on PX4's ports)."""
+    if path is None:
+        return parse_config({}, "<defaults>")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise SimConfigError(str(path), "-", f"cannot be read: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SimConfigError(str(path), "-", f"is not valid TOML: {err}") from None
+    return parse_config(doc, str(path))

@@ -1,0 +1,130 @@
+"""The simulated autopilot's onboard control: the rate loop of eq. 11-12 and a small position loop.
+
+Rate loop (200 Hz), per vehicle:
+  tau_d = I W_d' + W_d x I W - G_a(W_d),  tau = tau_d - K (W - W_d)      (eq. 11, 12)
+with W_d the commanded rates and W_d' estimated from the incoming setpoint stream (the slope of
+the last two setpoints; W_d then ramps along it for up to 1.5 setpoint intervals, a first-order
+hold). Collective thrust comes from the normalised command through the airframe's thrust curve
+(T/T_max = (1 - f) s + f s^2, PX4's THR_MDL_FAC form); rotor thrusts from the inverse mixer,
+clipped to what a rotor can give, and rotor speeds from eq. 9 inverted.
+
+The position loop stands in for PX4's own flight tasks in Hold, Land, Descend and Takeoff: an
+acceleration command (PD on position or velocity) becomes a thrust vector, whose direction and
+the commanded yaw give the attitude, and an attitude P loop gives the rates for the rate loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_sim.model import GRAVITY_M_S2, SPIN, FloatArray, VehicleModel
+from vehicle_sim.physics import E3, quat_to_rotation
+
+RATE_GAIN_PER_S = np.array([30.0, 30.0, 12.0])
+"""K = I diag(RATE_GAIN): the high-gain rate loop's bandwidth per axis (1/s)."""
+
+
+@dataclass(slots=True)
+class RateCommand:
+    """What the rate loop tracks for one vehicle: body rates (rad/s, FRD) and normalised thrust."""
+
+    rates_frd_rad_s: FloatArray
+    thrust_norm: float
+    rate_accel_frd_rad_s2: FloatArray
+    time_s: float
+    hold_s: float
+
+
+class RateLoop:
+    """Eq. 11-12 for one vehicle, with the feedforward estimated from the setpoint stream."""
+
+    def __init__(self, model: VehicleModel, feedforward: bool = True) -> None:
+        self._model = model
+        self._feedforward = feedforward
+        self._inverse_mixer = np.linalg.inv(model.mixer())
+        self._max_rotor_thrust = model.max_rotor_thrust_n
+        self._command: RateCommand | None = None
+
+    def set_rates(self, rates_frd_rad_s: FloatArray, thrust_norm: float, now: float, from_stream: bool = True) -> None:
+        """A new rate setpoint. From an external stream its slope against the previous one estimates
+        W_d'; internal commands (``from_stream=False``, set every tick) carry no feedforward."""
+        previous = self._command
+        accel = np.zeros(3)
+        hold = 0.0
+        if previous is not None and self._feedforward and from_stream:
+            dt = now - previous.time_s
+            if 0.0 < dt <= 0.5:
+                accel = np.clip((rates_frd_rad_s - previous.rates_frd_rad_s) / dt, -100.0, 100.0)
+                hold = 1.5 * dt
+        self._command = RateCommand(np.asarray(rates_frd_rad_s, dtype=float), float(thrust_norm), accel, now, hold)
+
+    def clear(self) -> None:
+        """Forget the setpoint stream (disarm, mode change)."""
+        self._command = None
+
+    def collective_thrust_n(self, thrust_norm: float) -> float:
+        """The airframe's thrust curve: normalised command to collective newtons."""
+        s = min(1.0, max(0.0, thrust_norm))
+        f = self._model.thrust_model_factor
+        return 4.0 * self._max_rotor_thrust * ((1.0 - f) * s + f * s * s)
+
+    def rotor_commands(self, rates_frd_rad_s: FloatArray, rotor_speed_rad_s: FloatArray, now: float) -> FloatArray:
+        """Rotor speed commands (4,) for the present body rates and rotor speeds."""
+        c = self._command
+        if c is None:
+            return np.zeros(4)
+        m = self._model
+        ramp = min(max(0.0, now - c.time_s), c.hold_s)
+        rates_d = c.rates_frd_rad_s + c.rate_accel_frd_rad_s2 * ramp
+        accel_d = c.rate_accel_frd_rad_s2 if now - c.time_s <= c.hold_s else np.zeros(3)
+        inertia = m.inertia_kg_m2
+        momentum = m.rotor_inertia_kg_m2 * float(rotor_speed_rad_s @ SPIN)
+        gyro_d = -momentum * np.cross(rates_d, E3)
+        tau_d = inertia * accel_d + np.cross(rates_d, inertia * rates_frd_rad_s) - gyro_d
+        tau = tau_d - inertia * RATE_GAIN_PER_S * (rates_frd_rad_s - rates_d)
+        thrusts = self._inverse_mixer @ np.concatenate(([self.collective_thrust_n(c.thrust_norm)], tau))
+        return m.rotor_speed_for(np.clip(thrusts, 0.0, self._max_rotor_thrust))
+
+
+@dataclass(frozen=True, slots=True)
+class PositionGains:
+    """PD gains of the stand-in position loop and the attitude P gain."""
+
+    kp_per_s2: float = 4.0
+    kd_per_s: float = 3.5
+    attitude_per_s: float = 8.0
+    max_tilt_rad: float = 0.6
+
+
+def thrust_norm_for(model: VehicleModel, thrust_n: float) -> float:
+    """Invert the airframe's thrust curve."""
+    ratio = min(1.0, max(0.0, thrust_n / (4.0 * model.max_rotor_thrust_n)))
+    f = model.thrust_model_factor
+    if f < 1e-9:
+        return ratio
+    return float(2.0 * ratio / ((1.0 - f) + np.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio) + 1e-300))
+
+
+def acceleration_to_rates(
+    model: VehicleModel, q_wxyz: FloatArray, accel_ned_m_s2: FloatArray, yaw_rad: float, gains: PositionGains
+) -> tuple[FloatArray, float]:
+    """Body rates and normalised thrust that produce a desired NED acceleration at a desired yaw."""
+    force = model.mass_kg * (accel_ned_m_s2 - GRAVITY_M_S2 * E3)  # = -T R e3
+    horizontal = np.linalg.norm(force[:2])
+    limit = np.tan(gains.max_tilt_rad) * max(-force[2], 1e-6)
+    if horizontal > limit:
+        force[:2] *= limit / horizontal
+    thrust = float(np.linalg.norm(force))
+    z_body = -force / max(thrust, 1e-9)
+    x_heading = np.array([np.cos(yaw_rad), np.sin(yaw_rad), 0.0])
+    y_body = np.cross(z_body, x_heading)
+    y_body /= np.linalg.norm(y_body)
+    x_body = np.cross(y_body, z_body)
+    r_d = np.column_stack((x_body, y_body, z_body))
+    r = quat_to_rotation(q_wxyz[None])[0]
+    error = r_d.T @ r - r.T @ r_d
+    rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
+    thrust_along_body = max(0.0, float(-force @ r[:, 2]))
+    return rates, thrust_norm_for(model, thrust_along_body)

@@ -1,0 +1,1 @@
+"""What touches the OS: UDP sockets, Zenoh, signals, the wall clock."""

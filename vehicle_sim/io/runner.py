@@ -1,0 +1,209 @@
+"""The real-time vehicle_sim process: the Simulation core on UDP sockets and Zenoh.
+
+Composition root. Per vehicle and link a UDP socket bound to the PX4 SITL port; datagrams go
+into the core stamped with the loop's monotonic clock. One task steps the core in real time
+(physics in 1 ms steps, batched per wake-up), sends what it has to send, and publishes ground
+truth on ``sim/<vehicle>/truth`` (docs/wire.md). A Zenoh queryable ``sim/<vehicle>/link``
+reports the link counters and, given a JSON body, changes a live link's profile.
+SIGTERM/SIGINT stop it cleanly; a bad datagram never raises out of the core.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import json
+import logging
+import signal
+import struct
+import time
+from dataclasses import fields
+from typing import Any, cast
+
+import zenoh
+
+from vehicle_sim.config import SimProcessConfig, ZenohSettings
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
+
+log = logging.getLogger("vehicle_sim")
+TRUTH_FORMAT = struct.Struct("<BBHIq3d3d4d3dd4d")
+TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-v1"
+MAVLINK_EPOCH_S = 1_420_070_400  # 2015-01-01, the origin of MAVLink 2 signing timestamps
+MAX_WAKE_S = 0.002
+
+
+def signing_clock_10us() -> int:
+    """MAVLink 2 signing time: 10 us units since 2015-01-01 UTC (the wall clock, read here only)."""
+    return int((time.time() - MAVLINK_EPOCH_S) * 1e5)
+
+
+def encode_truth(seq: int, truth: Truth) -> bytes:
+    """The sim/<vehicle>/truth payload of docs/wire.md."""
+    flags = (1 if truth.armed else 0) | (2 if truth.landed else 0)
+    return TRUTH_FORMAT.pack(
+        1, flags, 0, seq % 2**32, round(truth.sim_time_s * 1e9), *truth.position_ned_m, *truth.velocity_ned_m_s,
+        *truth.q_wxyz, *truth.rates_frd_rad_s, truth.thrust_n, *truth.rotor_speed_rad_s,
+    )  # fmt: skip
+
+
+class _Port(asyncio.DatagramProtocol):
+    """One bound UDP port of one vehicle's link."""
+
+    def __init__(self, sim: Simulation, vehicle: int, link: int, loop: asyncio.AbstractEventLoop) -> None:
+        self.sim, self.vehicle, self.link, self.loop = sim, vehicle, link, loop
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self.sim.receive_datagram(self.vehicle, self.link, data, (str(addr[0]), int(addr[1])), self.loop.time())
+
+    def error_received(self, exc: Exception) -> None:
+        self.sim.counters["udp_errors"] += 1
+        log.debug("vehicle %d link %d: %s", self.vehicle + 1, self.link, exc)
+
+
+def _zenoh_config(settings: ZenohSettings) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(settings.mode))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
+    if settings.connect:
+        config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    if settings.listen:
+        config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    return config
+
+
+def _link_report(sim: Simulation, vehicle: int) -> dict[str, Any]:
+    v = sim.vehicles[vehicle]
+    return {
+        "vehicle": v.spec.name,
+        "uplink": {"profile": _profile_dict(v.uplink.profile), "counters": dict(v.uplink.counters)},
+        "downlink": {"profile": _profile_dict(v.downlink.profile), "counters": dict(v.downlink.counters)},
+        "endpoint": dict(v.endpoint.counters),
+    }
+
+
+def _describe(profile: LinkProfile) -> str:
+    """The profile's non-default fields, for a log line."""
+    default = LinkProfile()
+    changed = [
+        f"{f.name}={getattr(profile, f.name)}"
+        for f in fields(LinkProfile)
+        if getattr(profile, f.name) != getattr(default, f.name)
+    ]
+    return ", ".join(changed) or "ideal"
+
+
+def _profile_dict(profile: LinkProfile) -> dict[str, Any]:
+    return {f.name: getattr(profile, f.name) for f in fields(LinkProfile)}
+
+
+def _apply_link_change(sim: Simulation, vehicle: int, body: dict[str, Any], now: float) -> None:
+    """Change a live link: {"uplink": {...}, "downlink": {...}, "restart_clock": bool}; raises ValueError."""
+    v = sim.vehicles[vehicle]
+    restart = bool(body.get("restart_clock", False))
+    for direction, emulator in (("uplink", v.uplink), ("downlink", v.downlink)):
+        if direction in body:
+            table = body[direction]
+            if not isinstance(table, dict):
+                raise ValueError(f"{direction} must be an object of profile fields")
+            try:
+                profile = LinkProfile.from_table(table)
+            except (KeyError, TypeError) as err:
+                raise ValueError(str(err)) from None
+            emulator.set_profile(profile, now, restart_clock=restart)
+    unknown = set(body) - {"uplink", "downlink", "restart_clock"}
+    if unknown:
+        raise ValueError(f"unknown field(s) {sorted(unknown)}")
+
+
+async def run(config: SimProcessConfig) -> int:
+    """Run until SIGTERM/SIGINT; returns the exit code."""
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(signum, stop.set)
+    sim = Simulation(list(config.vehicles), config.settings, loop.time(), signing_clock_10us)
+    ports: dict[tuple[int, int], _Port] = {}
+    try:
+        for i, spec in enumerate(config.vehicles):
+            bindings = [(OFFBOARD_LINK, spec.offboard_local_port)]
+            if spec.gcs_local_port is not None:
+                bindings.append((GCS_LINK, spec.gcs_local_port))
+            for link, port in bindings:
+                _, protocol = await loop.create_datagram_endpoint(
+                    functools.partial(_Port, sim, i, link, loop), local_addr=(config.bind_host, port)
+                )
+                ports[(i, link)] = protocol
+    except OSError as err:
+        log.error("cannot bind the MAVLink ports on %s: %s", config.bind_host, err)
+        for protocol in ports.values():
+            if protocol.transport is not None:
+                protocol.transport.close()
+        return 3
+    session = zenoh.open(_zenoh_config(config.zenoh)) if config.zenoh.enabled else None
+    publishers = []
+    queryables = []
+    if session is not None:
+        encoding = zenoh.Encoding(TRUTH_ENCODING)
+        publishers = [session.declare_publisher(f"sim/{v.name}/truth", encoding=encoding) for v in config.vehicles]
+
+        def on_query(query: zenoh.Query, vehicle: int) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            done = loop.create_future()
+
+            def handle() -> None:
+                try:
+                    if payload:
+                        _apply_link_change(sim, vehicle, json.loads(payload), loop.time())
+                    done.set_result(json.dumps(_link_report(sim, vehicle)))
+                except (ValueError, json.JSONDecodeError) as err:
+                    done.set_result(json.dumps({"error": str(err)}))
+
+            loop.call_soon_threadsafe(handle)
+            reply = asyncio.run_coroutine_threadsafe(asyncio.wait_for(asyncio.shield(done), 2.0), loop).result()
+            query.reply(query.key_expr, reply)
+
+        for i, v in enumerate(config.vehicles):
+            queryables.append(session.declare_queryable(f"sim/{v.name}/link", functools.partial(on_query, vehicle=i)))
+    log.info(
+        "vehicle_sim: %d x %s on %s (offboard ports %s), link up %s / down %s",
+        len(config.vehicles), config.vehicles[0].model.name, config.bind_host,
+        [v.offboard_local_port for v in config.vehicles], _describe(config.settings.uplink),
+        _describe(config.settings.downlink),
+    )  # fmt: skip
+    truth_period = 1.0 / config.zenoh.truth_hz
+    next_truth = loop.time()
+    seq = 0
+    try:
+        while not stop.is_set():
+            now = loop.time()
+            sim.advance(now)
+            for vehicle, link, data, addr in sim.datagrams_to_send(now):
+                transport = ports[(vehicle, link)].transport
+                if transport is not None:
+                    transport.sendto(data, addr)
+            if publishers and now >= next_truth:
+                for i, publisher in enumerate(publishers):
+                    publisher.put(encode_truth(seq, sim.truth(i)))
+                seq += 1
+                next_truth = max(next_truth + truth_period, now - truth_period)
+            wake = min(sim.get_timer(), now + MAX_WAKE_S, next_truth if publishers else now + MAX_WAKE_S)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), timeout=max(0.0, wake - loop.time()))
+    finally:
+        for queryable in queryables:
+            queryable.undeclare()
+        if session is not None:
+            session.close()
+        for protocol in ports.values():
+            if protocol.transport is not None:
+                protocol.transport.close()
+        log.info(
+            "vehicle_sim stopped after %.1f s: %s", sim.time_s - sim.vehicles[0].endpoint.boot_s, dict(sim.counters)
+        )
+    return 0

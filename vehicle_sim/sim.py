@@ -1,0 +1,284 @@
+"""The simulator core: N vehicles with physics, rate loop, PX4 endpoint and emulated radio. Sans-IO.
+
+``advance(now)`` runs the 1 kHz physics (and the 200 Hz rate loop) up to ``now``;
+``receive_datagram`` takes what arrived on a vehicle's UDP port; ``datagrams_to_send(now)`` gives
+what to transmit; ``get_timer()`` says when something is next due. The same object runs on the
+real-time asyncio shell (io/runner.py) and on a virtual clock in tests, where a test steps time.
+
+Per vehicle, the offboard link (the gateway's) passes through an uplink and a downlink
+LinkEmulator; the GCS link does not. Random draws (gusts, links) come from one seeded generator
+per purpose, so a seed reproduces a run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vehicle_sim.flight_control import PositionGains, RateLoop, acceleration_to_rates
+from vehicle_sim.link import LinkEmulator, LinkProfile
+from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
+from vehicle_sim.physics import E3, Environment, FleetParams, FleetState, apply_ground, quat_to_rotation, rk4_step
+from vehicle_sim.px4 import Address, Demand, Px4Endpoint, VehicleView
+
+PHYSICS_HZ = 1000
+RATE_LOOP_DIVIDER = 5  # 200 Hz
+LANDED_DELAY_S = 0.3
+OFFBOARD_LINK, GCS_LINK = 0, 1
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class VehicleSpec:
+    """One vehicle: truth model, start position, MAVLink identity and ports."""
+
+    name: str
+    model: VehicleModel
+    start_ned_m: FloatArray
+    sysid: int
+    offboard_local_port: int
+    offboard_remote: Address
+    gcs_local_port: int | None = None
+    gcs_remote: Address | None = None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SimSettings:
+    """Everything about a run that is not a vehicle."""
+
+    uplink: LinkProfile = field(default_factory=LinkProfile)
+    downlink: LinkProfile = field(default_factory=LinkProfile)
+    wind_ned_m_s: FloatArray = field(default_factory=lambda: np.zeros(3))
+    gust_std_m_s: float = 0.0
+    gust_time_constant_s: float = 2.0
+    position_estimate: bool = True
+    rate_feedforward: bool = True
+    seed: int = 0
+    signing_key: bytes | None = None
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Truth:
+    """The true state of one vehicle at sim_time_s, as published on sim/<vehicle>/truth."""
+
+    sim_time_s: float
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    q_wxyz: FloatArray
+    rates_frd_rad_s: FloatArray
+    thrust_n: float
+    rotor_speed_rad_s: FloatArray
+    armed: bool
+    landed: bool
+
+
+@dataclass(slots=True)
+class _Vehicle:
+    spec: VehicleSpec
+    endpoint: Px4Endpoint
+    rate_loop: RateLoop
+    uplink: LinkEmulator[tuple[bytes, Address]]
+    downlink: LinkEmulator[tuple[bytes, Address]]
+    rotor_cmd: FloatArray
+    last_seq: int = -1
+    touching_since_s: float | None = 0.0
+    landed: bool = True
+    last_velocity: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+
+class Simulation:
+    """N PX4-like vehicles (see the module docstring)."""
+
+    def __init__(
+        self,
+        vehicles: list[VehicleSpec],
+        settings: SimSettings,
+        now: float,
+        signing_clock_10us: Callable[[], int] | None = None,
+    ) -> None:
+        if not vehicles:
+            raise ValueError("a simulation needs at least one vehicle")
+        self.settings = settings
+        self.dt = 1.0 / PHYSICS_HZ
+        self.time_s = now
+        self._t0 = now
+        self._step = 0
+        seeds = np.random.SeedSequence(settings.seed).spawn(2 * len(vehicles) + 1)
+        self._gust_rng = np.random.default_rng(seeds[0])
+        self.params = FleetParams.of([v.model for v in vehicles])
+        starts = np.array([v.start_ned_m for v in vehicles], dtype=float)
+        self._x = FleetState.at_rest(starts).pack()
+        self._gust = np.zeros((len(vehicles), 3))
+        self.vehicles: list[_Vehicle] = []
+        for i, spec in enumerate(vehicles):
+            links: list[tuple[str, bool, Address]] = [("offboard", True, spec.offboard_remote)]
+            if spec.gcs_remote is not None:
+                links.append(("gcs", False, spec.gcs_remote))
+            endpoint = Px4Endpoint(
+                spec.sysid,
+                links,
+                now,
+                position_estimate=settings.position_estimate,
+                signing_key=settings.signing_key,
+                params={**self._airframe_params(spec.model), **settings.params},
+                wall_clock_10us=signing_clock_10us,
+            )
+            self.vehicles.append(
+                _Vehicle(
+                    spec,
+                    endpoint,
+                    RateLoop(spec.model, feedforward=settings.rate_feedforward),
+                    LinkEmulator(settings.uplink, np.random.default_rng(seeds[2 * i + 1]), now),
+                    LinkEmulator(settings.downlink, np.random.default_rng(seeds[2 * i + 2]), now),
+                    np.zeros(4),
+                )
+            )
+        self.counters: Counter[str] = Counter()
+        self._publish_views(now)
+
+    @staticmethod
+    def _airframe_params(model: VehicleModel) -> dict[str, float]:
+        hover = model.mass_kg * GRAVITY_M_S2 / (4 * model.max_rotor_thrust_n)
+        f = model.thrust_model_factor
+        hover_norm = hover if f < 1e-9 else 2 * hover / ((1 - f) + math.sqrt((1 - f) ** 2 + 4 * f * hover))
+        return {"MPC_THR_HOVER": hover_norm, "THR_MDL_FAC": f}
+
+    # -- network side ---------------------------------------------------------------------------
+
+    def receive_datagram(self, vehicle: int, link: int, data: bytes, addr: Address, now: float) -> None:
+        """A datagram arrived on a vehicle's port: the offboard link goes through the uplink emulator."""
+        v = self.vehicles[vehicle]
+        if link == OFFBOARD_LINK:
+            v.uplink.send((data, addr), now)
+        else:
+            v.endpoint.receive_datagram(link, data, addr, now)
+
+    def datagrams_to_send(self, now: float) -> list[tuple[int, int, bytes, Address]]:
+        """(vehicle, link, data, destination) ready to leave now."""
+        out: list[tuple[int, int, bytes, Address]] = []
+        for i, v in enumerate(self.vehicles):
+            for data, addr in v.uplink.datagrams_to_send(now):
+                v.endpoint.receive_datagram(OFFBOARD_LINK, data, addr, now)
+            if now >= v.endpoint.get_timer():
+                v.endpoint.handle_timer(now)
+            for link, data, addr in v.endpoint.datagrams_to_send():
+                if link == OFFBOARD_LINK:
+                    v.downlink.send((data, addr), now)
+                else:
+                    out.append((i, link, data, addr))
+            out += [(i, OFFBOARD_LINK, data, addr) for data, addr in v.downlink.datagrams_to_send(now)]
+        return out
+
+    def get_timer(self) -> float:
+        """The next moment anything is due (physics step, telemetry, a datagram in flight)."""
+        due = [self.time_s + self.dt]
+        for v in self.vehicles:
+            due.append(v.endpoint.get_timer())
+            due += [t for t in (v.uplink.get_timer(), v.downlink.get_timer()) if t is not None]
+        return min(due)
+
+    # -- physics side ---------------------------------------------------------------------------
+
+    def advance(self, now: float) -> None:
+        """Run physics steps until the simulation clock reaches ``now``."""
+        while self.time_s + self.dt <= now + 1e-12:
+            if self._step % RATE_LOOP_DIVIDER == 0:
+                self._control(self.time_s)
+            self._physics_step()
+            self._step += 1
+            self.time_s = self._t0 + self._step * self.dt
+            if self._step % RATE_LOOP_DIVIDER == 0:
+                self._publish_views(self.time_s)
+
+    def _physics_step(self) -> None:
+        s = self.settings
+        if s.gust_std_m_s > 0:
+            tau = s.gust_time_constant_s
+            noise = self._gust_rng.normal(size=self._gust.shape)
+            self._gust += -self._gust * self.dt / tau + s.gust_std_m_s * math.sqrt(2 * self.dt / tau) * noise
+        env = Environment(np.broadcast_to(s.wind_ned_m_s, self._gust.shape) + self._gust, np.zeros_like(self._gust))
+        commands = np.array([v.rotor_cmd for v in self.vehicles])
+        self._x = rk4_step(self._x, commands, self.params, env, self.dt)
+        touching = apply_ground(self._x, self.params)
+        self.counters["physics_steps"] += 1
+        thrust = self._thrust()
+        weight = self.params.mass * GRAVITY_M_S2
+        for i, v in enumerate(self.vehicles):
+            settled = bool(touching[i]) and thrust[i] <= weight[i]
+            if settled:
+                v.touching_since_s = self.time_s if v.touching_since_s is None else v.touching_since_s
+            else:
+                v.touching_since_s = None
+            v.landed = v.touching_since_s is not None and self.time_s - v.touching_since_s >= LANDED_DELAY_S
+
+    def _thrust(self) -> FloatArray:
+        speed = self._x[:, 13:17]
+        thrust: FloatArray = (self.params.c_t0[:, None] * speed + self.params.c_t[:, None] * speed * speed).sum(axis=1)
+        return thrust
+
+    def _publish_views(self, now: float) -> None:
+        x = self._x
+        r = quat_to_rotation(x[:, 6:10])
+        for i, v in enumerate(self.vehicles):
+            accel_world = (x[i, 3:6] - v.last_velocity) / (self.dt * RATE_LOOP_DIVIDER)
+            v.last_velocity = x[i, 3:6].copy()
+            specific = r[i].T @ (accel_world - GRAVITY_M_S2 * E3)
+            view = VehicleView(
+                x[i, 0:3].copy(), x[i, 3:6].copy(), x[i, 6:10].copy(), x[i, 10:13].copy(), specific, v.landed
+            )
+            v.endpoint.update_vehicle(view, now)
+
+    def _control(self, now: float) -> None:
+        gains = PositionGains()
+        for i, v in enumerate(self.vehicles):
+            demand = v.endpoint.demand(now)
+            rates_now, speed_now = self._x[i, 10:13], self._x[i, 13:17]
+            if demand.kind == "off":
+                v.rate_loop.clear()
+                v.last_seq = -1
+            elif demand.kind == "rates":
+                if demand.setpoint_seq != v.last_seq:
+                    v.rate_loop.set_rates(demand.rates_frd_rad_s, demand.thrust_norm, now)
+                    v.last_seq = demand.setpoint_seq
+            else:
+                rates, thrust = self._internal_rates(i, demand, gains)
+                v.rate_loop.set_rates(rates, thrust, now, from_stream=False)
+                v.last_seq = -1
+            v.rotor_cmd = v.rate_loop.rotor_commands(rates_now, speed_now, now)
+
+    def _internal_rates(self, i: int, demand: Demand, gains: PositionGains) -> tuple[FloatArray, float]:
+        model = self.vehicles[i].spec.model
+        p, vel, q = self._x[i, 0:3], self._x[i, 3:6], self._x[i, 6:10]
+        if demand.kind == "attitude":
+            r, r_d = quat_to_rotation(q[None])[0], quat_to_rotation(demand.q_wxyz[None])[0]
+            error = r_d.T @ r - r.T @ r_d
+            rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
+            rates[2] += demand.rates_frd_rad_s[2]
+            return rates, demand.thrust_norm
+        if demand.kind == "position" and demand.target_ned_m is not None:
+            accel = gains.kp_per_s2 * (demand.target_ned_m - p) - gains.kd_per_s * vel
+        else:  # descend
+            accel = -gains.kd_per_s * vel
+            if demand.target_ned_m is not None:
+                accel[:2] += gains.kp_per_s2 * (demand.target_ned_m[:2] - p[:2])
+            accel[2] = gains.kd_per_s * (demand.descent_m_s - vel[2])
+        return acceleration_to_rates(model, q, accel, demand.yaw_rad, gains)
+
+    def truth(self, i: int) -> Truth:
+        """The true state of vehicle i now."""
+        x = self._x[i]
+        return Truth(
+            self.time_s,
+            x[0:3].copy(),
+            x[3:6].copy(),
+            x[6:10].copy(),
+            x[10:13].copy(),
+            float(self._thrust()[i]),
+            x[13:17].copy(),
+            self.vehicles[i].endpoint.armed,
+            self.vehicles[i].landed,
+        )
