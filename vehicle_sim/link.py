@@ -2,9 +2,8 @@
 
 Theory of operation. Each datagram offered with ``send(data, now)`` meets, in order:
   1. a scheduled blackout (profile-relative times): dropped;
-  2. the rate limit, a token bucket of one frame refilled at ``rate_limit_hz``: at most one frame
-     per period gets through and the rest are dropped, as a saturated radio does (the paper's
-     16 Hz);
+  2. the rate limit: time is cut into slots of 1/``rate_limit_hz``; the first frame in a slot
+     gets through and the rest are dropped, as a saturated radio does (the paper's 16 Hz);
   3. loss: i.i.d. with ``loss``, or bursty with a two-state Gilbert-Elliott chain stepped once
      per frame (``ge_*``), whose state-dependent loss replaces the i.i.d. one;
   4. delivery after latency + U(0, jitter), plus ``reorder_delay_s`` for a ``reorder_probability``
@@ -16,6 +15,7 @@ Theory of operation. Each datagram offered with ``send(data, now)`` meets, in or
 from __future__ import annotations
 
 import heapq
+import math
 from collections import Counter
 from dataclasses import dataclass, field, fields
 from typing import Any, Generic, TypeVar
@@ -79,8 +79,7 @@ class LinkEmulator(Generic[T]):
         self._profile = profile
         self._rng = rng
         self._start_s = start_s
-        self._tokens = 1.0
-        self._last_refill_s = start_s
+        self._last_slot = -1
         self._bad = False
         self._queue: list[tuple[float, int, T]] = []
         self._order = 0
@@ -96,6 +95,7 @@ class LinkEmulator(Generic[T]):
         self._profile = profile
         if restart_clock:
             self._start_s = now
+            self._last_slot = -1
         self.counters["profile_changes"] += 1
 
     def _in_blackout(self, now: float) -> bool:
@@ -106,10 +106,9 @@ class LinkEmulator(Generic[T]):
         rate = self._profile.rate_limit_hz
         if rate <= 0:
             return True
-        self._tokens = min(1.0, self._tokens + (now - self._last_refill_s) * rate)
-        self._last_refill_s = now
-        if self._tokens >= 1.0:
-            self._tokens -= 1.0
+        slot = math.floor((now - self._start_s) * rate)
+        if slot > self._last_slot:
+            self._last_slot = slot
             return True
         return False
 

@@ -54,3 +54,35 @@ class MavPeer:
     def rates(self, roll: float, pitch: float, yaw: float, thrust: float, now: float, mask: int = 128) -> None:
         """SET_ATTITUDE_TARGET with body rates and thrust (attitude ignored), like MAVSDK's set_attitude_rate."""
         self.send(self.codec.set_attitude_target_encode(0, 1, 1, mask, [0.0] * 4, roll, pitch, yaw, thrust), now)
+
+
+class Harness:
+    """A simulation and a peer on a virtual clock, stepped in 5 ms ticks."""
+
+    def __init__(self, sim: Simulation, peer: MavPeer) -> None:
+        self.sim = sim
+        self.peer = peer
+        self.t = sim.time_s
+        self.thrust: float | None = None
+        self.heartbeats = True
+
+    def run(self, seconds: float) -> None:
+        """Advance; stream rate setpoints at 20 Hz while ``thrust`` is set, GCS heartbeats at 1 Hz."""
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.t = round(self.t + 0.005, 6)
+            self.sim.advance(self.t)
+            ms = round(self.t * 1000)
+            if self.thrust is not None and ms % 50 == 0:
+                self.peer.rates(0.0, 0.0, 0.0, self.thrust, self.t)
+            if self.heartbeats and ms % 1000 == 0:
+                self.peer.send(self.peer.codec.heartbeat_encode(6, 8, 0, 0, 0), self.t)
+            self.peer.collect(self.t)
+
+    def acks(self, command: int) -> list[int]:
+        """Results of every COMMAND_ACK for ``command`` so far."""
+        return [a.result for a in self.peer.of_type("COMMAND_ACK") if a.command == command]
+
+    def last_heartbeat(self) -> Any:
+        """The newest HEARTBEAT from the vehicle."""
+        return self.peer.of_type("HEARTBEAT")[-1]

@@ -37,3 +37,17 @@ def started(args: list[str], log_path: Path, stop_timeout_s: float = 10.0) -> It
                 except subprocess.TimeoutExpired:
                     process.kill()
                     process.wait(timeout=5.0)
+
+
+def free_udp_ports(count: int) -> list[int]:
+    """``count`` distinct UDP ports free on 127.0.0.1 right now."""
+    sockets = []
+    try:
+        for _ in range(count):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            sockets.append(s)
+        return [int(s.getsockname()[1]) for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()

@@ -1,0 +1,276 @@
+"""The simulated vehicle behaves like PX4 on the wire (px4-conformance.md section 10), on a virtual clock."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import common as mav
+
+from tests.support.mav_peer import Harness, MavPeer
+from vehicle_sim.model import preset
+from vehicle_sim.modes import Mode
+from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+ARM, SET_MODE = mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE
+ACCEPTED, TEMP_REJECTED, UNSUPPORTED = 0, 1, 3
+
+
+def _harness(position_estimate: bool = True, **params: float) -> Harness:
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    sim = Simulation([spec], SimSettings(position_estimate=position_estimate, params=dict(params)), 0.0)
+    return Harness(sim, MavPeer(sim))
+
+
+def _offboard_armed(h: Harness, thrust: float = 0.3) -> None:
+    h.thrust = thrust
+    h.run(0.5)
+    h.peer.command(SET_MODE, 1, 6, 0, now=h.t)
+    h.run(0.2)
+    h.peer.command(ARM, 1, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM)[-1] == ACCEPTED
+
+
+def test_heartbeat_identity_rate_and_mode_encoding() -> None:
+    h = _harness()
+    h.run(3.0)
+    beats = h.peer.of_type("HEARTBEAT")
+    assert len(beats) == 4  # at t = 0, 1, 2 and 3 s
+    hb = beats[-1]
+    assert (hb.type, hb.autopilot, hb.get_srcSystem(), hb.get_srcComponent()) == (2, 12, 1, 1)
+    assert hb.base_mode == 81 and hb.custom_mode == Mode.POSCTL.custom_mode == 196608 and hb.system_status == 3
+
+
+def test_arming_in_offboard_needs_the_offboard_signal_and_force_does_not_help() -> None:
+    h = _harness()
+    h.run(0.2)
+    h.peer.command(SET_MODE, 1, 6, 0, now=h.t)  # accepted while disarmed, with no setpoints
+    h.run(0.2)
+    assert h.acks(SET_MODE) == [ACCEPTED]
+    h.peer.command(ARM, 1, 21196, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM) == [TEMP_REJECTED]
+    assert any("No offboard signal" in s.text for s in h.peer.of_type("STATUSTEXT"))
+    h.thrust = 0.3
+    h.run(0.3)
+    h.peer.command(ARM, 1, now=h.t)
+    h.run(1.2)
+    assert h.acks(ARM)[-1] == ACCEPTED
+    hb = h.last_heartbeat()
+    assert hb.base_mode == 129 and hb.custom_mode == Mode.OFFBOARD.custom_mode and hb.system_status == 4
+
+
+def test_arming_in_a_manual_mode_without_rc_is_refused() -> None:
+    h = _harness()
+    h.run(0.2)
+    h.peer.command(ARM, 1, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM) == [TEMP_REJECTED]
+    assert any("No manual control input" in s.text for s in h.peer.of_type("STATUSTEXT"))
+
+
+def test_exactly_one_ack_per_command_and_set_mode_message_acks_176() -> None:
+    h = _harness()
+    h.run(0.2)
+    h.peer.command(SET_MODE, 1, 4, 3, now=h.t)
+    h.peer.send(h.peer.codec.set_mode_encode(1, 1, (6 << 16)), h.t)
+    h.run(1.2)
+    assert h.acks(SET_MODE) == [ACCEPTED, ACCEPTED]
+    assert h.last_heartbeat().custom_mode == Mode.OFFBOARD.custom_mode
+
+
+def test_unsupported_auto_sub_mode_and_missing_custom_flag_are_rejected() -> None:
+    h = _harness()
+    h.run(0.1)
+    h.peer.command(SET_MODE, 1, 4, 1, now=h.t)  # AUTO.READY
+    h.peer.command(SET_MODE, 0, 6, 0, now=h.t)  # no custom-mode flag
+    h.peer.command(mav.MAV_CMD_DO_SET_HOME, 1, now=h.t)
+    h.run(0.2)
+    assert h.acks(SET_MODE) == [TEMP_REJECTED, TEMP_REJECTED]
+    assert h.acks(mav.MAV_CMD_DO_SET_HOME) == [UNSUPPORTED]
+
+
+def test_commands_for_others_and_from_its_own_id_get_no_ack() -> None:
+    h = _harness()
+    h.run(0.1)
+    h.peer.command(ARM, 1, now=h.t, target=7)
+    own = MavPeer(h.sim, sysid=1, compid=1)
+    own.command(ARM, 1, now=h.t)
+    h.peer.send(h.peer.codec.command_long_encode(1, 55, ARM, 0, 1, 0, 0, 0, 0, 0, 0), h.t)  # component 55
+    h.run(0.3)
+    assert h.peer.of_type("COMMAND_ACK") == []
+    counters = h.sim.vehicles[0].endpoint.counters
+    assert counters["commands_not_for_us"] == 2 and counters["dropped_own_id"] == 1
+
+
+def test_invalid_arm_parameter_gets_no_ack() -> None:
+    h = _harness()
+    h.run(0.1)
+    h.peer.command(ARM, 0.5 + 1.2, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM) == []
+
+
+def test_offboard_loss_failsafe_timing_status_and_resume() -> None:
+    h = _harness()
+    _offboard_armed(h, thrust=0.85)
+    h.run(2.0)
+    h.thrust = None
+    stopped = h.t
+    h.run(3.0)
+    modes = [(hb.custom_mode, hb.system_status) for hb in h.peer.of_type("HEARTBEAT")]
+    assert (Mode.HOLD.custom_mode, 5) in modes  # COM_OBL_RC_ACT 0 without RC: NAV_RCL_ACT Return, after a 5 s Hold
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.failsafe_since_s == pytest.approx(stopped - 0.05 + 1.0, abs=0.06)
+    h.run(4.0)
+    assert h.last_heartbeat().custom_mode == Mode.RTL.custom_mode
+    h.thrust = 0.7
+    h.run(1.2)
+    assert h.last_heartbeat().custom_mode == Mode.OFFBOARD.custom_mode and h.last_heartbeat().system_status == 4
+
+
+def test_without_a_position_estimate_the_failsafe_descends_and_lands() -> None:
+    h = _harness(position_estimate=False)
+    _offboard_armed(h, thrust=0.78)
+    h.run(1.0)
+    h.thrust = None
+    h.run(2.5)
+    assert h.sim.vehicles[0].endpoint.effective is Mode.DESCEND
+    assert h.last_heartbeat().custom_mode == Mode.LAND.custom_mode  # DESCEND is reported as AUTO.LAND
+    h.run(15.0)
+    assert h.sim.truth(0).landed and not h.sim.vehicles[0].endpoint.armed  # landed, then auto-disarmed
+
+
+def test_disarm_is_refused_in_the_air_but_kill_works() -> None:
+    h = _harness()
+    _offboard_armed(h, thrust=0.85)
+    h.run(1.5)
+    h.peer.command(ARM, 0, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM)[-1] == TEMP_REJECTED
+    h.peer.command(ARM, 0, 21196, now=h.t)
+    h.run(0.2)
+    assert h.acks(ARM)[-1] == ACCEPTED
+    assert not h.sim.vehicles[0].endpoint.armed
+    h.run(1.1)
+    assert h.last_heartbeat().system_status == mav.MAV_STATE_FLIGHT_TERMINATION
+
+
+def test_auto_disarm_ten_seconds_after_arming_without_takeoff() -> None:
+    h = _harness()
+    _offboard_armed(h, thrust=0.1)
+    h.run(9.0)
+    assert h.sim.vehicles[0].endpoint.armed
+    h.run(1.5)
+    assert not h.sim.vehicles[0].endpoint.armed
+
+
+def test_setpoint_mask_rules() -> None:
+    h = _harness()
+    h.run(0.1)
+    endpoint = h.sim.vehicles[0].endpoint
+    h.peer.rates(0, 0, 0.5, 0.5, h.t, mask=128 | 1 | 2)  # yaw rate only: not an offboard signal
+    h.run(0.1)
+    assert endpoint.counters["setpoints_without_control"] == 1 and endpoint.last_setpoint is None
+    h.peer.rates(0.1, 0.2, 0.3, 0.5, h.t, mask=128 | 4)  # roll and pitch rates, yaw ignored
+    h.run(0.1)
+    assert endpoint.last_setpoint is not None
+    np.testing.assert_allclose(
+        endpoint.last_setpoint.rates_frd_rad_s, [0.1, 0.2, 0.0], rtol=1e-6
+    )  # float32 on the wire
+    h.peer.rates(0.0, 0.0, 0.0, 0.9, h.t, mask=128 | 64)  # throttle ignored: keeps the last thrust
+    h.run(0.1)
+    assert endpoint.last_setpoint.thrust_norm == pytest.approx(0.5)
+    h.peer.send(h.peer.codec.set_attitude_target_encode(0, 1, 1, 7, [1.0, 0, 0, 0], 0, 0, 0, 0.4), h.t)  # attitude
+    h.run(0.1)
+    assert endpoint.last_setpoint.kind == "attitude"
+    assert endpoint.demand(h.t).kind == "off"  # disarmed: nothing is flown, whatever the stream
+
+
+def test_setpoints_are_flown_only_in_offboard() -> None:
+    h = _harness()
+    _offboard_armed(h, thrust=0.85)
+    h.run(1.0)
+    h.peer.command(SET_MODE, 1, 4, 3, now=h.t)  # Hold, while the stream still says climb
+    h.run(3.0)
+    v = h.sim.truth(0).velocity_ned_m_s
+    assert abs(v[2]) < 0.3
+
+
+def test_message_interval_request_message_and_autopilot_version() -> None:
+    h = _harness()
+    h.run(0.1)
+    h.peer.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, 200_000, now=h.t)
+    h.peer.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now=h.t)
+    h.run(0.1)
+    before = len(h.peer.of_type("ATTITUDE"))
+    h.run(2.0)
+    assert 9 <= len(h.peer.of_type("ATTITUDE")) - before <= 11  # 5 Hz
+    assert h.acks(mav.MAV_CMD_SET_MESSAGE_INTERVAL) == [ACCEPTED] and h.acks(mav.MAV_CMD_REQUEST_MESSAGE) == [ACCEPTED]
+    version = h.peer.of_type("AUTOPILOT_VERSION")[0]
+    assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    h.peer.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, -1, now=h.t)
+    h.run(0.1)
+    before = len(h.peer.of_type("ATTITUDE"))
+    h.run(1.0)
+    assert len(h.peer.of_type("ATTITUDE")) == before
+
+
+def test_default_onboard_stream_rates() -> None:
+    h = _harness()
+    h.run(2.0)
+    counts = {
+        kind: len(h.peer.of_type(kind)) / 2.0
+        for kind in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "EXTENDED_SYS_STATE", "HOME_POSITION")
+    }
+    assert counts["ATTITUDE"] == pytest.approx(100, rel=0.05)
+    assert counts["ATTITUDE_QUATERNION"] == pytest.approx(50, rel=0.05)
+    assert counts["LOCAL_POSITION_NED"] == pytest.approx(30, rel=0.05)
+    assert counts["EXTENDED_SYS_STATE"] == pytest.approx(5, rel=0.1)
+    assert h.peer.of_type("EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_params_timesync_ping_and_mission_list() -> None:
+    h = _harness()
+    h.run(0.1)
+    c = h.peer.codec
+    h.peer.send(c.param_request_list_encode(1, 1), h.t)
+    h.peer.send(c.param_set_encode(1, 1, b"COM_OF_LOSS_T", 2.5, mav.MAV_PARAM_TYPE_REAL32), h.t)
+    h.peer.send(c.timesync_encode(0, 123456), h.t)
+    h.peer.send(c.ping_encode(99, 7, 0, 0), h.t)
+    h.peer.send(c.mission_request_list_encode(1, 1, 0), h.t)
+    h.run(0.1)
+    values = {p.param_id: p.param_value for p in h.peer.of_type("PARAM_VALUE")}
+    assert values["COM_OF_LOSS_T"] == pytest.approx(2.5)
+    assert values["NAV_RCL_ACT"] == 2 and values["COM_OBL_RC_ACT"] == 0
+    assert h.sim.vehicles[0].endpoint.params["COM_OF_LOSS_T"] == 2.5
+    assert any(t.ts1 == 123456 and t.tc1 > 0 for t in h.peer.of_type("TIMESYNC"))
+    assert any(p.seq == 7 and p.target_system == 245 for p in h.peer.of_type("PING"))
+    assert h.peer.of_type("MISSION_COUNT")[0].count == 0
+
+
+def test_first_datagram_fixes_the_partner() -> None:
+    h = _harness()
+    h.run(1.0)  # the peer's first heartbeat goes out at t = 1 s
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.links[0].partner == ("127.0.0.1", 14540)
+    h.sim.receive_datagram(
+        0, 0, bytes(h.peer.codec.heartbeat_encode(6, 8, 0, 0, 0).pack(h.peer.codec)), ("127.0.0.1", 40000), h.t
+    )
+    h.run(0.1)
+    assert endpoint.links[0].partner == ("127.0.0.1", 14540)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.binary(max_size=300))
+def test_garbage_never_raises_and_is_counted(data: bytes) -> None:
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    sim = Simulation([spec], SimSettings(), 0.0)
+    sim.receive_datagram(0, 0, b"\xfd" + data, ("127.0.0.1", 14540), 0.0)
+    sim.receive_datagram(0, 0, data, ("127.0.0.1", 14540), 0.0)
+    sim.advance(0.01)
+    sim.datagrams_to_send(0.01)
+    assert sim.vehicles[0].endpoint.counters["datagrams_in"] == 2
