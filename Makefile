@@ -32,6 +32,7 @@ test: lint typecheck unit
 bench: $(STAMP)
 	mkdir -p runs/bench
 	$(PY) bench/control_tick.py > runs/bench/control_tick.jsonl
+	$(PY) bench/sim_speed.py > runs/bench/sim_speed.jsonl
 	$(PY) bench/render_performance.py runs/bench/*.jsonl > docs/performance.md
 
 clean:

@@ -1,7 +1,6 @@
 """Render docs/performance.md from bench JSON Lines, so the published figures are the measured ones.
 
-Run: python bench/control_tick.py > runs/bench/control_tick.jsonl
-     python bench/render_performance.py runs/bench/*.jsonl > docs/performance.md
+Run: make bench (each bench writes runs/bench/<name>.jsonl, then this renders them all)
 """
 
 from __future__ import annotations
@@ -11,7 +10,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-COMMANDS = {"control_tick": "python bench/control_tick.py"}
+COMMANDS = {"control_tick": "python bench/control_tick.py", "sim_speed": "python bench/sim_speed.py"}
 
 
 def render(records: list[dict[str, object]]) -> str:

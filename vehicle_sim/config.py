@@ -70,7 +70,7 @@ def _check_keys(file: str, table: Mapping[str, Any], prefix: str, known: set[str
         raise SimConfigError(file, f"{prefix}.{unknown[0]}" if prefix else unknown[0], "unknown key (a typo?)")
 
 
-def load_link_profiles(name_or_path: str, relative_to: Path) -> tuple[LinkProfile, LinkProfile]:
+def load_link_profiles(name_or_path: str, relative_to: Path, config_file: str = "-") -> tuple[LinkProfile, LinkProfile]:
     """(uplink, downlink) of a named profile (configs/links/<name>.toml) or a profile file."""
     path = LINKS_DIR / f"{name_or_path}.toml"
     if not path.exists():
@@ -80,7 +80,9 @@ def load_link_profiles(name_or_path: str, relative_to: Path) -> tuple[LinkProfil
         doc = tomllib.loads(path.read_text())
     except OSError:
         known = sorted(p.stem for p in LINKS_DIR.glob("*.toml"))
-        raise SimConfigError(file, "link.profile", f"no such profile; shipped: {', '.join(known)}") from None
+        raise SimConfigError(
+            config_file, "link.profile", f"no profile {name_or_path!r} (nor file {path}); shipped: {', '.join(known)}"
+        ) from None
     except tomllib.TOMLDecodeError as err:
         raise SimConfigError(file, "-", f"is not valid TOML: {err}") from None
     _check_keys(file, doc, "", {"uplink", "downlink"})
@@ -179,7 +181,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
 
     link = doc.get("link", {})
     _check_keys(file, link, "link", {"profile", "uplink", "downlink"})
-    uplink, downlink = load_link_profiles(_get(file, link, "link", "profile", str, "ideal"), here)
+    uplink, downlink = load_link_profiles(_get(file, link, "link", "profile", str, "ideal"), here, file)
     uplink = _profile(file, link.get("uplink", {}), "link.uplink", uplink)
     downlink = _profile(file, link.get("downlink", {}), "link.downlink", downlink)
 

@@ -550,6 +550,8 @@ class Px4Endpoint:
             return "Arming denied: No valid position estimate"
         if mode in (Mode.LAND, Mode.RTL, Mode.DESCEND, Mode.TERMINATION, Mode.MISSION):
             return f"Arming denied: not possible in {mode.name}"
+        if int(self.params["NAV_DLL_ACT"]) > 0 and self._gcs_lost(now):
+            return "Arming denied: No connection to the GCS"
         return None
 
     def _arm_disarm(self, p1: float, p2: float, now: float) -> int | None:
@@ -659,6 +661,7 @@ class Px4Endpoint:
                     self.counters["offboard_lost"] += 1
                     self._statustext("Failsafe: no offboard signal")
                 self._set_effective(self._failsafe_mode(now), now)
+        self._update_data_link(now)
         if self.armed and self.effective is Mode.TERMINATION:
             self._disarm(now, killed=True)
         if self.armed and self.landed_since_s is not None:
@@ -677,6 +680,29 @@ class Px4Endpoint:
             target = self.home_ned_m[2] - self.params["MIS_TAKEOFF_ALT"]
             if view.position_ned_m[2] <= target + 0.1:
                 self._enter(Mode.HOLD, now)
+
+    def _gcs_lost(self, now: float) -> bool:
+        return now - self.last_gcs_heartbeat_s > self.params["COM_DL_LOSS_T"]
+
+    def _update_data_link(self, now: float) -> None:
+        """NAV_DLL_ACT (default 0: disabled) on GCS heartbeat loss; ignored while landing."""
+        action = int(self.params["NAV_DLL_ACT"])
+        if action == 0 or not self.armed or self.effective in (Mode.LAND, Mode.DESCEND) or not self._gcs_lost(now):
+            return
+        if self.counters["gcs_lost_actions"] and self.intended is not Mode.OFFBOARD and self.effective is self.intended:
+            return
+        self.counters["gcs_lost_actions"] += 1
+        if action == 6:
+            self._disarm(now, killed=not self.view.landed)
+            return
+        wanted = {1: Mode.HOLD, 2: Mode.RTL, 3: Mode.LAND, 5: Mode.TERMINATION}.get(action, Mode.HOLD)
+        start = FALLBACK_CHAIN.index(wanted)
+        mode = next(
+            (m for m in FALLBACK_CHAIN[start:] if self._can_run(m, now) or m in (Mode.DESCEND, Mode.TERMINATION)),
+            Mode.DESCEND,
+        )
+        self._statustext("Failsafe: no connection to the GCS")
+        self._enter(mode, now)
 
     def update_vehicle(self, view: VehicleView, now: float) -> None:
         """The estimator's view after a physics step (truth here)."""

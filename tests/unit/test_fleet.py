@@ -77,3 +77,18 @@ def test_control_tick_bench_prints_json_lines() -> None:
         for metric in ("update_us_median", "update_us_p99", "baseline_us_median", "ratio_update_over_baseline"):
             assert (case, metric) in seen
     assert all(r["bench"] == "control_tick" and r["value"] > 0 for r in records)
+
+
+def test_sim_speed_bench_prints_json_lines() -> None:
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "sim_speed.py"), "--seconds", "0.2"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    ).stdout
+    records = [json.loads(line) for line in out.splitlines()]
+    seen = {(r["case"], r["metric"]) for r in records}
+    assert seen == {(c, m) for c in ("n=1", "n=10") for m in ("realtime_factor", "baseline_steps_per_s")}
+    assert all(r["bench"] == "sim_speed" and r["value"] > 0 for r in records)
+    assert all(r["vehicles_armed"] == int(r["case"][2:]) for r in records if r["metric"] == "realtime_factor")

@@ -274,3 +274,25 @@ def test_garbage_never_raises_and_is_counted(data: bytes) -> None:
     sim.advance(0.01)
     sim.datagrams_to_send(0.01)
     assert sim.vehicles[0].endpoint.counters["datagrams_in"] == 2
+
+
+def test_gcs_loss_does_nothing_by_default_and_lands_when_configured() -> None:
+    quiet = _harness()
+    _offboard_armed(quiet, thrust=0.75)
+    quiet.heartbeats = False
+    quiet.run(11.0)
+    assert quiet.sim.vehicles[0].endpoint.effective is Mode.OFFBOARD  # NAV_DLL_ACT = 0: disabled
+    strict = _harness(NAV_DLL_ACT=3.0)
+    strict.thrust = 0.3
+    strict.run(0.3)
+    strict.peer.command(SET_MODE, 1, 6, 0, now=strict.t)
+    strict.peer.command(ARM, 1, now=strict.t)
+    strict.run(0.1)  # before the harness' first GCS heartbeat at t = 1 s
+    assert strict.acks(ARM) == [TEMP_REJECTED]
+    assert any("No connection to the GCS" in s.text for s in strict.peer.of_type("STATUSTEXT"))
+    strict.run(0.7)
+    _offboard_armed(strict, thrust=0.75)
+    strict.heartbeats = False
+    strict.run(11.0)
+    assert strict.sim.vehicles[0].endpoint.effective is Mode.LAND
+    assert any("no connection to the GCS" in s.text for s in strict.peer.of_type("STATUSTEXT"))
