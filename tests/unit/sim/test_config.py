@@ -20,9 +20,9 @@ def test_defaults_are_one_vehicle_on_px4_ports() -> None:
 
 def test_instances_take_consecutive_ids_and_ports(tmp_path: Path) -> None:
     path = tmp_path / "sim.toml"
-    path.write_text(
-        '[sim]\nvehicles = 3\npreset = "hummingbird"\n[link]\nprofile = "paper-16hz"\n[link.uplink]\nloss = 0.1\nlatency_s = 0.02\n'
-    )
+    sim = '[sim]\nvehicles = 3\npreset = "hummingbird"\n'
+    link = '[link]\nprofile = "paper-16hz"\n[link.uplink]\nloss = 0.1\nlatency_s = 0.02\n'
+    path.write_text(sim + link)
     config = load_config(path)
     assert [v.sysid for v in config.vehicles] == [1, 2, 3]
     assert [v.offboard_local_port for v in config.vehicles] == [14580, 14581, 14582]
