@@ -1,3 +1,2 @@
-"""vehicle_sim: the PX4-like simulated quadrotor process (physics, rate loop, MAVLink endpoint,
-link emulation). Not built yet: this package exists so the layout of DESIGN.md holds from day one;
-it must never import gateway or mocap."""
+"""vehicle_sim: PX4-like simulated quadrotors (physics, rate loop, PX4's MAVLink side, emulated
+radio) in their own process. It never imports gateway or mocap: they meet on MAVLink and Zenoh."""

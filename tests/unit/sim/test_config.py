@@ -71,3 +71,9 @@ def test_bad_preset_files(tmp_path: Path) -> None:
     path.write_text('[params.mass]\nvalue = 1.0\nunit = "g"\nsource = "scale"\n')
     with pytest.raises(SimConfigError, match=r"params\.mass\.unit: must be 'kg'"):
         load_model(path)
+
+
+@pytest.mark.parametrize("name", ["demo.toml", "fleet.toml"])
+def test_shipped_sim_configs_load(name: str) -> None:
+    config = load_config(Path(__file__).resolve().parents[3] / "configs" / "sim" / name)
+    assert config.vehicles
