@@ -20,7 +20,11 @@ def render(records: list[dict[str, object]]) -> str:
     for r in records:
         bench, case, metric = str(r["bench"]), str(r["case"]), str(r["metric"])
         by_bench[bench][case][metric] = f"{r['value']} {r['unit']}"
-        context[bench] = {k: v for k, v in r.items() if k not in {"bench", "case", "metric", "value", "unit"}}
+        extra = {k: v for k, v in r.items() if k not in {"bench", "case", "metric", "value", "unit"}}
+        # Context is what every record of the bench shares (per-record notes stay out).
+        context[bench] = (
+            extra if bench not in context else {k: v for k, v in context[bench].items() if extra.get(k) == v}
+        )
     lines = [
         "# Performance",
         "",
