@@ -65,8 +65,14 @@ DEFAULT_PARAMS: dict[str, float] = {
     "MAV_SYS_ID": 1.0,
     "MAV_TYPE": 2.0,
     "MAV_FWDEXTSP": 1.0,
+    "EKF2_EV_CTRL": 0.0,
 }
-INT_PARAMS = frozenset(("COM_OBL_RC_ACT", "NAV_RCL_ACT", "NAV_DLL_ACT", "MAV_SYS_ID", "MAV_TYPE", "MAV_FWDEXTSP"))
+INT_PARAMS = frozenset(
+    ("COM_OBL_RC_ACT", "NAV_RCL_ACT", "NAV_DLL_ACT", "MAV_SYS_ID", "MAV_TYPE", "MAV_FWDEXTSP", "EKF2_EV_CTRL")
+)
+EV_ESTIMATOR_TYPES = frozenset((0, 1, 2, 3))  # UNKNOWN, NAIVE, VISION, VIO: EKF2 fuses these; MOCAP (6) it does not
+EV_POSE_FRAMES = frozenset((1, 4, 20, 21))  # LOCAL_NED, LOCAL_ENU, LOCAL_FRD, LOCAL_FLU
+EV_TIMEOUT_S = 0.5
 
 ONBOARD_STREAMS_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_ATTITUDE: 100.0,
@@ -174,7 +180,8 @@ class Px4Endpoint:
         self.params = dict(DEFAULT_PARAMS)
         self.params["MAV_SYS_ID"] = float(sysid)
         self.params.update(params or {})
-        self.position_estimate = position_estimate
+        self.has_own_position = position_estimate
+        self.external_vision_s = -math.inf
         self.links = [self._make_link(name, onboard, remote, i) for i, (name, onboard, remote) in enumerate(links)]
         self.counters: Counter[str] = Counter()
         self._out: list[_Outgoing] = []
@@ -200,6 +207,7 @@ class Px4Endpoint:
         )
         self.home_ned_m = np.zeros(3)
         self.last_gcs_heartbeat_s = -math.inf
+        self._last_now = now
         self._next_heartbeat_s = now
         self._rtl_phase = "climb"
 
@@ -526,6 +534,35 @@ class Px4Endpoint:
             self.set_signing_key(key, int(message.initial_timestamp))
         self.counters["setup_signing_applied"] += 1
 
+    def _on_odometry(self, link_index: int, message: Any, now: float) -> None:
+        """External vision: fused (EKF2_EV_CTRL > 0) only for estimator types 0-3 and frames 1/4/20/21."""
+        if message.estimator_type not in EV_ESTIMATOR_TYPES:
+            self.counters["odometry_not_fused_estimator_type"] += 1
+            return
+        if message.frame_id not in EV_POSE_FRAMES:
+            self.counters["odometry_position_ignored_frame"] += 1
+            return
+        values = [message.x, message.y, message.z, *message.q]
+        norm = math.sqrt(sum(c * c for c in message.q))
+        if not all(math.isfinite(v) for v in values) or abs(norm - 1.0) > 1e-5:
+            self.counters["odometry_rejected"] += 1
+            return
+        self.counters["odometry_accepted"] += 1
+        if int(self.params["EKF2_EV_CTRL"]) & 0b11:  # horizontal or vertical position fusion enabled
+            self.external_vision_s = now
+
+    def _on_att_pos_mocap(self, link_index: int, message: Any, now: float) -> None:
+        self.counters["att_pos_mocap_not_fused"] += 1  # EKF2 does not subscribe to vehicle_mocap_odometry
+
+    @property
+    def position_estimate(self) -> bool:
+        """A local position estimate exists: the simulator's own (GPS-like) or fused external vision."""
+        return self.has_own_position or self._ev_fresh
+
+    @property
+    def _ev_fresh(self) -> bool:
+        return self._last_now - self.external_vision_s < EV_TIMEOUT_S
+
     # -- commander --------------------------------------------------------------------------------
 
     def _offboard_signal(self, now: float) -> bool:
@@ -707,6 +744,7 @@ class Px4Endpoint:
     def update_vehicle(self, view: VehicleView, now: float) -> None:
         """The estimator's view after a physics step (truth here)."""
         self.view = view
+        self._last_now = now
         self._update_commander(now)
 
     def demand(self, now: float) -> Demand:

@@ -296,3 +296,44 @@ def test_gcs_loss_does_nothing_by_default_and_lands_when_configured() -> None:
     strict.run(11.0)
     assert strict.sim.vehicles[0].endpoint.effective is Mode.LAND
     assert any("no connection to the GCS" in s.text for s in strict.peer.of_type("STATUSTEXT"))
+
+
+def _stream_odometry(h: Harness, seconds: float, estimator_type: int) -> None:
+    """Mocap as ODOMETRY at 20 Hz (pose frame LOCAL_FRD), from the truth, while time runs."""
+    for _ in range(round(seconds / 0.05)):
+        p = h.sim.truth(0).position_ned_m
+        q = h.sim.truth(0).q_wxyz
+        nan21 = [float("nan")] + [0.0] * 20
+        msg = h.peer.codec.odometry_encode(
+            0,
+            20,
+            12,
+            *p,
+            list(q),
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            0.0,
+            0.0,
+            0.0,
+            nan21,
+            nan21,
+            0,
+            estimator_type,
+            100,
+        )
+        h.peer.send(msg, h.t)
+        h.run(0.05)
+
+
+@pytest.mark.parametrize(("estimator_type", "expected"), [(2, Mode.HOLD), (6, Mode.DESCEND)])
+def test_external_vision_gives_a_position_estimate_only_for_fused_estimator_types(
+    estimator_type: int, expected: Mode
+) -> None:
+    """EKF2 fuses ODOMETRY of estimator type 0-3 (with EKF2_EV_CTRL set); MOCAP (6) it ignores."""
+    h = _harness(position_estimate=False, EKF2_EV_CTRL=3.0)
+    _offboard_armed(h, thrust=0.75)
+    _stream_odometry(h, 1.0, estimator_type)
+    h.thrust = None
+    _stream_odometry(h, 1.5, estimator_type)
+    assert h.sim.vehicles[0].endpoint.effective is expected
