@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -10,6 +11,8 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+import zenoh
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -51,3 +54,12 @@ def free_udp_ports(count: int) -> list[int]:
     finally:
         for s in sockets:
             s.close()
+
+
+def zenoh_client(endpoint: str) -> zenoh.Session:
+    """A Zenoh session in client mode on one router endpoint, multicast scouting off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    return zenoh.open(config)

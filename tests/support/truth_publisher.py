@@ -7,14 +7,12 @@ monotonic clock (like vehicle_sim's sim time in real-time mode), for --duration 
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
 import time
 
-import zenoh
-
+from tests.support.processes import zenoh_client
 from tests.support.truth import circle_truth, encode_truth
 
 
@@ -26,13 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=400.0)
     parser.add_argument("--duration", type=float, default=20.0)
     args = parser.parse_args(argv)
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([args.connect]))
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    session = zenoh.open(config)
+    session = zenoh_client(args.connect)
     publisher = session.declare_publisher(f"sim/{args.vehicle}/truth")
     start = time.monotonic()
     period = 1.0 / args.rate

@@ -16,7 +16,7 @@ import zenoh
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 from mocap.wire import decode_native, encode_cdr, rmw_zenoh_key, ros2dds_key
-from tests.support.processes import free_tcp_port, started
+from tests.support.processes import free_tcp_port, started, zenoh_client
 
 
 @contextmanager
@@ -24,11 +24,7 @@ def _router_and_session(tmp_path: Path) -> Iterator[tuple[str, zenoh.Session]]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
         time.sleep(1.0)
-        config = zenoh.Config()
-        config.insert_json5("mode", '"client"')
-        config.insert_json5("scouting/multicast/enabled", "false")
-        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        session = zenoh.open(config)
+        session = zenoh_client(endpoint)
         try:
             yield endpoint, session
         finally:

@@ -18,7 +18,7 @@ import zenoh
 
 from mocap.frames import pose_to_ned
 from mocap.wire import NATIVE_ENCODING, decode_native
-from tests.support.processes import free_tcp_port, started
+from tests.support.processes import free_tcp_port, started, zenoh_client
 from tests.support.truth import circle_truth
 
 NOISE_M = 0.001
@@ -63,11 +63,7 @@ def test_sim_source_over_a_router_publishes_noisy_poses_at_its_rate(tmp_path: Pa
 
     with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
         time.sleep(1.0)
-        config = zenoh.Config()
-        config.insert_json5("mode", '"client"')
-        config.insert_json5("scouting/multicast/enabled", "false")
-        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        session = zenoh.open(config)
+        session = zenoh_client(endpoint)
         try:
             session.declare_subscriber("mocap/vehicle1/pose", on_pose)
             session.declare_subscriber("stats/mocap", lambda s: stats.append(json.loads(s.payload.to_bytes())))

@@ -15,17 +15,9 @@ import zenoh
 from pymavlink import mavutil
 
 from mocap.wire import decode_native, decode_truth
-from tests.support.processes import free_tcp_port, free_udp_ports, started
+from tests.support.processes import free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
-
-
-def _session(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return zenoh.open(config)
 
 
 def _query(session: zenoh.Session, key: str, body: dict[str, object] | None = None) -> dict[str, object]:
@@ -68,7 +60,7 @@ connect = ["{endpoint}"]
 
     with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
         time.sleep(1.0)
-        session = _session(endpoint)
+        session = zenoh_client(endpoint)
         try:
             session.declare_subscriber("sim/vehicle1/truth", on_truth)
             session.declare_subscriber("mocap/vehicle1/pose", on_pose)
