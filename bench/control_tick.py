@@ -22,7 +22,7 @@ import numpy as np
 
 from gateway.config import shipped_vehicle
 from gateway.control.controller import Controller, Estimate, FleetController, FleetEstimate
-from gateway.control.frames import FloatArray
+from gateway.control.rotations import FloatArray
 from gateway.control.trajectory import FigureEight
 from gateway.control.tuning import default_tuning
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.frames import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
+from gateway.control.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
 from gateway.control.sigma import (
     SigmaBatch,
     SigmaParams,

@@ -17,7 +17,7 @@ from enum import Enum
 import numpy as np
 import scipy.linalg
 
-from gateway.control.frames import FloatArray
+from gateway.control.rotations import FloatArray
 
 STATE_DIM = 9
 INPUT_DIM = 3

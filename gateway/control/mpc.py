@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.frames import FloatArray
 from gateway.control.model import DiscreteModel
+from gateway.control.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True)

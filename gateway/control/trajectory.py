@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from gateway.control.frames import FloatArray
+from gateway.control.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from gateway.control.errors import TuningRejected
-from gateway.control.frames import FloatArray
 from gateway.control.model import DiscreteModel, Discretisation, continuous_model, discretise
 from gateway.control.mpc import MpcLaw, build_mpc
+from gateway.control.rotations import FloatArray
 from gateway.control.vehicle import VehicleParams
 
 

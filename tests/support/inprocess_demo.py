@@ -21,7 +21,7 @@ import numpy as np
 
 from gateway.config import shipped_vehicle
 from gateway.control.controller import Controller
-from gateway.control.frames import FloatArray
+from gateway.control.rotations import FloatArray
 from gateway.control.trajectory import FigureEight, ReferencePoint, ReferenceWindow
 from gateway.control.tuning import default_tuning
 from tests.support.closed_loop import fly

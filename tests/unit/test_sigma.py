@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gateway.control.frames import rotation_from_euler
+from gateway.control.rotations import rotation_from_euler
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from tests.support.plant import Array
 from tests.support.random_states import FlightState, random_states

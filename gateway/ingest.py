@@ -1,0 +1,112 @@
+"""Pose ingest: one body's samples from the wire to NED measurements on the gateway's clock. Pure.
+
+Every sample is decoded, checked and converted, or rejected with a counted reason:
+  ``malformed`` (wrong size, version, encoding, JSON or CDR), ``non_finite``,
+  ``non_unit_quaternion`` (|norm - 1| > tolerance; refused, not renormalised), ``reordered``
+  (capture time not after the last accepted one), ``future`` (captured after ``now``),
+  ``stale`` (older than ``stale_after_s`` on arrival), ``untracked`` (the system flagged the body
+  as not tracked in that frame).
+Clocks: with ``shared_clock`` the capture time is on the gateway's monotonic clock (vehicle_sim's
+sim time, host-stamped SDK frames), so age = now - capture. Otherwise the offset is learnt as the
+smallest (arrival - capture) seen over a window, so age excludes the unknown minimum latency.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from gateway.control.rotations import FloatArray
+from gateway.frames import MocapAlignment, to_ned
+from gateway.pose_wire import PoseRejected, decode
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Measurement:
+    """An accepted pose: NED position, FRD->NED attitude, capture time and arrival on the gateway clock."""
+
+    seq: int
+    capture_s: float
+    arrival_s: float
+    position_ned_m: FloatArray
+    q_wxyz_frd_to_ned: FloatArray
+
+    @property
+    def age_s(self) -> float:
+        """How old the pose was when it arrived."""
+        return self.arrival_s - self.capture_s
+
+
+@dataclass(frozen=True, slots=True)
+class IngestSettings:
+    """How strict the gate is, and how the mocap clock relates to the gateway's."""
+
+    shared_clock: bool = True
+    stale_after_s: float = 0.05
+    future_tolerance_s: float = 0.002
+    quaternion_tolerance: float = 1e-3
+    default_frame_id: int = 1
+    offset_window: int = 400
+
+
+class PoseIngest:
+    """The gate for one body (see the module docstring)."""
+
+    def __init__(self, settings: IngestSettings, alignment: MocapAlignment | None = None) -> None:
+        self.settings = settings
+        self.alignment = alignment or MocapAlignment()
+        self.counters: Counter[str] = Counter()
+        self._last_capture_ns: int | None = None
+        self._cdr_seq = 0
+        self._offsets: deque[float] = deque(maxlen=settings.offset_window)
+
+    def receive(self, data: bytes, encoding: str, now: float) -> Measurement | PoseRejected:
+        """Decode and check one sample arriving at ``now``; the rejection is returned, and counted."""
+        try:
+            result = self._accept(data, encoding, now)
+        except PoseRejected as rejection:
+            self.counters[rejection.reason] += 1
+            return rejection
+        self.counters["accepted"] += 1
+        return result
+
+    def _accept(self, data: bytes, encoding: str, now: float) -> Measurement:
+        s = self.settings
+        self._cdr_seq += 1
+        wire = decode(data, encoding, self._cdr_seq, s.default_frame_id)
+        if not (np.all(np.isfinite(wire.position_m)) and np.all(np.isfinite(wire.q_wxyz))):
+            raise PoseRejected("non_finite", f"seq {wire.seq} holds NaN or infinity")
+        norm = float(np.linalg.norm(wire.q_wxyz))
+        if abs(norm - 1.0) > s.quaternion_tolerance:
+            raise PoseRejected("non_unit_quaternion", f"seq {wire.seq} quaternion norm {norm:.6f}")
+        if not wire.valid:
+            raise PoseRejected("untracked", f"seq {wire.seq} is flagged as not tracked")
+        if self._last_capture_ns is not None and wire.capture_time_ns <= self._last_capture_ns:
+            raise PoseRejected(
+                "reordered", f"seq {wire.seq} captured at {wire.capture_time_ns} ns, not after {self._last_capture_ns}"
+            )
+        capture_s = wire.capture_time_ns * 1e-9
+        if s.shared_clock:
+            if capture_s > now + s.future_tolerance_s:
+                raise PoseRejected("future", f"seq {wire.seq} captured {capture_s - now:.4f} s in the future")
+        else:
+            self._offsets.append(now - capture_s)
+            capture_s += min(self._offsets)
+        age = now - capture_s
+        if age > s.stale_after_s:
+            raise PoseRejected(
+                "stale", f"seq {wire.seq} is {age * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)"
+            )
+        try:
+            position, q = to_ned(wire.position_m, wire.q_wxyz / norm, wire.frame_id, self.alignment)
+        except KeyError:
+            raise PoseRejected("malformed", f"seq {wire.seq} has unknown frame id {wire.frame_id}") from None
+        self._last_capture_ns = wire.capture_time_ns
+        return Measurement(wire.seq, capture_s, now, position, q)
+
+    @property
+    def clock_offset_s(self) -> float:
+        """The learnt offset gateway clock - mocap clock (0 for a shared clock)."""
+        return 0.0 if self.settings.shared_clock or not self._offsets else min(self._offsets)

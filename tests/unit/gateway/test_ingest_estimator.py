@@ -1,0 +1,149 @@
+"""Gateway ingest (every rejection path), its frame conversion both ways, and the pose estimator."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gateway.control.rotations import quaternion_from_rotation, rotation_from_euler, rotation_from_quaternion
+from gateway.estimator import EstimatorSettings, PoseEstimator
+from gateway.frames import MocapAlignment, from_ned, to_ned
+from gateway.ingest import IngestSettings, Measurement, PoseIngest
+from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
+
+NATIVE = struct.Struct("<BBBBIq3d4d")
+
+
+def _native(
+    seq: int, t_s: float, p: list[float], q: list[float] | None = None, frame: int = 1, flags: int = 1
+) -> bytes:
+    return NATIVE.pack(1, flags, frame, 255, seq, round(t_s * 1e9), *p, *(q or [1.0, 0.0, 0.0, 0.0]))
+
+
+angles = st.tuples(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1))
+
+
+@pytest.mark.parametrize("frame_id", [0, 1, 2])
+@given(a=angles, p=st.lists(st.floats(-50, 50), min_size=3, max_size=3), yaw=st.floats(-180, 180))
+def test_frame_conversion_round_trips(frame_id: int, a: tuple[float, float, float], p: list[float], yaw: float) -> None:
+    align = MocapAlignment(yaw, np.array([1.0, -2.0, 0.5]))
+    q = quaternion_from_rotation(rotation_from_euler(*a))
+    p_m, q_m = from_ned(np.array(p), q, frame_id, align)
+    p_back, q_back = to_ned(p_m, q_m, frame_id, align)
+    np.testing.assert_allclose(p_back, p, atol=1e-9)
+    np.testing.assert_allclose(rotation_from_quaternion(q_back), rotation_from_quaternion(q), atol=1e-9)
+
+
+def test_z_up_and_y_up_axes_land_in_ned() -> None:
+    up = 1.5
+    np.testing.assert_allclose(to_ned(np.array([1.0, 2.0, up]), np.array([1.0, 0, 0, 0]), 1)[0], [1.0, -2.0, -up])
+    np.testing.assert_allclose(to_ned(np.array([1.0, up, 3.0]), np.array([1.0, 0, 0, 0]), 2)[0], [1.0, 3.0, -up])
+    east = to_ned(np.array([1.0, 0, 0]), np.array([1.0, 0, 0, 0]), 1, MocapAlignment(90.0))[0]
+    np.testing.assert_allclose(east, [0.0, 1.0, 0.0], atol=1e-12)  # the lab's forward is east
+
+
+def _ingest(**overrides: float | bool) -> PoseIngest:
+    return PoseIngest(IngestSettings(**overrides))  # type: ignore[arg-type]
+
+
+def test_a_good_pose_is_accepted_in_ned_with_its_age() -> None:
+    ingest = _ingest()
+    m = ingest.receive(_native(1, 10.0, [1.0, 2.0, 0.5]), NATIVE_ENCODING, 10.004)
+    assert isinstance(m, Measurement)
+    np.testing.assert_allclose(m.position_ned_m, [1.0, -2.0, -0.5])
+    assert m.age_s == pytest.approx(0.004)
+
+
+@pytest.mark.parametrize(
+    ("payload", "encoding", "reason"),
+    [
+        (b"\x01" * 10, NATIVE_ENCODING, "malformed"),
+        (b"{}", JSON_ENCODING, "malformed"),
+        (b"x", "text/plain", "malformed"),
+        (_native(1, 10.0, [math.nan, 0.0, 0.0]), NATIVE_ENCODING, "non_finite"),
+        (_native(1, 10.0, [0.0, 0.0, 0.0], [1.1, 0.0, 0.0, 0.0]), NATIVE_ENCODING, "non_unit_quaternion"),
+        (_native(1, 10.0, [0.0, 0.0, 0.0], flags=0), NATIVE_ENCODING, "untracked"),
+        (_native(1, 10.5, [0.0, 0.0, 0.0]), NATIVE_ENCODING, "future"),
+        (_native(1, 9.0, [0.0, 0.0, 0.0]), NATIVE_ENCODING, "stale"),
+    ],
+)
+def test_each_rejection_is_returned_and_counted(payload: bytes, encoding: str, reason: str) -> None:
+    ingest = _ingest()
+    result = ingest.receive(payload, encoding, 10.004)
+    assert isinstance(result, PoseRejected) and result.reason == reason
+    assert ingest.counters == {reason: 1}
+
+
+def test_reordered_and_repeated_poses_are_rejected() -> None:
+    ingest = _ingest()
+    assert isinstance(ingest.receive(_native(2, 10.000, [0, 0, 0]), NATIVE_ENCODING, 10.001), Measurement)
+    for seq, t in ((1, 9.995), (2, 10.000)):
+        result = ingest.receive(_native(seq, t, [0, 0, 0]), NATIVE_ENCODING, 10.002)
+        assert isinstance(result, PoseRejected) and result.reason == "reordered"
+    assert ingest.counters["reordered"] == 2
+
+
+def test_an_unshared_clock_is_learnt_from_the_fastest_arrival() -> None:
+    ingest = _ingest(shared_clock=False)
+    ages = []
+    for k, latency in enumerate([0.010, 0.006, 0.008]):
+        result = ingest.receive(_native(k, 1000.0 + k * 0.005, [0, 0, 0]), NATIVE_ENCODING, 5.0 + k * 0.005 + latency)
+        assert isinstance(result, Measurement)
+        ages.append(result.age_s)
+    assert ingest.clock_offset_s == pytest.approx(5.006 - 1000.0)
+    assert ages[-1] == pytest.approx(0.002)  # 8 ms arrival minus the 6 ms floor
+
+
+def _measure(t: float, p: np.ndarray) -> Measurement:
+    return Measurement(0, t, t, p, np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+def test_velocity_converges_on_a_constant_velocity_track() -> None:
+    est = PoseEstimator()
+    rng = np.random.default_rng(0)
+    v = np.array([0.5, -0.3, 0.1])
+    velocities = []
+    for k in range(800):
+        t = k / 200
+        est.update(_measure(t, v * t + rng.normal(0, 0.0005, 3)))
+        estimate = est.predict(t)
+        assert estimate is not None
+        if k >= 400:
+            velocities.append(estimate.velocity_ned_m_s)
+    v_hat = np.array(velocities)
+    np.testing.assert_allclose(v_hat.mean(axis=0), v, atol=0.01)
+    raw_difference_std = 0.0005 * math.sqrt(2) * 200  # what differencing the poses would give
+    assert np.all(v_hat.std(axis=0) < raw_difference_std / 2)
+    assert estimate is not None
+    np.testing.assert_allclose(estimate.position_ned_m, v * 799 / 200, atol=0.002)
+
+
+def test_a_one_frame_outlier_is_skipped_and_a_real_jump_resets() -> None:
+    est = PoseEstimator(EstimatorSettings(reset_after=5))
+    for k in range(50):
+        est.update(_measure(k / 200, np.zeros(3)))
+    assert est.update(_measure(50 / 200, np.array([0.05, 0.0, 0.0]))).outcome == "outlier"
+    after = est.predict(50 / 200)
+    assert after is not None and np.linalg.norm(after.position_ned_m) < 1e-3
+    assert est.update(_measure(51 / 200, np.zeros(3))).outcome == "accepted"  # ends the streak
+    outcomes = [est.update(_measure((52 + k) / 200, np.array([0.3, 0.0, 0.0]))).outcome for k in range(5)]
+    assert outcomes == ["outlier"] * 4 + ["reset"]
+    moved = est.predict(56 / 200)
+    assert moved is not None and moved.position_ned_m[0] == pytest.approx(0.3)
+    assert est.counters["outlier"] == 5 and est.counters["reset"] == 1
+    assert est.update(_measure(57 / 200, np.array([0.3, 0.0, 0.0]))).outcome == "accepted"
+
+
+def test_prediction_extrapolates_to_when_the_setpoint_acts() -> None:
+    est = PoseEstimator()
+    for k in range(200):
+        est.update(_measure(k / 200, np.array([k / 200, 0.0, 0.0])))
+    ahead = est.predict(199 / 200 + 0.05)
+    assert ahead is not None and ahead.position_ned_m[0] == pytest.approx(199 / 200 + 0.05, abs=1e-3)
+    assert PoseEstimator().predict(0.0) is None
+    assert est.update(_measure(0.5, np.zeros(3))).outcome == "outlier"  # older than the filter: refused
