@@ -1,0 +1,301 @@
+"""The gateway's MAVLink session with one PX4 vehicle: sans-IO, pymavlink only as the codec.
+
+Feed ``receive_datagram(data, now)``, send ``datagrams_to_send()``, wake at ``get_timer()`` and
+call ``handle_timer(now)``, and drain ``next_event()``. Nothing here reads a clock or a socket.
+
+Theory of operation.
+  * Identity: sysid/compid of an onboard computer (default 200/191), never PX4's 1/1 nor QGC's
+    255; HEARTBEAT type GCS at 1 Hz (PX4 counts those for its data-link check).
+  * The vehicle: the first HEARTBEAT from ``target_sysid`` compid 1 with autopilot PX4 connects
+    (``VehicleConnected``); 3 s without one loses it (``VehicleLost``), as MAVSDK does.
+  * Commands: COMMAND_LONG with NaN in unused params; the ACK must come from the target and echo
+    the command. Without one within 0.5 s the command is sent again, 3 retries (MAVSDK's timing);
+    IN_PROGRESS extends the wait to 3 s. ``CommandAcked`` / ``CommandFailed`` report the outcome.
+  * Modes are confirmed from HEARTBEAT.custom_mode, not from the ACK (some PX4 versions ACK
+    twice): ``ModeConfirmed`` when the requested mode is reported, ``ModeChanged`` whenever the
+    reported mode changes.
+  * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
+    FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
+  * What it never does: raise on bad bytes (counted), act on frames from other systems.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mav
+
+HEARTBEAT_PERIOD_S = 1.0
+VEHICLE_TIMEOUT_S = 3.0
+COMMAND_TIMEOUT_S = 0.5
+COMMAND_RETRIES = 3
+IN_PROGRESS_TIMEOUT_S = 3.0
+FORCE_MAGIC = 21196
+OFFBOARD = (6, 0)
+HOLD = (4, 3)
+LAND = (4, 6)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConnected:
+    """The first autopilot heartbeat arrived."""
+
+    sysid: int
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleLost:
+    """No heartbeat for VEHICLE_TIMEOUT_S."""
+
+    silent_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class ModeChanged:
+    """HEARTBEAT reports another (main, sub) mode."""
+
+    main: int
+    sub: int
+
+
+@dataclass(frozen=True, slots=True)
+class ModeConfirmed:
+    """The mode the gateway asked for is reported in a HEARTBEAT."""
+
+    main: int
+    sub: int
+
+
+@dataclass(frozen=True, slots=True)
+class ArmedChanged:
+    """HEARTBEAT's armed flag changed."""
+
+    armed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAcked:
+    """A COMMAND_ACK for one of our commands (result as MAV_RESULT)."""
+
+    command: int
+    result: int
+
+
+@dataclass(frozen=True, slots=True)
+class CommandFailed:
+    """No ACK after every retry."""
+
+    command: int
+    attempts: int
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """A STATUSTEXT from the vehicle (PX4 explains refusals this way)."""
+
+    severity: int
+    text: str
+
+
+Event = (
+    VehicleConnected
+    | VehicleLost
+    | ModeChanged
+    | ModeConfirmed
+    | ArmedChanged
+    | CommandAcked
+    | CommandFailed
+    | StatusText
+)
+
+
+@dataclass(slots=True)
+class _Pending:
+    command: int
+    params: tuple[float, ...]
+    deadline_s: float
+    attempts: int
+
+
+class _Sink:
+    def write(self, data: bytes) -> None:
+        del data
+
+
+class MavlinkSession:
+    """One vehicle's session (see the module docstring)."""
+
+    def __init__(self, target_sysid: int, now: float, own_sysid: int = 200, own_compid: int = 191) -> None:
+        if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
+            raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
+        self.target_sysid = target_sysid
+        self._codec = mav.MAVLink(_Sink(), srcSystem=own_sysid, srcComponent=own_compid)
+        self._codec.robust_parsing = True
+        self._boot_s = now
+        self._out: list[bytes] = []
+        self._events: deque[Event] = deque()
+        self._pending: dict[int, _Pending] = {}
+        self._next_heartbeat_s = now
+        self.counters: Counter[str] = Counter()
+        self.connected = False
+        self.last_heartbeat_s = -math.inf
+        self.mode: tuple[int, int] | None = None
+        self.armed = False
+        self.system_status = 0
+        self.landed_state = 0
+        self.q_wxyz: tuple[float, float, float, float] | None = None
+        self._wanted_mode: tuple[int, int] | None = None
+
+    # -- sans-IO surface ------------------------------------------------------------------------
+
+    def receive_datagram(self, data: bytes, now: float) -> None:
+        """Parse one datagram from the vehicle's port."""
+        try:
+            messages = self._codec.parse_buffer(data) or []
+        except mav.MAVError:
+            self.counters["bad_frames"] += 1
+            return
+        for message in messages:
+            if message.get_type() == "BAD_DATA":
+                self.counters["bad_frames"] += 1
+            elif message.get_srcSystem() != self.target_sysid:
+                self.counters["other_systems"] += 1
+            else:
+                handler = getattr(self, f"_on_{message.get_type().lower()}", None)
+                if handler is not None:
+                    handler(message, now)
+
+    def datagrams_to_send(self) -> list[bytes]:
+        """Frames to send to the vehicle, oldest first."""
+        out, self._out = self._out, []
+        return out
+
+    def next_event(self) -> Event | None:
+        """The oldest unread event, or None."""
+        return self._events.popleft() if self._events else None
+
+    def get_timer(self) -> float:
+        """When ``handle_timer`` must next run."""
+        due = [self._next_heartbeat_s, *(p.deadline_s for p in self._pending.values())]
+        if self.connected:
+            due.append(self.last_heartbeat_s + VEHICLE_TIMEOUT_S)
+        return min(due)
+
+    def handle_timer(self, now: float) -> None:
+        """Heartbeat, command retries and vehicle-silence detection."""
+        if now >= self._next_heartbeat_s:
+            self._send(
+                self._codec.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+            )
+            self._next_heartbeat_s = max(self._next_heartbeat_s + HEARTBEAT_PERIOD_S, now)
+        for command, pending in list(self._pending.items()):
+            if now < pending.deadline_s:
+                continue
+            if pending.attempts > COMMAND_RETRIES:
+                del self._pending[command]
+                self._events.append(CommandFailed(command, pending.attempts))
+                self.counters["commands_failed"] += 1
+            else:
+                self._transmit(pending, now)
+        if self.connected and now - self.last_heartbeat_s >= VEHICLE_TIMEOUT_S:
+            self.connected = False
+            self._events.append(VehicleLost(now - self.last_heartbeat_s))
+
+    # -- requests -------------------------------------------------------------------------------
+
+    def send_rates(self, rates_frd_rad_s: tuple[float, float, float], thrust_norm: float, now: float) -> None:
+        """One SET_ATTITUDE_TARGET: body rates and normalised thrust, attitude ignored."""
+        if not all(math.isfinite(v) for v in (*rates_frd_rad_s, thrust_norm)):
+            raise ValueError(f"setpoint is not finite: rates {rates_frd_rad_s}, thrust {thrust_norm}")
+        time_ms = int((now - self._boot_s) * 1000) & 0xFFFFFFFF
+        self._send(
+            self._codec.set_attitude_target_encode(
+                time_ms,
+                self.target_sysid,
+                1,
+                128,
+                [1.0, 0.0, 0.0, 0.0],
+                *rates_frd_rad_s,
+                min(1.0, max(0.0, thrust_norm)),
+            )
+        )
+        self.counters["setpoints_sent"] += 1
+
+    def request_mode(self, main: int, sub: int, now: float) -> None:
+        """DO_SET_MODE with the custom-mode flag; confirmation comes from HEARTBEAT."""
+        self._wanted_mode = (main, sub)
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+        self.command(mav.MAV_CMD_DO_SET_MODE, (float(base), float(main), float(sub)), now)
+
+    def arm(self, now: float) -> None:
+        """ARM_DISARM 1."""
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), now)
+
+    def disarm(self, now: float, kill: bool = False) -> None:
+        """ARM_DISARM 0; ``kill`` adds PX4's force value, which stops the motors even in the air."""
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, float(FORCE_MAGIC) if kill else math.nan), now)
+
+    def command(self, command: int, params: tuple[float, ...], now: float) -> None:
+        """Send a COMMAND_LONG (unused params NaN) and track it until ACKed or failed."""
+        pending = _Pending(command, params + (math.nan,) * (7 - len(params)), now, 0)
+        self._pending[command] = pending
+        self._transmit(pending, now)
+
+    def _transmit(self, pending: _Pending, now: float) -> None:
+        self._send(
+            self._codec.command_long_encode(self.target_sysid, 1, pending.command, pending.attempts, *pending.params)
+        )
+        pending.attempts += 1
+        pending.deadline_s = now + COMMAND_TIMEOUT_S
+        self.counters["commands_sent"] += 1
+
+    def _send(self, message: Any) -> None:
+        self._out.append(bytes(message.pack(self._codec)))
+        self._codec.seq = (self._codec.seq + 1) % 256
+
+    # -- message handlers -----------------------------------------------------------------------
+
+    def _on_heartbeat(self, message: Any, now: float) -> None:
+        if message.get_srcComponent() != 1 or message.autopilot != mav.MAV_AUTOPILOT_PX4:
+            return
+        self.last_heartbeat_s = now
+        if not self.connected:
+            self.connected = True
+            self._events.append(VehicleConnected(message.get_srcSystem()))
+        if message.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            mode = ((message.custom_mode >> 16) & 0xFF, (message.custom_mode >> 24) & 0xFF)
+            if mode != self.mode:
+                self.mode = mode
+                self._events.append(ModeChanged(*mode))
+            if self._wanted_mode == mode:
+                self._wanted_mode = None
+                self._events.append(ModeConfirmed(*mode))
+        armed = bool(message.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        if armed != self.armed:
+            self.armed = armed
+            self._events.append(ArmedChanged(armed))
+        self.system_status = message.system_status
+
+    def _on_command_ack(self, message: Any, now: float) -> None:
+        pending = self._pending.get(message.command)
+        if pending is None or message.get_srcComponent() != 1:
+            self.counters["unexpected_acks"] += 1
+            return
+        if message.result == mav.MAV_RESULT_IN_PROGRESS:
+            pending.deadline_s = now + IN_PROGRESS_TIMEOUT_S
+            return
+        del self._pending[message.command]
+        self._events.append(CommandAcked(message.command, message.result))
+
+    def _on_extended_sys_state(self, message: Any, now: float) -> None:
+        self.landed_state = message.landed_state
+
+    def _on_attitude_quaternion(self, message: Any, now: float) -> None:
+        self.q_wxyz = (message.q1, message.q2, message.q3, message.q4)
+
+    def _on_statustext(self, message: Any, now: float) -> None:
+        text = message.text if isinstance(message.text, str) else bytes(message.text).decode(errors="replace")
+        self._events.append(StatusText(message.severity, text.rstrip("\x00")))

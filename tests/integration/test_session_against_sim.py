@@ -1,0 +1,116 @@
+"""The gateway's MAVLink session against the simulated vehicle, joined in memory on a virtual clock."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gateway.mavlink_session import (
+    HOLD,
+    OFFBOARD,
+    ArmedChanged,
+    CommandAcked,
+    CommandFailed,
+    Event,
+    MavlinkSession,
+    ModeConfirmed,
+    StatusText,
+    VehicleConnected,
+    VehicleLost,
+)
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import preset
+from vehicle_sim.sim import OFFBOARD_LINK, SimSettings, Simulation, VehicleSpec
+
+GATEWAY_ADDR = ("127.0.0.1", 14540)
+
+
+class Loop:
+    """Steps vehicle and session together in 5 ms ticks; the session's setpoint stream is optional."""
+
+    def __init__(self, settings: SimSettings | None = None) -> None:
+        spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
+        self.sim = Simulation([spec], settings or SimSettings(), 0.0)
+        self.session = MavlinkSession(1, 0.0)
+        self.t = 0.0
+        self.thrust: float | None = None
+        self.deliver_to_gateway = True
+        self.events: list[Event] = []
+
+    def run(self, seconds: float) -> None:
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.t = round(self.t + 0.005, 6)
+            self.sim.advance(self.t)
+            if self.thrust is not None and round(self.t * 1000) % 50 == 0:
+                self.session.send_rates((0.0, 0.0, 0.0), self.thrust, self.t)
+            if self.t >= self.session.get_timer():
+                self.session.handle_timer(self.t)
+            for data in self.session.datagrams_to_send():
+                self.sim.receive_datagram(0, OFFBOARD_LINK, data, GATEWAY_ADDR, self.t)
+            for _, link, data, _ in self.sim.datagrams_to_send(self.t):
+                if link == OFFBOARD_LINK and self.deliver_to_gateway:
+                    self.session.receive_datagram(data, self.t)
+            while (event := self.session.next_event()) is not None:
+                self.events.append(event)
+
+    def of(self, kind: type) -> list[Event]:
+        return [e for e in self.events if isinstance(e, kind)]
+
+
+def test_connect_stream_confirm_offboard_arm_and_climb() -> None:
+    loop = Loop()
+    loop.run(1.2)
+    assert loop.of(VehicleConnected) == [VehicleConnected(1)]
+    loop.thrust = 0.4  # stream first, the PX4 way
+    loop.run(0.5)
+    loop.session.request_mode(*OFFBOARD, loop.t)
+    loop.run(1.2)
+    assert CommandAcked(176, 0) in loop.events
+    assert ModeConfirmed(*OFFBOARD) in loop.events  # from the heartbeat, not the ACK
+    loop.session.arm(loop.t)
+    loop.run(1.2)
+    assert CommandAcked(400, 0) in loop.events and ArmedChanged(True) in loop.events
+    loop.thrust = 0.85
+    loop.run(2.0)
+    assert loop.sim.truth(0).position_ned_m[2] < -1.0
+
+
+def test_refused_arming_reports_the_ack_and_the_reason() -> None:
+    loop = Loop()
+    loop.run(1.2)
+    loop.session.arm(loop.t)
+    loop.run(0.5)
+    assert CommandAcked(400, 1) in loop.events
+    assert any(isinstance(e, StatusText) and "No manual control input" in e.text for e in loop.events)
+
+
+def test_lost_acks_are_retried_then_reported() -> None:
+    loop = Loop(SimSettings(downlink=LinkProfile(loss=1.0)))
+    loop.run(0.1)
+    loop.session.request_mode(*HOLD, loop.t)
+    loop.run(2.5)
+    assert loop.of(CommandFailed) == [CommandFailed(176, 4)]  # the first send and 3 retries
+    assert loop.session.counters["commands_sent"] == 4
+
+
+def test_a_silent_vehicle_is_detected_after_three_seconds() -> None:
+    loop = Loop()
+    loop.run(1.5)
+    loop.deliver_to_gateway = False
+    quiet_from = loop.t
+    loop.run(4.0)
+    lost = [e for e in loop.events if isinstance(e, VehicleLost)]
+    assert len(lost) == 1 and not loop.session.connected
+    assert 3.0 <= lost[0].silent_s <= 3.01  # reported on the first tick after the timeout
+    assert quiet_from - 1.0 <= loop.session.last_heartbeat_s <= quiet_from
+
+
+def test_garbage_and_other_systems_are_counted_not_raised() -> None:
+    session = MavlinkSession(1, 0.0)
+    session.receive_datagram(b"\xfd\x09\x00garbage", 0.0)
+    other = MavlinkSession(1, 0.0, own_sysid=7, own_compid=1)
+    other.handle_timer(0.0)
+    for data in other.datagrams_to_send():
+        session.receive_datagram(data, 0.0)
+    assert session.counters["bad_frames"] >= 1 and session.counters["other_systems"] == 1
+    assert session.next_event() is None
