@@ -7,8 +7,10 @@ whose innovation is both beyond the chi-square gate and larger than ``gate_floor
 counted and skipped. ``reset_after`` outliers in a row mean the body really moved (or the filter
 is wrong), so the filter restarts at the measurement. Attitude is the newest accepted pose's.
 
-``predict(t)`` extrapolates to the moment a setpoint will act (pose age + link latency + half
-the hold interval), the quantity the controller should see.
+The controller's expected acceleration (``set_acceleration``) shapes the extrapolation past the
+newest pose, so a gap in the poses is bridged on the model. ``predict(t)`` extrapolates to the
+moment a setpoint will act (pose age + link latency + half the hold interval), the quantity the
+controller should see.
 """
 
 from __future__ import annotations
@@ -56,6 +58,14 @@ class PoseEstimator:
         self._t = 0.0
         self._q = np.array([1.0, 0.0, 0.0, 0.0])
         self._outliers_in_a_row = 0
+        self._accel = np.zeros(3)
+
+    def set_acceleration(self, accel_ned_m_s2: FloatArray) -> None:
+        """The acceleration the controller expects (its force state / m). It shapes only the
+        extrapolation past the newest pose (``predict``), so gaps and the look-ahead follow the
+        model; the filter's own update stays a constant-velocity one, free of the control loop."""
+        if np.all(np.isfinite(accel_ned_m_s2)):
+            self._accel = np.asarray(accel_ned_m_s2, dtype=float).copy()
 
     @property
     def initialised(self) -> bool:
@@ -120,4 +130,5 @@ class PoseEstimator:
         if self._x is None:
             return None
         dt = t - self._t
-        return Estimate(self._x[0] + self._x[1] * dt, self._x[1].copy(), self._q.copy())
+        position = self._x[0] + self._x[1] * dt + 0.5 * self._accel * dt * dt
+        return Estimate(position, self._x[1] + self._accel * dt, self._q.copy())

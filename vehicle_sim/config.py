@@ -217,7 +217,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
         gust_std_m_s=_get(file, dist, "disturbance", "gust_std_m_s", float, 0.0),
         gust_time_constant_s=_get(file, dist, "disturbance", "gust_time_constant_s", float, 2.0),
         position_estimate=_get(file, sim, "sim", "position_estimate", bool, True),
-        rate_feedforward=_get(file, sim, "sim", "rate_feedforward", bool, True),
+        rate_feedforward=_get(file, sim, "sim", "rate_feedforward", bool, False),
         seed=_get(file, sim, "sim", "seed", int, 0),
         signing_key=key,
         params={k: float(v) for k, v in params.items()},

@@ -3,10 +3,13 @@
 Rate loop (200 Hz), per vehicle:
   tau_d = I W_d' + W_d x I W - G_a(W_d),  tau = tau_d - K (W - W_d)      (eq. 11, 12)
 with W_d the commanded rates and W_d' estimated from the incoming setpoint stream (the slope of
-the last two setpoints; W_d then ramps along it for up to 1.5 setpoint intervals, a first-order
-hold). Collective thrust comes from the normalised command through the airframe's thrust curve
-(T/T_max = (1 - f) s + f s^2, PX4's THR_MDL_FAC form); rotor thrusts from the inverse mixer,
-clipped to what a rotor can give, and rotor speeds from eq. 9 inverted.
+the last two setpoints; W_d then ramps along it for one setpoint interval, a first-order hold,
+and holds). After a gap in the stream (a lost setpoint) there is no slope, hence no feedforward:
+extrapolating across losses did more harm than the feedforward did good. The feedforward is an
+option (off by default; docs/vehicle_sim.md says why). Collective thrust comes from the
+normalised command through the airframe's thrust curve (T/T_max = (1 - f) s + f s^2, PX4's
+THR_MDL_FAC form); rotor thrusts from the inverse mixer, clipped to what a rotor can give, and
+rotor speeds from eq. 9 inverted.
 
 The position loop stands in for PX4's own flight tasks in Hold, Land, Descend and Takeoff: an
 acceleration command (PD on position or velocity) becomes a thrust vector, whose direction and
@@ -35,12 +38,13 @@ class RateCommand:
     rate_accel_frd_rad_s2: FloatArray
     time_s: float
     hold_s: float
+    interval_s: float = 0.0
 
 
 class RateLoop:
     """Eq. 11-12 for one vehicle, with the feedforward estimated from the setpoint stream."""
 
-    def __init__(self, model: VehicleModel, feedforward: bool = True) -> None:
+    def __init__(self, model: VehicleModel, feedforward: bool = False) -> None:
         self._model = model
         self._feedforward = feedforward
         self._inverse_mixer = np.linalg.inv(model.mixer())
@@ -55,10 +59,15 @@ class RateLoop:
         hold = 0.0
         if previous is not None and self._feedforward and from_stream:
             dt = now - previous.time_s
-            if 0.0 < dt <= 0.5:
+            # Only a regular stream tells a slope: after a gap (a lost setpoint) there is none.
+            regular = previous.interval_s == 0.0 or dt <= 1.5 * previous.interval_s
+            if 0.0 < dt <= 0.5 and regular:
                 accel = np.clip((rates_frd_rad_s - previous.rates_frd_rad_s) / dt, -100.0, 100.0)
-                hold = 1.5 * dt
-        self._command = RateCommand(np.asarray(rates_frd_rad_s, dtype=float), float(thrust_norm), accel, now, hold)
+                hold = dt
+        interval = now - previous.time_s if previous is not None and from_stream else 0.0
+        self._command = RateCommand(
+            np.asarray(rates_frd_rad_s, dtype=float), float(thrust_norm), accel, now, hold, interval
+        )
 
     def clear(self) -> None:
         """Forget the setpoint stream (disarm, mode change)."""

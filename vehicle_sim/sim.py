@@ -55,7 +55,7 @@ class SimSettings:
     gust_std_m_s: float = 0.0
     gust_time_constant_s: float = 2.0
     position_estimate: bool = True
-    rate_feedforward: bool = True
+    rate_feedforward: bool = False
     seed: int = 0
     signing_key: bytes | None = None
     params: dict[str, float] = field(default_factory=dict)

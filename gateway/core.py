@@ -1,0 +1,324 @@
+"""The gateway for one vehicle as a sans-IO core: poses and datagrams in, datagrams and a log out.
+
+Joins ingest -> estimator -> supervisor -> controller -> MAVLink session on the caller's clock.
+The control tick runs at the tuning's rate; it is aligned to pose arrival (a pose arriving when a
+tick is nearly due runs it at once), so the setpoint is computed from the freshest pose, and a
+timer runs it anyway if poses stop. The estimate is predicted to the moment the setpoint will
+act: now + link latency + half the hold interval.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gateway.control.controller import Controller, Estimate, Setpoint
+from gateway.control.rotations import (
+    FloatArray,
+    euler_from_rotation,
+    quaternion_from_rotation,
+    rotation_exp,
+    rotation_from_quaternion,
+)
+from gateway.control.trajectory import Reference
+from gateway.control.tuning import Tuning
+from gateway.control.vehicle import VehicleParams
+from gateway.estimator import EstimatorSettings, PoseEstimator
+from gateway.frames import MocapAlignment
+from gateway.ingest import IngestSettings, Measurement, PoseIngest
+from gateway.mavlink_session import OFFBOARD, ArmedChanged, CommandAcked, MavlinkSession, ModeChanged, ModeConfirmed
+from gateway.references import Hold, Mission, Quintic, paper_mission
+from gateway.supervisor import Decision, Observation, Output, State, Supervisor, SupervisorSettings
+
+ON_GROUND = 1
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GatewaySettings:
+    """Everything one vehicle's core needs (validated by the config loader)."""
+
+    vehicle: VehicleParams
+    tuning: Tuning
+    target_sysid: int = 1
+    ingest: IngestSettings = field(default_factory=IngestSettings)
+    alignment: MocapAlignment = field(default_factory=MocapAlignment)
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
+    link_latency_s: float = 0.02
+    geofence_min_ned_m: FloatArray = field(default_factory=lambda: np.array([-5.0, -5.0, -3.0]))
+    geofence_max_ned_m: FloatArray = field(default_factory=lambda: np.array([5.0, 5.0, 0.5]))
+    max_position_std_m: float = 0.05
+    descend_thrust_fraction: float = 0.92
+    mission_altitude_m: float = 0.4
+    mission_laps: int = 2
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TickRecord:
+    """One control tick, for the flight log (NED, SI)."""
+
+    time_s: float
+    state: str
+    phase: str
+    estimate_ned_m: FloatArray | None
+    velocity_ned_m_s: FloatArray | None
+    reference_ned_m: FloatArray | None
+    rates_frd_rad_s: FloatArray | None
+    thrust_norm: float | None
+    pose_capture_s: float | None
+    mocap_age_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready row."""
+
+        def vec(v: FloatArray | None) -> list[float] | None:
+            return None if v is None else [round(float(x), 6) for x in v]
+
+        return {
+            "t": round(self.time_s, 6),
+            "state": self.state,
+            "phase": self.phase,
+            "estimate": vec(self.estimate_ned_m),
+            "velocity": vec(self.velocity_ned_m_s),
+            "reference": vec(self.reference_ned_m),
+            "rates": vec(self.rates_frd_rad_s),
+            "thrust": None if self.thrust_norm is None else round(self.thrust_norm, 5),
+            "pose_capture": self.pose_capture_s,
+            "mocap_age": round(self.mocap_age_s, 5),
+        }
+
+
+class GatewayCore:
+    """One vehicle (see the module docstring)."""
+
+    def __init__(self, settings: GatewaySettings, now: float) -> None:
+        self.settings = settings
+        self.controller = Controller(settings.vehicle, settings.tuning)
+        self.ingest = PoseIngest(settings.ingest, settings.alignment)
+        self.estimator = PoseEstimator(settings.estimator)
+        self.session = MavlinkSession(settings.target_sysid, now)
+        self.supervisor = Supervisor(settings.supervisor)
+        self.counters: Counter[str] = Counter()
+        self.log: list[TickRecord] = []
+        self._period = settings.tuning.period_s
+        self._next_tick_s = now
+        self._last_pose: Measurement | None = None
+        self._mode_confirmed = False
+        self._arm_refused = False
+        self._reference: Reference | None = None
+        self._mission: Mission | None = None
+        self._state = State.DISCONNECTED
+        self.last_sent_capture_s: float | None = None
+        self._last_rates = np.zeros(3)
+
+    # -- inputs ---------------------------------------------------------------------------------
+
+    def receive_pose(self, data: bytes, encoding: str, now: float) -> None:
+        """A pose sample arrived; a tick that is nearly due runs now, on this fresh pose."""
+        result = self.ingest.receive(data, encoding, now)
+        if isinstance(result, Measurement):
+            verdict = self.estimator.update(result)
+            if verdict.outcome in ("accepted", "initialised", "reset"):
+                self._last_pose = result
+        if now >= self._next_tick_s - 0.25 * self._period:
+            self._tick(now)
+
+    def receive_datagram(self, data: bytes, now: float) -> None:
+        """MAVLink from the vehicle."""
+        self.session.receive_datagram(data, now)
+        self._drain_session_events()
+
+    def command(self, name: str) -> None:
+        """An operator command (start, hold, resume, land, estop)."""
+        self.supervisor.command(name)
+
+    # -- outputs --------------------------------------------------------------------------------
+
+    def datagrams_to_send(self) -> list[bytes]:
+        """MAVLink to the vehicle."""
+        return self.session.datagrams_to_send()
+
+    def get_timer(self) -> float:
+        """The next tick (late by a few ms if poses stopped) or a session deadline."""
+        return min(self.session.get_timer(), self._next_tick_s + 0.25 * self._period)
+
+    def handle_timer(self, now: float) -> None:
+        """Run the session's timers and a tick that no pose triggered."""
+        if now >= self.session.get_timer():
+            self.session.handle_timer(now)
+            self._drain_session_events()
+        if now >= self._next_tick_s + 0.25 * self._period:
+            self._tick(now)
+
+    # -- the tick -------------------------------------------------------------------------------
+
+    def _drain_session_events(self) -> None:
+        while (event := self.session.next_event()) is not None:
+            if isinstance(event, ModeConfirmed) and (event.main, event.sub) == OFFBOARD:
+                self._mode_confirmed = True
+            elif isinstance(event, ModeChanged) and (event.main, event.sub) != OFFBOARD:
+                self._mode_confirmed = False
+            elif isinstance(event, CommandAcked) and event.command == 400 and event.result != 0:
+                self._arm_refused = True
+            elif isinstance(event, ArmedChanged):
+                self.counters["armed" if event.armed else "disarmed"] += 1
+
+    def _observation(self, now: float) -> Observation:
+        s = self.settings
+        pose_age = now - self._last_pose.capture_s if self._last_pose is not None else float("inf")
+        estimate = self.estimator.predict(now)
+        inside = estimate is None or bool(
+            np.all(estimate.position_ned_m >= s.geofence_min_ned_m)
+            and np.all(estimate.position_ned_m <= s.geofence_max_ned_m)
+        )
+        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
+        return Observation(
+            now=now,
+            vehicle_connected=self.session.connected,
+            vehicle_offboard=self.session.mode == OFFBOARD,
+            vehicle_armed=self.session.armed,
+            vehicle_on_ground=self.session.landed_state == ON_GROUND,
+            mode_confirmed=self._mode_confirmed,
+            arm_refused=self._arm_refused,
+            mocap_age_s=pose_age,
+            estimate_ok=self.estimator.initialised and self.estimator.position_std_m < s.max_position_std_m,
+            inside_geofence=inside,
+            mission_phase=phase,
+        )
+
+    def _tick(self, now: float) -> None:
+        self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
+        try:
+            decision = self.supervisor.step(self._observation(now))
+            self._arm_refused = False
+            self._on_transition(decision, now)
+            self._act(decision, now)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+            self.counters["internal_faults"] += 1
+            self.supervisor.fault(now, repr(err))
+            self._state = self.supervisor.state
+
+    def _on_transition(self, decision: Decision, now: float) -> None:
+        if decision.state is self._state:
+            return
+        previous, self._state = self._state, decision.state
+        self.counters[f"state:{decision.state.value}"] += 1
+        estimate = self.estimator.predict(now)
+        here = estimate.position_ned_m if estimate is not None else np.zeros(3)
+        yaw = (
+            float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
+            if estimate is not None
+            else 0.0
+        )
+        mission_now = self.supervisor.mission_time(now)
+        if decision.state is State.TAKEOFF:
+            self._mission = paper_mission(
+                mission_now + 0.5, here, self.settings.mission_altitude_m, self.settings.mission_laps, yaw
+            )
+            self._reference = self._mission
+            self.controller.reset(thrust_n=0.0)
+        elif decision.state is State.HOLD:
+            self._reference = Hold(here, yaw)
+        elif decision.state is State.TRACKING and previous is State.HOLD:
+            self._reference = self._mission
+        elif decision.state is State.LANDING and not (
+            self._mission and self._mission.segment_at(mission_now).name in ("land", "touchdown")
+        ):
+            ground = np.array([here[0], here[1], 0.3])
+            self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
+
+    def _act(self, decision: Decision, now: float) -> None:
+        if decision.request_offboard:
+            self.session.request_mode(*OFFBOARD, now)
+        if decision.request_arm:
+            self.session.arm(now)
+        if decision.request_kill:
+            self.session.disarm(now, kill=True)
+        t_act = now + self.settings.link_latency_s + 0.5 * self._period
+        record: dict[str, Any] = {"rates": None, "thrust": None, "reference": None}
+        if decision.output is Output.IDLE:
+            self.session.send_rates((0.0, 0.0, 0.0), 0.0, now)
+            record.update(rates=np.zeros(3), thrust=0.0)
+        elif decision.output is Output.DESCEND:
+            rates, thrust = self._descend_setpoint()
+            self.session.send_rates(rates, thrust, now)
+            record.update(rates=np.array(rates), thrust=thrust)
+        elif decision.output is Output.CONTROL and self._reference is not None:
+            estimate = self._predicted_estimate(t_act)
+            t_ref = self.supervisor.mission_time(t_act)
+            out = self.controller.update(estimate, self._reference, t_ref)
+            if not isinstance(out, Setpoint):
+                raise ValueError(f"Σ is singular: {out.reason}")
+            self._last_rates = out.body_rates_frd_rad_s
+            vehicle = self.settings.vehicle
+            drag = vehicle.gravity_m_s2 * self.controller.design.drag_cbar_s_per_m * estimate.velocity_ned_m_s
+            self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag)
+            rates_t = (
+                float(out.body_rates_frd_rad_s[0]),
+                float(out.body_rates_frd_rad_s[1]),
+                float(out.body_rates_frd_rad_s[2]),
+            )
+            self.session.send_rates(rates_t, out.thrust_norm, now)
+            reference_now = self._reference.sample(
+                self.supervisor.mission_time(now)
+            ).position_ned_m  # logged at tick time
+            record.update(rates=out.body_rates_frd_rad_s, thrust=out.thrust_norm, reference=reference_now)
+        self._record(decision, now, record)
+
+    def _predicted_estimate(self, t_act: float) -> Estimate:
+        """Position and velocity from the filter, attitude turned by the rates last commanded, all at t_act."""
+        estimate = self.estimator.predict(t_act)
+        if estimate is None:
+            raise ValueError("no estimate to control from")
+        rotation = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
+        turned = rotation @ rotation_exp(self._last_rates * (t_act - self.estimator.last_capture_s))
+        return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, quaternion_from_rotation(turned))
+
+    def _descend_setpoint(self) -> tuple[tuple[float, float, float], float]:
+        """Level the vehicle from its own attitude telemetry and sink below hover thrust."""
+        q = self.session.q_wxyz or (1.0, 0.0, 0.0, 0.0)
+        roll, pitch, _ = euler_from_rotation(rotation_from_quaternion(np.array(q)))
+        gain = 4.0
+        vehicle = self.settings.vehicle
+        thrust = vehicle.thrust_curve.normalise(self.settings.descend_thrust_fraction * vehicle.hover_thrust_n)
+        return (-gain * float(roll), -gain * float(pitch), 0.0), thrust
+
+    def _record(self, decision: Decision, now: float, record: dict[str, Any]) -> None:
+        estimate = self.estimator.predict(now)
+        pose = self._last_pose
+        self.last_sent_capture_s = (
+            pose.capture_s if pose is not None and decision.output is not Output.NOTHING else None
+        )
+        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
+        self.log.append(
+            TickRecord(
+                now,
+                decision.state.value,
+                phase,
+                None if estimate is None else estimate.position_ned_m,
+                None if estimate is None else estimate.velocity_ned_m_s,
+                record["reference"],
+                record["rates"],
+                record["thrust"],
+                None if pose is None else pose.capture_s,
+                float("inf") if pose is None else now - pose.capture_s,
+            )
+        )
+
+    def status(self) -> dict[str, Any]:
+        """A JSON-ready status (published at ~10 Hz by the daemon)."""
+        last = self.log[-1].to_json() if self.log else {}
+        return {
+            "state": self.supervisor.state.value,
+            "reason": self.supervisor.reason,
+            "mode": list(self.session.mode) if self.session.mode else None,
+            "armed": self.session.armed,
+            "connected": self.session.connected,
+            "tick": last,
+            "mocap": dict(self.ingest.counters),
+            "estimator": dict(self.estimator.counters),
+            "link": dict(self.session.counters),
+        }

@@ -1,0 +1,257 @@
+"""The trajectory library: hover, quintic (minimum-jerk) moves, the paper's figure-8, circle, missions.
+
+Everything implements the control core's ``Reference`` protocol (``sample`` and ``preview``)
+with analytic derivatives up to jerk, in absolute time on the caller's clock. A ``Mission`` is a
+named sequence of segments laid end to end; it previews across segment boundaries, so the MPC
+sees a change of phase coming.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gateway.control.rotations import FloatArray
+from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, ReferenceWindow
+
+__all__ = ["Circle", "FigureEight", "Hold", "Mission", "Quintic", "Segment", "paper_mission"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Hold:
+    """Stay at a point (zero derivatives)."""
+
+    position_ned_m: FloatArray
+    yaw_rad: float = 0.0
+
+    def sample(self, t: float) -> ReferencePoint:
+        """The hold point."""
+        return ReferencePoint(self.position_ned_m.copy(), yaw_rad=self.yaw_rad)
+
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """The hold point at every time."""
+        return self.sample(0.0).preview(times_s)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Quintic:
+    """A move from one (p, v, a) to another in ``duration_s``, starting at ``t0_s``: the
+    minimum-jerk polynomial when both ends are at rest. Before t0 it holds the start, after the
+    end it continues at the end state (constant velocity if the end velocity is not zero)."""
+
+    t0_s: float
+    duration_s: float
+    start: ReferencePoint
+    end: ReferencePoint
+    coefficients: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not self.duration_s > 0:
+            raise ValueError(f"duration_s must be positive, got {self.duration_s}")
+        t = self.duration_s
+        m = np.array(
+            [
+                [1, 0, 0, 0, 0, 0],
+                [0, 1, 0, 0, 0, 0],
+                [0, 0, 2, 0, 0, 0],
+                [1, t, t**2, t**3, t**4, t**5],
+                [0, 1, 2 * t, 3 * t**2, 4 * t**3, 5 * t**4],
+                [0, 0, 2, 6 * t, 12 * t**2, 20 * t**3],
+            ],
+            dtype=float,
+        )
+        b = np.vstack(
+            (
+                self.start.position_ned_m,
+                self.start.velocity_ned_m_s,
+                self.start.acceleration_ned_m_s2,
+                self.end.position_ned_m,
+                self.end.velocity_ned_m_s,
+                self.end.acceleration_ned_m_s2,
+            )
+        )
+        object.__setattr__(self, "coefficients", np.linalg.solve(m, b))  # (6, 3)
+
+    @classmethod
+    def rest_to_rest(
+        cls, t0_s: float, duration_s: float, start_ned_m: FloatArray, end_ned_m: FloatArray, yaw_rad: float = 0.0
+    ) -> Quintic:
+        """The minimum-jerk move between two points at rest."""
+        return cls(
+            t0_s, duration_s, ReferencePoint(start_ned_m, yaw_rad=yaw_rad), ReferencePoint(end_ned_m, yaw_rad=yaw_rad)
+        )
+
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """Position and derivatives at each time."""
+        tau = np.clip(np.asarray(times_s, dtype=float) - self.t0_s, 0.0, self.duration_s)
+        over = np.maximum(np.asarray(times_s, dtype=float) - self.t0_s - self.duration_s, 0.0)
+        c = self.coefficients
+        powers = np.stack([tau**k for k in range(6)], axis=1)  # (K, 6)
+        d1 = np.stack([k * tau ** max(k - 1, 0) if k >= 1 else np.zeros_like(tau) for k in range(6)], axis=1)
+        d2 = np.stack([k * (k - 1) * tau ** max(k - 2, 0) if k >= 2 else np.zeros_like(tau) for k in range(6)], axis=1)
+        d3 = np.stack(
+            [k * (k - 1) * (k - 2) * tau ** max(k - 3, 0) if k >= 3 else np.zeros_like(tau) for k in range(6)], axis=1
+        )
+        position = powers @ c
+        velocity = d1 @ c
+        accel = d2 @ c
+        jerk = d3 @ c
+        moving_on = over > 0  # past the end: carry on at the end velocity, no acceleration
+        position = position + over[:, None] * self.end.velocity_ned_m_s
+        accel[moving_on] = 0.0
+        jerk[moving_on] = 0.0
+        before = np.asarray(times_s, dtype=float) < self.t0_s
+        velocity[before] = self.start.velocity_ned_m_s
+        k = len(tau)
+        return ReferenceWindow(position, velocity, accel, jerk, np.full(k, self.end.yaw_rad), np.zeros(k))
+
+    def sample(self, t: float) -> ReferencePoint:
+        """The reference at one instant."""
+        w = self.preview(np.array([t]))
+        return ReferencePoint(
+            w.position_ned_m[0],
+            w.velocity_ned_m_s[0],
+            w.acceleration_ned_m_s2[0],
+            w.jerk_ned_m_s3[0],
+            float(w.yaw_rad[0]),
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Circle:
+    """A level circle of ``radius_m`` about ``center_ned_m`` at ``omega_rad_s``, starting at t0_s on +x."""
+
+    t0_s: float
+    center_ned_m: FloatArray
+    radius_m: float = 0.5
+    omega_rad_s: float = 0.5
+
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """Position and derivatives at each time."""
+        w, r = self.omega_rad_s, self.radius_m
+        phase = w * (np.asarray(times_s, dtype=float) - self.t0_s)
+        c, s = np.cos(phase), np.sin(phase)
+        zero = np.zeros_like(phase)
+        out = np.zeros((4, phase.size, 3))
+        out[0, :, 0], out[0, :, 1] = r * c, r * s
+        out[1, :, 0], out[1, :, 1] = -r * w * s, r * w * c
+        out[2, :, 0], out[2, :, 1] = -r * w * w * c, -r * w * w * s
+        out[3, :, 0], out[3, :, 1] = r * w**3 * s, -r * w**3 * c
+        out[0] += self.center_ned_m
+        return ReferenceWindow(out[0], out[1], out[2], out[3], zero, zero.copy())
+
+    def sample(self, t: float) -> ReferencePoint:
+        """The reference at one instant."""
+        w = self.preview(np.array([t]))
+        return ReferencePoint(
+            w.position_ned_m[0], w.velocity_ned_m_s[0], w.acceleration_ned_m_s2[0], w.jerk_ned_m_s3[0]
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Segment:
+    """One named phase of a mission, valid on [start_s, end_s)."""
+
+    name: str
+    start_s: float
+    end_s: float
+    reference: Reference
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Mission:
+    """Segments end to end; before the first it holds the first's start, after the last the last."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self) -> None:
+        if not self.segments:
+            raise ValueError("a mission needs at least one segment")
+        for a, b in zip(self.segments, self.segments[1:], strict=False):
+            if not math.isclose(a.end_s, b.start_s, abs_tol=1e-9):
+                raise ValueError(f"segment {b.name!r} starts at {b.start_s} s, not where {a.name!r} ends ({a.end_s} s)")
+
+    @property
+    def end_s(self) -> float:
+        """When the last segment ends."""
+        return self.segments[-1].end_s
+
+    def segment_at(self, t: float) -> Segment:
+        """The segment active at ``t`` (the first before the start, the last after the end)."""
+        return self.segments[self._index_at(t)]
+
+    def preview(self, times_s: FloatArray) -> ReferenceWindow:
+        """Each time from its own segment, so the preview crosses phase changes."""
+        times = np.asarray(times_s, dtype=float)
+        owner = np.array([self._index_at(float(t)) for t in times])
+        fields = (
+            "position_ned_m",
+            "velocity_ned_m_s",
+            "acceleration_ned_m_s2",
+            "jerk_ned_m_s3",
+            "yaw_rad",
+            "yaw_rate_rad_s",
+        )
+        out: dict[str, FloatArray] = {}
+        for k in np.unique(owner):
+            part = self.segments[int(k)].reference.preview(times)
+            mask = owner == k
+            for name in fields:
+                values = getattr(part, name)
+                if name not in out:
+                    out[name] = np.array(values, dtype=float)
+                out[name][mask] = values[mask]
+        return ReferenceWindow(*(out[name] for name in fields))
+
+    def _index_at(self, t: float) -> int:
+        for i, segment in enumerate(self.segments):
+            if t < segment.end_s:
+                return i
+        return len(self.segments) - 1
+
+    def sample(self, t: float) -> ReferencePoint:
+        """The reference at one instant."""
+        return self.segment_at(t).reference.sample(t)
+
+
+def paper_mission(
+    t0_s: float, start_ned_m: FloatArray, altitude_m: float = 0.4, laps: int = 2, yaw_rad: float = 0.0
+) -> Mission:
+    """The paper's sequence from a vehicle on the ground: take-off, hover, step, figure-8 (twice), hover, land.
+
+    The figure-8 is the printed one (0.6 m, pi/10 rad/s) centred above the start; quintic lead-in
+    and lead-out segments join it at its own velocity and acceleration, so no phase has a jump.
+    """
+    ground = np.asarray(start_ned_m, dtype=float)
+    hover = ground + np.array([0.0, 0.0, -altitude_m])
+    step = hover + np.array([0.3, 0.0, 0.0])
+    figure = FigureEight(center_ned_m=hover)
+    segments: list[Segment] = []
+    t = t0_s
+
+    def add(name: str, duration: float, reference: Reference) -> None:
+        nonlocal t
+        segments.append(Segment(name, t, t + duration, reference))
+        t += duration
+
+    add("takeoff", 4.0, Quintic.rest_to_rest(t, 4.0, ground, hover, yaw_rad))
+    add("hover", 3.0, Hold(hover, yaw_rad))
+    add("step", 3.0, Quintic.rest_to_rest(t, 3.0, hover, step, yaw_rad))
+    add("hold_step", 2.0, Hold(step, yaw_rad))
+    lead_in_end = t + 4.0
+    eight = FigureEight(t0_s=lead_in_end, center_ned_m=hover, yaw_rad=yaw_rad)
+    entry = eight.sample(lead_in_end)
+    add("lead_in", 4.0, Quintic(t, 4.0, ReferencePoint(step, yaw_rad=yaw_rad), entry))
+    add("figure8", laps * figure.period_s, eight)
+    exit_point = eight.sample(t)
+    add("lead_out", 4.0, Quintic(t, 4.0, exit_point, ReferencePoint(hover, yaw_rad=yaw_rad)))
+    add("hover_end", 3.0, Hold(hover, yaw_rad))
+    add("land", 5.0, Quintic.rest_to_rest(t, 5.0, hover, ground + np.array([0.0, 0.0, 0.05]), yaw_rad))
+    add(
+        "touchdown",
+        3.0,
+        Quintic.rest_to_rest(t, 3.0, ground + np.array([0.0, 0.0, 0.05]), ground + np.array([0.0, 0.0, 0.3]), yaw_rad),
+    )
+    return Mission(tuple(segments))

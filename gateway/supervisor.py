@@ -1,0 +1,208 @@
+"""The supervisor: the explicit state machine that decides what the gateway sends. Pure.
+
+Theory of operation (docs/gateway.md draws it):
+
+  DISCONNECTED --vehicle heartbeat + fresh mocap + estimate--> CONNECTED
+  CONNECTED    --start--> ARMING: stream idle setpoints, then request OFFBOARD, confirm it from
+                 HEARTBEAT, then arm                      (refusal or 5 s timeout: back to CONNECTED)
+  ARMING       --armed in OFFBOARD--> TAKEOFF --mission past 'takeoff'--> TRACKING
+  TRACKING     --hold--> HOLD --resume--> TRACKING (the mission clock pauses while holding)
+  TRACKING/HOLD/TAKEOFF --land, the mission's 'land' phase, geofence, divergence--> LANDING
+  LANDING      --on the ground or disarmed--> LANDED
+  any flying state --mocap stale > descend_after_s--> DESCENDING (level, below-hover thrust)
+  any armed state  --vehicle leaves OFFBOARD (its failsafe or a pilot)--> STOPPED
+  any state        --estop--> STOPPED (kill); --internal fault--> STOPPED (stream stops)
+
+What it never does: keep streaming a stale setpoint (STOPPED and LANDED send nothing, so PX4's
+own failsafe takes over), fight a vehicle that left OFFBOARD, take control without a command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+
+class State(Enum):
+    """Supervisor states."""
+
+    DISCONNECTED = "disconnected"
+    CONNECTED = "connected"
+    ARMING = "arming"
+    TAKEOFF = "takeoff"
+    TRACKING = "tracking"
+    HOLD = "hold"
+    LANDING = "landing"
+    LANDED = "landed"
+    DESCENDING = "descending"
+    STOPPED = "stopped"
+
+
+class Output(Enum):
+    """What goes out on the setpoint stream this tick."""
+
+    NOTHING = "nothing"
+    IDLE = "idle"  # zero rates, idle thrust: the stream PX4 wants before OFFBOARD
+    CONTROL = "control"  # the MPC's setpoint for the active reference
+    DESCEND = "descend"  # level, below-hover thrust, no mocap needed
+
+
+FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
+STREAMING = {
+    State.ARMING: Output.IDLE,
+    State.TAKEOFF: Output.CONTROL,
+    State.TRACKING: Output.CONTROL,
+    State.HOLD: Output.CONTROL,
+    State.LANDING: Output.CONTROL,
+    State.DESCENDING: Output.DESCEND,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the supervisor knows at one tick."""
+
+    now: float
+    vehicle_connected: bool
+    vehicle_offboard: bool
+    vehicle_armed: bool
+    vehicle_on_ground: bool
+    mode_confirmed: bool
+    arm_refused: bool
+    mocap_age_s: float
+    estimate_ok: bool
+    inside_geofence: bool
+    mission_phase: str
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorSettings:
+    """Timings and limits."""
+
+    stream_before_offboard_s: float = 0.5
+    arming_timeout_s: float = 5.0
+    mocap_fresh_s: float = 0.1
+    descend_after_s: float = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The supervisor's verdict for one tick: what to stream, and requests for the session."""
+
+    state: State
+    output: Output
+    request_offboard: bool = False
+    request_arm: bool = False
+    request_kill: bool = False
+    reason: str = ""
+
+
+@dataclass(slots=True)
+class Supervisor:
+    """The state machine (see the module docstring)."""
+
+    settings: SupervisorSettings = field(default_factory=SupervisorSettings)
+    state: State = State.DISCONNECTED
+    entered_s: float = 0.0
+    reason: str = ""
+    _commands: list[str] = field(default_factory=list)
+    _offboard_requested: bool = False
+    _arm_requested: bool = False
+    hold_started_s: float | None = None
+    paused_s: float = 0.0
+    transitions: list[tuple[float, State, State, str]] = field(default_factory=list)
+
+    def command(self, name: str) -> None:
+        """Queue an operator command: start, hold, resume, land, estop."""
+        if name not in ("start", "hold", "resume", "land", "estop"):
+            raise ValueError(f"unknown command {name!r}; known: start, hold, resume, land, estop")
+        self._commands.append(name)
+
+    def fault(self, now: float, why: str) -> None:
+        """An internal fault (exception, NaN, overrun): stop streaming at once."""
+        self._go(State.STOPPED, now, f"internal fault: {why}")
+
+    def _go(self, state: State, now: float, reason: str) -> None:
+        if state is not self.state:
+            self.transitions.append((now, self.state, state, reason))
+            self.state, self.entered_s, self.reason = state, now, reason
+            self._offboard_requested = self._arm_requested = False
+            if state is State.HOLD:
+                self.hold_started_s = now
+            elif self.hold_started_s is not None:
+                self.paused_s += now - self.hold_started_s
+                self.hold_started_s = None
+
+    def mission_time(self, now: float) -> float:
+        """Time on the mission clock: wall time minus the time spent holding."""
+        held = 0.0 if self.hold_started_s is None else now - self.hold_started_s
+        return now - self.paused_s - held
+
+    def step(self, o: Observation) -> Decision:
+        """Advance the state machine by one tick."""
+        s, now = self.settings, o.now
+        commands, self._commands = self._commands, []
+        kill = False
+        if "estop" in commands:
+            kill = o.vehicle_armed
+            self._go(State.STOPPED, now, "emergency stop")
+        if self.state is State.DISCONNECTED:
+            if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
+                self._go(State.CONNECTED, now, "vehicle and mocap up")
+        elif self.state is State.CONNECTED:
+            if not o.vehicle_connected:
+                self._go(State.DISCONNECTED, now, "vehicle silent")
+            elif "start" in commands:
+                if o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
+                    self._go(State.ARMING, now, "start")
+                else:
+                    self.reason = "start refused: no fresh mocap estimate"
+        elif self.state is State.ARMING:
+            self._arming(o)
+        elif self.state in FLYING:
+            self._flying(o, commands)
+        elif self.state is State.DESCENDING and (o.vehicle_on_ground or not o.vehicle_armed):
+            self._go(State.LANDED, now, "descended without mocap")
+        request_offboard = request_arm = False
+        if self.state is State.ARMING:
+            if now - self.entered_s >= s.stream_before_offboard_s and not self._offboard_requested:
+                request_offboard = self._offboard_requested = True
+            if o.mode_confirmed and o.vehicle_offboard and not self._arm_requested:
+                request_arm = self._arm_requested = True
+        return Decision(
+            self.state, STREAMING.get(self.state, Output.NOTHING), request_offboard, request_arm, kill, self.reason
+        )
+
+    def _arming(self, o: Observation) -> None:
+        now = o.now
+        if o.arm_refused:
+            self._go(State.CONNECTED, now, "arming refused by the vehicle")
+        elif o.vehicle_armed and o.vehicle_offboard:
+            self._go(State.TAKEOFF, now, "armed in OFFBOARD")
+        elif now - self.entered_s > self.settings.arming_timeout_s:
+            self._go(State.CONNECTED, now, "arming timed out")
+        elif not o.vehicle_connected:
+            self._go(State.DISCONNECTED, now, "vehicle silent")
+
+    def _flying(self, o: Observation, commands: list[str]) -> None:
+        now = o.now
+        if self.state is State.LANDING and (
+            not o.vehicle_armed or (o.vehicle_on_ground and o.mission_phase == "touchdown")
+        ):
+            self._go(State.LANDED, now, "on the ground")
+        elif not o.vehicle_armed or not o.vehicle_offboard or not o.vehicle_connected:
+            self._go(State.STOPPED, now, "the vehicle left OFFBOARD or disarmed: its own failsafe flies it")
+        elif o.mocap_age_s > self.settings.descend_after_s:
+            self._go(State.DESCENDING, now, f"mocap stale for {o.mocap_age_s:.2f} s")
+        elif self.state is State.LANDING:
+            return
+        elif not o.inside_geofence or not o.estimate_ok:
+            self._go(State.LANDING, now, "geofence" if not o.inside_geofence else "estimate diverged")
+        elif "land" in commands or (o.mission_phase in ("land", "touchdown") and self.state is not State.HOLD):
+            self._go(State.LANDING, now, "land")
+        elif "hold" in commands and self.state in (State.TRACKING, State.TAKEOFF):
+            self._go(State.HOLD, now, "hold")
+        elif "resume" in commands and self.state is State.HOLD:
+            self._go(State.TRACKING, now, "resume")
+        elif self.state is State.TAKEOFF and o.mission_phase not in ("takeoff", ""):
+            self._go(State.TRACKING, now, "airborne")

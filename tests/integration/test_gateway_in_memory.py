@@ -1,0 +1,66 @@
+"""The gateway core flies the paper's mission against vehicle_sim and the simulated mocap, joined in
+memory on a virtual clock: figure-8 at 16 Hz with 20% setpoint loss and 20 ms latency."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gateway.config import shipped_vehicle
+from gateway.control.tuning import default_tuning
+from gateway.core import GatewaySettings
+from gateway.supervisor import State
+from tests.support.stack_in_memory import StackInMemory, stack
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import preset
+from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+
+def _stack(loss: float, latency_s: float) -> StackInMemory:
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    sim = Simulation([spec], SimSettings(uplink=LinkProfile(loss=loss, latency_s=latency_s), seed=2), 0.0)
+    return stack(GatewaySettings(shipped_vehicle("iris"), default_tuning(), link_latency_s=latency_s), sim)
+
+
+def _phase_errors(s: StackInMemory) -> dict[str, np.ndarray]:
+    errors: dict[str, list[float]] = {}
+    for r in s.gateway.log:
+        if r.reference_ned_m is not None:
+            errors.setdefault(r.phase, []).append(float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m)))
+    return {k: np.array(v) for k, v in errors.items()}
+
+
+@pytest.mark.slow
+def test_paper_mission_with_20_percent_loss_tracks_the_figure_eight_within_2_cm() -> None:
+    s = _stack(loss=0.2, latency_s=0.02)
+    s.run(2.0)
+    assert s.gateway.supervisor.state is State.CONNECTED
+    s.gateway.command("start")
+    while s.t < 100.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
+        s.run(1.0)
+    final: State = s.gateway.supervisor.state
+    assert final is State.LANDED, s.gateway.supervisor.transitions
+    errors = _phase_errors(s)
+    rms = float(np.sqrt(np.mean(errors["figure8"] ** 2)))
+    assert rms <= 0.02, f"figure-8 RMS {rms * 1000:.1f} mm"
+    assert all(float(np.max(e)) < 0.15 for e in errors.values())
+    assert s.sim.vehicles[0].uplink.counters["dropped_loss"] > 0.15 * s.sim.vehicles[0].uplink.counters["offered"]
+
+
+@pytest.mark.slow
+def test_mocap_cut_mid_flight_ends_in_a_level_descent() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.gateway.command("start")
+    s.run(12.0)  # hovering at the step by now
+    cut = s.t
+    s.mocap_blackout = (cut, cut + 30.0)
+    tilts = []
+    for _ in range(120):
+        s.run(0.05)
+        q = s.sim.truth(0).q_wxyz
+        tilts.append(2 * np.arcsin(min(1.0, float(np.linalg.norm(q[1:3])))))  # angle of the thrust axis from vertical
+    states = [to for _, _, to, _ in s.gateway.supervisor.transitions]
+    assert State.DESCENDING in states and s.gateway.supervisor.state is State.LANDED
+    assert max(tilts) < 0.3, f"tilted {max(tilts):.2f} rad on the way down"  # level, never a flip
+    assert s.sim.truth(0).landed

@@ -1,0 +1,68 @@
+"""The whole stack in one process on a virtual clock: vehicle_sim's core, mocap's simulated source,
+the gateway core, joined in memory (what the system test does over sockets, minus the sockets)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gateway.core import GatewayCore, GatewaySettings
+from mocap.frames import WorldFrame
+from mocap.sim_source import SimSourceParams, SimulatedMocap
+from mocap.wire import NATIVE_ENCODING, TruthSample, encode_native
+from vehicle_sim.sim import OFFBOARD_LINK, Simulation
+
+GATEWAY_ADDR = ("127.0.0.1", 14540)
+
+
+@dataclass
+class StackInMemory:
+    """Step with ``run(seconds)``; truth is sampled each ms for error statistics."""
+
+    sim: Simulation
+    gateway: GatewayCore
+    mocap: SimulatedMocap = field(
+        default_factory=lambda: SimulatedMocap(
+            SimSourceParams(frame=WorldFrame.Z_UP), ["vehicle1"], np.random.default_rng(3)
+        )
+    )
+    t: float = 0.0
+    truth_log: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    mocap_blackout: tuple[float, float] | None = None
+
+    def run(self, seconds: float) -> None:
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.t = round(self.t + 0.001, 6)
+            self.sim.advance(self.t)
+            truth = self.sim.truth(0)
+            self.truth_log.append((self.t, truth.position_ned_m))
+            self.mocap.receive_truth(
+                "vehicle1",
+                TruthSample(0, round(truth.sim_time_s * 1e9), truth.position_ned_m, truth.velocity_ned_m_s,
+                            truth.q_wxyz, truth.rates_frd_rad_s, truth.thrust_n, truth.rotor_speed_rad_s,
+                            truth.armed, truth.landed),
+                self.t,
+            )  # fmt: skip
+            blacked_out = self.mocap_blackout is not None and self.mocap_blackout[0] <= self.t < self.mocap_blackout[1]
+            for pose in self.mocap.poses_to_send(self.t):
+                if not blacked_out:
+                    self.gateway.receive_pose(encode_native(pose), NATIVE_ENCODING, self.t)
+            if self.t >= self.gateway.get_timer():
+                self.gateway.handle_timer(self.t)
+            for data in self.gateway.datagrams_to_send():
+                self.sim.receive_datagram(0, OFFBOARD_LINK, data, GATEWAY_ADDR, self.t)
+            for _, link, data, _ in self.sim.datagrams_to_send(self.t):
+                if link == OFFBOARD_LINK:
+                    self.gateway.receive_datagram(data, self.t)
+
+    def truth_at(self, t: float) -> np.ndarray:
+        """True position at the logged time nearest ``t``."""
+        index = min(len(self.truth_log) - 1, max(0, round((t - self.truth_log[0][0]) / 0.001)))
+        return self.truth_log[index][1]
+
+
+def stack(settings: GatewaySettings, sim: Simulation) -> StackInMemory:
+    """A stack at t = 0."""
+    return StackInMemory(sim, GatewayCore(settings, 0.0))

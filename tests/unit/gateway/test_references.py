@@ -1,0 +1,71 @@
+"""References: analytic derivatives match finite differences; missions are continuous and preview across phases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gateway.control.trajectory import ReferencePoint
+from gateway.references import Circle, Hold, Mission, Quintic, Segment, paper_mission
+
+
+def _check_derivatives(reference: object, times: np.ndarray, h: float = 1e-4) -> None:
+    w = reference.preview(times)  # type: ignore[attr-defined]
+    ahead = reference.preview(times + h)  # type: ignore[attr-defined]
+    behind = reference.preview(times - h)  # type: ignore[attr-defined]
+    for value, derivative in (
+        ("position_ned_m", "velocity_ned_m_s"),
+        ("velocity_ned_m_s", "acceleration_ned_m_s2"),
+        ("acceleration_ned_m_s2", "jerk_ned_m_s3"),
+    ):
+        numeric = (getattr(ahead, value) - getattr(behind, value)) / (2 * h)
+        np.testing.assert_allclose(getattr(w, derivative), numeric, atol=1e-5)
+
+
+def test_quintic_derivatives_and_boundary_conditions() -> None:
+    start = ReferencePoint(np.array([0.0, 1.0, -0.5]), np.array([0.2, 0.0, 0.0]), np.array([0.0, 0.1, 0.0]))
+    end = ReferencePoint(np.array([1.0, -1.0, -1.0]), np.array([0.0, 0.3, 0.0]))
+    q = Quintic(2.0, 3.0, start, end)
+    _check_derivatives(q, np.linspace(2.1, 4.9, 25))
+    np.testing.assert_allclose(q.sample(2.0).velocity_ned_m_s, start.velocity_ned_m_s, atol=1e-12)
+    np.testing.assert_allclose(q.sample(5.0).position_ned_m, end.position_ned_m, atol=1e-12)
+    np.testing.assert_allclose(q.sample(6.0).position_ned_m, end.position_ned_m + end.velocity_ned_m_s, atol=1e-12)
+
+
+def test_minimum_jerk_is_at_rest_at_both_ends() -> None:
+    q = Quintic.rest_to_rest(0.0, 2.0, np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    for t in (0.0, 2.0):
+        sample = q.sample(t)
+        assert np.allclose(sample.velocity_ned_m_s, 0.0) and np.allclose(sample.acceleration_ned_m_s2, 0.0)
+    assert q.sample(1.0).position_ned_m[0] == pytest.approx(0.5)
+
+
+def test_circle_derivatives() -> None:
+    _check_derivatives(Circle(1.0, np.array([0.0, 0.0, -1.0]), 0.7, 0.9), np.linspace(0.0, 10.0, 31))
+
+
+def test_paper_mission_is_continuous_up_to_acceleration_and_previews_across_phases() -> None:
+    mission = paper_mission(10.0, np.array([0.0, 0.0, 0.0]))
+    names = [s.name for s in mission.segments]
+    assert names[:2] == ["takeoff", "hover"] and "figure8" in names and names[-2:] == ["land", "touchdown"]
+    for a, b in zip(mission.segments, mission.segments[1:], strict=False):
+        left, right = a.reference.sample(a.end_s), b.reference.sample(b.start_s)
+        np.testing.assert_allclose(left.position_ned_m, right.position_ned_m, atol=1e-9, err_msg=f"{a.name}->{b.name}")
+        np.testing.assert_allclose(
+            left.velocity_ned_m_s, right.velocity_ned_m_s, atol=1e-9, err_msg=f"{a.name}->{b.name}"
+        )
+        np.testing.assert_allclose(
+            left.acceleration_ned_m_s2, right.acceleration_ned_m_s2, atol=1e-9, err_msg=f"{a.name}->{b.name}"
+        )
+    boundary = mission.segments[0].end_s
+    window = mission.preview(np.array([boundary - 0.1, boundary + 0.1]))
+    np.testing.assert_allclose(
+        window.position_ned_m[1], mission.segments[1].reference.sample(boundary + 0.1).position_ned_m
+    )
+    assert mission.end_s - 10.0 < 90.0  # the demo's flight fits in well under three minutes
+
+
+def test_missions_refuse_gaps() -> None:
+    hold = Hold(np.zeros(3))
+    with pytest.raises(ValueError, match="starts at"):
+        Mission((Segment("a", 0.0, 1.0, hold), Segment("b", 2.0, 3.0, hold)))

@@ -1,0 +1,158 @@
+"""Every supervisor transition, on a manual clock."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from gateway.supervisor import Observation, Output, State, Supervisor, SupervisorSettings
+
+GOOD = Observation(
+    now=0.0,
+    vehicle_connected=True,
+    vehicle_offboard=False,
+    vehicle_armed=False,
+    vehicle_on_ground=True,
+    mode_confirmed=False,
+    arm_refused=False,
+    mocap_age_s=0.005,
+    estimate_ok=True,
+    inside_geofence=True,
+    mission_phase="",
+)
+
+
+def _obs(now: float, **changes: object) -> Observation:
+    return dataclasses.replace(GOOD, now=now, **changes)  # type: ignore[arg-type]
+
+
+def _flying(phase: str = "takeoff") -> Supervisor:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    sup.command("start")
+    sup.step(_obs(0.1))
+    sup.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
+    sup.step(
+        _obs(
+            1.2,
+            mode_confirmed=True,
+            vehicle_offboard=True,
+            vehicle_armed=True,
+            vehicle_on_ground=True,
+            mission_phase=phase,
+        )
+    )
+    assert sup.state is State.TAKEOFF
+    return sup
+
+
+def _airborne(now: float, **changes: object) -> Observation:
+    base = dict(
+        vehicle_offboard=True, vehicle_armed=True, vehicle_on_ground=False, mode_confirmed=True, mission_phase="figure8"
+    )
+    base.update(changes)
+    return _obs(now, **base)
+
+
+def test_connects_only_with_vehicle_mocap_and_estimate() -> None:
+    sup = Supervisor()
+    assert sup.step(_obs(0.0, vehicle_connected=False)).state is State.DISCONNECTED
+    assert sup.step(_obs(0.1, mocap_age_s=1.0)).state is State.DISCONNECTED
+    assert sup.step(_obs(0.2, estimate_ok=False)).state is State.DISCONNECTED
+    decision = sup.step(_obs(0.3))
+    assert decision.state is State.CONNECTED and decision.output is Output.NOTHING  # no control without a command
+    assert sup.step(_obs(0.4, vehicle_connected=False)).state is State.DISCONNECTED
+
+
+def test_arming_streams_first_then_requests_offboard_then_arms() -> None:
+    sup = Supervisor(SupervisorSettings(stream_before_offboard_s=0.5))
+    sup.step(_obs(0.0))
+    sup.command("start")
+    first = sup.step(_obs(0.1))
+    assert first.state is State.ARMING and first.output is Output.IDLE and not first.request_offboard
+    ask = sup.step(_obs(0.7))
+    assert ask.request_offboard and not ask.request_arm
+    assert not sup.step(_obs(0.8)).request_offboard  # asked once
+    arm = sup.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
+    assert arm.request_arm
+    armed = sup.step(_obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase="takeoff"))
+    assert armed.state is State.TAKEOFF and armed.output is Output.CONTROL
+
+
+@pytest.mark.parametrize(("changes", "reason"), [({"arm_refused": True}, "refused"), ({}, "timed out")])
+def test_arming_failures_return_to_connected(changes: dict[str, object], reason: str) -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    sup.command("start")
+    sup.step(_obs(0.1))
+    now = 0.2 if changes else 6.0
+    assert sup.step(_obs(now, **changes)).state is State.CONNECTED
+    assert reason in sup.reason
+
+
+def test_start_without_fresh_mocap_is_refused() -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    sup.command("start")
+    assert sup.step(_obs(0.1, mocap_age_s=0.5)).state is State.CONNECTED
+    assert "refused" in sup.reason
+
+
+def test_takeoff_tracking_hold_resume_land_landed_and_the_paused_mission_clock() -> None:
+    sup = _flying()
+    assert sup.step(_airborne(2.0)).state is State.TRACKING
+    sup.command("hold")
+    assert sup.step(_airborne(3.0)).state is State.HOLD
+    assert sup.mission_time(5.0) == pytest.approx(3.0)  # held since 3 s
+    sup.command("resume")
+    assert sup.step(_airborne(5.0)).state is State.TRACKING
+    assert sup.mission_time(6.0) == pytest.approx(4.0)
+    assert sup.step(_airborne(7.0, mission_phase="land")).state is State.LANDING
+    assert sup.step(_airborne(8.0, mission_phase="touchdown")).state is State.LANDING
+    landed = sup.step(_airborne(9.0, mission_phase="touchdown", vehicle_on_ground=True))
+    assert landed.state is State.LANDED and landed.output is Output.NOTHING
+
+
+def test_a_land_command_and_a_disarm_while_landing() -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0))
+    sup.command("land")
+    assert sup.step(_airborne(2.5)).state is State.LANDING
+    assert sup.step(_airborne(4.0, vehicle_armed=False)).state is State.LANDED  # PX4's auto-disarm after touchdown
+
+
+@pytest.mark.parametrize("changes", [{"inside_geofence": False}, {"estimate_ok": False}])
+def test_geofence_and_divergence_land(changes: dict[str, object]) -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0))
+    assert sup.step(_airborne(2.1, **changes)).state is State.LANDING
+
+
+def test_short_mocap_gaps_are_flown_through_and_long_ones_descend_level() -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0))
+    assert sup.step(_airborne(2.2, mocap_age_s=0.2)).state is State.TRACKING  # predicted on the model
+    descend = sup.step(_airborne(2.8, mocap_age_s=0.8))
+    assert descend.state is State.DESCENDING and descend.output is Output.DESCEND
+    assert sup.step(_airborne(3.5, mocap_age_s=1.5, vehicle_on_ground=True)).state is State.LANDED
+
+
+def test_a_vehicle_that_leaves_offboard_is_not_fought() -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0))
+    decision = sup.step(_airborne(2.1, vehicle_offboard=False))
+    assert decision.state is State.STOPPED and decision.output is Output.NOTHING
+
+
+def test_estop_kills_and_a_fault_stops_the_stream() -> None:
+    sup = _flying()
+    sup.command("estop")
+    decision = sup.step(_airborne(2.0))
+    assert decision.state is State.STOPPED and decision.request_kill
+    other = _flying()
+    other.fault(2.0, "NaN in the setpoint")
+    assert other.step(_airborne(2.1)).output is Output.NOTHING
+    assert "internal fault" in other.reason
+    with pytest.raises(ValueError, match="unknown command"):
+        other.command("barrel_roll")
