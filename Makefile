@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m tests.support.inprocess_demo
+	$(PY) -m stack.demo
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

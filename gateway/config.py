@@ -1,4 +1,4 @@
-"""Vehicle presets (configs/vehicles/*.toml) into the controller's VehicleParams.
+"""The gateway's config: vehicle presets (configs/vehicles/*.toml) and the process config (gateway.toml).
 
 A preset lists each physical parameter as a table ``[params.<name>]`` with ``value``, ``unit``
 and ``source``. Every parameter must carry all three and the unit must be the one named below,
@@ -12,9 +12,18 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from gateway.control.errors import TuningRejected
+from gateway.control.tuning import preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
+from gateway.core import GatewaySettings
+from gateway.frames import MocapAlignment
+from gateway.ingest import IngestSettings
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 """The project's config tree (next to the package in a source checkout)."""
@@ -121,3 +130,131 @@ def shipped_vehicle(name: str) -> VehicleParams:
 def shipped_vehicle_names() -> list[str]:
     """The names of all shipped vehicle presets."""
     return sorted(p.stem for p in (CONFIG_DIR / "vehicles").glob("*.toml"))
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohSettings:
+    """How the gateway joins Zenoh (multicast scouting off unless asked for)."""
+
+    mode: str = "client"
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    multicast_scouting: bool = False
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GatewayProcessConfig:
+    """The validated gateway config: one vehicle, its body, its link, its mission."""
+
+    file: str
+    vehicle_name: str
+    body: str
+    settings: GatewaySettings
+    local_port: int = 14540
+    bind_host: str = "127.0.0.1"
+    zenoh: ZenohSettings = ZenohSettings()
+    autostart: bool = False
+    exit_when_landed: bool = False
+    status_hz: float = 10.0
+
+
+def _typed(file: str, table: Mapping[str, object], prefix: str, name: str, kind: type, default: object) -> Any:
+    if name not in table:
+        return default
+    value = table[name]
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+        raise ConfigError(file, f"{prefix}.{name}", f"must be {kind.__name__}, got {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(file, f"{prefix}.{name}", "must be finite")
+    return value
+
+
+def _known(file: str, table: object, prefix: str, keys: set[str]) -> Mapping[str, object]:
+    if not isinstance(table, Mapping):
+        raise ConfigError(file, prefix, "must be a table")
+    unknown = sorted(set(table) - keys)
+    if unknown:
+        raise ConfigError(file, f"{prefix}.{unknown[0]}" if prefix else unknown[0], "unknown key (a typo?)")
+    return table
+
+
+def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProcessConfig:
+    """Validate a parsed gateway.toml."""
+    _known(file, doc, "", {"vehicle", "control", "mocap", "mavlink", "zenoh", "mission", "safety"})
+    v = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
+    preset_name = _typed(file, v, "vehicle", "preset", str, "iris")
+    if preset_name not in shipped_vehicle_names():
+        raise ConfigError(
+            file, "vehicle.preset", f"no preset {preset_name!r}; shipped: {', '.join(shipped_vehicle_names())}"
+        )
+    c = _known(file, doc.get("control", {}), "control", {"tuning", "rate_hz"})
+    tuning_name = _typed(file, c, "control", "tuning", str, "default")
+    try:
+        tuning = preset(tuning_name)
+    except KeyError as err:
+        raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
+    rate = _typed(file, c, "control", "rate_hz", float, tuning.rate_hz)
+    tuning = replace(tuning, rate_hz=rate)
+    m = _known(
+        file, doc.get("mocap", {}), "mocap", {"body", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"}
+    )
+    origin = _typed(file, m, "mocap", "origin_ned_m", list, [0.0, 0.0, 0.0])
+    if len(origin) != 3 or not all(isinstance(x, int | float) for x in origin):
+        raise ConfigError(file, "mocap.origin_ned_m", "must be three numbers (m, NED)")
+    ml = _known(file, doc.get("mavlink", {}), "mavlink", {"local_port", "bind_host", "link_latency_s"})
+    z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
+    mode = _typed(file, z, "zenoh", "mode", str, "client")
+    if mode not in ("peer", "client"):
+        raise ConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
+    mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
+    laps = _typed(file, mi, "mission", "laps", int, 2)
+    altitude = _typed(file, mi, "mission", "altitude_m", float, 0.4)
+    if not (1 <= laps <= 20 and 0.2 <= altitude <= 3.0):
+        raise ConfigError(file, "mission", "laps must be 1..20 and altitude_m 0.2..3")
+    try:
+        vehicle = shipped_vehicle(preset_name)
+        settings = GatewaySettings(
+            vehicle=vehicle,
+            tuning=tuning,
+            target_sysid=_typed(file, v, "vehicle", "sysid", int, 1),
+            ingest=IngestSettings(
+                shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
+                stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
+            ),
+            alignment=MocapAlignment(
+                _typed(file, m, "mocap", "yaw_offset_deg", float, 0.0), np.array(origin, dtype=float)
+            ),
+            link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
+            mission_altitude_m=altitude,
+            mission_laps=laps,
+        )
+    except TuningRejected as err:
+        raise ConfigError(file, "control.tuning", str(err)) from None
+    return GatewayProcessConfig(
+        file=file,
+        vehicle_name=_typed(file, v, "vehicle", "name", str, "vehicle1"),
+        body=_typed(file, m, "mocap", "body", str, "vehicle1"),
+        settings=settings,
+        local_port=_typed(file, ml, "mavlink", "local_port", int, 14540),
+        bind_host=_typed(file, ml, "mavlink", "bind_host", str, "127.0.0.1"),
+        zenoh=ZenohSettings(
+            mode,
+            tuple(_typed(file, z, "zenoh", "connect", list, ["tcp/127.0.0.1:7447"])),
+            _typed(file, z, "zenoh", "multicast_scouting", bool, False),
+        ),
+        autostart=_typed(file, mi, "mission", "autostart", bool, False),
+        exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
+    )
+
+
+def load_gateway_config(path: Path) -> GatewayProcessConfig:
+    """Read and validate a gateway config file."""
+    try:
+        with path.open("rb") as f:
+            doc = tomllib.load(f)
+    except OSError as err:
+        raise ConfigError(str(path), "-", f"cannot be read: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(str(path), "-", f"is not valid TOML: {err}") from err
+    return gateway_from_document(doc, str(path))

@@ -248,10 +248,8 @@ def paper_mission(
     exit_point = eight.sample(t)
     add("lead_out", 4.0, Quintic(t, 4.0, exit_point, ReferencePoint(hover, yaw_rad=yaw_rad)))
     add("hover_end", 3.0, Hold(hover, yaw_rad))
-    add("land", 5.0, Quintic.rest_to_rest(t, 5.0, hover, ground + np.array([0.0, 0.0, 0.05]), yaw_rad))
-    add(
-        "touchdown",
-        3.0,
-        Quintic.rest_to_rest(t, 3.0, ground + np.array([0.0, 0.0, 0.05]), ground + np.array([0.0, 0.0, 0.3]), yaw_rad),
-    )
+    above_ground = ground + np.array([0.0, 0.0, -0.03])
+    add("land", 5.0, Quintic.rest_to_rest(t, 5.0, hover, above_ground, yaw_rad))
+    # Touchdown asks for 30 cm below the ground: thrust winds down, PX4 sees the landing and disarms.
+    add("touchdown", 3.0, Quintic.rest_to_rest(t, 3.0, above_ground, ground + np.array([0.0, 0.0, 0.3]), yaw_rad))
     return Mission(tuple(segments))

@@ -1,0 +1,1 @@
+"""What touches the OS for the gateway: the UDP socket, Zenoh, signals, the flight-log file."""

@@ -1,0 +1,37 @@
+"""`make demo`'s stack as real processes on loopback: the mission completes and the summary holds
+what the README promises. Uses PX4 SITL's default ports (14540/14580) and Zenoh's 7447."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.support.processes import ROOT
+
+
+@pytest.mark.slow
+def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((tmp_path / "latest" / "summary.json").read_text())
+    assert summary["mission_completed"] is True
+    phases = summary["phases"]
+    assert {"takeoff", "hover", "step", "figure8", "land"} <= set(phases)
+    for row in phases.values():
+        assert set(row) == {"rms_m", "max_m", "samples"} and row["samples"] > 0
+    assert phases["figure8"]["rms_m"] < 0.02  # against the simulator's ground truth
+    assert 0 < summary["setpoints_delivered"] < summary["setpoints_sent"]  # the radio drops some
+    assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["p99"] < 100
+    assert (tmp_path / "latest" / "flight.jsonl").exists()
+    assert (tmp_path / "latest" / "fig4.png").exists()
