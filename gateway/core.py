@@ -220,9 +220,12 @@ class GatewayCore:
             )
             self._reference = self._mission
             self.controller.reset(thrust_n=0.0)
+        elif decision.state is State.ENGAGING:
+            self._reference = Hold(here, yaw)
+            self.controller.reset()  # from hover thrust: the vehicle is hovering under PX4's own control
         elif decision.state is State.HOLD:
             self._reference = Hold(here, yaw)
-        elif decision.state is State.TRACKING and previous is State.HOLD:
+        elif decision.state is State.TRACKING and previous is State.HOLD and self._mission is not None:
             self._reference = self._mission
         elif decision.state is State.LANDING and not (
             self._mission and self._mission.segment_at(mission_now).name in ("land", "touchdown")

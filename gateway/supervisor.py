@@ -12,6 +12,9 @@ Theory of operation (docs/gateway.md draws it):
   any flying state --mocap stale > descend_after_s--> DESCENDING (level, below-hover thrust)
   any armed state  --vehicle leaves OFFBOARD (its failsafe or a pilot)--> STOPPED
   any state        --estop--> STOPPED (kill); --internal fault--> STOPPED (stream stops)
+  CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway)-->
+                 ENGAGING: stream a hold at the present position from hover thrust (no thrust
+                 jump), request OFFBOARD, and once it is confirmed -> HOLD (5 s timeout: STOPPED)
 
 What it never does: keep streaming a stale setpoint (STOPPED and LANDED send nothing, so PX4's
 own failsafe takes over), fight a vehicle that left OFFBOARD, take control without a command.
@@ -29,6 +32,7 @@ class State(Enum):
     DISCONNECTED = "disconnected"
     CONNECTED = "connected"
     ARMING = "arming"
+    ENGAGING = "engaging"
     TAKEOFF = "takeoff"
     TRACKING = "tracking"
     HOLD = "hold"
@@ -50,6 +54,7 @@ class Output(Enum):
 FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
 STREAMING = {
     State.ARMING: Output.IDLE,
+    State.ENGAGING: Output.CONTROL,
     State.TAKEOFF: Output.CONTROL,
     State.TRACKING: Output.CONTROL,
     State.HOLD: Output.CONTROL,
@@ -149,14 +154,23 @@ class Supervisor:
         if self.state is State.DISCONNECTED:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._go(State.CONNECTED, now, "vehicle and mocap up")
+        elif self.state in (State.CONNECTED, State.STOPPED) and "start" in commands:
+            if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
+                self.reason = "start refused: no vehicle or no fresh mocap estimate"
+            elif o.vehicle_armed and not o.vehicle_on_ground:
+                self._go(State.ENGAGING, now, "start: taking over a flying vehicle")
+            elif not o.vehicle_armed:
+                self._go(State.ARMING, now, "start")
+            else:
+                self.reason = "start refused: the vehicle is armed on the ground under another controller"
         elif self.state is State.CONNECTED:
             if not o.vehicle_connected:
                 self._go(State.DISCONNECTED, now, "vehicle silent")
-            elif "start" in commands:
-                if o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
-                    self._go(State.ARMING, now, "start")
-                else:
-                    self.reason = "start refused: no fresh mocap estimate"
+        elif self.state is State.ENGAGING:
+            if o.vehicle_offboard and o.mode_confirmed:
+                self._go(State.HOLD, now, "engaged in OFFBOARD")
+            elif now - self.entered_s > s.arming_timeout_s or not o.vehicle_armed:
+                self._go(State.STOPPED, now, "engaging failed: OFFBOARD not confirmed")
         elif self.state is State.ARMING:
             self._arming(o)
         elif self.state in FLYING:
@@ -164,6 +178,12 @@ class Supervisor:
         elif self.state is State.DESCENDING and (o.vehicle_on_ground or not o.vehicle_armed):
             self._go(State.LANDED, now, "descended without mocap")
         request_offboard = request_arm = False
+        if (
+            self.state is State.ENGAGING
+            and now - self.entered_s >= s.stream_before_offboard_s
+            and not self._offboard_requested
+        ):
+            request_offboard = self._offboard_requested = True
         if self.state is State.ARMING:
             if now - self.entered_s >= s.stream_before_offboard_s and not self._offboard_requested:
                 request_offboard = self._offboard_requested = True

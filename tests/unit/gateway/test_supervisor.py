@@ -156,3 +156,34 @@ def test_estop_kills_and_a_fault_stops_the_stream() -> None:
     assert "internal fault" in other.reason
     with pytest.raises(ValueError, match="unknown command"):
         other.command("barrel_roll")
+
+
+def test_start_on_a_flying_vehicle_engages_from_a_hold_and_never_arms() -> None:
+    sup = Supervisor()
+    flying = {"vehicle_armed": True, "vehicle_on_ground": False}
+    sup.step(_obs(0.0, **flying))
+    assert sup.state is State.CONNECTED
+    assert sup.step(_obs(0.1, **flying)).output is Output.NOTHING  # nothing without a command
+    sup.command("start")
+    first = sup.step(_obs(0.2, **flying))
+    assert first.state is State.ENGAGING and first.output is Output.CONTROL and not first.request_arm
+    assert sup.step(_obs(0.8, **flying)).request_offboard
+    held = sup.step(_obs(1.5, vehicle_offboard=True, mode_confirmed=True, **flying))
+    assert held.state is State.HOLD and not held.request_arm
+
+
+def test_engaging_gives_up_if_offboard_is_not_confirmed() -> None:
+    sup = Supervisor()
+    flying = {"vehicle_armed": True, "vehicle_on_ground": False}
+    sup.step(_obs(0.0, **flying))
+    sup.command("start")
+    sup.step(_obs(0.1, **flying))
+    assert sup.step(_obs(6.0, **flying)).state is State.STOPPED
+
+
+def test_start_is_refused_for_a_vehicle_armed_on_the_ground_by_someone_else() -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0, vehicle_armed=True))
+    sup.command("start")
+    assert sup.step(_obs(0.1, vehicle_armed=True)).state is State.CONNECTED
+    assert "another controller" in sup.reason
