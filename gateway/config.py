@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from gateway.control.errors import TuningRejected
-from gateway.control.tuning import preset
+from gateway.control.tuning import design, preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
 from gateway.core import GatewaySettings
 from gateway.frames import MocapAlignment
@@ -149,6 +149,7 @@ class GatewayProcessConfig:
     vehicle_name: str
     body: str
     settings: GatewaySettings
+    pose_key: str = "mocap/vehicle1/pose"
     local_port: int = 14540
     bind_host: str = "127.0.0.1"
     zenoh: ZenohSettings = ZenohSettings()
@@ -196,13 +197,20 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
     rate = _typed(file, c, "control", "rate_hz", float, tuning.rate_hz)
     tuning = replace(tuning, rate_hz=rate)
-    m = _known(
-        file, doc.get("mocap", {}), "mocap", {"body", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"}
-    )
+    mocap_keys = {"body", "key", "default_frame", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"}
+    m = _known(file, doc.get("mocap", {}), "mocap", mocap_keys)
     origin = _typed(file, m, "mocap", "origin_ned_m", list, [0.0, 0.0, 0.0])
     if len(origin) != 3 or not all(isinstance(x, int | float) for x in origin):
         raise ConfigError(file, "mocap.origin_ned_m", "must be three numbers (m, NED)")
-    ml = _known(file, doc.get("mavlink", {}), "mavlink", {"local_port", "bind_host", "link_latency_s"})
+    ml = _known(
+        file, doc.get("mavlink", {}), "mavlink", {"local_port", "bind_host", "link_latency_s", "signing_key_file"}
+    )
+    key_file = _typed(file, ml, "mavlink", "signing_key_file", str, "")
+    signing_key = _signing_key(file, Path(file).parent / key_file) if key_file else None
+    frames = {"ned": 0, "z_up": 1, "y_up": 2}
+    default_frame = _typed(file, m, "mocap", "default_frame", str, "z_up")
+    if default_frame not in frames:
+        raise ConfigError(file, "mocap.default_frame", f"must be one of {', '.join(frames)}, got {default_frame!r}")
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
     mode = _typed(file, z, "zenoh", "mode", str, "client")
     if mode not in ("peer", "client"):
@@ -221,6 +229,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             ingest=IngestSettings(
                 shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
                 stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
+                default_frame_id=frames[default_frame],
             ),
             alignment=MocapAlignment(
                 _typed(file, m, "mocap", "yaw_offset_deg", float, 0.0), np.array(origin, dtype=float)
@@ -228,13 +237,17 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
             mission_altitude_m=altitude,
             mission_laps=laps,
+            signing_key=signing_key,
         )
+        design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
     except TuningRejected as err:
         raise ConfigError(file, "control.tuning", str(err)) from None
+    body = _typed(file, m, "mocap", "body", str, "vehicle1")
     return GatewayProcessConfig(
         file=file,
         vehicle_name=_typed(file, v, "vehicle", "name", str, "vehicle1"),
-        body=_typed(file, m, "mocap", "body", str, "vehicle1"),
+        body=body,
+        pose_key=_typed(file, m, "mocap", "key", str, f"mocap/{body}/pose"),
         settings=settings,
         local_port=_typed(file, ml, "mavlink", "local_port", int, 14540),
         bind_host=_typed(file, ml, "mavlink", "bind_host", str, "127.0.0.1"),
@@ -246,6 +259,19 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         autostart=_typed(file, mi, "mission", "autostart", bool, False),
         exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
     )
+
+
+def _signing_key(file: str, path: Path) -> bytes:
+    """PX4's key file layout: a 32-byte key and a little-endian uint64 timestamp (40 bytes)."""
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(file, "mavlink.signing_key_file", f"{path} cannot be read: {err.strerror}") from None
+    if len(data) != 40 or not any(data[:32]):
+        raise ConfigError(
+            file, "mavlink.signing_key_file", f"{path} must hold a non-zero 32-byte key and 8 bytes of timestamp"
+        )
+    return data[:32]
 
 
 def load_gateway_config(path: Path) -> GatewayProcessConfig:

@@ -54,6 +54,7 @@ class GatewaySettings:
     descend_thrust_fraction: float = 0.92
     mission_altitude_m: float = 0.4
     mission_laps: int = 2
+    signing_key: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -94,12 +95,14 @@ class TickRecord:
 class GatewayCore:
     """One vehicle (see the module docstring)."""
 
-    def __init__(self, settings: GatewaySettings, now: float) -> None:
+    def __init__(self, settings: GatewaySettings, now: float, signing_clock_10us: int = 0) -> None:
         self.settings = settings
         self.controller = Controller(settings.vehicle, settings.tuning)
         self.ingest = PoseIngest(settings.ingest, settings.alignment)
         self.estimator = PoseEstimator(settings.estimator)
-        self.session = MavlinkSession(settings.target_sysid, now)
+        self.session = MavlinkSession(
+            settings.target_sysid, now, signing_key=settings.signing_key, signing_clock_10us=signing_clock_10us
+        )
         self.supervisor = Supervisor(settings.supervisor)
         self.counters: Counter[str] = Counter()
         self.log: list[TickRecord] = []

@@ -16,6 +16,8 @@ Theory of operation.
     reported mode changes.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
+  * Signing (optional, a 32-byte key): every frame out is signed; only signed frames are taken in,
+    except heartbeats (PX4 also sends those unsigned to unprovisioned peers).
   * What it never does: raise on bad bytes (counted), act on frames from other systems.
 """
 
@@ -128,12 +130,26 @@ class _Sink:
 class MavlinkSession:
     """One vehicle's session (see the module docstring)."""
 
-    def __init__(self, target_sysid: int, now: float, own_sysid: int = 200, own_compid: int = 191) -> None:
+    def __init__(
+        self,
+        target_sysid: int,
+        now: float,
+        own_sysid: int = 200,
+        own_compid: int = 191,
+        signing_key: bytes | None = None,
+        signing_clock_10us: int = 0,
+    ) -> None:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
         self.target_sysid = target_sysid
         self._codec = mav.MAVLink(_Sink(), srcSystem=own_sysid, srcComponent=own_compid)
         self._codec.robust_parsing = True
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ValueError(f"a MAVLink signing key is 32 bytes, got {len(signing_key)}")
+            s = self._codec.signing
+            s.secret_key, s.sign_outgoing, s.timestamp = signing_key, True, signing_clock_10us
+            s.allow_unsigned_callback = lambda _mav, msg_id: msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT
         self._boot_s = now
         self._out: list[bytes] = []
         self._events: deque[Event] = deque()

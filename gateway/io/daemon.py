@@ -16,6 +16,7 @@ import contextlib
 import json
 import logging
 import signal
+import time
 from pathlib import Path
 from typing import Any, cast
 
@@ -26,6 +27,7 @@ from gateway.core import GatewayCore
 from gateway.supervisor import State
 
 log = logging.getLogger("gateway")
+MAVLINK_EPOCH_S = 1_420_070_400  # MAVLink 2 signing timestamps count 10 us from 2015-01-01 UTC
 SIGTERM_LANDING_LIMIT_S = 20.0
 
 
@@ -60,7 +62,7 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     wake = asyncio.Event()
-    core = GatewayCore(config.settings, loop.time())
+    core = GatewayCore(config.settings, loop.time(), int((time.time() - MAVLINK_EPOCH_S) * 1e5))
     landing_since: list[float] = []
 
     def on_sigterm() -> None:
@@ -103,7 +105,7 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
         query.reply(query.key_expr, json.dumps(reply))
 
     prefix = f"gateway/{config.vehicle_name}"
-    session.declare_subscriber(f"mocap/{config.body}/pose", on_pose)
+    session.declare_subscriber(config.pose_key, on_pose)
     status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
     session.declare_queryable(f"{prefix}/cmd", on_command)
     token = session.liveliness().declare_token(f"{prefix}/alive")

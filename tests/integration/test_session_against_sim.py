@@ -114,3 +114,19 @@ def test_garbage_and_other_systems_are_counted_not_raised() -> None:
         session.receive_datagram(data, 0.0)
     assert session.counters["bad_frames"] >= 1 and session.counters["other_systems"] == 1
     assert session.next_event() is None
+
+
+def test_a_signed_session_flies_a_signed_vehicle() -> None:
+    key = bytes(range(32))
+    clock = 60_000_000_000
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
+    loop = Loop()
+    loop.sim = Simulation([spec], SimSettings(signing_key=key), 0.0, signing_clock_10us=lambda: clock)
+    loop.session = MavlinkSession(1, 0.0, signing_key=key, signing_clock_10us=clock + 1)
+    loop.run(1.2)
+    loop.thrust = 0.3
+    loop.run(0.5)
+    loop.session.request_mode(*OFFBOARD, loop.t)
+    loop.run(1.2)
+    assert ModeConfirmed(*OFFBOARD) in loop.events
+    assert loop.sim.vehicles[0].endpoint.counters["rejected_unsigned"] == 0

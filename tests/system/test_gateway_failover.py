@@ -7,6 +7,8 @@ import itertools
 import json
 import signal
 import struct
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -16,7 +18,7 @@ import pytest
 import zenoh
 from pymavlink import mavutil
 
-from tests.support.processes import free_tcp_port, free_udp_ports, started, zenoh_client
+from tests.support.processes import ROOT, free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
 OFFBOARD = 6 << 16
@@ -132,10 +134,15 @@ def test_killed_gateway_leaves_px4_to_its_failsafe_and_a_restarted_one_engages_o
                     ).read_text()
                     time.sleep(2.0)
                     untouched = [m for t, m in watch.beats if t > time.monotonic() - 1.5]
+                    status = subprocess.run(
+                        [sys.executable, "-m", "gateway.cli", "status", "--connect", endpoint],
+                        cwd=ROOT, capture_output=True, text=True, timeout=30, check=False,
+                    )  # fmt: skip
                     engage_at = time.monotonic()
-                    replies = list(
-                        session.get("gateway/vehicle1/cmd", payload=json.dumps({"command": "start"}), timeout=3.0)
-                    )
+                    start = subprocess.run(
+                        [sys.executable, "-m", "gateway.cli", "start", "--connect", endpoint],
+                        cwd=ROOT, capture_output=True, text=True, timeout=30, check=False,
+                    )  # fmt: skip
                     assert watch.wait_for(lambda: watch.state() == "hold", 10.0), (
                         tmp_path / "gateway_b.log"
                     ).read_text()
@@ -146,7 +153,8 @@ def test_killed_gateway_leaves_px4_to_its_failsafe_and_a_restarted_one_engages_o
             session.close()
     assert 0.8 < left - killed_at < 2.3  # COM_OF_LOSS_T = 1 s, then the next 1 Hz heartbeat
     assert untouched and all(m == HOLD for m in untouched)  # connected, yet commanding nothing
-    assert replies and replies[0].ok is not None
+    assert status.returncode == 0 and json.loads(status.stdout)["state"] == "connected", status.stderr
+    assert start.returncode == 0 and json.loads(start.stdout) == {"accepted": "start"}, start.stderr
     assert offboard_again and all(m == OFFBOARD for m in offboard_again)
     around = [f for t, f in watch.thrust if engage_at - 1.0 < t < engage_at + 4.0]
     steps = [abs(b - a) for a, b in itertools.pairwise(around)]

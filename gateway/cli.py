@@ -1,0 +1,71 @@
+"""``python -m gateway.cli COMMAND``: operate a running gateway over Zenoh.
+
+Commands: start, hold, resume, land, estop (sent to ``gateway/<vehicle>/cmd``), and status
+(prints the next sample of ``gateway/<vehicle>/status``). Exit code 0 on an accepted command or
+a status received, 1 when the gateway answered with an error, 2 when nothing answered.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+
+import zenoh
+
+COMMANDS = ("start", "hold", "resume", "land", "estop")
+
+
+def _session(endpoint: str) -> zenoh.Session:
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    return zenoh.open(config)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Send one command or print one status."""
+    parser = argparse.ArgumentParser(prog="python -m gateway.cli", description=__doc__)
+    parser.add_argument("command", choices=(*COMMANDS, "status"))
+    parser.add_argument("--vehicle", default="vehicle1")
+    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="a Zenoh router endpoint")
+    parser.add_argument("--timeout", type=float, default=3.0)
+    args = parser.parse_args(argv)
+    try:
+        session = _session(args.connect)
+    except zenoh.ZError as err:
+        print(f"gateway.cli: cannot reach Zenoh at {args.connect}: {err}", file=sys.stderr)
+        return 2
+    try:
+        if args.command == "status":
+            got = threading.Event()
+            text: list[str] = []
+
+            def on_status(sample: zenoh.Sample) -> None:
+                if not got.is_set():
+                    text.append(sample.payload.to_bytes().decode())
+                    got.set()
+
+            session.declare_subscriber(f"gateway/{args.vehicle}/status", on_status)
+            if not got.wait(args.timeout):
+                print(f"gateway.cli: no status from {args.vehicle} within {args.timeout:g} s", file=sys.stderr)
+                return 2
+            print(json.dumps(json.loads(text[0]), indent=2))
+            return 0
+        for reply in session.get(
+            f"gateway/{args.vehicle}/cmd", payload=json.dumps({"command": args.command}), timeout=args.timeout
+        ):
+            if reply.ok is not None:
+                answer = json.loads(reply.ok.payload.to_bytes())
+                print(json.dumps(answer))
+                return 0 if "accepted" in answer else 1
+        print(f"gateway.cli: no gateway for {args.vehicle} answered", file=sys.stderr)
+        return 2
+    finally:
+        session.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
