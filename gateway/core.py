@@ -172,11 +172,9 @@ class GatewayCore:
     def _observation(self, now: float) -> Observation:
         s = self.settings
         pose_age = now - self._last_pose.capture_s if self._last_pose is not None else float("inf")
-        estimate = self.estimator.predict(now)
-        inside = estimate is None or bool(
-            np.all(estimate.position_ned_m >= s.geofence_min_ned_m)
-            and np.all(estimate.position_ned_m <= s.geofence_max_ned_m)
-        )
+        # The fence is judged on measured positions: an extrapolation through a mocap gap is not evidence.
+        last = self._last_pose.position_ned_m if self._last_pose is not None else None
+        inside = last is None or bool(np.all(last >= s.geofence_min_ned_m) and np.all(last <= s.geofence_max_ned_m))
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
         return Observation(
             now=now,

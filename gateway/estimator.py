@@ -24,6 +24,10 @@ from gateway.control.controller import Estimate
 from gateway.control.rotations import FloatArray
 from gateway.ingest import Measurement
 
+MAX_MODEL_EXTRAPOLATION_S = 0.25
+"""Beyond this the prediction coasts at constant velocity: the expected acceleration is the
+controller's own, and feeding it back for long would let the estimate chase itself."""
+
 CHI2_3DOF_999 = 16.27
 """99.9% quantile of chi-square with 3 degrees of freedom."""
 
@@ -130,5 +134,6 @@ class PoseEstimator:
         if self._x is None:
             return None
         dt = t - self._t
-        position = self._x[0] + self._x[1] * dt + 0.5 * self._accel * dt * dt
-        return Estimate(position, self._x[1] + self._accel * dt, self._q.copy())
+        lead = min(dt, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
+        position = self._x[0] + self._x[1] * dt + self._accel * lead * (dt - 0.5 * lead)
+        return Estimate(position, self._x[1] + self._accel * lead, self._q.copy())

@@ -4,9 +4,9 @@ Starts a Zenoh router, vehicle_sim (configs/sim/demo.toml: the paper's 16 Hz rad
 and 20 ms latency), the simulated mocap source and the gateway, which flies take-off, hover,
 step, the figure-8 twice, hover and landing. Meanwhile it records the simulator's ground truth.
 Then it prints a table per phase (RMS and max position error against the truth), link and mocap
-statistics and pose-to-setpoint latency, writes runs/<timestamp>/ (flight log, summary.json, a
-Fig. 4-style plot when matplotlib is installed) and runs/latest, stops every process by PID, and
-exits 0 only if the mission completed.
+statistics and pose-to-setpoint latency, writes runs/<timestamp>/ (flight log, truth, summary.json,
+the Fig. 4-style plot of ``python -m gateway.plot``) and runs/latest, stops every process by PID,
+and exits 0 only if the mission completed.
 """
 
 from __future__ import annotations
@@ -77,6 +77,12 @@ class _Truth:
             self.times.append(values[4] * 1e-9)
             self.positions.append((values[5], values[6], values[7]))
 
+    def dump(self, path: Path) -> None:
+        """Write the truth as JSON Lines {"t": s, "p": [x, y, z]} (what gateway.plot reads)."""
+        with self._lock, path.open("w") as f:
+            for t, p in zip(self.times, self.positions, strict=True):
+                f.write(json.dumps({"t": t, "p": list(p)}) + "\n")
+
     def at(self, t: float) -> np.ndarray | None:
         with self._lock:
             i = bisect.bisect_left(self.times, t)
@@ -105,43 +111,6 @@ def _phase_table(flight: list[dict[str, Any]], truth: _Truth) -> dict[str, dict[
         phase: {"rms_m": float(np.sqrt(np.mean(np.square(e)))), "max_m": float(np.max(e)), "samples": len(e)}
         for phase, e in errors.items()
     }
-
-
-def _plot(flight: list[dict[str, Any]], truth: _Truth, path: Path) -> bool:
-    try:
-        import matplotlib  # noqa: PLC0415 - optional: only the plot needs it
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt  # noqa: PLC0415
-    except ImportError:
-        return False
-    rows = [r for r in flight if r["reference"] is not None and truth.at(r["t"]) is not None]
-    if not rows:
-        return False
-    t = np.array([r["t"] for r in rows])
-    t -= t[0]
-    ref = np.array([r["reference"] for r in rows])
-    true = np.array([truth.at(r["t"]) for r in rows])
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
-    for i, (ax, name) in enumerate(zip(axes.flat[:3], ("x (north, m)", "y (east, m)", "z (down, m)"), strict=True)):
-        ax.plot(t, true[:, i], label="true")
-        ax.plot(t, ref[:, i], "--", label="reference")
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel(name)
-        ax.legend(loc="best")
-    eight = [i for i, r in enumerate(rows) if r["phase"] == "figure8"]
-    ax = axes.flat[3]
-    ax.plot(true[eight, 1], true[eight, 0], label="true")
-    ax.plot(ref[eight, 1], ref[eight, 0], "--", label="reference")
-    ax.set_xlabel("y (east, m)")
-    ax.set_ylabel("x (north, m)")
-    ax.set_title("figure-8")
-    ax.axis("equal")
-    ax.legend(loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -206,7 +175,11 @@ def main(argv: list[str] | None = None) -> int:
             "transitions": transitions,
         }
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        plotted = _plot(flight, truth, run_dir / "fig4.png")
+        truth.dump(run_dir / "truth.jsonl")
+        plot = subprocess.run(
+            [sys.executable, "-m", "gateway.plot", str(run_dir)], cwd=ROOT, capture_output=True, text=True, check=False
+        )
+        plotted = plot.returncode == 0
     finally:
         for process in reversed(processes):
             _stop(process)
@@ -226,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             f"(radio: {up.get('dropped_rate', 0)} over 16 Hz, {up.get('dropped_loss', 0)} lost); "
             f"pose-to-setpoint latency p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms"
         )
-        print(f"plot: {run_dir / 'fig4.png'}" if plotted else "plot: matplotlib not installed, skipped")
+        print(f"plot: {run_dir / 'fig4.png'}" if plotted else f"plot: skipped ({plot.stderr.strip()})")
     print(f"mission {'completed' if completed else 'FAILED'}; everything in {run_dir}")
     return 0 if completed else 1
 
