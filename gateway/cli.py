@@ -1,6 +1,7 @@
 """``python -m gateway.cli COMMAND``: operate a running gateway over Zenoh.
 
-Commands: start, hold, resume, land, estop (sent to ``gateway/<vehicle>/cmd``), and status
+Commands: start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
+figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``), and status
 (prints the next sample of ``gateway/<vehicle>/status``). Exit code 0 on an accepted command or
 a status received, 1 when the gateway answered with an error, 2 when nothing answered.
 """
@@ -14,7 +15,7 @@ import threading
 
 import zenoh
 
-COMMANDS = ("start", "hold", "resume", "land", "estop")
+COMMANDS = ("start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
 
 
 def _session(endpoint: str) -> zenoh.Session:
@@ -29,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     """Send one command or print one status."""
     parser = argparse.ArgumentParser(prog="python -m gateway.cli", description=__doc__)
     parser.add_argument("command", choices=(*COMMANDS, "status"))
+    parser.add_argument("args", nargs="*", help="goto: x y z (NED, m); trajectory: figure8 | circle")
+    parser.add_argument("--speed", type=float, help="goto: average m/s (0.5); trajectory: speed factor (1)")
+    parser.add_argument("--laps", type=int, default=1, help="trajectory laps")
     parser.add_argument("--vehicle", default="vehicle1")
     parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="a Zenoh router endpoint")
     parser.add_argument("--timeout", type=float, default=3.0)
@@ -54,9 +58,15 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
             print(json.dumps(json.loads(text[0]), indent=2))
             return 0
-        for reply in session.get(
-            f"gateway/{args.vehicle}/cmd", payload=json.dumps({"command": args.command}), timeout=args.timeout
-        ):
+        request: dict[str, object] = {"command": args.command}
+        if args.command == "goto":
+            if len(args.args) != 3:
+                print("gateway.cli: goto needs x y z (NED metres)", file=sys.stderr)
+                return 2
+            request.update(position_ned_m=[float(v) for v in args.args], speed_m_s=args.speed or 0.5)
+        elif args.command == "trajectory":
+            request.update(name=args.args[0] if args.args else "figure8", laps=args.laps, speed=args.speed or 1.0)
+        for reply in session.get(f"gateway/{args.vehicle}/cmd", payload=json.dumps(request), timeout=args.timeout):
             if reply.ok is not None:
                 answer = json.loads(reply.ok.payload.to_bytes())
                 print(json.dumps(answer))

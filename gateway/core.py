@@ -10,6 +10,7 @@ act: now + link latency + half the hold interval.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,7 +31,7 @@ from gateway.estimator import EstimatorSettings, PoseEstimator
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.mavlink_session import OFFBOARD, ArmedChanged, CommandAcked, MavlinkSession, ModeChanged, ModeConfirmed
-from gateway.references import Hold, Mission, Quintic, paper_mission
+from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import Decision, Observation, Output, State, Supervisor, SupervisorSettings
 
 ON_GROUND = 1
@@ -114,6 +115,7 @@ class GatewayCore:
         self._reference: Reference | None = None
         self._mission: Mission | None = None
         self._state = State.DISCONNECTED
+        self._pending: tuple[str, dict[str, Any]] | None = None
         self.last_sent_capture_s: float | None = None
         self._last_rates = np.zeros(3)
 
@@ -134,8 +136,16 @@ class GatewayCore:
         self.session.receive_datagram(data, now)
         self._drain_session_events()
 
-    def command(self, name: str) -> None:
-        """An operator command (start, hold, resume, land, estop)."""
+    def command(self, name: str, args: Mapping[str, Any] | None = None) -> None:
+        """An operator command: start (or takeoff), hold, resume, land, estop, and
+        goto {"position_ned_m": [x, y, z], "speed_m_s": 0.5} or trajectory {"name": "figure8" |
+        "circle", "laps": 1, "speed": 1.0}. Bad arguments raise ValueError naming them."""
+        args = dict(args or {})
+        if name == "takeoff":
+            name = "start"
+        if name in ("goto", "trajectory"):
+            self._pending = (name, _checked(name, args))
+            name = "track"
         self.supervisor.command(name)
 
     # -- outputs --------------------------------------------------------------------------------
@@ -196,6 +206,9 @@ class GatewayCore:
             decision = self.supervisor.step(self._observation(now))
             self._arm_refused = False
             self._on_transition(decision, now)
+            if self._pending is not None and decision.state is State.TRACKING and decision.reason == "track":
+                self._follow(*self._pending, now)
+                self._pending = None
             self._act(decision, now)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
             self.counters["internal_faults"] += 1
@@ -233,6 +246,21 @@ class GatewayCore:
         ):
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
+
+    def _follow(self, name: str, args: dict[str, Any], now: float) -> None:
+        """Replace the mission with a goto or a trajectory from where the vehicle is."""
+        estimate = self.estimator.predict(now)
+        if estimate is None:
+            return
+        here = estimate.position_ned_m
+        yaw = float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
+        t = self.supervisor.mission_time(now)
+        if name == "goto":
+            self._mission = goto_mission(t, here, np.array(args["position_ned_m"], dtype=float), args["speed_m_s"], yaw)
+        else:
+            self._mission = trajectory_mission(t, here, args["name"], args["laps"], args["speed"], yaw)
+        self._reference = self._mission
+        self.counters[f"command:{name}"] += 1
 
     def _act(self, decision: Decision, now: float) -> None:
         if decision.request_offboard:
@@ -326,3 +354,28 @@ class GatewayCore:
             "estimator": dict(self.estimator.counters),
             "link": dict(self.session.counters),
         }
+
+
+def _checked(name: str, args: dict[str, Any]) -> dict[str, Any]:
+    """Validate goto/trajectory arguments, filling defaults; ValueError says which one is wrong."""
+    if name == "goto":
+        p = args.get("position_ned_m")
+        if not (
+            isinstance(p, list | tuple)
+            and len(p) == 3
+            and all(isinstance(c, int | float) and np.isfinite(c) for c in p)
+        ):
+            raise ValueError(f"goto needs position_ned_m as three finite numbers, got {p!r}")
+        speed = args.get("speed_m_s", 0.5)
+        if not (isinstance(speed, int | float) and 0.05 <= speed <= 3.0):
+            raise ValueError(f"goto speed_m_s must lie in 0.05..3, got {speed!r}")
+        return {"position_ned_m": [float(c) for c in p], "speed_m_s": float(speed)}
+    kind = args.get("name", "figure8")
+    laps, speed = args.get("laps", 1), args.get("speed", 1.0)
+    if kind not in ("figure8", "circle"):
+        raise ValueError(f"trajectory name must be figure8 or circle, got {kind!r}")
+    if not (isinstance(laps, int) and 1 <= laps <= 20):
+        raise ValueError(f"trajectory laps must be 1..20, got {laps!r}")
+    if not (isinstance(speed, int | float) and 0.1 <= speed <= 4.0):
+        raise ValueError(f"trajectory speed must lie in 0.1..4, got {speed!r}")
+    return {"name": kind, "laps": laps, "speed": float(speed)}

@@ -16,7 +16,17 @@ import numpy as np
 from gateway.control.rotations import FloatArray
 from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, ReferenceWindow
 
-__all__ = ["Circle", "FigureEight", "Hold", "Mission", "Quintic", "Segment", "paper_mission"]
+__all__ = [
+    "Circle",
+    "FigureEight",
+    "Hold",
+    "Mission",
+    "Quintic",
+    "Segment",
+    "goto_mission",
+    "paper_mission",
+    "trajectory_mission",
+]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -214,6 +224,64 @@ class Mission:
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant."""
         return self.segment_at(t).reference.sample(t)
+
+
+def goto_mission(
+    t0_s: float, start_ned_m: FloatArray, target_ned_m: FloatArray, speed_m_s: float, yaw_rad: float
+) -> Mission:
+    """A minimum-jerk move to ``target_ned_m`` whose average speed is ``speed_m_s``, then a hold there."""
+    if not speed_m_s > 0:
+        raise ValueError(f"speed_m_s must be positive, got {speed_m_s}")
+    distance = float(np.linalg.norm(np.asarray(target_ned_m) - np.asarray(start_ned_m)))
+    duration = max(1.0, distance / speed_m_s)
+    move = Quintic.rest_to_rest(
+        t0_s, duration, np.asarray(start_ned_m, float), np.asarray(target_ned_m, float), yaw_rad
+    )
+    end = t0_s + duration
+    return Mission(
+        (
+            Segment("goto", t0_s, end, move),
+            Segment("hold", end, end + 1e9, Hold(np.asarray(target_ned_m, float), yaw_rad)),
+        )
+    )
+
+
+def trajectory_mission(
+    t0_s: float, start_ned_m: FloatArray, name: str, laps: int, speed: float, yaw_rad: float
+) -> Mission:
+    """Fly ``name`` ('figure8' or 'circle') centred on the start point: a quintic lead-in onto it at
+    its own velocity and acceleration, ``laps`` laps, a lead-out to rest at the centre, a hold."""
+    center = np.asarray(start_ned_m, dtype=float)
+    lead = 4.0
+    reference: FigureEight | Circle
+    if name == "figure8":
+        reference = FigureEight(t0_s=t0_s + lead, center_ned_m=center, speed=speed, yaw_rad=yaw_rad)
+        period = reference.period_s
+    elif name == "circle":
+        omega = 0.5 * speed
+        reference = Circle(t0_s + lead, center, 0.5, omega)
+        period = 2 * math.pi / omega
+    else:
+        raise ValueError(f"unknown trajectory {name!r}; known: figure8, circle")
+    if not 1 <= laps <= 20:
+        raise ValueError(f"laps must be 1..20, got {laps}")
+    t1 = t0_s + lead
+    t2 = t1 + laps * period
+    return Mission(
+        (
+            Segment(
+                "lead_in", t0_s, t1, Quintic(t0_s, lead, ReferencePoint(center, yaw_rad=yaw_rad), reference.sample(t1))
+            ),
+            Segment(name, t1, t2, reference),
+            Segment(
+                "lead_out",
+                t2,
+                t2 + lead,
+                Quintic(t2, lead, reference.sample(t2), ReferencePoint(center, yaw_rad=yaw_rad)),
+            ),
+            Segment("hold", t2 + lead, t2 + lead + 1e9, Hold(center, yaw_rad)),
+        )
+    )
 
 
 def paper_mission(

@@ -7,6 +7,7 @@ Theory of operation (docs/gateway.md draws it):
                  HEARTBEAT, then arm                      (refusal or 5 s timeout: back to CONNECTED)
   ARMING       --armed in OFFBOARD--> TAKEOFF --mission past 'takeoff'--> TRACKING
   TRACKING     --hold--> HOLD --resume--> TRACKING (the mission clock pauses while holding)
+  HOLD/TRACKING --track (goto, trajectory)--> TRACKING on the new reference
   TRACKING/HOLD/TAKEOFF --land, the mission's 'land' phase, geofence, divergence--> LANDING
   LANDING      --on the ground or disarmed--> LANDED
   any flying state --mocap stale > descend_after_s--> DESCENDING (level, below-hover thrust)
@@ -52,6 +53,8 @@ class Output(Enum):
 
 
 FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
+COMMANDS = ("start", "hold", "resume", "track", "land", "estop")
+"""'track' follows a new reference (the core builds it for goto and trajectory commands)."""
 STREAMING = {
     State.ARMING: Output.IDLE,
     State.ENGAGING: Output.CONTROL,
@@ -119,8 +122,8 @@ class Supervisor:
 
     def command(self, name: str) -> None:
         """Queue an operator command: start, hold, resume, land, estop."""
-        if name not in ("start", "hold", "resume", "land", "estop"):
-            raise ValueError(f"unknown command {name!r}; known: start, hold, resume, land, estop")
+        if name not in COMMANDS:
+            raise ValueError(f"unknown command {name!r}; known: {', '.join(COMMANDS)}")
         self._commands.append(name)
 
     def fault(self, now: float, why: str) -> None:
@@ -224,5 +227,8 @@ class Supervisor:
             self._go(State.HOLD, now, "hold")
         elif "resume" in commands and self.state is State.HOLD:
             self._go(State.TRACKING, now, "resume")
+        elif "track" in commands and self.state in (State.HOLD, State.TRACKING):
+            self._go(State.TRACKING, now, "track")
+            self.reason = "track"
         elif self.state is State.TAKEOFF and o.mission_phase not in ("takeoff", ""):
             self._go(State.TRACKING, now, "airborne")

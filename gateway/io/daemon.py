@@ -6,7 +6,9 @@ from its first datagram (PX4 sends first). After each flush the pose-to-setpoint
 measured at the socket: send time minus the capture time of the pose the setpoint came from.
 Publishes status at ``status_hz`` on ``gateway/<vehicle>/status``, answers JSON commands on
 ``gateway/<vehicle>/cmd`` ({"command": "start" | "hold" | "resume" | "land" | "estop"}), holds a
-liveliness token ``gateway/<vehicle>/alive``. SIGTERM lands, then exits (20 s at most).
+liveliness token ``gateway/<vehicle>/alive``. Commands with arguments: {"command": "goto",
+"position_ned_m": [x, y, z], "speed_m_s": 0.5}, {"command": "trajectory", "name": "figure8",
+"laps": 1, "speed": 1.0}; a refused one is answered {"error": ...}. SIGTERM lands, then exits (20 s at most).
 """
 
 from __future__ import annotations
@@ -96,12 +98,19 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
 
     def on_command(query: zenoh.Query) -> None:
         body = query.payload.to_bytes() if query.payload is not None else b""
-        try:
-            name = json.loads(body)["command"]
-            loop.call_soon_threadsafe(core.command, str(name))
-            reply = {"accepted": str(name)}
-        except (ValueError, KeyError, TypeError) as err:
-            reply = {"error": f'expected {{"command": ...}}: {err}'}
+        done: asyncio.Future[dict[str, str]] = loop.create_future()
+
+        def apply() -> None:
+            try:
+                request = json.loads(body)
+                name = str(request.pop("command"))
+                core.command(name, request)
+                done.set_result({"accepted": name})
+            except (ValueError, KeyError, TypeError, AttributeError) as err:
+                done.set_result({"error": f'expected {{"command": ..., args}}: {err}'})
+
+        loop.call_soon_threadsafe(apply)
+        reply = asyncio.run_coroutine_threadsafe(asyncio.wait_for(asyncio.shield(done), 2.0), loop).result()
         query.reply(query.key_expr, json.dumps(reply))
 
     prefix = f"gateway/{config.vehicle_name}"

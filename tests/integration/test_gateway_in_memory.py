@@ -64,3 +64,38 @@ def test_mocap_cut_mid_flight_ends_in_a_level_descent() -> None:
     assert State.DESCENDING in states and s.gateway.supervisor.state is State.LANDED
     assert max(tilts) < 0.3, f"tilted {max(tilts):.2f} rad on the way down"  # level, never a flip
     assert s.sim.truth(0).landed
+
+
+@pytest.mark.slow
+def test_hold_then_goto_then_circle_on_command() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.gateway.command("takeoff")
+    s.run(10.0)
+    s.gateway.command("hold")
+    s.run(1.0)
+    assert s.gateway.supervisor.state is State.HOLD
+    target = [0.5, 0.5, -0.8]
+    s.gateway.command("goto", {"position_ned_m": target, "speed_m_s": 0.5})
+    s.run(6.0)
+    assert s.gateway.supervisor.state is State.TRACKING
+    assert np.linalg.norm(s.sim.truth(0).position_ned_m - np.array(target)) < 0.03
+    s.gateway.command("trajectory", {"name": "circle", "laps": 1, "speed": 1.0})
+    s.run(8.0)
+    assert s.gateway.log[-1].phase == "circle"
+    errors = [
+        float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m))
+        for r in s.gateway.log[-64:]
+        if r.reference_ned_m is not None
+    ]
+    assert max(errors) < 0.05
+
+
+def test_bad_command_arguments_are_refused_by_name() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    with pytest.raises(ValueError, match="position_ned_m"):
+        s.gateway.command("goto", {"position_ned_m": [1, 2]})
+    with pytest.raises(ValueError, match="figure8 or circle"):
+        s.gateway.command("trajectory", {"name": "spiral"})
+    with pytest.raises(ValueError, match="unknown command"):
+        s.gateway.command("barrel_roll")
