@@ -1,6 +1,6 @@
 """``python -m gateway.cli COMMAND``: operate a running gateway over Zenoh.
 
-Commands: start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
+Commands: arm, start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
 figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``), and status
 (prints the next sample of ``gateway/<vehicle>/status``). Exit code 0 on an accepted command or
 a status received, 1 when the gateway answered with an error, 2 when nothing answered.
@@ -15,7 +15,7 @@ import threading
 
 import zenoh
 
-COMMANDS = ("start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
+COMMANDS = ("arm", "start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
 
 
 def _session(endpoint: str) -> zenoh.Session:

@@ -137,7 +137,7 @@ class GatewayCore:
         self._drain_session_events()
 
     def command(self, name: str, args: Mapping[str, Any] | None = None) -> None:
-        """An operator command: start (or takeoff), hold, resume, land, estop, and
+        """An operator command: arm, start (or takeoff), hold, resume, land, estop, and
         goto {"position_ned_m": [x, y, z], "speed_m_s": 0.5} or trajectory {"name": "figure8" |
         "circle", "laps": 1, "speed": 1.0}. Bad arguments raise ValueError naming them."""
         args = dict(args or {})

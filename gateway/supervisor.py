@@ -6,6 +6,8 @@ Theory of operation (docs/gateway.md draws it):
   CONNECTED    --start--> ARMING: stream idle setpoints, then request OFFBOARD, confirm it from
                  HEARTBEAT, then arm                      (refusal or 5 s timeout: back to CONNECTED)
   ARMING       --armed in OFFBOARD--> TAKEOFF --mission past 'takeoff'--> TRACKING
+               (after 'arm' instead of 'start': --> ARMED, idle on the ground, until 'start';
+                PX4 disarms it after COM_DISARM_PRFLT, which returns it to CONNECTED)
   TRACKING     --hold--> HOLD --resume--> TRACKING (the mission clock pauses while holding)
   HOLD/TRACKING --track (goto, trajectory)--> TRACKING on the new reference
   TRACKING/HOLD/TAKEOFF --land, the mission's 'land' phase, geofence, divergence--> LANDING
@@ -34,6 +36,7 @@ class State(Enum):
     CONNECTED = "connected"
     ARMING = "arming"
     ENGAGING = "engaging"
+    ARMED = "armed"
     TAKEOFF = "takeoff"
     TRACKING = "tracking"
     HOLD = "hold"
@@ -53,11 +56,12 @@ class Output(Enum):
 
 
 FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
-COMMANDS = ("start", "hold", "resume", "track", "land", "estop")
+COMMANDS = ("arm", "start", "hold", "resume", "track", "land", "estop")
 """'track' follows a new reference (the core builds it for goto and trajectory commands)."""
 STREAMING = {
     State.ARMING: Output.IDLE,
     State.ENGAGING: Output.CONTROL,
+    State.ARMED: Output.IDLE,
     State.TAKEOFF: Output.CONTROL,
     State.TRACKING: Output.CONTROL,
     State.HOLD: Output.CONTROL,
@@ -116,6 +120,7 @@ class Supervisor:
     _commands: list[str] = field(default_factory=list)
     _offboard_requested: bool = False
     _arm_requested: bool = False
+    _arm_only: bool = False
     hold_started_s: float | None = None
     paused_s: float = 0.0
     transitions: list[tuple[float, State, State, str]] = field(default_factory=list)
@@ -157,6 +162,17 @@ class Supervisor:
         if self.state is State.DISCONNECTED:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._go(State.CONNECTED, now, "vehicle and mocap up")
+        elif self.state is State.CONNECTED and "arm" in commands and not o.vehicle_armed:
+            if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
+                self._arm_only = True
+                self._go(State.ARMING, now, "arm")
+            else:
+                self.reason = "arm refused: no vehicle or no fresh mocap estimate"
+        elif self.state is State.ARMED:
+            if not o.vehicle_armed or not o.vehicle_offboard:
+                self._go(State.CONNECTED, now, "disarmed on the ground")
+            elif "start" in commands:
+                self._go(State.TAKEOFF, now, "take-off")
         elif self.state in (State.CONNECTED, State.STOPPED) and "start" in commands:
             if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
                 self.reason = "start refused: no vehicle or no fresh mocap estimate"
@@ -201,7 +217,8 @@ class Supervisor:
         if o.arm_refused:
             self._go(State.CONNECTED, now, "arming refused by the vehicle")
         elif o.vehicle_armed and o.vehicle_offboard:
-            self._go(State.TAKEOFF, now, "armed in OFFBOARD")
+            arm_only, self._arm_only = self._arm_only, False
+            self._go(State.ARMED if arm_only else State.TAKEOFF, now, "armed in OFFBOARD")
         elif now - self.entered_s > self.settings.arming_timeout_s:
             self._go(State.CONNECTED, now, "arming timed out")
         elif not o.vehicle_connected:

@@ -74,11 +74,13 @@ def test_hold_then_goto_then_circle_on_command() -> None:
     s.run(10.0)
     s.gateway.command("hold")
     s.run(1.0)
-    assert s.gateway.supervisor.state is State.HOLD
+    held: State = s.gateway.supervisor.state
+    assert held is State.HOLD
     target = [0.5, 0.5, -0.8]
     s.gateway.command("goto", {"position_ned_m": target, "speed_m_s": 0.5})
     s.run(6.0)
-    assert s.gateway.supervisor.state is State.TRACKING
+    moving: State = s.gateway.supervisor.state
+    assert moving is State.TRACKING
     assert np.linalg.norm(s.sim.truth(0).position_ned_m - np.array(target)) < 0.03
     s.gateway.command("trajectory", {"name": "circle", "laps": 1, "speed": 1.0})
     s.run(8.0)

@@ -187,3 +187,25 @@ def test_start_is_refused_for_a_vehicle_armed_on_the_ground_by_someone_else() ->
     sup.command("start")
     assert sup.step(_obs(0.1, vehicle_armed=True)).state is State.CONNECTED
     assert "another controller" in sup.reason
+
+
+def test_arm_then_takeoff_on_a_second_command() -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    sup.command("arm")
+    sup.step(_obs(0.1))
+    sup.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
+    armed = sup.step(_obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True))
+    assert armed.state is State.ARMED and armed.output is Output.IDLE
+    sup.command("start")
+    flying = sup.step(
+        _obs(2.0, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase="takeoff")
+    )
+    assert flying.state is State.TAKEOFF
+    idle = Supervisor()
+    idle.step(_obs(0.0))
+    idle.command("arm")
+    idle.step(_obs(0.1))
+    idle.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
+    idle.step(_obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True))
+    assert idle.step(_obs(12.0, vehicle_offboard=True)).state is State.CONNECTED  # PX4's preflight auto-disarm
