@@ -15,15 +15,9 @@ import threading
 
 import zenoh
 
+from gateway.io.zenoh_config import zenoh_config
+
 COMMANDS = ("arm", "start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
-
-
-def _session(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    return zenoh.open(config)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=3.0)
     args = parser.parse_args(argv)
     try:
-        session = _session(args.connect)
+        session = zenoh.open(zenoh_config("client", [args.connect]))
     except zenoh.ZError as err:
         print(f"gateway.cli: cannot reach Zenoh at {args.connect}: {err}", file=sys.stderr)
         return 2

@@ -26,6 +26,7 @@ import zenoh
 
 from gateway.config import GatewayProcessConfig
 from gateway.core import GatewayCore
+from gateway.io.zenoh_config import zenoh_config
 from gateway.supervisor import State
 
 log = logging.getLogger("gateway")
@@ -48,15 +49,6 @@ class _VehiclePort(asyncio.DatagramProtocol):
             log.info("vehicle found at %s:%d", *self.vehicle_addr)
         self.core.receive_datagram(data, self.loop.time())
         self.wake.set()
-
-
-def _zenoh_config(config: GatewayProcessConfig) -> zenoh.Config:
-    z = zenoh.Config()
-    z.insert_json5("mode", json.dumps(config.zenoh.mode))
-    z.insert_json5("scouting/multicast/enabled", json.dumps(config.zenoh.multicast_scouting))
-    if config.zenoh.connect:
-        z.insert_json5("connect/endpoints", json.dumps(list(config.zenoh.connect)))
-    return z
 
 
 async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
@@ -163,7 +155,7 @@ async def _join(config: GatewayProcessConfig, stop: asyncio.Event) -> zenoh.Sess
     delay = 0.5
     while not stop.is_set():
         try:
-            return zenoh.open(_zenoh_config(config))
+            return zenoh.open(zenoh_config(config.zenoh.mode, config.zenoh.connect, config.zenoh.multicast_scouting))
         except zenoh.ZError as err:
             log.warning("cannot join Zenoh at %s: %s; retrying in %.1f s", list(config.zenoh.connect), err, delay)
         await asyncio.sleep(delay)
