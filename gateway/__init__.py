@@ -1,3 +1,3 @@
 """The gateway: motion-capture poses in over Zenoh, MPC + Σ, rate and thrust setpoints out over
-MAVLink. This release holds the control core (gateway.control) and the vehicle presets loader;
-the daemon arrives with the gateway issue."""
+MAVLink. ``gateway.control`` is the pure control core; ``gateway.core`` joins ingest, estimator,
+supervisor, controller and MAVLink session for one vehicle; ``gateway.io`` is the daemon around it."""
