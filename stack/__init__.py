@@ -1,3 +1,3 @@
-"""The local stack's glue: the Zenoh router entry point (and, with the gateway issue, the demo runner).
+"""The local stack's glue: the Zenoh router entry point and the demo runner (``make demo``).
 
-Not one of the three product packages: it imports none of them."""
+Not one of the three product packages: it imports none of them and starts them as processes."""

@@ -1,7 +1,7 @@
-"""``python -m stack`` is ``python -m stack.router`` until the demo runner arrives."""
+"""``python -m stack`` runs the demo (``python -m stack.demo``); the router is ``python -m stack.router``."""
 
 import sys
 
-from stack.router import main
+from stack.demo import main
 
 sys.exit(main())
