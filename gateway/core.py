@@ -9,6 +9,7 @@ act: now + link latency + half the hold interval.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -72,6 +73,10 @@ class TickRecord:
     thrust_norm: float | None
     pose_capture_s: float | None
     mocap_age_s: float
+    u_n_s: FloatArray | None = None
+    mocap_rejected: int = 0
+    vehicle_connected: bool = False
+    vehicle_mode: tuple[int, int] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready row."""
@@ -89,7 +94,11 @@ class TickRecord:
             "rates": vec(self.rates_frd_rad_s),
             "thrust": None if self.thrust_norm is None else round(self.thrust_norm, 5),
             "pose_capture": self.pose_capture_s,
-            "mocap_age": round(self.mocap_age_s, 5),
+            "mocap_age": round(self.mocap_age_s, 5) if math.isfinite(self.mocap_age_s) else None,  # strict JSON
+            "u": vec(self.u_n_s),
+            "mocap_rejected": self.mocap_rejected,
+            "vehicle_connected": self.vehicle_connected,
+            "vehicle_mode": None if self.vehicle_mode is None else list(self.vehicle_mode),
         }
 
 
@@ -270,7 +279,7 @@ class GatewayCore:
         if decision.request_kill:
             self.session.disarm(now, kill=True)
         t_act = now + self.settings.link_latency_s + 0.5 * self._period
-        record: dict[str, Any] = {"rates": None, "thrust": None, "reference": None}
+        record: dict[str, Any] = {"rates": None, "thrust": None, "reference": None, "u": None}
         if decision.output is Output.IDLE:
             self.session.send_rates((0.0, 0.0, 0.0), 0.0, now)
             record.update(rates=np.zeros(3), thrust=0.0)
@@ -297,7 +306,7 @@ class GatewayCore:
             reference_now = self._reference.sample(
                 self.supervisor.mission_time(now)
             ).position_ned_m  # logged at tick time
-            record.update(rates=out.body_rates_frd_rad_s, thrust=out.thrust_norm, reference=reference_now)
+            record.update(rates=out.body_rates_frd_rad_s, thrust=out.thrust_norm, reference=reference_now, u=out.u_n_s)
         self._record(decision, now, record)
 
     def _predicted_estimate(self, t_act: float) -> Estimate:
@@ -337,6 +346,10 @@ class GatewayCore:
                 record["thrust"],
                 None if pose is None else pose.capture_s,
                 float("inf") if pose is None else now - pose.capture_s,
+                record["u"],
+                sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
+                self.session.connected,
+                self.session.mode,
             )
         )
 
