@@ -36,6 +36,8 @@ from gateway.references import Hold, Mission, Quintic, goto_mission, paper_missi
 from gateway.supervisor import Decision, Observation, Output, State, Supervisor, SupervisorSettings
 
 ON_GROUND = 1
+ATTITUDE_FROM_POSE_S = 0.1
+"""How old a pose's attitude may be before the vehicle's own attitude telemetry replaces it."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -125,6 +127,8 @@ class GatewayCore:
         self._mission: Mission | None = None
         self._state = State.DISCONNECTED
         self._pending: tuple[str, dict[str, Any]] | None = None
+        self._yaw_offset: float | None = None
+        self._now = now
         self.last_sent_capture_s: float | None = None
         self._last_rates = np.zeros(3)
 
@@ -137,6 +141,7 @@ class GatewayCore:
             verdict = self.estimator.update(result)
             if verdict.outcome in ("accepted", "initialised", "reset"):
                 self._last_pose = result
+                self._learn_yaw_offset(result)
         if now >= self._next_tick_s - 0.25 * self._period:
             self._tick(now)
 
@@ -210,6 +215,7 @@ class GatewayCore:
         )
 
     def _tick(self, now: float) -> None:
+        self._now = now
         self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
         try:
             decision = self.supervisor.step(self._observation(now))
@@ -310,13 +316,44 @@ class GatewayCore:
         self._record(decision, now, record)
 
     def _predicted_estimate(self, t_act: float) -> Estimate:
-        """Position and velocity from the filter, attitude turned by the rates last commanded, all at t_act."""
+        """Position and velocity from the filter and an attitude, all at t_act.
+
+        The attitude is the newest pose's turned by the rates last commanded. When the pose is
+        older than ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the controller's own rates
+        would feed them back into the estimate; the vehicle's own attitude telemetry takes over
+        then, rotated by the yaw offset between the two frames learnt while both were fresh.
+        """
         estimate = self.estimator.predict(t_act)
         if estimate is None:
             raise ValueError("no estimate to control from")
-        rotation = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
-        turned = rotation @ rotation_exp(self._last_rates * (t_act - self.estimator.last_capture_s))
+        since_pose = t_act - self.estimator.last_capture_s
+        telemetry = self.session.q_wxyz
+        telemetry_fresh = telemetry is not None and self._now - self.session.attitude_time_s < ATTITUDE_FROM_POSE_S
+        if since_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
+            rotation = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
+            turned = rotation @ rotation_exp(self._last_rates * min(since_pose, ATTITUDE_FROM_POSE_S))
+        else:
+            assert telemetry is not None
+            c, s = math.cos(self._yaw_offset), math.sin(self._yaw_offset)
+            align = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            vehicle = align @ rotation_from_quaternion(np.array(telemetry))
+            turned = vehicle @ rotation_exp(self._last_rates * (t_act - self.session.attitude_time_s))
+            self.counters["attitude_from_telemetry"] += 1
         return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, quaternion_from_rotation(turned))
+
+    def _learn_yaw_offset(self, pose: Measurement) -> None:
+        """Yaw of the mocap frame minus the vehicle's own yaw, while both are fresh (low-passed)."""
+        telemetry = self.session.q_wxyz
+        if telemetry is None or pose.arrival_s - self.session.attitude_time_s > 0.05:
+            return
+        mocap_yaw = float(euler_from_rotation(rotation_from_quaternion(pose.q_wxyz_frd_to_ned))[2])
+        vehicle_yaw = float(euler_from_rotation(rotation_from_quaternion(np.array(telemetry)))[2])
+        offset = math.atan2(math.sin(mocap_yaw - vehicle_yaw), math.cos(mocap_yaw - vehicle_yaw))
+        if self._yaw_offset is None:
+            self._yaw_offset = offset
+        else:
+            error = math.atan2(math.sin(offset - self._yaw_offset), math.cos(offset - self._yaw_offset))
+            self._yaw_offset += 0.05 * error
 
     def _descend_setpoint(self) -> tuple[tuple[float, float, float], float]:
         """Level the vehicle from its own attitude telemetry and sink below hover thrust."""

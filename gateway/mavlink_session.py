@@ -163,6 +163,7 @@ class MavlinkSession:
         self.system_status = 0
         self.landed_state = 0
         self.q_wxyz: tuple[float, float, float, float] | None = None
+        self.attitude_time_s = -math.inf
         self._wanted_mode: tuple[int, int] | None = None
 
     # -- sans-IO surface ------------------------------------------------------------------------
@@ -311,6 +312,7 @@ class MavlinkSession:
 
     def _on_attitude_quaternion(self, message: Any, now: float) -> None:
         self.q_wxyz = (message.q1, message.q2, message.q3, message.q4)
+        self.attitude_time_s = now
 
     def _on_statustext(self, message: Any, now: float) -> None:
         text = message.text if isinstance(message.text, str) else bytes(message.text).decode(errors="replace")
