@@ -110,16 +110,20 @@ def vehicle_from_document(doc: Mapping[str, object], file: str) -> VehicleParams
         raise ConfigError(file, "params", str(err)) from err
 
 
-def load_vehicle(path: Path) -> VehicleParams:
-    """Read and validate one vehicle preset file."""
+def _read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file as a document; unreadable or invalid files are a ConfigError naming the file."""
     try:
         with path.open("rb") as f:
-            doc = tomllib.load(f)
+            return tomllib.load(f)
     except OSError as err:
         raise ConfigError(str(path), "-", f"cannot be read: {err.strerror}") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(str(path), "-", f"is not valid TOML: {err}") from err
-    return vehicle_from_document(doc, str(path))
+
+
+def load_vehicle(path: Path) -> VehicleParams:
+    """Read and validate one vehicle preset file."""
+    return vehicle_from_document(_read_toml(path), str(path))
 
 
 def shipped_vehicle(name: str) -> VehicleParams:
@@ -276,11 +280,4 @@ def _signing_key(file: str, path: Path) -> bytes:
 
 def load_gateway_config(path: Path) -> GatewayProcessConfig:
     """Read and validate a gateway config file."""
-    try:
-        with path.open("rb") as f:
-            doc = tomllib.load(f)
-    except OSError as err:
-        raise ConfigError(str(path), "-", f"cannot be read: {err.strerror}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(str(path), "-", f"is not valid TOML: {err}") from err
-    return gateway_from_document(doc, str(path))
+    return gateway_from_document(_read_toml(path), str(path))
