@@ -119,14 +119,7 @@ class Quintic:
 
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant."""
-        w = self.preview(np.array([t]))
-        return ReferencePoint(
-            w.position_ned_m[0],
-            w.velocity_ned_m_s[0],
-            w.acceleration_ned_m_s2[0],
-            w.jerk_ned_m_s3[0],
-            float(w.yaw_rad[0]),
-        )
+        return self.preview(np.array([t])).point()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -154,10 +147,7 @@ class Circle:
 
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant."""
-        w = self.preview(np.array([t]))
-        return ReferencePoint(
-            w.position_ned_m[0], w.velocity_ned_m_s[0], w.acceleration_ned_m_s2[0], w.jerk_ned_m_s3[0]
-        )
+        return self.preview(np.array([t])).point()
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -29,6 +29,17 @@ class ReferenceWindow:
     yaw_rad: FloatArray
     yaw_rate_rad_s: FloatArray
 
+    def point(self, i: int = 0) -> ReferencePoint:
+        """Instant ``i`` of the window as a ReferencePoint."""
+        return ReferencePoint(
+            self.position_ned_m[i],
+            self.velocity_ned_m_s[i],
+            self.acceleration_ned_m_s2[i],
+            self.jerk_ned_m_s3[i],
+            float(self.yaw_rad[i]),
+            float(self.yaw_rate_rad_s[i]),
+        )
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ReferencePoint:
@@ -112,12 +123,4 @@ class FigureEight:
 
     def sample(self, t: float) -> ReferencePoint:
         """The figure-8 at one instant."""
-        window = self.preview(np.array([t]))
-        return ReferencePoint(
-            window.position_ned_m[0],
-            window.velocity_ned_m_s[0],
-            window.acceleration_ned_m_s2[0],
-            window.jerk_ned_m_s3[0],
-            float(window.yaw_rad[0]),
-            float(window.yaw_rate_rad_s[0]),
-        )
+        return self.preview(np.array([t])).point()
