@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from gateway.control.controller import CONTROLLER_KINDS
 from gateway.control.errors import TuningRejected
 from gateway.control.tuning import design, preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
@@ -146,15 +147,22 @@ class ZenohSettings:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class VehicleConfig:
+    """One vehicle the gateway flies: its names on Zenoh, its MAVLink port and its core's settings."""
+
+    name: str
+    body: str
+    pose_key: str
+    local_port: int
+    settings: GatewaySettings
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class GatewayProcessConfig:
-    """The validated gateway config: one vehicle, its body, its link, its mission."""
+    """The validated gateway config: the vehicles one process flies, how it joins Zenoh, its mission."""
 
     file: str
-    vehicle_name: str
-    body: str
-    settings: GatewaySettings
-    pose_key: str = "mocap/vehicle1/pose"
-    local_port: int = 14540
+    vehicles: tuple[VehicleConfig, ...]
     bind_host: str = "127.0.0.1"
     zenoh: ZenohSettings = ZenohSettings()
     autostart: bool = False
@@ -184,76 +192,61 @@ def _known(file: str, table: object, prefix: str, keys: set[str]) -> Mapping[str
     return table
 
 
+FLEET_ENTRY_KEYS = {
+    "name",
+    "preset",
+    "sysid",
+    "controller",
+    "body",
+    "key",
+    "local_port",
+    "yaw_offset_deg",
+    "origin_ned_m",
+}
+"""What one ``[[vehicles]]`` entry may set; everything else is shared by the whole fleet."""
+
+
 def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProcessConfig:
-    """Validate a parsed gateway.toml."""
-    _known(file, doc, "", {"vehicle", "control", "mocap", "mavlink", "zenoh", "mission", "safety"})
-    v = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
-    preset_name = _typed(file, v, "vehicle", "preset", str, "iris")
-    if preset_name not in shipped_vehicle_names():
-        raise ConfigError(
-            file, "vehicle.preset", f"no preset {preset_name!r}; shipped: {', '.join(shipped_vehicle_names())}"
-        )
-    c = _known(file, doc.get("control", {}), "control", {"tuning", "rate_hz"})
-    tuning_name = _typed(file, c, "control", "tuning", str, "default")
-    try:
-        tuning = preset(tuning_name)
-    except KeyError as err:
-        raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
-    rate = _typed(file, c, "control", "rate_hz", float, tuning.rate_hz)
-    tuning = replace(tuning, rate_hz=rate)
-    mocap_keys = {"body", "key", "default_frame", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"}
-    m = _known(file, doc.get("mocap", {}), "mocap", mocap_keys)
-    origin = _typed(file, m, "mocap", "origin_ned_m", list, [0.0, 0.0, 0.0])
-    if len(origin) != 3 or not all(isinstance(x, int | float) for x in origin):
-        raise ConfigError(file, "mocap.origin_ned_m", "must be three numbers (m, NED)")
+    """Validate a parsed gateway.toml: one ``[vehicle]`` or a fleet of ``[[vehicles]]``."""
+    _known(file, doc, "", {"vehicle", "vehicles", "control", "mocap", "mavlink", "zenoh", "mission", "safety"})
+    if "vehicle" in doc and "vehicles" in doc:
+        raise ConfigError(file, "vehicles", "give either [vehicle] (one) or [[vehicles]] (a fleet), not both")
+    fleet = doc.get("vehicles")
+    if fleet is not None and not (isinstance(fleet, list) and fleet and all(isinstance(e, Mapping) for e in fleet)):
+        raise ConfigError(file, "vehicles", "must be an array of tables ([[vehicles]]), at least one")
+    c = _known(file, doc.get("control", {}), "control", {"controller", "tuning", "rate_hz"})
+    m = _known(
+        file,
+        doc.get("mocap", {}),
+        "mocap",
+        {"body", "key", "default_frame", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"},
+    )
     ml = _known(
         file, doc.get("mavlink", {}), "mavlink", {"local_port", "bind_host", "link_latency_s", "signing_key_file"}
     )
-    key_file = _typed(file, ml, "mavlink", "signing_key_file", str, "")
-    signing_key = _signing_key(file, Path(file).parent / key_file) if key_file else None
-    frames = {"ned": 0, "z_up": 1, "y_up": 2}
-    default_frame = _typed(file, m, "mocap", "default_frame", str, "z_up")
-    if default_frame not in frames:
-        raise ConfigError(file, "mocap.default_frame", f"must be one of {', '.join(frames)}, got {default_frame!r}")
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
+    mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
+    if fleet is None:
+        single = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
+        vehicles: tuple[VehicleConfig, ...] = (_vehicle(file, "vehicle", single, 0, c, m, ml, mi),)
+    else:
+        vehicles = tuple(
+            _vehicle(file, f"vehicles[{i}]", _known(file, e, f"vehicles[{i}]", FLEET_ENTRY_KEYS), i, c, m, ml, mi)
+            for i, e in enumerate(fleet)
+        )
+    for what in ("name", "body", "local_port"):
+        seen: dict[object, int] = {}
+        for i, vehicle in enumerate(vehicles):
+            value = getattr(vehicle, what)
+            if value in seen:
+                raise ConfigError(file, f"vehicles[{i}].{what}", f"{value!r} is already vehicles[{seen[value]}]'s")
+            seen[value] = i
     mode = _typed(file, z, "zenoh", "mode", str, "client")
     if mode not in ("peer", "client"):
         raise ConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
-    mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
-    laps = _typed(file, mi, "mission", "laps", int, 2)
-    altitude = _typed(file, mi, "mission", "altitude_m", float, 0.4)
-    if not (1 <= laps <= 20 and 0.2 <= altitude <= 3.0):
-        raise ConfigError(file, "mission", "laps must be 1..20 and altitude_m 0.2..3")
-    try:
-        vehicle = shipped_vehicle(preset_name)
-        settings = GatewaySettings(
-            vehicle=vehicle,
-            tuning=tuning,
-            target_sysid=_typed(file, v, "vehicle", "sysid", int, 1),
-            ingest=IngestSettings(
-                shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
-                stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
-                default_frame_id=frames[default_frame],
-            ),
-            alignment=MocapAlignment(
-                _typed(file, m, "mocap", "yaw_offset_deg", float, 0.0), np.array(origin, dtype=float)
-            ),
-            link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
-            mission_altitude_m=altitude,
-            mission_laps=laps,
-            signing_key=signing_key,
-        )
-        design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
-    except TuningRejected as err:
-        raise ConfigError(file, "control.tuning", str(err)) from None
-    body = _typed(file, m, "mocap", "body", str, "vehicle1")
     return GatewayProcessConfig(
         file=file,
-        vehicle_name=_typed(file, v, "vehicle", "name", str, "vehicle1"),
-        body=body,
-        pose_key=_typed(file, m, "mocap", "key", str, f"mocap/{body}/pose"),
-        settings=settings,
-        local_port=_typed(file, ml, "mavlink", "local_port", int, 14540),
+        vehicles=vehicles,
         bind_host=_typed(file, ml, "mavlink", "bind_host", str, "127.0.0.1"),
         zenoh=ZenohSettings(
             mode,
@@ -263,6 +256,94 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         autostart=_typed(file, mi, "mission", "autostart", bool, False),
         exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
     )
+
+
+def _vehicle(
+    file: str,
+    prefix: str,
+    v: Mapping[str, object],
+    index: int,
+    c: Mapping[str, object],
+    m: Mapping[str, object],
+    ml: Mapping[str, object],
+    mi: Mapping[str, object],
+) -> VehicleConfig:
+    """One vehicle from its own table ``v`` (at ``prefix``) over the shared sections."""
+
+    def pick(name: str, shared: Mapping[str, object], section: str, kind: type, default: object) -> Any:
+        if name in v:
+            return _typed(file, v, prefix, name, kind, default)
+        return _typed(file, shared, section, name, kind, default)
+
+    preset_name = _typed(file, v, prefix, "preset", str, "iris")
+    if preset_name not in shipped_vehicle_names():
+        raise ConfigError(
+            file, f"{prefix}.preset", f"no preset {preset_name!r}; shipped: {', '.join(shipped_vehicle_names())}"
+        )
+
+    def where(name: str, section: str) -> str:
+        return f"{prefix}.{name}" if name in v else f"{section}.{name}"
+
+    if prefix != "vehicle":
+        for shared_only in ("body", "key"):
+            if shared_only in m:
+                raise ConfigError(file, f"mocap.{shared_only}", "a fleet sets body and key per [[vehicles]] entry")
+    controller = pick("controller", c, "control", str, "mpc")
+    if controller not in CONTROLLER_KINDS:
+        choices = ", ".join(CONTROLLER_KINDS)
+        raise ConfigError(file, where("controller", "control"), f"must be one of {choices}, got {controller!r}")
+    tuning_name = _typed(file, c, "control", "tuning", str, "default")
+    try:
+        tuning = preset(tuning_name)
+    except KeyError as err:
+        raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
+    tuning = replace(tuning, rate_hz=_typed(file, c, "control", "rate_hz", float, tuning.rate_hz))
+    origin = pick("origin_ned_m", m, "mocap", list, [0.0, 0.0, 0.0])
+    if len(origin) != 3 or not all(isinstance(x, int | float) for x in origin):
+        raise ConfigError(file, where("origin_ned_m", "mocap"), "must be three numbers (m, NED)")
+    key_file = _typed(file, ml, "mavlink", "signing_key_file", str, "")
+    signing_key = _signing_key(file, Path(file).parent / key_file) if key_file else None
+    frames = {"ned": 0, "z_up": 1, "y_up": 2}
+    default_frame = _typed(file, m, "mocap", "default_frame", str, "z_up")
+    if default_frame not in frames:
+        raise ConfigError(file, "mocap.default_frame", f"must be one of {', '.join(frames)}, got {default_frame!r}")
+    laps = _typed(file, mi, "mission", "laps", int, 2)
+    altitude = _typed(file, mi, "mission", "altitude_m", float, 0.4)
+    if not (1 <= laps <= 20 and 0.2 <= altitude <= 3.0):
+        raise ConfigError(file, "mission", "laps must be 1..20 and altitude_m 0.2..3")
+    name = _typed(file, v, prefix, "name", str, "vehicle1")
+    # A fleet entry names its body after itself; the single form keeps [mocap] body (default vehicle1).
+    body = _typed(file, v, prefix, "body", str, name) if prefix != "vehicle" else pick("body", m, "mocap", str, name)
+    base_port = _typed(file, ml, "mavlink", "local_port", int, 14540)
+    local_port = _typed(file, v, prefix, "local_port", int, base_port + index)  # PX4 SITL: 14540 + instance
+    if not 1 <= local_port <= 65535:
+        raise ConfigError(file, f"{prefix}.local_port", f"must be a UDP port 1..65535, got {local_port}")
+    try:
+        vehicle = shipped_vehicle(preset_name)
+        settings = GatewaySettings(
+            vehicle=vehicle,
+            tuning=tuning,
+            controller=controller,
+            target_sysid=_typed(file, v, prefix, "sysid", int, index + 1),
+            ingest=IngestSettings(
+                shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
+                stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
+                default_frame_id=frames[default_frame],
+            ),
+            alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), np.array(origin, dtype=float)),
+            link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
+            mission_altitude_m=altitude,
+            mission_laps=laps,
+            signing_key=signing_key,
+        )
+        if controller == "mpc":
+            design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
+    except TuningRejected as err:
+        raise ConfigError(file, "control.tuning", str(err)) from None
+    key = _typed(file, v, prefix, "key", str, "") or (
+        _typed(file, m, "mocap", "key", str, f"mocap/{body}/pose") if prefix == "vehicle" else f"mocap/{body}/pose"
+    )
+    return VehicleConfig(name=name, body=body, pose_key=key, local_port=local_port, settings=settings)
 
 
 def _signing_key(file: str, path: Path) -> bytes:

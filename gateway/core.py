@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gateway.control.controller import Controller, Estimate, Setpoint
+from gateway.control.controller import Controller
 from gateway.control.rotations import (
     FloatArray,
     euler_from_rotation,
@@ -25,6 +25,7 @@ from gateway.control.rotations import (
     rotation_exp,
     rotation_from_quaternion,
 )
+from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import Tuning
 from gateway.control.vehicle import VehicleParams
@@ -46,6 +47,7 @@ class GatewaySettings:
 
     vehicle: VehicleParams
     tuning: Tuning
+    controller: str = "mpc"  # or "cascade": PX4's structure and default gains, the baseline and fallback
     target_sysid: int = 1
     ingest: IngestSettings = field(default_factory=IngestSettings)
     alignment: MocapAlignment = field(default_factory=MocapAlignment)
@@ -109,7 +111,7 @@ class GatewayCore:
 
     def __init__(self, settings: GatewaySettings, now: float, signing_clock_10us: int = 0) -> None:
         self.settings = settings
-        self.controller = Controller(settings.vehicle, settings.tuning)
+        self.controller = Controller(settings.vehicle, settings.tuning, settings.controller)
         self.ingest = PoseIngest(settings.ingest, settings.alignment)
         self.estimator = PoseEstimator(settings.estimator)
         self.session = MavlinkSession(
@@ -301,7 +303,7 @@ class GatewayCore:
                 raise ValueError(f"Σ is singular: {out.reason}")
             self._last_rates = out.body_rates_frd_rad_s
             vehicle = self.settings.vehicle
-            drag = vehicle.gravity_m_s2 * self.controller.design.drag_cbar_s_per_m * estimate.velocity_ned_m_s
+            drag = vehicle.gravity_m_s2 * self.controller.drag_cbar_s_per_m * estimate.velocity_ned_m_s
             self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag)
             rates_t = (
                 float(out.body_rates_frd_rad_s[0]),

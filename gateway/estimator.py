@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.controller import Estimate
 from gateway.control.rotations import FloatArray
+from gateway.control.setpoints import Estimate
 from gateway.ingest import Measurement
 
 MAX_MODEL_EXTRAPOLATION_S = 0.25

@@ -17,13 +17,14 @@ for the whole period. Nothing here reads a clock: ``now`` is monotonic seconds f
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
+from gateway.control.cascade import CascadeGains, FleetCascade
 from gateway.control.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
+from gateway.control.setpoints import Estimate, FleetEstimate, FleetSetpoints, Setpoint
 from gateway.control.sigma import (
-    SigmaBatch,
     SigmaParams,
     SigmaSingular,
     force_state,
@@ -34,60 +35,6 @@ from gateway.control.trajectory import Reference
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
 from gateway.control.yaw import YawLoop, body_yaw_rate
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Estimate:
-    """One vehicle's state as the controller needs it (NED (3,), body->NED quaternion [w, x, y, z])."""
-
-    position_ned_m: FloatArray
-    velocity_ned_m_s: FloatArray
-    q_wxyz_body_to_ned: FloatArray
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class FleetEstimate:
-    """B vehicles' states: positions and velocities (B, 3) NED, quaternions (B, 4) body->NED."""
-
-    position_ned_m: FloatArray
-    velocity_ned_m_s: FloatArray
-    q_wxyz_body_to_ned: FloatArray
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Setpoint:
-    """What the autopilot's rate loop receives, plus what produced it (for logs and tests).
-
-    body_rates_frd_rad_s and body_rate_accel_frd_rad_s2 are (3,); u_n_s, u_dot_n_s2 and force_n
-    are the MPC input, its forward derivative and the force state, NED (3,).
-    """
-
-    time_s: float
-    body_rates_frd_rad_s: FloatArray
-    body_rate_accel_frd_rad_s2: FloatArray
-    thrust_n: float
-    thrust_norm: float
-    u_n_s: FloatArray
-    u_dot_n_s2: FloatArray
-    force_n: FloatArray
-    saturated: bool
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class FleetSetpoints:
-    """Setpoints of B vehicles, the fields of ``Setpoint`` stacked; rows where ``sigma.singular``
-    is set hold zeros and must not be sent (``sigma.singular_reason(i)`` says why)."""
-
-    time_s: float
-    body_rates_frd_rad_s: FloatArray
-    body_rate_accel_frd_rad_s2: FloatArray
-    thrust_n: FloatArray
-    thrust_norm: FloatArray
-    u_n_s: FloatArray
-    u_dot_n_s2: FloatArray
-    force_n: FloatArray
-    saturated: BoolArray
-    sigma: SigmaBatch
 
 
 class FleetController:
@@ -107,6 +54,8 @@ class FleetController:
         self._yaw = YawLoop(tuning.yaw_kp_per_s, tuning.yaw_ki_per_s2, tuning.yaw_integral_limit_rad_s, count)
         self._steps: FloatArray = np.arange(tuning.horizon, dtype=np.float64) * tuning.period_s
         self._thrust_n = np.full(count, vehicle.hover_thrust_n)
+        self._bias_n = np.zeros((count, 3))
+        self._bias_limit_n = tuning.position_integral_limit * vehicle.hover_thrust_n
         self._last_time_s = np.full(count, -np.inf)
 
     @property
@@ -120,9 +69,24 @@ class FleetController:
         return self._count
 
     @property
+    def period_s(self) -> float:
+        """The control period (the tuning's)."""
+        return self._design.tuning.period_s
+
+    @property
+    def drag_cbar_s_per_m(self) -> float:
+        """The lumped drag the model is built with (the tuning may override the vehicle's)."""
+        return self._design.drag_cbar_s_per_m
+
+    @property
     def thrust_state_n(self) -> FloatArray:
         """The dynamic-extension integrators T (B,) in newtons (a copy)."""
         return self._thrust_n.copy()
+
+    @property
+    def force_bias_n(self) -> FloatArray:
+        """The integrated force bias b (B, 3), NED newtons, that makes tracking offset-free (a copy)."""
+        return self._bias_n.copy()
 
     def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;
@@ -132,6 +96,7 @@ class FleetController:
         start_n = np.broadcast_to(np.clip(start, self._thrust_min_n, self._thrust_max_n), (self._count,))
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
+        self._bias_n[selected] = 0.0
         self._yaw.reset(selected)
 
     def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
@@ -151,8 +116,14 @@ class FleetController:
         dt = np.where(np.isfinite(self._last_time_s), np.clip(now - self._last_time_s, 0.0, 4 * period), period)
 
         thrust = self._thrust_n
-        force = force_state(r, velocity, thrust, params)
         x_ref, u_ref, yaw_ref, yaw_rate_ref = self._preview(references, now)
+        # Offset-free: a force bias b, integrated from the position error, joins the force state, so
+        # an unmodelled force (a mass error, a payload, a weak battery) is cancelled, not tracked off.
+        gain = self._design.vehicle.mass_kg * tuning.position_integral_per_s2
+        bias_before = self._bias_n
+        bias = self._bias_n + gain * (position - x_ref[:, 0, :3]) * dt[:, None]
+        self._bias_n = np.clip(bias, -self._bias_limit_n, self._bias_limit_n)
+        force = force_state(r, velocity, thrust, params) + self._bias_n
         sequence = self._design.law.solve_batch(np.concatenate((position, velocity, force), axis=1), x_ref, u_ref)
         u, u_dot = sequence[:, 0], (sequence[:, 1] - sequence[:, 0]) / period
 
@@ -174,6 +145,7 @@ class FleetController:
         thrust_cmd = np.where(ok, 0.5 * (thrust + thrust_next), 0.0)
         saturated = ok & ((thrust_next != unclamped) | np.any(tilt != sigma.rates_xy_rad_s, axis=1))
         self._thrust_n = np.where(ok, thrust_next, thrust)
+        self._bias_n = np.where((saturated | ~ok)[:, None], bias_before, self._bias_n)  # anti-windup
         self._last_time_s = np.where(ok, now, self._last_time_s)
         return FleetSetpoints(
             time_s=now,
@@ -209,16 +181,70 @@ class FleetController:
         return np.concatenate((pos, vel, force_d), axis=2), u_ref, yaw, yaw_rate
 
 
-class Controller:
-    """MPC + Σ for one vehicle: the one-row view of ``FleetController``."""
+CONTROLLER_KINDS = ("mpc", "cascade")
+"""The control laws a gateway config may choose (``[control] controller``)."""
 
-    def __init__(self, vehicle: VehicleParams, tuning: Tuning) -> None:
-        self._fleet = FleetController(vehicle, tuning, 1)
+
+class FleetLaw(Protocol):
+    """What the gateway needs of a batched control law: the MPC and the cascade both are one."""
+
+    @property
+    def count(self) -> int:
+        """How many vehicles it flies."""
+
+    @property
+    def period_s(self) -> float:
+        """The control period (s)."""
+
+    @property
+    def drag_cbar_s_per_m(self) -> float:
+        """The lumped drag c̄ its force state uses (s/m)."""
+
+    @property
+    def thrust_state_n(self) -> FloatArray:
+        """The thrust it holds per vehicle (B,), newtons."""
+
+    def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
+        """Engage afresh from ``thrust_n`` (default: hover), for all vehicles or those in ``mask``."""
+
+    def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
+        """One tick for every vehicle at ``now`` (s)."""
+
+
+def fleet_law(kind: str, vehicle: VehicleParams, tuning: Tuning, count: int) -> FleetLaw:
+    """The control law ``kind`` (one of CONTROLLER_KINDS) for ``count`` vehicles at the tuning's rate.
+
+    The cascade takes only the rate from the tuning; its gains are PX4's defaults.
+    """
+    if kind == "mpc":
+        return FleetController(vehicle, tuning, count)
+    if kind == "cascade":
+        return FleetCascade(vehicle, CascadeGains(rate_hz=tuning.rate_hz), count)
+    raise ValueError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
+
+
+class Controller:
+    """One vehicle: the one-row view of a ``FleetLaw`` (the MPC unless ``kind`` says otherwise)."""
+
+    def __init__(self, vehicle: VehicleParams, tuning: Tuning, kind: str = "mpc") -> None:
+        self._fleet = fleet_law(kind, vehicle, tuning, 1)
 
     @property
     def design(self) -> ControlDesign:
-        """The checked model, gain and check report this controller flies with."""
+        """The checked model, gain and check report the MPC flies with (TypeError for the cascade)."""
+        if not isinstance(self._fleet, FleetController):
+            raise TypeError(f"{type(self._fleet).__name__} has no MPC design")
         return self._fleet.design
+
+    @property
+    def period_s(self) -> float:
+        """The control period (s)."""
+        return self._fleet.period_s
+
+    @property
+    def drag_cbar_s_per_m(self) -> float:
+        """The lumped drag c̄ its force state uses (s/m)."""
+        return self._fleet.drag_cbar_s_per_m
 
     @property
     def thrust_state_n(self) -> float:
@@ -235,7 +261,7 @@ class Controller:
             estimate.position_ned_m[None], estimate.velocity_ned_m_s[None], estimate.q_wxyz_body_to_ned[None]
         )
         out = self._fleet.update(fleet, (reference,), now)
-        if out.sigma.singular[0]:
+        if out.sigma is not None and out.sigma.singular[0]:
             return out.sigma.singular_reason(0)
         return Setpoint(
             time_s=now,

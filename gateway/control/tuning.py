@@ -34,6 +34,9 @@ class Tuning:
 
     q (9x9) weights the state error [zeta_xyz, v_xyz, F_xyz]; p (3x3) weights u - u_d. With
     ``weights_per_unit_mass`` the F and u weights apply to F/m and u/m instead.
+    ``position_integral_per_s2`` integrates the position error into a force bias (per unit mass)
+    that joins the force state, limited to ``position_integral_limit`` of the weight: it makes
+    tracking offset-free under a mass or thrust error (0 flies the paper's law as printed).
     """
 
     name: str
@@ -53,6 +56,8 @@ class Tuning:
     thrust_norm_min: float = 0.05
     thrust_norm_max: float = 0.95
     max_spectral_radius: float = 0.999
+    position_integral_per_s2: float = 0.0
+    position_integral_limit: float = 0.3
     sigma_derivative_step_s: float = 1e-4
 
     @property
@@ -116,6 +121,7 @@ def default_tuning(rate_hz: float = 16.0) -> Tuning:
         p=0.02 * np.eye(3),
         discretisation=Discretisation.ZOH,
         weights_per_unit_mass=True,
+        position_integral_per_s2=2.0,
     )
 
 

@@ -1,30 +1,38 @@
-"""The gateway daemon for one vehicle: Zenoh poses in, MAVLink over UDP, status and commands on Zenoh.
+"""The gateway daemon for one or many vehicles: Zenoh poses in, MAVLink over UDP, status and
+commands on Zenoh.
 
-Composition root. Zenoh's callback threads hand samples to the loop with ``call_soon_threadsafe``;
-the core is stepped on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt
-from its first datagram (PX4 sends first). After each flush the pose-to-setpoint latency is
-measured at the socket: send time minus the capture time of the pose the setpoint came from.
+Composition root. One Zenoh session serves every vehicle; each vehicle has its own core, its own
+UDP socket on its own port (PX4 SITL's 14540 + instance) and its own keys below. Zenoh's
+callback threads hand samples to the loop with ``call_soon_threadsafe``; the cores are stepped
+on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt from its first
+datagram (PX4 sends first). A tick a pose ran is sent at once, and the pose-to-setpoint latency
+is measured at the socket: send time minus the capture time of the pose the setpoint came from.
 Publishes status at ``status_hz`` on ``gateway/<vehicle>/status``, answers JSON commands on
 ``gateway/<vehicle>/cmd`` ({"command": "start" | "hold" | "resume" | "land" | "estop"}), holds a
 liveliness token ``gateway/<vehicle>/alive``. Commands with arguments: {"command": "goto",
 "position_ned_m": [x, y, z], "speed_m_s": 0.5}, {"command": "trajectory", "name": "figure8",
-"laps": 1, "speed": 1.0}; a refused one is answered {"error": ...}. SIGTERM lands, then exits (20 s at most).
+"laps": 1, "speed": 1.0}; a refused one is answered {"error": ...}. SIGTERM lands every vehicle,
+then exits (20 s at most). With several vehicles the process exits when all have landed, and
+each writes its log to its own sub-directory ``<log_dir>/<vehicle>/``.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import signal
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
 import zenoh
 
-from gateway.config import GatewayProcessConfig
+from gateway.config import GatewayProcessConfig, VehicleConfig
 from gateway.core import GatewayCore
 from gateway.io.zenoh_config import zenoh_config
 from gateway.supervisor import State
@@ -51,103 +59,146 @@ class _VehiclePort(asyncio.DatagramProtocol):
         self.wake.set()
 
 
+@dataclass(eq=False)
+class _Flown:
+    """One vehicle in this process: its core, socket, Zenoh declarations and latency samples."""
+
+    config: VehicleConfig
+    core: GatewayCore
+    port: _VehiclePort
+    transport: asyncio.DatagramTransport
+    latencies: list[float] = field(default_factory=list)
+    started: bool = False
+    status: Any = None
+    token: Any = None
+
+    def flush(self, now: float) -> None:
+        """Send what the core queued; a setpoint's latency is measured as it leaves the socket."""
+        out = self.core.datagrams_to_send()
+        if out and self.port.vehicle_addr is not None:
+            for data in out:
+                self.transport.sendto(data, self.port.vehicle_addr)
+            if self.core.last_sent_capture_s is not None:
+                self.latencies.append(now - self.core.last_sent_capture_s)
+                self.core.last_sent_capture_s = None
+
+
 async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
-    """Run until stopped (or landed, with exit_when_landed); returns the exit code."""
+    """Run until stopped (or every vehicle landed, with exit_when_landed); returns the exit code."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     wake = asyncio.Event()
-    core = GatewayCore(config.settings, loop.time(), int((time.time() - MAVLINK_EPOCH_S) * 1e5))
     landing_since: list[float] = []
+    flown: list[_Flown] = []
 
     def on_sigterm() -> None:
         if not landing_since:
             landing_since.append(loop.time())
-            core.command("land")
-            log.info("SIGTERM: landing, then exiting")
+            for v in flown:
+                v.core.command("land")
+            log.info("SIGTERM: landing %d vehicle(s), then exiting", len(flown))
         wake.set()
 
     for signum in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(signum, on_sigterm)
-    try:
-        transport, port = await loop.create_datagram_endpoint(
-            lambda: _VehiclePort(core, loop, wake), local_addr=(config.bind_host, config.local_port)
-        )
-    except OSError as err:
-        log.error("cannot bind UDP %s:%d: %s", config.bind_host, config.local_port, err)
-        return 3
+    signing_clock = int((time.time() - MAVLINK_EPOCH_S) * 1e5)
+    for vehicle in config.vehicles:
+        core = GatewayCore(vehicle.settings, loop.time(), signing_clock)
+        try:
+            transport, port = await loop.create_datagram_endpoint(
+                functools.partial(_VehiclePort, core, loop, wake),
+                local_addr=(config.bind_host, vehicle.local_port),
+            )
+        except OSError as err:
+            log.error("%s: cannot bind UDP %s:%d: %s", vehicle.name, config.bind_host, vehicle.local_port, err)
+            for v in flown:
+                v.transport.close()
+            return 3
+        flown.append(_Flown(vehicle, core, port, transport))
     session = await _join(config, stop)
     if session is None:
-        transport.close()
+        for v in flown:
+            v.transport.close()
         return 0
-    latencies: list[float] = []
 
-    def on_pose(sample: zenoh.Sample) -> None:
-        loop.call_soon_threadsafe(handle_pose, sample.payload.to_bytes(), str(sample.encoding))
+    def on_pose(v: _Flown) -> Callable[[zenoh.Sample], None]:
+        def receive(sample: zenoh.Sample) -> None:
+            loop.call_soon_threadsafe(handle_pose, v, sample.payload.to_bytes(), str(sample.encoding))
 
-    def handle_pose(payload: bytes, encoding: str) -> None:
-        core.receive_pose(payload, encoding, loop.time())
-        wake.set()
+        return receive
 
-    def on_command(query: zenoh.Query) -> None:
-        body = query.payload.to_bytes() if query.payload is not None else b""
-        done: asyncio.Future[dict[str, str]] = loop.create_future()
+    def handle_pose(v: _Flown, payload: bytes, encoding: str) -> None:
+        now = loop.time()
+        v.core.receive_pose(payload, encoding, now)
+        v.flush(loop.time())  # a tick this pose ran goes out at once, not after the next wake-up
 
-        def apply() -> None:
-            try:
-                request = json.loads(body)
-                name = str(request.pop("command"))
-                core.command(name, request)
-                done.set_result({"accepted": name})
-            except (ValueError, KeyError, TypeError, AttributeError) as err:
-                done.set_result({"error": f'expected {{"command": ..., args}}: {err}'})
+    def on_command(v: _Flown) -> Callable[[zenoh.Query], None]:
+        def answer(query: zenoh.Query) -> None:
+            body = query.payload.to_bytes() if query.payload is not None else b""
+            done: asyncio.Future[dict[str, str]] = loop.create_future()
 
-        loop.call_soon_threadsafe(apply)
-        reply = asyncio.run_coroutine_threadsafe(asyncio.wait_for(asyncio.shield(done), 2.0), loop).result()
-        query.reply(query.key_expr, json.dumps(reply))
+            def apply() -> None:
+                try:
+                    request = json.loads(body)
+                    name = str(request.pop("command"))
+                    v.core.command(name, request)
+                    done.set_result({"accepted": name})
+                except (ValueError, KeyError, TypeError, AttributeError) as err:
+                    done.set_result({"error": f'expected {{"command": ..., args}}: {err}'})
+                wake.set()
 
-    prefix = f"gateway/{config.vehicle_name}"
-    session.declare_subscriber(config.pose_key, on_pose)
-    status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
-    session.declare_queryable(f"{prefix}/cmd", on_command)
-    token = session.liveliness().declare_token(f"{prefix}/alive")
+            loop.call_soon_threadsafe(apply)
+            reply = asyncio.run_coroutine_threadsafe(asyncio.wait_for(asyncio.shield(done), 2.0), loop).result()
+            query.reply(query.key_expr, json.dumps(reply))
+
+        return answer
+
+    for v in flown:
+        prefix = f"gateway/{v.config.name}"
+        session.declare_subscriber(v.config.pose_key, on_pose(v))
+        v.status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
+        session.declare_queryable(f"{prefix}/cmd", on_command(v))
+        v.token = session.liveliness().declare_token(f"{prefix}/alive")
+    log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
     next_status = loop.time()
-    started = False
     code = 0
     try:
         while not stop.is_set():
             now = loop.time()
-            if now >= core.get_timer():
-                core.handle_timer(now)
-            out = core.datagrams_to_send()
-            if out and port.vehicle_addr is not None and port.transport is not None:
-                for data in out:
-                    port.transport.sendto(data, port.vehicle_addr)
-                if core.last_sent_capture_s is not None:
-                    latencies.append(loop.time() - core.last_sent_capture_s)
-                    core.last_sent_capture_s = None
-            state = core.supervisor.state
-            if config.autostart and not started and state is State.CONNECTED:
-                core.command("start")
-                started = True
+            for v in flown:
+                if now >= v.core.get_timer():
+                    v.core.handle_timer(now)
+                v.flush(loop.time())
+                if config.autostart and not v.started and v.core.supervisor.state is State.CONNECTED:
+                    v.core.command("start")
+                    v.started = True
             if now >= next_status:
-                status.put(json.dumps(core.status()))
+                for v in flown:
+                    v.status.put(json.dumps(v.core.status()))
                 next_status = now + 1.0 / config.status_hz
-            finished = state in (State.LANDED, State.STOPPED) and (config.exit_when_landed or landing_since)
+            states = [v.core.supervisor.state for v in flown]
+            down = all(state in (State.LANDED, State.STOPPED) for state in states)
+            finished = down and (config.exit_when_landed or landing_since)
             if finished or (landing_since and now - landing_since[0] > SIGTERM_LANDING_LIMIT_S):
-                if state is State.STOPPED and not landing_since:
+                if State.STOPPED in states and not landing_since:
                     code = 1
                 break
             wake.clear()
+            deadline = min(*(v.core.get_timer() for v in flown), next_status)
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(wake.wait(), timeout=max(0.0, min(core.get_timer(), next_status) - loop.time()))
+                await asyncio.wait_for(wake.wait(), timeout=max(0.0, deadline - loop.time()))
     finally:
-        status.put(json.dumps(core.status()))
-        token.undeclare()
+        for v in flown:
+            v.status.put(json.dumps(v.core.status()))
+            v.token.undeclare()
         session.close()
-        transport.close()
-        if log_dir is not None:
-            _write_log(log_dir, core, latencies)
-        log.info("gateway stopped in state %s (%s)", core.supervisor.state.value, core.supervisor.reason)
+        for v in flown:
+            v.transport.close()
+            if log_dir is not None:
+                _write_log(log_dir if len(flown) == 1 else log_dir / v.config.name, v.core, v.latencies)
+            log.info(
+                "%s stopped in state %s (%s)", v.config.name, v.core.supervisor.state.value, v.core.supervisor.reason
+            )
     return code
 
 

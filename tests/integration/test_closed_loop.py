@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from gateway.config import shipped_vehicle
@@ -47,3 +49,25 @@ def test_figure_eight_stays_bounded_with_a_fifth_of_setpoints_dropped() -> None:
 def test_paper_preset_flies_the_30_gram_vehicle() -> None:
     record = _fly(shipped_vehicle("crazyflie"), drop_fraction=0.0, laps=1.0, paper=True)
     assert record.rms_error_m() <= 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integral", [True, False])
+def test_the_position_integral_removes_the_offset_of_a_ten_percent_mass_error(integral: bool) -> None:
+    believed = shipped_vehicle("iris")
+    ref = FigureEight()
+    start = ref.sample(0.0)
+    truth = PlantParams(
+        mass_kg=1.1 * believed.mass_kg,
+        cbar_s_per_m=believed.drag_cbar_s_per_m,
+        bbar_s_per_m=0.0,
+        max_thrust_n=believed.thrust_curve.max_thrust_n,
+        thrust_model_factor=believed.thrust_curve.model_factor,
+    )
+    plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
+    tuning = default_tuning() if integral else replace(default_tuning(), position_integral_per_s2=0.0)
+    record = fly(Controller(believed, tuning), plant, ref, 2 * ref.period_s)
+    if integral:
+        assert record.rms_error_m(after_s=ref.period_s) <= 0.005  # measured ~2 mm
+    else:
+        assert record.rms_error_m(after_s=ref.period_s) > 0.05  # the printed law sags ~11 cm

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.controller import Controller, Estimate, Setpoint
+from gateway.control.controller import Controller
+from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.trajectory import Reference
 from tests.support.plant import Array, ReferencePlant
 
@@ -44,7 +45,7 @@ def fly(
 ) -> FlightRecord:
     """Tick the controller at its rate with the plant's true state; drop setpoints at random."""
     rng = np.random.default_rng(seed)
-    period = controller.design.tuning.period_s
+    period = controller.period_s
     ticks = round(duration_s / period)
     times, positions, refs = np.empty(ticks), np.empty((ticks, 3)), np.empty((ticks, 3))
     sent = dropped = singular = 0

@@ -8,8 +8,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gateway.control.controller import Controller, Estimate, Setpoint
+from gateway.control.controller import Controller
 from gateway.control.rotations import quaternion_from_rotation, rotation_exp, rotation_from_euler
+from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gateway.control.controller import Controller, Estimate, FleetController, FleetEstimate, Setpoint
+from gateway.control.controller import Controller, FleetController
+from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.sigma import SigmaSingular
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
@@ -48,6 +49,7 @@ def test_one_singular_vehicle_does_not_stop_the_others() -> None:
     hover = ReferencePoint(np.array([0.0, 0.0, -1.0]))
     est = FleetEstimate(np.tile([0.0, 0.0, -1.0], (3, 1)), np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (3, 1)))
     out = fleet.update(est, [hover] * 3, 0.0)
+    assert out.sigma is not None
     assert list(out.sigma.singular) == [False, True, False]
     assert isinstance(out.sigma.singular_reason(1), SigmaSingular)
     assert np.all(np.isfinite(out.body_rates_frd_rad_s)) and out.thrust_n[1] == 0.0

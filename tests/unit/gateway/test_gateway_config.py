@@ -13,8 +13,10 @@ ROOT = Path(__file__).resolve().parents[3]
 
 def test_demo_config_loads_with_defaults_that_fly() -> None:
     config = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml")
-    assert config.pose_key == "mocap/vehicle1/pose" and config.local_port == 14540
-    assert config.settings.tuning.rate_hz == 16.0 and config.autostart
+    (vehicle,) = config.vehicles
+    assert vehicle.pose_key == "mocap/vehicle1/pose" and vehicle.local_port == 14540
+    assert vehicle.settings.tuning.rate_hz == 16.0 and config.autostart
+    assert vehicle.settings.controller == "mpc"
 
 
 @pytest.mark.parametrize(
@@ -31,6 +33,18 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ("[mission]\nlaps = 0\n", "mission", "laps must be"),
         ("[mission]\nlap = 2\n", "mission.lap", "unknown key"),
         ("[fleet]\n", "fleet", "unknown key"),
+        ('[control]\ncontroller = "pid"\n', "control.controller", "must be one of mpc, cascade"),
+        ('[vehicle]\nname = "a"\n[[vehicles]]\nname = "b"\n', "vehicles", "not both"),
+        ("vehicles = 3\n", "vehicles", "array of tables"),
+        ('[[vehicles]]\nname = "a"\n[[vehicles]]\nname = "a"\n', "vehicles[1].name", "already vehicles[0]"),
+        (
+            '[[vehicles]]\nname = "a"\nlocal_port = 14541\n[[vehicles]]\nname = "b"\n',
+            "vehicles[1].local_port",
+            "already",
+        ),
+        ('[[vehicles]]\nname = "a"\ncontroller = "lqr"\n', "vehicles[0].controller", "must be one of"),
+        ('[[vehicles]]\nname = "a"\nrate_hz = 10.0\n', "vehicles[0].rate_hz", "unknown key"),
+        ('[mocap]\nbody = "x"\n[[vehicles]]\nname = "a"\n', "mocap.body", "per [[vehicles]] entry"),
         ("laps = ", "-", "not valid TOML"),
     ],
 )
@@ -46,4 +60,20 @@ def test_signing_key_file(tmp_path: Path) -> None:
     (tmp_path / "key.bin").write_bytes(bytes(range(1, 33)) + bytes(8))
     path = tmp_path / "gateway.toml"
     path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
-    assert load_gateway_config(path).settings.signing_key == bytes(range(1, 33))
+    assert load_gateway_config(path).vehicles[0].settings.signing_key == bytes(range(1, 33))
+
+
+def test_the_fleet_config_gives_each_vehicle_its_instance_port_sysid_and_keys() -> None:
+    config = load_gateway_config(ROOT / "configs" / "gateway" / "fleet.toml")
+    assert [v.name for v in config.vehicles] == ["vehicle1", "vehicle2", "vehicle3", "vehicle4"]
+    assert [v.local_port for v in config.vehicles] == [14540, 14541, 14542, 14543]
+    assert [v.settings.target_sysid for v in config.vehicles] == [1, 2, 3, 4]
+    assert [v.pose_key for v in config.vehicles] == [f"mocap/vehicle{i}/pose" for i in range(1, 5)]
+    assert [v.settings.controller for v in config.vehicles] == ["mpc", "mpc", "mpc", "cascade"]
+    assert all(v.settings.vehicle.name == "hummingbird" for v in config.vehicles)
+
+
+def test_a_cascade_vehicle_is_not_refused_for_an_mpc_tuning_it_does_not_fly(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text('[control]\ncontroller = "cascade"\ntuning = "paper"\n')  # paper is unstable on the iris
+    assert load_gateway_config(path).vehicles[0].settings.controller == "cascade"

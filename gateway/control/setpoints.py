@@ -1,0 +1,67 @@
+"""What every control law takes and returns: estimates in, rate + thrust setpoints out.
+
+Shared by the MPC (``FleetController``) and the PX4-style cascade (``FleetCascade``), so the
+gateway, the tests and the benchmarks handle either the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gateway.control.rotations import BoolArray, FloatArray
+from gateway.control.sigma import SigmaBatch
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Estimate:
+    """One vehicle's state as the controller needs it (NED (3,), body->NED quaternion [w, x, y, z])."""
+
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    q_wxyz_body_to_ned: FloatArray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FleetEstimate:
+    """B vehicles' states: positions and velocities (B, 3) NED, quaternions (B, 4) body->NED."""
+
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    q_wxyz_body_to_ned: FloatArray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Setpoint:
+    """What the autopilot's rate loop receives, plus what produced it (for logs and tests).
+
+    body_rates_frd_rad_s and body_rate_accel_frd_rad_s2 are (3,); u_n_s, u_dot_n_s2 and force_n
+    are the MPC input, its forward derivative and the force state, NED (3,).
+    """
+
+    time_s: float
+    body_rates_frd_rad_s: FloatArray
+    body_rate_accel_frd_rad_s2: FloatArray
+    thrust_n: float
+    thrust_norm: float
+    u_n_s: FloatArray
+    u_dot_n_s2: FloatArray
+    force_n: FloatArray
+    saturated: bool
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FleetSetpoints:
+    """Setpoints of B vehicles, the fields of ``Setpoint`` stacked. For the MPC, rows where
+    ``sigma.singular`` is set hold zeros and must not be sent (``sigma.singular_reason(i)`` says
+    why); the cascade has no Σ and leaves ``sigma`` None."""
+
+    time_s: float
+    body_rates_frd_rad_s: FloatArray
+    body_rate_accel_frd_rad_s2: FloatArray
+    thrust_n: FloatArray
+    thrust_norm: FloatArray
+    u_n_s: FloatArray
+    u_dot_n_s2: FloatArray
+    force_n: FloatArray
+    saturated: BoolArray
+    sigma: SigmaBatch | None
