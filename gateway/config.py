@@ -222,16 +222,26 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         {"body", "key", "default_frame", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"},
     )
     ml = _known(
-        file, doc.get("mavlink", {}), "mavlink", {"local_port", "bind_host", "link_latency_s", "signing_key_file"}
+        file,
+        doc.get("mavlink", {}),
+        "mavlink",
+        {"local_port", "bind_host", "link_latency_s", "uplink_rate_hz", "signing_key_file"},
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
     mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
+    sa = _known(file, doc.get("safety", {}), "safety", {"geofence_min_ned_m", "geofence_max_ned_m"})
+    fence = (_vector(file, sa, "safety", "geofence_min_ned_m", [-5.0, -5.0, -3.0]),
+             _vector(file, sa, "safety", "geofence_max_ned_m", [5.0, 5.0, 0.5]))  # fmt: skip
+    if not np.all(fence[0] < fence[1]):
+        raise ConfigError(file, "safety", f"geofence_min_ned_m {fence[0]} must lie below geofence_max_ned_m {fence[1]}")
     if fleet is None:
         single = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
-        vehicles: tuple[VehicleConfig, ...] = (_vehicle(file, "vehicle", single, 0, c, m, ml, mi),)
+        vehicles: tuple[VehicleConfig, ...] = (_vehicle(file, "vehicle", single, 0, c, m, ml, mi, fence),)
     else:
         vehicles = tuple(
-            _vehicle(file, f"vehicles[{i}]", _known(file, e, f"vehicles[{i}]", FLEET_ENTRY_KEYS), i, c, m, ml, mi)
+            _vehicle(
+                file, f"vehicles[{i}]", _known(file, e, f"vehicles[{i}]", FLEET_ENTRY_KEYS), i, c, m, ml, mi, fence
+            )
             for i, e in enumerate(fleet)
         )
     for what in ("name", "body", "local_port"):
@@ -267,6 +277,7 @@ def _vehicle(
     m: Mapping[str, object],
     ml: Mapping[str, object],
     mi: Mapping[str, object],
+    fence: tuple[np.ndarray, np.ndarray],
 ) -> VehicleConfig:
     """One vehicle from its own table ``v`` (at ``prefix``) over the shared sections."""
 
@@ -311,6 +322,9 @@ def _vehicle(
     altitude = _typed(file, mi, "mission", "altitude_m", float, 0.4)
     if not (1 <= laps <= 20 and 0.2 <= altitude <= 3.0):
         raise ConfigError(file, "mission", "laps must be 1..20 and altitude_m 0.2..3")
+    uplink_rate = _typed(file, ml, "mavlink", "uplink_rate_hz", float, 0.0)
+    if not 0.0 <= uplink_rate <= 1000.0:
+        raise ConfigError(file, "mavlink.uplink_rate_hz", f"must lie in 0..1000 Hz (0: unlimited), got {uplink_rate}")
     name = _typed(file, v, prefix, "name", str, "vehicle1")
     # A fleet entry names its body after itself; the single form keeps [mocap] body (default vehicle1).
     body = _typed(file, v, prefix, "body", str, name) if prefix != "vehicle" else pick("body", m, "mocap", str, name)
@@ -332,6 +346,9 @@ def _vehicle(
             ),
             alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), np.array(origin, dtype=float)),
             link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
+            uplink_rate_hz=uplink_rate,
+            geofence_min_ned_m=fence[0],
+            geofence_max_ned_m=fence[1],
             mission_altitude_m=altitude,
             mission_laps=laps,
             signing_key=signing_key,
@@ -344,6 +361,13 @@ def _vehicle(
         _typed(file, m, "mocap", "key", str, f"mocap/{body}/pose") if prefix == "vehicle" else f"mocap/{body}/pose"
     )
     return VehicleConfig(name=name, body=body, pose_key=key, local_port=local_port, settings=settings)
+
+
+def _vector(file: str, table: Mapping[str, object], prefix: str, name: str, default: list[float]) -> np.ndarray:
+    value = _typed(file, table, prefix, name, list, default)
+    if len(value) != 3 or not all(isinstance(x, int | float) and math.isfinite(x) for x in value):
+        raise ConfigError(file, f"{prefix}.{name}", f"must be three finite numbers (m, NED), got {value!r}")
+    return np.array(value, dtype=float)
 
 
 def _signing_key(file: str, path: Path) -> bytes:

@@ -54,6 +54,7 @@ class GatewaySettings:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
     link_latency_s: float = 0.02
+    uplink_rate_hz: float = 0.0  # a radio's frame budget (the paper's 16 Hz); 0: unlimited
     geofence_min_ned_m: FloatArray = field(default_factory=lambda: np.array([-5.0, -5.0, -3.0]))
     geofence_max_ned_m: FloatArray = field(default_factory=lambda: np.array([5.0, 5.0, 0.5]))
     max_position_std_m: float = 0.05
@@ -81,6 +82,7 @@ class TickRecord:
     mocap_rejected: int = 0
     vehicle_connected: bool = False
     vehicle_mode: tuple[int, int] | None = None
+    pose_arrival_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready row."""
@@ -103,6 +105,7 @@ class TickRecord:
             "mocap_rejected": self.mocap_rejected,
             "vehicle_connected": self.vehicle_connected,
             "vehicle_mode": None if self.vehicle_mode is None else list(self.vehicle_mode),
+            "pose_arrival": self.pose_arrival_s,
         }
 
 
@@ -115,7 +118,11 @@ class GatewayCore:
         self.ingest = PoseIngest(settings.ingest, settings.alignment)
         self.estimator = PoseEstimator(settings.estimator)
         self.session = MavlinkSession(
-            settings.target_sysid, now, signing_key=settings.signing_key, signing_clock_10us=signing_clock_10us
+            settings.target_sysid,
+            now,
+            signing_key=settings.signing_key,
+            signing_clock_10us=signing_clock_10us,
+            uplink_rate_hz=settings.uplink_rate_hz,
         )
         self.supervisor = Supervisor(settings.supervisor)
         self.counters: Counter[str] = Counter()
@@ -166,9 +173,9 @@ class GatewayCore:
 
     # -- outputs --------------------------------------------------------------------------------
 
-    def datagrams_to_send(self) -> list[bytes]:
-        """MAVLink to the vehicle."""
-        return self.session.datagrams_to_send()
+    def datagrams_to_send(self, now: float) -> list[bytes]:
+        """MAVLink to the vehicle (paced to the uplink rate, if one is set)."""
+        return self.session.datagrams_to_send(now)
 
     def get_timer(self) -> float:
         """The next tick (late by a few ms if poses stopped) or a session deadline."""
@@ -389,6 +396,7 @@ class GatewayCore:
                 sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
                 self.session.connected,
                 self.session.mode,
+                None if pose is None else pose.arrival_s,
             )
         )
 

@@ -122,6 +122,10 @@ class _Pending:
     attempts: int
 
 
+_COMMAND, _HEARTBEAT, _SETPOINT = 0, 1, 2
+"""Uplink priorities when the session paces its frames (lowest first)."""
+
+
 class _Sink:
     def write(self, data: bytes) -> None:
         del data
@@ -138,6 +142,7 @@ class MavlinkSession:
         own_compid: int = 191,
         signing_key: bytes | None = None,
         signing_clock_10us: int = 0,
+        uplink_rate_hz: float = 0.0,
     ) -> None:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
@@ -151,7 +156,12 @@ class MavlinkSession:
             s.secret_key, s.sign_outgoing, s.timestamp = signing_key, True, signing_clock_10us
             s.allow_unsigned_callback = lambda _mav, msg_id: msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT
         self._boot_s = now
-        self._out: list[bytes] = []
+        if not (math.isfinite(uplink_rate_hz) and uplink_rate_hz >= 0):
+            raise ValueError(f"uplink_rate_hz must be >= 0 (0: unlimited), got {uplink_rate_hz}")
+        self._frame_period_s = 1.0 / uplink_rate_hz if uplink_rate_hz > 0 else 0.0
+        self._next_frame_s = -math.inf
+        self._queue: list[tuple[int, int, Any]] = []  # (priority, order, message), packed when sent
+        self._order = 0
         self._events: deque[Event] = deque()
         self._pending: dict[int, _Pending] = {}
         self._next_heartbeat_s = now
@@ -185,10 +195,35 @@ class MavlinkSession:
                 if handler is not None:
                     handler(message, now)
 
-    def datagrams_to_send(self) -> list[bytes]:
-        """Frames to send to the vehicle, oldest first."""
-        out, self._out = self._out, []
-        return out
+    @property
+    def boot_s(self) -> float:
+        """The session's start on the caller's clock: SET_ATTITUDE_TARGET's time_boot_ms counts from it."""
+        return self._boot_s
+
+    def datagrams_to_send(self, now: float | None = None) -> list[bytes]:
+        """Frames to send to the vehicle, oldest first, packed (sequence, signature) as they leave.
+
+        With an uplink rate (a radio that carries the first frame of each slot and drops the rest),
+        setpoints still leave at once, but a command or heartbeat waits until a full period has
+        passed since the last frame, so it is first in its slot; setpoints queued meanwhile are
+        dropped here (counted), since the radio would drop them anyway. ``now`` is required then."""
+        if not self._queue:
+            return []
+        if self._frame_period_s == 0.0:
+            chosen, self._queue = self._queue, []
+            return [self._pack(message) for _, _, message in chosen]
+        if now is None:
+            raise ValueError("a rate-limited session needs now to pace its frames")
+        first = min(self._queue)
+        if first[0] != _SETPOINT:
+            for entry in [e for e in self._queue if e[0] == _SETPOINT]:
+                self._queue.remove(entry)
+                self.counters["setpoints_displaced"] += 1
+            if now < self._next_frame_s:
+                return []
+        self._queue.remove(first)
+        self._next_frame_s = now + self._frame_period_s
+        return [self._pack(first[2])]
 
     def next_event(self) -> Event | None:
         """The oldest unread event, or None."""
@@ -197,6 +232,8 @@ class MavlinkSession:
     def get_timer(self) -> float:
         """When ``handle_timer`` must next run."""
         due = [self._next_heartbeat_s, *(p.deadline_s for p in self._pending.values())]
+        if self._queue and self._frame_period_s > 0:
+            due.append(self._next_frame_s)
         if self.connected:
             due.append(self.last_heartbeat_s + VEHICLE_TIMEOUT_S)
         return min(due)
@@ -205,7 +242,8 @@ class MavlinkSession:
         """Heartbeat, command retries and vehicle-silence detection."""
         if now >= self._next_heartbeat_s:
             self._send(
-                self._codec.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+                self._codec.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE),
+                _HEARTBEAT,
             )
             self._next_heartbeat_s = max(self._next_heartbeat_s + HEARTBEAT_PERIOD_S, now)
         for command, pending in list(self._pending.items()):
@@ -237,7 +275,8 @@ class MavlinkSession:
                 [1.0, 0.0, 0.0, 0.0],
                 *rates_frd_rad_s,
                 min(1.0, max(0.0, thrust_norm)),
-            )
+            ),
+            _SETPOINT,
         )
         self.counters["setpoints_sent"] += 1
 
@@ -263,15 +302,21 @@ class MavlinkSession:
 
     def _transmit(self, pending: _Pending, now: float) -> None:
         self._send(
-            self._codec.command_long_encode(self.target_sysid, 1, pending.command, pending.attempts, *pending.params)
+            self._codec.command_long_encode(self.target_sysid, 1, pending.command, pending.attempts, *pending.params),
+            _COMMAND,
         )
         pending.attempts += 1
         pending.deadline_s = now + COMMAND_TIMEOUT_S
         self.counters["commands_sent"] += 1
 
-    def _send(self, message: Any) -> None:
-        self._out.append(bytes(message.pack(self._codec)))
+    def _send(self, message: Any, priority: int) -> None:
+        self._queue.append((priority, self._order, message))
+        self._order += 1
+
+    def _pack(self, message: Any) -> bytes:
+        data = bytes(message.pack(self._codec))
         self._codec.seq = (self._codec.seq + 1) % 256
+        return data
 
     # -- message handlers -----------------------------------------------------------------------
 

@@ -12,14 +12,10 @@ and exits 0 only if the mission completed.
 from __future__ import annotations
 
 import argparse
-import bisect
+import contextlib
 import json
-import os
-import signal
-import struct
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -27,68 +23,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-ROOT = Path(__file__).resolve().parent.parent
-TRUTH = struct.Struct("<BBHIq3d3d4d3dd4d")  # docs/wire.md: sim/<vehicle>/truth
-
-
-def _start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
-    with log.open("wb") as out:
-        return subprocess.Popen([sys.executable, *args], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT)
-
-
-def _stop(process: subprocess.Popen[bytes]) -> None:
-    if process.poll() is None:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=5)
-
-
-def _session(endpoint: str) -> zenoh.Session:
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    for _ in range(50):
-        try:
-            return zenoh.open(config)
-        except zenoh.ZError:
-            time.sleep(0.2)
-    raise RuntimeError(f"no Zenoh router at {endpoint}")
-
-
-class _Truth:
-    """Ground truth positions by sim time (the host's monotonic clock in real-time mode)."""
-
-    def __init__(self) -> None:
-        self.times: list[float] = []
-        self.positions: list[tuple[float, float, float]] = []
-        self._lock = threading.Lock()
-
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        data = sample.payload.to_bytes()
-        if len(data) != TRUTH.size:
-            return
-        values = TRUTH.unpack(data)
-        with self._lock:
-            self.times.append(values[4] * 1e-9)
-            self.positions.append((values[5], values[6], values[7]))
-
-    def dump(self, path: Path) -> None:
-        """Write the truth as JSON Lines {"t": s, "p": [x, y, z]} (what gateway.plot reads)."""
-        with self._lock, path.open("w") as f:
-            for t, p in zip(self.times, self.positions, strict=True):
-                f.write(json.dumps({"t": t, "p": list(p)}) + "\n")
-
-    def at(self, t: float) -> np.ndarray | None:
-        with self._lock:
-            i = bisect.bisect_left(self.times, t)
-            if not self.times or i >= len(self.times) or abs(self.times[i] - t) > 0.05:
-                return None
-            return np.array(self.positions[i])
+from stack.launch import ROOT, TruthRecorder, started, zenoh_client
 
 
 def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
@@ -99,7 +34,7 @@ def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
     return {}
 
 
-def _phase_table(flight: list[dict[str, Any]], truth: _Truth) -> dict[str, dict[str, float]]:
+def _phase_table(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str, dict[str, float]]:
     errors: dict[str, list[float]] = {}
     for row in flight:
         if row["reference"] is None:
@@ -113,41 +48,40 @@ def _phase_table(flight: list[dict[str, Any]], truth: _Truth) -> dict[str, dict[
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the stack once; exit 0 only if the mission completed."""
-    parser = argparse.ArgumentParser(prog="python -m stack.demo", description=__doc__)
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
-    parser.add_argument("--timeout", type=float, default=170.0, help="seconds before the mission counts as failed")
-    args = parser.parse_args(argv)
-    run_dir = args.runs / time.strftime("%Y%m%d-%H%M%S")
+def fly_mission(
+    run_dir: Path,
+    sim_config: Path = ROOT / "configs" / "sim" / "demo.toml",
+    gateway_config: Path = ROOT / "configs" / "gateway" / "demo.toml",
+    mocap_config: Path = ROOT / "configs" / "mocap" / "sim.toml",
+    timeout_s: float = 170.0,
+    endpoint: str = "tcp/127.0.0.1:7447",
+) -> dict[str, Any]:
+    """Start router, vehicle_sim, mocap and the gateway; wait for the gateway to exit (it flies
+    its autostarted mission), stop everything by PID; return the summary written to run_dir."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    endpoint = "tcp/127.0.0.1:7447"
-    print("demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway")
-    processes = [_start(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log")]
-    truth = _Truth()
-    session = None
-    completed = False
+    truth = TruthRecorder()
     summary: dict[str, Any] = {}
-    try:
-        session = _session(endpoint)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
+        session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
         session.declare_subscriber("sim/vehicle1/truth", truth.on_sample)
         mocap_stats: dict[str, Any] = {}
         session.declare_subscriber(
             "stats/mocap", lambda sample: mocap_stats.update(json.loads(sample.payload.to_bytes()))
         )
-        processes.append(
-            _start(["-m", "vehicle_sim", "--config", "configs/sim/demo.toml"], run_dir / "vehicle_sim.log")
-        )
-        processes.append(_start(["-m", "mocap", "--config", "configs/mocap/sim.toml"], run_dir / "mocap.log"))
-        gateway = _start(
-            ["-m", "gateway", "--config", "configs/gateway/demo.toml", "--log-dir", str(run_dir)],
-            run_dir / "gateway.log",
+        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(sim_config)], run_dir / "vehicle_sim.log"))
+        stack.enter_context(started(["-m", "mocap", "--config", str(mocap_config)], run_dir / "mocap.log"))
+        gateway = stack.enter_context(
+            started(
+                ["-m", "gateway", "--config", str(gateway_config), "--log-dir", str(run_dir)],
+                run_dir / "gateway.log",
+                stop_timeout_s=15.0,
+            )
         )
         try:
-            code = gateway.wait(timeout=args.timeout)
+            code = gateway.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            print(f"demo: the mission did not finish within {args.timeout:.0f} s")
-            _stop(gateway)
+            print(f"demo: the mission did not finish within {timeout_s:.0f} s")
             code = -1
         link = _query(session, "sim/vehicle1/link")
         flight_path = run_dir / "flight.jsonl"
@@ -160,12 +94,11 @@ def main(argv: list[str] | None = None) -> int:
             and transitions[-1][2] == "landed"
             and any(r["phase"] == "touchdown" for r in flight)
         )
-        phases = _phase_table(flight, truth)
         latency_ms = np.array(report.get("latency_s", [0.0])) * 1e3
         uplink = link.get("uplink", {}).get("counters", {})
         summary = {
             "mission_completed": completed,
-            "phases": phases,
+            "phases": _phase_table(flight, truth),
             "setpoints_sent": int(report.get("counters", {}).get("link", {}).get("setpoints_sent", 0)),
             "setpoints_delivered": int(uplink.get("delivered", 0)),
             "uplink": uplink,
@@ -174,17 +107,25 @@ def main(argv: list[str] | None = None) -> int:
             "latency_ms": {"p50": float(np.percentile(latency_ms, 50)), "p99": float(np.percentile(latency_ms, 99))},
             "transitions": transitions,
         }
-        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        truth.dump(run_dir / "truth.jsonl")
-        plot = subprocess.run(
-            [sys.executable, "-m", "gateway.plot", str(run_dir)], cwd=ROOT, capture_output=True, text=True, check=False
-        )
-        plotted = plot.returncode == 0
-    finally:
-        for process in reversed(processes):
-            _stop(process)
-        if session is not None:
-            session.close()
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    truth.dump(run_dir / "truth.jsonl")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the stack once; exit 0 only if the mission completed."""
+    parser = argparse.ArgumentParser(prog="python -m stack.demo", description=__doc__)
+    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--timeout", type=float, default=170.0, help="seconds before the mission counts as failed")
+    args = parser.parse_args(argv)
+    run_dir = args.runs / time.strftime("%Y%m%d-%H%M%S")
+    print("demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway")
+    summary = fly_mission(run_dir, timeout_s=args.timeout)
+    completed = bool(summary.get("mission_completed"))
+    plot = subprocess.run(
+        [sys.executable, "-m", "gateway.plot", str(run_dir)], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    plotted = plot.returncode == 0
     latest = args.runs / "latest"
     if latest.is_symlink() or latest.exists():
         latest.unlink()

@@ -130,15 +130,13 @@ class FleetCascade:
         return self._thrust_n.copy()
 
     def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
-        """Engage afresh: clear the integrators and the derivative filter; the vertical integral is
-        primed so the first thrust equals ``thrust_n`` (default: hover), as PX4 does on takeoff."""
+        """Engage afresh as PX4 does: the integrators and the derivative filter cleared, so the first
+        command is hover thrust plus the PID; ``thrust_n`` (default: hover) is the thrust the vehicle
+        holds now, which the force state reports until the first command acts."""
         start = self.vehicle.hover_thrust_n if thrust_n is None else thrust_n
         selected = np.ones(self._count, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        start_n = np.broadcast_to(np.clip(start, self._thrust_min_n, self._thrust_max_n), (self._count,))
+        start_n = np.broadcast_to(np.asarray(start, dtype=np.float64), (self._count,))
         self._integral[selected] = 0.0
-        # T = m (g - a_z) at level: a_z = g - T/m so the first hover command is start_n.
-        g, m = self.vehicle.gravity_m_s2, self.vehicle.mass_kg
-        self._integral[selected, 2] = (g - start_n / m)[selected]
         self._velocity_dot[selected] = 0.0
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf

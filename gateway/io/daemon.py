@@ -74,7 +74,7 @@ class _Flown:
 
     def flush(self, now: float) -> None:
         """Send what the core queued; a setpoint's latency is measured as it leaves the socket."""
-        out = self.core.datagrams_to_send()
+        out = self.core.datagrams_to_send(now)
         if out and self.port.vehicle_addr is not None:
             for data in out:
                 self.transport.sendto(data, self.port.vehicle_addr)
@@ -222,6 +222,7 @@ def _write_log(log_dir: Path, core: GatewayCore, latencies: list[float]) -> None
     summary = {
         "transitions": [[t, a.value, b.value, why] for t, a, b, why in core.supervisor.transitions],
         "latency_s": latencies,
+        "session_boot_s": core.session.boot_s,  # ticks' time_boot_ms count from here (monotonic clock)
         "counters": {
             "gateway": dict(core.counters),
             "mocap": dict(core.ingest.counters),

@@ -10,7 +10,7 @@ from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.supervisor import State
-from tests.support.stack_in_memory import StackInMemory, stack
+from stack.in_memory import StackInMemory, stack
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec

@@ -27,10 +27,10 @@ GATEWAY_ADDR = ("127.0.0.1", 14540)
 class Loop:
     """Steps vehicle and session together in 5 ms ticks; the session's setpoint stream is optional."""
 
-    def __init__(self, settings: SimSettings | None = None) -> None:
+    def __init__(self, settings: SimSettings | None = None, uplink_rate_hz: float = 0.0) -> None:
         spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
         self.sim = Simulation([spec], settings or SimSettings(), 0.0)
-        self.session = MavlinkSession(1, 0.0)
+        self.session = MavlinkSession(1, 0.0, uplink_rate_hz=uplink_rate_hz)
         self.t = 0.0
         self.thrust: float | None = None
         self.deliver_to_gateway = True
@@ -45,7 +45,7 @@ class Loop:
                 self.session.send_rates((0.0, 0.0, 0.0), self.thrust, self.t)
             if self.t >= self.session.get_timer():
                 self.session.handle_timer(self.t)
-            for data in self.session.datagrams_to_send():
+            for data in self.session.datagrams_to_send(self.t):
                 self.sim.receive_datagram(0, OFFBOARD_LINK, data, GATEWAY_ADDR, self.t)
             for _, link, data, _ in self.sim.datagrams_to_send(self.t):
                 if link == OFFBOARD_LINK and self.deliver_to_gateway:
@@ -130,3 +130,21 @@ def test_a_signed_session_flies_a_signed_vehicle() -> None:
     loop.run(1.2)
     assert ModeConfirmed(*OFFBOARD) in loop.events
     assert loop.sim.vehicles[0].endpoint.counters["rejected_unsigned"] == 0
+
+
+def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_go_first() -> None:
+    radio = SimSettings(uplink=LinkProfile(rate_limit_hz=16.0))
+    for paced in (False, True):
+        loop = Loop(radio, uplink_rate_hz=16.0 if paced else 0.0)
+        loop.thrust = 0.0
+        loop.run(1.0)  # 20 Hz setpoints into a 16 Hz radio: the radio drops some either way
+        loop.session.request_mode(*OFFBOARD, loop.t)
+        loop.run(1.5)
+        loop.session.arm(loop.t)
+        loop.run(1.5)
+        counters = loop.sim.vehicles[0].uplink.counters
+        if paced:
+            assert loop.session.counters["setpoints_displaced"] > 0  # by heartbeats and commands
+            assert loop.session.armed and loop.session.counters["commands_sent"] == 2  # no retry needed
+        else:
+            assert counters["dropped_rate"] > 10

@@ -12,7 +12,7 @@ import sys
 import threading
 import time
 
-from tests.support.processes import zenoh_client
+from stack.launch import zenoh_client
 from tests.support.truth import circle_truth, encode_truth
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.processes import ROOT
+from stack.launch import ROOT
 
 
 @pytest.mark.slow

@@ -18,7 +18,7 @@ import pytest
 import zenoh
 from pymavlink import mavutil
 
-from tests.support.processes import ROOT, free_tcp_port, free_udp_ports, started, zenoh_client
+from stack.launch import ROOT, free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
 OFFBOARD = 6 << 16

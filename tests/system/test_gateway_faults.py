@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from tests.support.processes import free_tcp_port, free_udp_ports, started, zenoh_client
+from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
 

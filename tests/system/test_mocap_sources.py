@@ -16,7 +16,7 @@ import zenoh
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 from mocap.wire import decode_native, encode_cdr, rmw_zenoh_key, ros2dds_key
-from tests.support.processes import free_tcp_port, started, zenoh_client
+from stack.launch import free_tcp_port, started, zenoh_client
 
 
 @contextmanager

@@ -18,7 +18,7 @@ import zenoh
 
 from mocap.frames import pose_to_ned
 from mocap.wire import NATIVE_ENCODING, decode_native
-from tests.support.processes import free_tcp_port, started, zenoh_client
+from stack.launch import free_tcp_port, started, zenoh_client
 from tests.support.truth import circle_truth
 
 NOISE_M = 0.001

@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from tests.support.processes import ROOT, free_udp_ports, started
+from stack.launch import ROOT, free_udp_ports, started
 
 pytestmark = pytest.mark.slow
 OFFBOARD_MODE = 6 << 16

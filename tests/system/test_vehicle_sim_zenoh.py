@@ -15,7 +15,7 @@ import zenoh
 from pymavlink import mavutil
 
 from mocap.wire import decode_native, decode_truth
-from tests.support.processes import free_tcp_port, free_udp_ports, started, zenoh_client
+from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
 

@@ -96,12 +96,16 @@ def test_the_vertical_integral_stops_while_the_thrust_is_at_its_limit() -> None:
     assert fleet_after.thrust_n[0] == pytest.approx(VEHICLE.hover_thrust_n, rel=0.05)  # no wound-up integral
 
 
-def test_reset_starts_from_the_given_thrust() -> None:
+def test_reset_clears_the_integrals_as_px4_does_on_engagement() -> None:
     fleet = FleetCascade(VEHICLE, CascadeGains(), 1)
-    fleet.reset(thrust_n=0.8 * VEHICLE.hover_thrust_n)
     estimate = FleetEstimate(HERE[None], np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]))
-    out = fleet.update(estimate, [ReferencePoint(HERE)], 0.0)
-    assert out.thrust_n[0] == pytest.approx(0.8 * VEHICLE.hover_thrust_n)
+    below = [ReferencePoint(HERE + np.array([0.0, 0.0, -0.5]))]
+    for k in range(20):
+        fleet.update(estimate, below, k * 0.0625)  # winds the vertical integral up
+    fleet.reset(thrust_n=0.0)  # on the ground, motors idle
+    out = fleet.update(estimate, [ReferencePoint(HERE)], 2.0)
+    assert out.thrust_n[0] == pytest.approx(VEHICLE.hover_thrust_n)  # hover thrust, no wound-up integral
+    assert fleet.thrust_state_n[0] == pytest.approx(VEHICLE.hover_thrust_n)
 
 
 def test_bad_gains_and_estimates_are_refused() -> None:

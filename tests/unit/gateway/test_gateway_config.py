@@ -33,6 +33,9 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ("[mission]\nlaps = 0\n", "mission", "laps must be"),
         ("[mission]\nlap = 2\n", "mission.lap", "unknown key"),
         ("[fleet]\n", "fleet", "unknown key"),
+        ("[safety]\ngeofence = 3\n", "safety.geofence", "unknown key"),
+        ("[safety]\ngeofence_max_ned_m = [1, 2]\n", "safety.geofence_max_ned_m", "three finite numbers"),
+        ("[safety]\ngeofence_max_ned_m = [-9, 5, 0.5]\n", "safety", "must lie below"),
         ('[control]\ncontroller = "pid"\n', "control.controller", "must be one of mpc, cascade"),
         ('[vehicle]\nname = "a"\n[[vehicles]]\nname = "b"\n', "vehicles", "not both"),
         ("vehicles = 3\n", "vehicles", "array of tables"),
@@ -77,3 +80,10 @@ def test_a_cascade_vehicle_is_not_refused_for_an_mpc_tuning_it_does_not_fly(tmp_
     path = tmp_path / "gateway.toml"
     path.write_text('[control]\ncontroller = "cascade"\ntuning = "paper"\n')  # paper is unstable on the iris
     assert load_gateway_config(path).vehicles[0].settings.controller == "cascade"
+
+
+def test_the_geofence_is_read_from_the_safety_table(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text("[safety]\ngeofence_min_ned_m = [-1, -2, -3]\ngeofence_max_ned_m = [1, 20, 0.5]\n")
+    settings = load_gateway_config(path).vehicles[0].settings
+    assert list(settings.geofence_min_ned_m) == [-1, -2, -3] and list(settings.geofence_max_ned_m) == [1, 20, 0.5]

@@ -51,7 +51,7 @@ class StackInMemory:
                     self.gateway.receive_pose(encode_native(pose), NATIVE_ENCODING, self.t)
             if self.t >= self.gateway.get_timer():
                 self.gateway.handle_timer(self.t)
-            for data in self.gateway.datagrams_to_send():
+            for data in self.gateway.datagrams_to_send(self.t):
                 self.sim.receive_datagram(0, OFFBOARD_LINK, data, GATEWAY_ADDR, self.t)
             for _, link, data, _ in self.sim.datagrams_to_send(self.t):
                 if link == OFFBOARD_LINK:

@@ -1,0 +1,174 @@
+"""Benchmark tracking quality: the MPC against the PX4-style cascade on the paper's figure-8.
+
+For each link profile (``ideal``; ``paper-16hz`` with 20% loss and 30 ms latency; ``bursty``) and
+speed (1x, 4x), both controllers fly the same scenario in one process on a virtual clock
+(stack/in_memory.py: vehicle_sim's core, the simulated mocap with its default noise, the gateway
+core): take-off, then the figure-8 by command, with the vehicle 10% heavier than the gateway
+believes. The error is the true position minus the reference at each control tick, over the
+figure-8 laps (lead-in and lead-out excluded). Same seeds for both controllers, so each sees the
+same mocap noise and radio losses.
+
+Then one real-process run (``--real``, on by default): router, vehicle_sim, mocap and the gateway
+as separate processes flying the paper's mission on the lossy profile, against the same mission
+in memory, as a check that the virtual-time loop and the real stack agree.
+
+Prints JSON Lines (DESIGN.md section 7):
+  rms_m, max_m                 case <controller>/<profile>/<speed>, e.g. mpc/paper-16hz-loss20-30ms/1x
+  ratio_rms_mpc_over_cascade   case <profile>/<speed> (below 1: the MPC tracks better)
+  rms_m                        cases check/in-memory and check/real-process (the paper's mission)
+  ratio_real_over_in_memory    case check
+Run: python bench/tracking.py [--no-real] [--laps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gateway.config import shipped_vehicle
+from gateway.control.tuning import default_tuning
+from gateway.core import GatewaySettings
+from gateway.supervisor import State
+from stack.demo import fly_mission
+from stack.in_memory import StackInMemory, stack
+from vehicle_sim.config import load_link_profiles
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import preset
+from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+ROOT = Path(__file__).resolve().parent.parent
+MASS_ERROR = 1.1
+LOSSY = "paper-16hz-loss20-30ms"
+
+
+def profiles() -> dict[str, tuple[LinkProfile, LinkProfile]]:
+    """The three link profiles by case name (uplink, downlink)."""
+    ideal = load_link_profiles("ideal", ROOT)
+    up, down = load_link_profiles("paper-16hz", ROOT)
+    return {
+        "ideal": ideal,
+        LOSSY: (replace(up, loss=0.2, latency_s=0.03), down),
+        "bursty": load_link_profiles("bursty", ROOT),
+    }
+
+
+def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
+    record = {"bench": "tracking", "case": case, "metric": metric, "value": round(value, 6), "unit": unit}
+    record.update(context)
+    print(json.dumps(record), flush=True)
+
+
+def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mission_laps: int = 2) -> StackInMemory:
+    up, down = link
+    model = preset("iris").scaled(mass_scale=MASS_ERROR)
+    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    sim = Simulation([spec], SimSettings(uplink=up, downlink=down, seed=seed), 0.0)
+    settings = GatewaySettings(
+        shipped_vehicle("iris"),
+        default_tuning(),
+        controller=controller,
+        link_latency_s=up.latency_s,
+        uplink_rate_hz=up.rate_limit_hz,
+        mission_laps=mission_laps,
+    )
+    return stack(settings, sim)
+
+
+def _errors(s: StackInMemory, phase: str) -> np.ndarray:
+    return np.array(
+        [
+            float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m))
+            for r in s.gateway.log
+            if r.phase == phase and r.reference_ned_m is not None
+        ]
+    )
+
+
+def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], speed: float, laps: int) -> np.ndarray:
+    """Take off, fly ``laps`` figure-8s at ``speed`` by command; the tick errors over the laps (m)."""
+    s = _stack(controller, link, seed=7)
+    s.run(2.0)
+    s.gateway.command("start")
+    while s.t < 30.0 and not (s.gateway.log and s.gateway.log[-1].phase == "hover"):
+        s.run(0.25)
+    s.run(1.0)
+    s.gateway.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
+    limit = s.t + 12.0 + laps * 20.0 / speed
+    while s.t < limit and not (s.gateway.log and s.gateway.log[-1].phase == "lead_out"):
+        s.run(0.5)
+    errors = _errors(s, "figure8")
+    if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
+        raise RuntimeError(f"{controller} did not fly the figure-8: {s.gateway.supervisor.transitions[-3:]}")
+    return errors
+
+
+def fly_paper_mission_in_memory(link: tuple[LinkProfile, LinkProfile]) -> np.ndarray:
+    """The demo's mission (one lap) in memory: the tick errors over the figure-8 phase (m)."""
+    s = _stack("mpc", link, seed=1, mission_laps=1)
+    s.run(2.0)
+    s.gateway.command("start")
+    while s.t < 120.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
+        s.run(1.0)
+    return _errors(s, "figure8")
+
+
+def fly_paper_mission_real(directory: Path) -> float:
+    """The same mission through real processes on loopback: figure-8 RMS against the sim's truth (m)."""
+    sim = directory / "sim.toml"
+    sim.write_text(
+        (ROOT / "configs" / "sim" / "demo.toml")
+        .read_text()
+        .replace("loss = 0.1", "loss = 0.2")
+        .replace("latency_s = 0.02", "latency_s = 0.03")
+        + f"\n[disturbance]\nmass_scale = {MASS_ERROR}\n"
+    )
+    gateway = directory / "gateway.toml"
+    gateway.write_text(
+        (ROOT / "configs" / "gateway" / "demo.toml")
+        .read_text()
+        .replace("link_latency_s = 0.02", "link_latency_s = 0.03")
+        .replace("laps = 2", "laps = 1")
+    )
+    summary = fly_mission(directory / "run", sim_config=sim, gateway_config=gateway, timeout_s=150.0)
+    if not summary.get("mission_completed"):
+        raise RuntimeError(f"the real-process mission failed: {summary.get('transitions')}")
+    return float(summary["phases"]["figure8"]["rms_m"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every case and print its records."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--no-real", action="store_true", help="skip the real-process check")
+    parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per case")
+    args = parser.parse_args(argv)
+    context = {"vehicle": "iris", "mass_error": MASS_ERROR, "rate_hz": 16.0, "laps": args.laps}
+    for speed in (1, 4):
+        for name, link in profiles().items():
+            rms: dict[str, float] = {}
+            for controller in ("mpc", "cascade"):
+                errors = fly_figure_eight(controller, link, float(speed), args.laps)
+                case = f"{controller}/{name}/{speed}x"
+                rms[controller] = float(np.sqrt(np.mean(errors**2)))
+                _emit(case, "rms_m", rms[controller], "m", ticks=int(errors.size), **context)
+                _emit(case, "max_m", float(np.max(errors)), "m", ticks=int(errors.size), **context)
+            _emit(f"{name}/{speed}x", "ratio_rms_mpc_over_cascade", rms["mpc"] / rms["cascade"], "ratio", **context)
+    if not args.no_real:
+        link = profiles()[LOSSY]
+        in_memory = float(np.sqrt(np.mean(fly_paper_mission_in_memory(link) ** 2)))
+        with tempfile.TemporaryDirectory() as directory:
+            real = fly_paper_mission_real(Path(directory))
+        check = {"vehicle": "iris", "mass_error": MASS_ERROR, "profile": LOSSY, "mission": "paper, 1 lap"}
+        _emit("check/in-memory", "rms_m", in_memory, "m", **check)
+        _emit("check/real-process", "rms_m", real, "m", **check)
+        _emit("check", "ratio_real_over_in_memory", real / in_memory, "ratio", **check)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

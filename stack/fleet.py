@@ -1,0 +1,343 @@
+"""A fleet stack as real processes on loopback: router, vehicle_sim with N vehicles, the simulated
+mocap with N bodies, and ONE gateway process flying them all. For the latency and scale
+benchmarks and the fleet system test.
+
+Every port is free-chosen (nothing fixed, so it runs beside another stack); every process is
+stopped by its PID on exit. With ``relay=True`` a small UDP relay sits between each vehicle and the
+gateway and stamps every SET_ATTITUDE_TARGET as it arrives: the pose-to-setpoint latency measured
+at the receiving socket. The setpoint carries the tick's time (time_boot_ms); the gateway's flight
+log carries, per tick, its time and the capture time of the pose it used, so each received setpoint
+is matched to its pose.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import selectors
+import signal
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from stack.launch import TruthRecorder, free_tcp_port, started, zenoh_client
+
+SET_ATTITUDE_TARGET = 82
+
+
+def free_udp_range(count: int, low: int = 20000, high: int = 60000) -> int:
+    """The first of ``count`` consecutive UDP ports free on 127.0.0.1 right now."""
+    start = random.randrange(low, high - count)
+    for base in [*range(start, high - count, count), *range(low, start, count)]:
+        sockets: list[socket.socket] = []
+        try:
+            for port in range(base, base + count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sockets.append(s)
+                s.bind(("127.0.0.1", port))
+            return int(base)
+        except OSError:
+            continue
+        finally:
+            for s in sockets:
+                s.close()
+    raise RuntimeError(f"no {count} consecutive free UDP ports in {low}..{high}")
+
+
+def _message_id(frame: bytes) -> int | None:
+    """The message id of a MAVLink 2 frame (magic 0xFD), or None."""
+    if len(frame) >= 10 and frame[0] == 0xFD:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return None
+
+
+@dataclass(eq=False)
+class Relay:
+    """Forwards one vehicle's UDP both ways; stamps each setpoint from the gateway on arrival."""
+
+    vehicle_side: socket.socket
+    gateway_side: socket.socket
+    gateway_addr: tuple[str, int]
+    arrivals: list[tuple[int, float]] = field(default_factory=list)  # (time_boot_ms, monotonic s)
+    vehicle_addr: tuple[str, int] | None = None
+
+    def on_vehicle(self) -> None:
+        data, addr = self.vehicle_side.recvfrom(65536)
+        self.vehicle_addr = addr
+        self.gateway_side.sendto(data, self.gateway_addr)
+
+    def on_gateway(self) -> None:
+        data = self.gateway_side.recv(65536)
+        now = time.monotonic()
+        if _message_id(data) == SET_ATTITUDE_TARGET and len(data) >= 14:
+            self.arrivals.append((int.from_bytes(data[10:14], "little"), now))
+        if self.vehicle_addr is not None:
+            self.vehicle_side.sendto(data, self.vehicle_addr)
+
+
+@contextlib.contextmanager
+def relays(vehicle_ports: list[int], gateway_ports: list[int]) -> Iterator[list[Relay]]:
+    """Relays listening on ``vehicle_ports`` (where each vehicle sends) to the gateway's ports."""
+    selector = selectors.DefaultSelector()
+    made: list[Relay] = []
+    stop = threading.Event()
+    for vehicle_port, gateway_port in zip(vehicle_ports, gateway_ports, strict=True):
+        vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        vehicle_side.bind(("127.0.0.1", vehicle_port))
+        gateway_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        gateway_side.bind(("127.0.0.1", 0))
+        relay = Relay(vehicle_side, gateway_side, ("127.0.0.1", gateway_port))
+        selector.register(vehicle_side, selectors.EVENT_READ, relay.on_vehicle)
+        selector.register(gateway_side, selectors.EVENT_READ, relay.on_gateway)
+        made.append(relay)
+
+    def pump() -> None:
+        while not stop.is_set():
+            for key, _ in selector.select(timeout=0.1):
+                try:
+                    key.data()
+                except OSError as err:  # a peer not up yet (ICMP unreachable): counted as lost, go on
+                    if err.errno is None:
+                        raise
+
+    thread = threading.Thread(target=pump, name="relay", daemon=True)
+    thread.start()
+    try:
+        yield made
+    finally:
+        stop.set()
+        thread.join(timeout=2.0)
+        selector.close()
+        for relay in made:
+            relay.vehicle_side.close()
+            relay.gateway_side.close()
+
+
+@dataclass(eq=False)
+class FleetStack:
+    """A running fleet stack: a Zenoh session to command it, truth per vehicle, relays if asked."""
+
+    names: list[str]
+    session: zenoh.Session
+    truth: dict[str, TruthRecorder]
+    relays: list[Relay]
+    run_dir: Path
+    gateway_pid: int
+
+    def command(self, name: str, request: dict[str, Any]) -> dict[str, Any]:
+        """Send one JSON command to gateway/<name>/cmd; the reply (``{}`` if none came)."""
+        for reply in self.session.get(f"gateway/{name}/cmd", payload=json.dumps(request), timeout=5.0):
+            if reply.ok is not None:
+                answer: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
+                return answer
+        return {}
+
+    def status(self, name: str, timeout_s: float = 2.0) -> dict[str, Any]:
+        """The next status the gateway publishes for ``name``."""
+        got: list[dict[str, Any]] = []
+        event = threading.Event()
+
+        def on(sample: zenoh.Sample) -> None:
+            got.append(json.loads(sample.payload.to_bytes()))
+            event.set()
+
+        subscriber = self.session.declare_subscriber(f"gateway/{name}/status", on)
+        try:
+            event.wait(timeout_s)
+        finally:
+            subscriber.undeclare()
+        return got[0] if got else {}
+
+    def wait_for_state(self, names: list[str], states: set[str], timeout_s: float) -> bool:
+        """Poll status until every named vehicle is in one of ``states``."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(self.status(n).get("state") in states for n in names):
+                return True
+        return False
+
+
+def _sim_config(count: int, offboard_port: int, remote_port: int, endpoint: str, spacing_m: float) -> str:
+    return f"""[sim]
+vehicles = {count}
+preset = "hummingbird"
+seed = 3
+spacing_m = {spacing_m}
+
+[link]
+profile = "ideal"
+
+[mavlink]
+offboard_port = {offboard_port}
+offboard_remote_port = {remote_port}
+gcs_link = false
+
+[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+"""
+
+
+def _mocap_config(names: list[str], endpoint: str, rate_hz: float) -> str:
+    bodies = "".join(f'[[bodies]]\nname = "{n}"\nvehicle = "{n}"\n\n' for n in names)
+    return f"""[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+
+[publish]
+encoding = "native"
+
+[source]
+kind = "sim"
+
+{bodies}[sim]
+seed = 1
+rate_hz = {rate_hz}
+frame = "z_up"
+"""
+
+
+def _gateway_config(names: list[str], ports: list[int], endpoint: str, spacing_m: float) -> str:
+    vehicles = "".join(
+        f'[[vehicles]]\nname = "{n}"\npreset = "hummingbird"\nlocal_port = {p}\n\n'
+        for n, p in zip(names, ports, strict=True)
+    )
+    reach = spacing_m * len(names) + 5.0
+    return f"""{vehicles}[control]
+tuning = "default"
+rate_hz = 16.0
+
+[mocap]
+shared_clock = true
+
+[mavlink]
+link_latency_s = 0.0
+
+[safety]
+geofence_min_ned_m = [-5.0, -5.0, -3.0]
+geofence_max_ned_m = [5.0, {reach}, 0.5]
+
+[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+"""
+
+
+@contextlib.contextmanager
+def fleet_stack(
+    run_dir: Path, count: int, relay: bool = False, mocap_rate_hz: float = 200.0, spacing_m: float = 1.0
+) -> Iterator[FleetStack]:
+    """Start the fleet stack; on exit, SIGTERM the gateway (it lands everything) and stop all by PID.
+    The gateway's logs land in run_dir/gateway-log (per vehicle when count > 1)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    names = [f"vehicle{i + 1}" for i in range(count)]
+    vehicle_base = free_udp_range(count)
+    gateway_base = free_udp_range(count, low=vehicle_base + count + 1)
+    relay_base = free_udp_range(count, low=gateway_base + count + 1) if relay else gateway_base
+    gateway_ports = [gateway_base + i for i in range(count)]
+    (run_dir / "sim.toml").write_text(_sim_config(count, vehicle_base, relay_base, endpoint, spacing_m))
+    (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz))
+    (run_dir / "gateway.toml").write_text(_gateway_config(names, gateway_ports, endpoint, spacing_m))
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
+        session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
+        truth = {n: TruthRecorder() for n in names}
+        for n in names:
+            session.declare_subscriber(f"sim/{n}/truth", truth[n].on_sample)
+        made = stack.enter_context(relays([relay_base + i for i in range(count)], gateway_ports)) if relay else []
+        gateway = stack.enter_context(
+            started(
+                ["-m", "gateway", "--config", str(run_dir / "gateway.toml"), "--log-dir", str(run_dir / "gateway-log")],
+                run_dir / "gateway.log",
+                stop_timeout_s=25.0,
+            )
+        )
+        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(run_dir / "sim.toml")], run_dir / "sim.log"))
+        stack.enter_context(started(["-m", "mocap", "--config", str(run_dir / "mocap.toml")], run_dir / "mocap.log"))
+        try:
+            yield FleetStack(names, session, truth, made, run_dir, gateway.pid)
+        finally:
+            if gateway.poll() is None:  # the gateway first: it lands the fleet while vehicles still fly
+                gateway.send_signal(signal.SIGTERM)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    gateway.wait(timeout=25.0)
+
+
+def gateway_logs(run_dir: Path, names: list[str]) -> dict[str, tuple[list[dict[str, Any]], dict[str, Any]]]:
+    """Per vehicle: the flight log rows and gateway.json of a finished fleet run."""
+    base = run_dir / "gateway-log"
+    out = {}
+    for n in names:
+        directory = base if len(names) == 1 else base / n
+        rows = [json.loads(line) for line in (directory / "flight.jsonl").read_text().splitlines()]
+        out[n] = (rows, json.loads((directory / "gateway.json").read_text()))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class FleetMeasurement:
+    """What one timed hover of a fleet showed: latencies at the receiving sockets (s), setpoints
+    received per vehicle per second, the gateway process's CPU time over the window (s), the
+    latency as the gateway measured it at its own socket, and the part spent inside the gateway
+    (from the pose's arrival to the setpoint reaching the relay)."""
+
+    count: int
+    window_s: float
+    latencies_s: list[float]
+    rates_hz: dict[str, float]
+    gateway_cpu_s: float
+    at_gateway_socket_s: list[float]
+    in_gateway_s: list[float]
+
+
+def _cpu_seconds(pid: int) -> float:
+    """utime + stime of a process from /proc (Linux), in seconds."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def hover_and_measure(
+    run_dir: Path, count: int, window_s: float = 10.0, mocap_rate_hz: float = 200.0
+) -> FleetMeasurement:
+    """Take off ``count`` vehicles from one gateway, hover, and measure for ``window_s``."""
+    with fleet_stack(run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0) as fleet:
+        if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
+            raise RuntimeError(f"{count} vehicles: not all connected (see {run_dir})")
+        for name in fleet.names:
+            fleet.command(name, {"command": "start"})
+        if not fleet.wait_for_state(fleet.names, {"tracking"}, 30.0 + count):
+            raise RuntimeError(f"{count} vehicles: not all took off (see {run_dir})")
+        time.sleep(2.0)
+        start, cpu_start = time.monotonic(), _cpu_seconds(fleet.gateway_pid)
+        time.sleep(window_s)
+        end, cpu_end = time.monotonic(), _cpu_seconds(fleet.gateway_pid)
+        arrivals = [list(relay.arrivals) for relay in fleet.relays]
+    logs = gateway_logs(run_dir, fleet.names)
+    latencies: list[float] = []
+    inside: list[float] = []
+    at_socket: list[float] = []
+    rates: dict[str, float] = {}
+    for name, received in zip(fleet.names, arrivals, strict=True):
+        rows, report = logs[name]
+        boot = float(report["session_boot_s"])
+        capture = {
+            int((r["t"] - boot) * 1000): (r["pose_capture"], r["pose_arrival"])
+            for r in rows
+            if r["rates"] is not None and r["pose_capture"] is not None
+        }
+        window = [(ms, t) for ms, t in received if start <= t < end]
+        rates[name] = len(window) / (end - start)
+        latencies += [t - capture[ms][0] for ms, t in window if ms in capture]
+        inside += [t - capture[ms][1] for ms, t in window if ms in capture]
+        at_socket += [float(x) for x in report["latency_s"]]
+    return FleetMeasurement(count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside)

@@ -1,0 +1,114 @@
+"""Start and stop the project's processes (the demo, the benchmarks, the system tests): loopback
+only, bounded in time, every process stopped by its PID; and a recorder of vehicle_sim's truth."""
+
+from __future__ import annotations
+
+import bisect
+import json
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+ROOT = Path(__file__).resolve().parent.parent
+TRUTH = struct.Struct("<BBHIq3d3d4d3dd4d")  # docs/wire.md: sim/<vehicle>/truth
+
+
+def free_tcp_port() -> int:
+    """A TCP port free on 127.0.0.1 right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def started(args: list[str], log_path: Path, stop_timeout_s: float = 10.0) -> Iterator[subprocess.Popen[bytes]]:
+    """Run ``python <args>`` from the repo root with output to log_path; SIGTERM it (then SIGKILL) on exit."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    with log_path.open("wb") as log:
+        process = subprocess.Popen([sys.executable, *args], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            yield process
+        finally:
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+                try:
+                    process.wait(timeout=stop_timeout_s)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait(timeout=5.0)
+
+
+def free_udp_ports(count: int) -> list[int]:
+    """``count`` distinct UDP ports free on 127.0.0.1 right now."""
+    sockets = []
+    try:
+        for _ in range(count):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            sockets.append(s)
+        return [int(s.getsockname()[1]) for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
+def zenoh_client(endpoint: str, wait_s: float = 0.0) -> zenoh.Session:
+    """A Zenoh session in client mode on one router endpoint, multicast scouting off; retried for
+    up to ``wait_s`` while the router is still starting."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.2)
+
+
+class TruthRecorder:
+    """Ground-truth positions from ``sim/<vehicle>/truth`` by sim time (the host's monotonic clock
+    in real-time mode); subscribe ``on_sample``. Thread-safe: Zenoh calls it from its own threads."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.positions: list[tuple[float, float, float]] = []
+        self._lock = threading.Lock()
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """Record one truth sample (payloads of another size are not truth and are ignored)."""
+        data = sample.payload.to_bytes()
+        if len(data) != TRUTH.size:
+            return
+        values = TRUTH.unpack(data)
+        with self._lock:
+            self.times.append(values[4] * 1e-9)
+            self.positions.append((values[5], values[6], values[7]))
+
+    def dump(self, path: Path) -> None:
+        """Write the truth as JSON Lines {"t": s, "p": [x, y, z]} (what gateway.plot reads)."""
+        with self._lock, path.open("w") as f:
+            for t, p in zip(self.times, self.positions, strict=True):
+                f.write(json.dumps({"t": t, "p": list(p)}) + "\n")
+
+    def at(self, t: float) -> np.ndarray | None:
+        """The true position recorded nearest after ``t`` (within 50 ms), or None."""
+        with self._lock:
+            i = bisect.bisect_left(self.times, t)
+            if not self.times or i >= len(self.times) or abs(self.times[i] - t) > 0.05:
+                return None
+            return np.array(self.positions[i])
