@@ -33,6 +33,9 @@ bench: $(STAMP)
 	mkdir -p runs/bench
 	$(PY) bench/control_tick.py > runs/bench/control_tick.jsonl
 	$(PY) bench/sim_speed.py > runs/bench/sim_speed.jsonl
+	$(PY) bench/tracking.py > runs/bench/tracking.jsonl
+	$(PY) bench/latency.py > runs/bench/latency.jsonl
+	$(PY) bench/scale.py > runs/bench/scale.jsonl
 	$(PY) bench/render_performance.py runs/bench/*.jsonl > docs/performance.md
 
 clean:

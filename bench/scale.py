@@ -1,0 +1,77 @@
+"""Benchmark how many vehicles one gateway process flies within budget on this machine.
+
+For N = 1, 2, 4, 8, ... one gateway process flies N hovering vehicles (vehicle_sim and the mocap
+source in their own processes, mocap at 200 Hz, link emulation off; stack/fleet.py). N passes if
+every vehicle still receives its setpoints at >= 95% of the 16 Hz control rate and the p99
+pose-to-setpoint latency inside the gateway (pose arrival to setpoint arrival at the relay) is
+<= 5 ms; the sweep stops at the first N that fails. The end-to-end p99 (from the capture
+timestamp, so including the simulated mocap latency and vehicle_sim's own lag on a loaded machine)
+is printed beside it.
+
+Prints JSON Lines (DESIGN.md section 7):
+  min_rate_hz, in_gateway_ms_p99, latency_ms_p99, cpu_ms_per_vehicle_second, passed   case n=<N>
+  max_vehicles, cpu_ms_per_vehicle_second                                                case sweep
+Run: python bench/scale.py [--max N] [--window S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from stack.fleet import hover_and_measure
+
+RATE_HZ = 16.0
+P99_BUDGET_MS = 5.0
+
+
+def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
+    record = {"bench": "scale", "case": case, "metric": metric, "value": round(value, 3), "unit": unit}
+    record.update(context)
+    print(json.dumps(record), flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Sweep N until the budget breaks; print a record per figure."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--max", type=int, default=32, help="largest N tried")
+    parser.add_argument("--window", type=float, default=8.0, help="seconds of hover measured per N")
+    args = parser.parse_args(argv)
+    context = {"mocap_hz": 200.0, "rate_hz": RATE_HZ, "cpus": os.cpu_count(), "budget_p99_ms": P99_BUDGET_MS}
+    best, best_cpu = 0, float("nan")
+    count = 1
+    while count <= args.max:
+        with tempfile.TemporaryDirectory() as directory:
+            try:
+                m = hover_and_measure(Path(directory), count, args.window)
+            except RuntimeError as err:
+                print(f"scale: n={count} did not fly: {err}", file=sys.stderr)
+                break
+        inside = float(np.percentile(np.array(m.in_gateway_s) * 1e3, 99))
+        end_to_end = float(np.percentile(np.array(m.latencies_s) * 1e3, 99))
+        min_rate = min(m.rates_hz.values())
+        cpu = m.gateway_cpu_s * 1e3 / (count * m.window_s)
+        passed = min_rate >= 0.95 * RATE_HZ and inside <= P99_BUDGET_MS
+        case = f"n={count}"
+        _emit(case, "min_rate_hz", min_rate, "Hz", **context)
+        _emit(case, "in_gateway_ms_p99", inside, "ms", **context)
+        _emit(case, "latency_ms_p99", end_to_end, "ms", **context)
+        _emit(case, "cpu_ms_per_vehicle_second", cpu, "ms", **context)
+        _emit(case, "passed", float(passed), "bool", **context)
+        if not passed:
+            break
+        best, best_cpu = count, cpu
+        count *= 2
+    _emit("sweep", "max_vehicles", float(best), "vehicles", note="largest N tried that passed", **context)
+    _emit("sweep", "cpu_ms_per_vehicle_second", best_cpu, "ms", note="at max_vehicles", **context)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
