@@ -80,16 +80,6 @@ def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mi
     return stack(settings, sim)
 
 
-def _errors(s: StackInMemory, phase: str) -> np.ndarray:
-    return np.array(
-        [
-            float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m))
-            for r in s.gateway.log
-            if r.phase == phase and r.reference_ned_m is not None
-        ]
-    )
-
-
 def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], speed: float, laps: int) -> np.ndarray:
     """Take off, fly ``laps`` figure-8s at ``speed`` by command; the tick errors over the laps (m)."""
     s = _stack(controller, link, seed=7)
@@ -102,7 +92,7 @@ def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], spe
     limit = s.t + 12.0 + laps * 20.0 / speed
     while s.t < limit and not (s.gateway.log and s.gateway.log[-1].phase == "lead_out"):
         s.run(0.5)
-    errors = _errors(s, "figure8")
+    errors = s.errors_by_phase().get("figure8", np.array([]))
     if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
         raise RuntimeError(f"{controller} did not fly the figure-8: {s.gateway.supervisor.transitions[-3:]}")
     return errors
@@ -115,7 +105,7 @@ def fly_paper_mission_in_memory(link: tuple[LinkProfile, LinkProfile]) -> np.nda
     s.gateway.command("start")
     while s.t < 120.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
         s.run(1.0)
-    return _errors(s, "figure8")
+    return s.errors_by_phase()["figure8"]
 
 
 def fly_paper_mission_real(directory: Path) -> float:

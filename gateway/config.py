@@ -309,9 +309,11 @@ def _vehicle(
     except KeyError as err:
         raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
     tuning = replace(tuning, rate_hz=_typed(file, c, "control", "rate_hz", float, tuning.rate_hz))
-    origin = pick("origin_ned_m", m, "mocap", list, [0.0, 0.0, 0.0])
-    if len(origin) != 3 or not all(isinstance(x, int | float) for x in origin):
-        raise ConfigError(file, where("origin_ned_m", "mocap"), "must be three numbers (m, NED)")
+    origin = (
+        _vector(file, v, prefix, "origin_ned_m", [0.0, 0.0, 0.0])
+        if "origin_ned_m" in v
+        else _vector(file, m, "mocap", "origin_ned_m", [0.0, 0.0, 0.0])
+    )
     key_file = _typed(file, ml, "mavlink", "signing_key_file", str, "")
     signing_key = _signing_key(file, Path(file).parent / key_file) if key_file else None
     frames = {"ned": 0, "z_up": 1, "y_up": 2}
@@ -344,7 +346,7 @@ def _vehicle(
                 stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
                 default_frame_id=frames[default_frame],
             ),
-            alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), np.array(origin, dtype=float)),
+            alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), origin),
             link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
             uplink_rate_hz=uplink_rate,
             geofence_min_ned_m=fence[0],
@@ -366,7 +368,9 @@ def _vehicle(
 def _vector(file: str, table: Mapping[str, object], prefix: str, name: str, default: list[float]) -> np.ndarray:
     value = _typed(file, table, prefix, name, list, default)
     if len(value) != 3 or not all(isinstance(x, int | float) and math.isfinite(x) for x in value):
-        raise ConfigError(file, f"{prefix}.{name}", f"must be three finite numbers (m, NED), got {value!r}")
+        raise ConfigError(
+            file, f"{prefix}.{name}", f"must be three numbers (m, NED); got {value!r}, not three finite numbers"
+        )
     return np.array(value, dtype=float)
 
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from stack.launch import ROOT, TruthRecorder, started, zenoh_client
+from stack.launch import ROOT, TruthRecorder, errors_by_phase, started, zenoh_client
 
 
 def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
@@ -35,16 +35,9 @@ def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
 
 
 def _phase_table(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str, dict[str, float]]:
-    errors: dict[str, list[float]] = {}
-    for row in flight:
-        if row["reference"] is None:
-            continue
-        true = truth.at(row["t"])
-        if true is not None:
-            errors.setdefault(row["phase"], []).append(float(np.linalg.norm(true - np.array(row["reference"]))))
     return {
         phase: {"rms_m": float(np.sqrt(np.mean(np.square(e)))), "max_m": float(np.max(e)), "samples": len(e)}
-        for phase, e in errors.items()
+        for phase, e in errors_by_phase(flight, truth).items()
     }
 
 

@@ -22,7 +22,7 @@ import socket
 import subprocess
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,7 +124,8 @@ def relays(vehicle_ports: list[int], gateway_ports: list[int]) -> Iterator[list[
 
 @dataclass(eq=False)
 class FleetStack:
-    """A running fleet stack: a Zenoh session to command it, truth per vehicle, relays if asked."""
+    """A running fleet stack: a Zenoh session to command it, truth and the newest status per
+    vehicle, relays if asked."""
 
     names: list[str]
     session: zenoh.Session
@@ -132,6 +133,18 @@ class FleetStack:
     relays: list[Relay]
     run_dir: Path
     gateway_pid: int
+    latest: dict[str, dict[str, Any]] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def on_status(self, name: str) -> Callable[[zenoh.Sample], None]:
+        """A subscriber callback keeping ``name``'s newest status (Zenoh calls it from its threads)."""
+
+        def keep(sample: zenoh.Sample) -> None:
+            status = json.loads(sample.payload.to_bytes())
+            with self.lock:
+                self.latest[name] = status
+
+        return keep
 
     def command(self, name: str, request: dict[str, Any]) -> dict[str, Any]:
         """Send one JSON command to gateway/<name>/cmd; the reply (``{}`` if none came)."""
@@ -141,28 +154,18 @@ class FleetStack:
                 return answer
         return {}
 
-    def status(self, name: str, timeout_s: float = 2.0) -> dict[str, Any]:
-        """The next status the gateway publishes for ``name``."""
-        got: list[dict[str, Any]] = []
-        event = threading.Event()
-
-        def on(sample: zenoh.Sample) -> None:
-            got.append(json.loads(sample.payload.to_bytes()))
-            event.set()
-
-        subscriber = self.session.declare_subscriber(f"gateway/{name}/status", on)
-        try:
-            event.wait(timeout_s)
-        finally:
-            subscriber.undeclare()
-        return got[0] if got else {}
+    def status(self, name: str) -> dict[str, Any]:
+        """The newest status the gateway published for ``name`` (``{}`` before the first)."""
+        with self.lock:
+            return dict(self.latest.get(name, {}))
 
     def wait_for_state(self, names: list[str], states: set[str], timeout_s: float) -> bool:
-        """Poll status until every named vehicle is in one of ``states``."""
+        """Wait until every named vehicle's newest status is in one of ``states``."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(self.status(n).get("state") in states for n in names):
                 return True
+            time.sleep(0.1)
         return False
 
 
@@ -264,8 +267,11 @@ def fleet_stack(
         )
         stack.enter_context(started(["-m", "vehicle_sim", "--config", str(run_dir / "sim.toml")], run_dir / "sim.log"))
         stack.enter_context(started(["-m", "mocap", "--config", str(run_dir / "mocap.toml")], run_dir / "mocap.log"))
+        fleet = FleetStack(names, session, truth, made, run_dir, gateway.pid)
+        for n in names:
+            session.declare_subscriber(f"gateway/{n}/status", fleet.on_status(n))
         try:
-            yield FleetStack(names, session, truth, made, run_dir, gateway.pid)
+            yield fleet
         finally:
             if gateway.poll() is None:  # the gateway first: it lands the fleet while vehicles still fly
                 gateway.send_signal(signal.SIGTERM)

@@ -57,6 +57,15 @@ class StackInMemory:
                 if link == OFFBOARD_LINK:
                     self.gateway.receive_datagram(data, self.t)
 
+    def errors_by_phase(self) -> dict[str, np.ndarray]:
+        """Per mission phase: |true position - reference| (m) at each control tick with a reference."""
+        errors: dict[str, list[float]] = {}
+        for r in self.gateway.log:
+            if r.reference_ned_m is not None:
+                error = float(np.linalg.norm(self.truth_at(r.time_s) - r.reference_ned_m))
+                errors.setdefault(r.phase, []).append(error)
+        return {phase: np.array(e) for phase, e in errors.items()}
+
     def truth_at(self, t: float) -> np.ndarray:
         """True position at the logged time nearest ``t``."""
         index = min(len(self.truth_log) - 1, max(0, round((t - self.truth_log[0][0]) / 0.001)))

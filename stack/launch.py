@@ -16,6 +16,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -112,3 +113,16 @@ class TruthRecorder:
             if not self.times or i >= len(self.times) or abs(self.times[i] - t) > 0.05:
                 return None
             return np.array(self.positions[i])
+
+
+def errors_by_phase(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str, list[float]]:
+    """Per mission phase of a gateway flight log (flight.jsonl rows): |true position - reference|
+    (m) at each tick with a reference and a truth sample near it."""
+    errors: dict[str, list[float]] = {}
+    for row in flight:
+        if row["reference"] is None:
+            continue
+        true = truth.at(row["t"])
+        if true is not None:
+            errors.setdefault(row["phase"], []).append(float(np.linalg.norm(true - np.array(row["reference"]))))
+    return errors

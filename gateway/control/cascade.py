@@ -34,11 +34,11 @@ import numpy as np
 from gateway.control.rotations import (
     BoolArray,
     FloatArray,
-    quaternion_from_rotation,
+    quaternion_vectors,
     rotation_from_quaternion,
     skew,
 )
-from gateway.control.setpoints import FleetEstimate, FleetSetpoints
+from gateway.control.setpoints import FleetEstimate, FleetSetpoints, check_fleet_inputs, selection
 from gateway.control.sigma import SigmaParams, force_state
 from gateway.control.trajectory import Reference
 from gateway.control.vehicle import VehicleParams
@@ -134,7 +134,7 @@ class FleetCascade:
         command is hover thrust plus the PID; ``thrust_n`` (default: hover) is the thrust the vehicle
         holds now, which the force state reports until the first command acts."""
         start = self.vehicle.hover_thrust_n if thrust_n is None else thrust_n
-        selected = np.ones(self._count, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.asarray(start, dtype=np.float64), (self._count,))
         self._integral[selected] = 0.0
         self._velocity_dot[selected] = 0.0
@@ -144,13 +144,7 @@ class FleetCascade:
     def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
         """One tick for every vehicle at ``now`` (s)."""
         position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
-        if position.shape != (self._count, 3) or velocity.shape != (self._count, 3) or len(references) != self._count:
-            raise ValueError(
-                f"expected {self._count} vehicles, got positions {position.shape}, velocities {velocity.shape}, "
-                f"{len(references)} references"
-            )
-        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
-            raise ValueError(f"estimate is not finite: position {position}, velocity {velocity}")
+        check_fleet_inputs(estimate, len(references), self._count)
         g_ = self.gains
         vehicle = self.vehicle
         g, m = vehicle.gravity_m_s2, vehicle.mass_kg
@@ -248,16 +242,5 @@ class FleetCascade:
         rz = np.zeros((self._count, 3, 3))
         rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
         error = np.swapaxes(r, 1, 2) @ (r_red @ rz)
-        rates: FloatArray = 2.0 * _canonical_vector_part(error) * self._katt
+        rates: FloatArray = 2.0 * quaternion_vectors(error) * self._katt
         return rates
-
-
-def _canonical_vector_part(r: FloatArray) -> FloatArray:
-    """The vector part (B, 3) of each rotation's quaternion taken with w >= 0."""
-    w = 0.5 * np.sqrt(np.maximum(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2], 0.0))
-    vee = np.column_stack((r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]))
-    well_posed = w > 1e-3
-    out: FloatArray = vee / (4.0 * np.where(well_posed, w, 1.0))[:, None]
-    for i in np.flatnonzero(~well_posed):  # near a half turn: Shepperd's method
-        out[i] = quaternion_from_rotation(r[i])[1:]
-    return out

@@ -23,7 +23,14 @@ import numpy as np
 
 from gateway.control.cascade import CascadeGains, FleetCascade
 from gateway.control.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
-from gateway.control.setpoints import Estimate, FleetEstimate, FleetSetpoints, Setpoint
+from gateway.control.setpoints import (
+    Estimate,
+    FleetEstimate,
+    FleetSetpoints,
+    Setpoint,
+    check_fleet_inputs,
+    selection,
+)
 from gateway.control.sigma import (
     SigmaParams,
     SigmaSingular,
@@ -92,7 +99,7 @@ class FleetController:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;
         for all vehicles, or those selected by the boolean ``mask`` (B,)."""
         start = self._design.vehicle.hover_thrust_n if thrust_n is None else thrust_n
-        selected = np.ones(self._count, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.clip(start, self._thrust_min_n, self._thrust_max_n), (self._count,))
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
@@ -104,13 +111,7 @@ class FleetController:
         tuning = self._design.tuning
         params = self._sigma
         position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
-        if position.shape != (self._count, 3) or velocity.shape != (self._count, 3) or len(references) != self._count:
-            raise ValueError(
-                f"expected {self._count} vehicles, got positions {position.shape}, velocities {velocity.shape}, "
-                f"{len(references)} references"
-            )
-        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
-            raise ValueError(f"estimate is not finite: position {position}, velocity {velocity}")
+        check_fleet_inputs(estimate, len(references), self._count)
         r = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
         period = tuning.period_s
         dt = np.where(np.isfinite(self._last_time_s), np.clip(now - self._last_time_s, 0.0, 4 * period), period)

@@ -1,6 +1,7 @@
 """Rotation helpers for the control core: quaternions [w, x, y, z] body->NED, FRD body axes.
 
-Every function but quaternion_from_rotation broadcasts over leading axes, so one vehicle and a
+Every function but quaternion_from_rotation broadcasts over leading axes (quaternion_vectors
+takes one batch axis), so one vehicle and a
 batch of vehicles go through the same code.
 
 One module owns these conversions so that every other control module speaks rotation
@@ -51,6 +52,19 @@ def quaternion_from_rotation(r_body_to_ned: FloatArray) -> FloatArray:
         q = np.array([(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s])
     q /= np.linalg.norm(q)
     return -q if q[0] < 0 else q
+
+
+def quaternion_vectors(r_body_to_ned: FloatArray) -> FloatArray:
+    """The vector parts (B, 3) of rotations (B, 3, 3) as quaternions with w >= 0 (batched;
+    near a half turn, where w vanishes, each row falls back to ``quaternion_from_rotation``)."""
+    r = np.asarray(r_body_to_ned, dtype=np.float64)
+    w = 0.5 * np.sqrt(np.maximum(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2], 0.0))
+    vee = np.column_stack((r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]))
+    well_posed = w > 1e-3
+    out: FloatArray = vee / (4.0 * np.where(well_posed, w, 1.0))[:, None]
+    for i in np.flatnonzero(~well_posed):
+        out[i] = quaternion_from_rotation(r[i])[1:]
+    return out
 
 
 def rotation_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from gateway.control.rotations import BoolArray, FloatArray
 from gateway.control.sigma import SigmaBatch
 
@@ -65,3 +67,20 @@ class FleetSetpoints:
     force_n: FloatArray
     saturated: BoolArray
     sigma: SigmaBatch | None
+
+
+def check_fleet_inputs(estimate: FleetEstimate, references: int, count: int) -> None:
+    """What every fleet law refuses: shapes that are not ``count`` vehicles, or a non-finite estimate."""
+    position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
+    if position.shape != (count, 3) or velocity.shape != (count, 3) or references != count:
+        raise ValueError(
+            f"expected {count} vehicles, got positions {position.shape}, velocities {velocity.shape}, "
+            f"{references} references"
+        )
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
+        raise ValueError(f"estimate is not finite: position {position}, velocity {velocity}")
+
+
+def selection(mask: BoolArray | None, count: int) -> BoolArray:
+    """The vehicles a reset applies to: all of them, or those set in ``mask`` (B,)."""
+    return np.ones(count, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)

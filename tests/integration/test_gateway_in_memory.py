@@ -22,14 +22,6 @@ def _stack(loss: float, latency_s: float) -> StackInMemory:
     return stack(GatewaySettings(shipped_vehicle("iris"), default_tuning(), link_latency_s=latency_s), sim)
 
 
-def _phase_errors(s: StackInMemory) -> dict[str, np.ndarray]:
-    errors: dict[str, list[float]] = {}
-    for r in s.gateway.log:
-        if r.reference_ned_m is not None:
-            errors.setdefault(r.phase, []).append(float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m)))
-    return {k: np.array(v) for k, v in errors.items()}
-
-
 @pytest.mark.slow
 def test_paper_mission_with_20_percent_loss_tracks_the_figure_eight_within_2_cm() -> None:
     s = _stack(loss=0.2, latency_s=0.02)
@@ -40,7 +32,7 @@ def test_paper_mission_with_20_percent_loss_tracks_the_figure_eight_within_2_cm(
         s.run(1.0)
     final: State = s.gateway.supervisor.state
     assert final is State.LANDED, s.gateway.supervisor.transitions
-    errors = _phase_errors(s)
+    errors = s.errors_by_phase()
     rms = float(np.sqrt(np.mean(errors["figure8"] ** 2)))
     assert rms <= 0.02, f"figure-8 RMS {rms * 1000:.1f} mm"
     assert all(float(np.max(e)) < 0.15 for e in errors.values())

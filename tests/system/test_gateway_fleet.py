@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from stack.fleet import fleet_stack, gateway_logs
+from stack.launch import errors_by_phase
 
 pytestmark = pytest.mark.slow
 
@@ -35,12 +36,8 @@ def test_two_vehicles_fly_a_figure_eight_and_a_circle_from_one_gateway(tmp_path:
         rows, report = logs[name]
         flown = [r for r in rows if r["phase"] == shape and r["reference"] is not None]
         assert len(flown) > 50, f"{name} flew no {shape}: {report['transitions']}"
-        errors, positions = [], []
-        for r in flown:
-            true = truth[name].at(r["t"])
-            if true is not None:
-                errors.append(float(np.linalg.norm(true - np.array(r["reference"]))))
-                positions.append(true)
+        errors = errors_by_phase(rows, truth[name])[shape]
+        positions = [p for p in (truth[name].at(r["t"]) for r in flown) if p is not None]
         assert len(errors) > 0.9 * len(flown)
         assert float(np.sqrt(np.mean(np.square(errors)))) < 0.05, f"{name} {shape}"
         span = np.ptp(np.array(positions), axis=0)

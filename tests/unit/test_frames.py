@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from gateway.control.rotations import (
     euler_from_rotation,
     quaternion_from_rotation,
+    quaternion_vectors,
     rotation_exp,
     rotation_from_euler,
     rotation_from_quaternion,
@@ -54,3 +55,12 @@ def test_wrap_angle_lands_in_range_and_keeps_the_angle(a: float) -> None:
     assert -math.pi <= w < math.pi
     assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
     assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
+
+
+def test_batched_quaternion_vectors_match_the_one_at_a_time_conversion_even_at_a_half_turn() -> None:
+    rng = np.random.default_rng(2)
+    rotations = [rotation_from_euler(*rng.uniform(-3.0, 3.0, 3)) for _ in range(20)]
+    rotations.append(rotation_exp(np.array([0.0, math.pi, 0.0])))  # w = 0: the fallback path
+    batch = quaternion_vectors(np.array(rotations))
+    for r, vector in zip(rotations, batch, strict=True):
+        assert np.allclose(vector, quaternion_from_rotation(r)[1:], atol=1e-9)
