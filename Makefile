@@ -1,12 +1,16 @@
 # Two commands do all the set-up on a fresh machine (Python >= 3.11 on PATH):
 #   make demo   creates .venv, installs the project, flies the demo
 #   make test   creates .venv, installs the project and its test tools, runs lint, types, tests
+# Test tiers (budgets on a clean clone of two cores):
+#   make test-fast   unit, contract, integration without the slow flights: the inner loop (~1 min)
+#   make test        lint, types, and every test but the fault tier (<= 15 min)
+#   make faults      tests/faults: faults injected into real processes mid-flight (<= 30 min)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test test-fast faults lint typecheck unit bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,7 +29,13 @@ typecheck: $(STAMP)
 	$(PY) -m mypy
 
 unit: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest --ignore=tests/faults
+
+test-fast: $(STAMP)
+	$(PY) -m pytest --ignore=tests/faults -m "not slow and not system" -q
+
+faults: $(STAMP)
+	$(PY) -m pytest tests/faults
 
 test: lint typecheck unit
 

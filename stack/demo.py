@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import re
 import subprocess
 import sys
 import time
@@ -23,7 +24,12 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from stack.launch import ROOT, TruthRecorder, errors_by_phase, started, zenoh_client
+from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
+
+SIM_CONFIG = ROOT / "configs" / "sim" / "demo.toml"
+GATEWAY_CONFIG = ROOT / "configs" / "gateway" / "demo.toml"
+MOCAP_CONFIG = ROOT / "configs" / "mocap" / "sim.toml"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
 def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
@@ -41,13 +47,50 @@ def _phase_table(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str
     }
 
 
+def _with(text: str, config: Path, key: str, value: str) -> str:
+    """``text`` with the one line ``key = ...`` set to ``value`` (ValueError unless exactly one)."""
+    pattern = re.compile(rf"^{re.escape(key)}\s*=\s*[^#\n]*?(\s*#.*)?$", re.MULTILINE)
+    new, count = pattern.subn(lambda m: f"{key} = {value}{m.group(1) or ''}", text)
+    if count != 1:
+        raise ValueError(f"{config}: expected one '{key} = ...' line to rewrite, found {count}")
+    return new
+
+
+def free_port_configs(run_dir: Path) -> tuple[Path, Path, Path, str]:
+    """The demo's three configs copied into run_dir on free ports (router, MAVLink; no GCS link),
+    so the stack runs beside another one; returns (sim, gateway, mocap, router endpoint)."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    connect = f'["{endpoint}"]'
+    gateway_port, sim_port = free_udp_ports(2)
+    sim = SIM_CONFIG.read_text()
+    for key, value in (
+        ("offboard_port", str(sim_port)),
+        ("offboard_remote_port", str(gateway_port)),
+        ("gcs_link", "false"),
+        ("connect", connect),
+    ):
+        sim = _with(sim, SIM_CONFIG, key, value)
+    gateway = _with(
+        _with(GATEWAY_CONFIG.read_text(), GATEWAY_CONFIG, "local_port", str(gateway_port)),
+        GATEWAY_CONFIG,
+        "connect",
+        connect,
+    )
+    mocap = _with(MOCAP_CONFIG.read_text(), MOCAP_CONFIG, "connect", connect)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    paths = run_dir / "vehicle_sim.toml", run_dir / "gateway.toml", run_dir / "mocap.toml"
+    for path, text in zip(paths, (sim, gateway, mocap), strict=True):
+        path.write_text(text)
+    return *paths, endpoint
+
+
 def fly_mission(
     run_dir: Path,
-    sim_config: Path = ROOT / "configs" / "sim" / "demo.toml",
-    gateway_config: Path = ROOT / "configs" / "gateway" / "demo.toml",
-    mocap_config: Path = ROOT / "configs" / "mocap" / "sim.toml",
+    sim_config: Path = SIM_CONFIG,
+    gateway_config: Path = GATEWAY_CONFIG,
+    mocap_config: Path = MOCAP_CONFIG,
     timeout_s: float = 170.0,
-    endpoint: str = "tcp/127.0.0.1:7447",
+    endpoint: str = DEFAULT_ENDPOINT,
 ) -> dict[str, Any]:
     """Start router, vehicle_sim, mocap and the gateway; wait for the gateway to exit (it flies
     its autostarted mission), stop everything by PID; return the summary written to run_dir."""
@@ -110,10 +153,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stack.demo", description=__doc__)
     parser.add_argument("--runs", type=Path, default=Path("runs"))
     parser.add_argument("--timeout", type=float, default=170.0, help="seconds before the mission counts as failed")
+    parser.add_argument(
+        "--free-ports",
+        action="store_true",
+        help="run on free ports (router, MAVLink; no GCS link) instead of PX4 SITL's and Zenoh's defaults",
+    )
     args = parser.parse_args(argv)
     run_dir = args.runs / time.strftime("%Y%m%d-%H%M%S")
     print("demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway")
-    summary = fly_mission(run_dir, timeout_s=args.timeout)
+    if args.free_ports:
+        sim, gateway, mocap, endpoint = free_port_configs(run_dir)
+        summary = fly_mission(run_dir, sim, gateway, mocap, args.timeout, endpoint)
+    else:
+        summary = fly_mission(run_dir, timeout_s=args.timeout)
     completed = bool(summary.get("mission_completed"))
     plot = subprocess.run(
         [sys.executable, "-m", "gateway.plot", str(run_dir)], cwd=ROOT, capture_output=True, text=True, check=False

@@ -161,11 +161,19 @@ class FleetStack:
 
     def wait_for_state(self, names: list[str], states: set[str], timeout_s: float) -> bool:
         """Wait until every named vehicle's newest status is in one of ``states``."""
+        return self._wait(lambda: all(self.status(n).get("state") in states for n in names), timeout_s)
+
+    def wait_for_phase(self, names: list[str], phases: set[str], timeout_s: float) -> bool:
+        """Wait until every named vehicle's newest status is in one of the mission ``phases``."""
+        return self._wait(lambda: all(self.status(n).get("tick", {}).get("phase") in phases for n in names), timeout_s)
+
+    @staticmethod
+    def _wait(done: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if all(self.status(n).get("state") in states for n in names):
+            if done():
                 return True
-            time.sleep(0.1)
+            time.sleep(0.05)  # status arrives at 10 Hz: polling twice as often loses nothing
         return False
 
 

@@ -1,5 +1,5 @@
 """`make demo`'s stack as real processes on loopback: the mission completes and the summary holds
-what the README promises. Uses PX4 SITL's default ports (14540/14580) and Zenoh's 7447."""
+what the README promises. On free ports (``--free-ports``), so it runs beside a ``make demo``."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from stack.launch import ROOT
 @pytest.mark.slow
 def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path)],
+        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path), "--free-ports"],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -3,7 +3,6 @@ circle), each on its own MAVLink port and keys. Real processes on loopback (stac
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +21,12 @@ def test_two_vehicles_fly_a_figure_eight_and_a_circle_from_one_gateway(tmp_path:
         for name in fleet.names:
             assert fleet.command(name, {"command": "start"}) == {"accepted": "start"}
         assert fleet.wait_for_state(fleet.names, {"tracking"}, 30.0), "no take-off"
-        time.sleep(1.0)  # the mission's hover
+        assert fleet.wait_for_phase(fleet.names, {"hover"}, 15.0), "never reached the mission's hover"
         for name, shape in plan.items():
             reply = fleet.command(name, {"command": "trajectory", "name": shape, "laps": 1, "speed": 2.0})
             assert reply == {"accepted": "trajectory"}
-        time.sleep(18.0)  # lead-in 4 s, one lap at twice the speed (10 s and 6.3 s), lead-out
+        # lead-in 4 s, one lap at twice the speed (10 s and 6.3 s), lead-out 4 s, then the hold
+        assert fleet.wait_for_phase(fleet.names, {"hold"}, 60.0), "the trajectories did not finish"
         for name in fleet.names:
             fleet.command(name, {"command": "land"})
         assert fleet.wait_for_state(fleet.names, {"landed"}, 30.0), "did not land"
