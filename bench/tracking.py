@@ -84,11 +84,11 @@ def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], spe
     """Take off, fly ``laps`` figure-8s at ``speed`` by command; the tick errors over the laps (m)."""
     s = _stack(controller, link, seed=7)
     s.run(2.0)
-    s.gateway.command("start")
+    s.command("start")
     while s.t < 30.0 and not (s.gateway.log and s.gateway.log[-1].phase == "hover"):
         s.run(0.25)
     s.run(1.0)
-    s.gateway.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
+    s.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
     limit = s.t + 12.0 + laps * 20.0 / speed
     while s.t < limit and not (s.gateway.log and s.gateway.log[-1].phase == "lead_out"):
         s.run(0.5)
@@ -102,7 +102,7 @@ def fly_paper_mission_in_memory(link: tuple[LinkProfile, LinkProfile]) -> np.nda
     """The demo's mission (one lap) in memory: the tick errors over the figure-8 phase (m)."""
     s = _stack("mpc", link, seed=1, mission_laps=1)
     s.run(2.0)
-    s.gateway.command("start")
+    s.command("start")
     while s.t < 120.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
         s.run(1.0)
     return s.errors_by_phase()["figure8"]

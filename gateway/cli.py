@@ -15,15 +15,14 @@ import threading
 
 import zenoh
 
+from gateway.commands import COMMAND_NAMES
 from gateway.io.zenoh_config import zenoh_config
-
-COMMANDS = ("arm", "start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Send one command or print one status."""
     parser = argparse.ArgumentParser(prog="python -m gateway.cli", description=__doc__)
-    parser.add_argument("command", choices=(*COMMANDS, "status"))
+    parser.add_argument("command", choices=(*COMMAND_NAMES, "status"))
     parser.add_argument("args", nargs="*", help="goto: x y z (NED, m); trajectory: figure8 | circle")
     parser.add_argument("--speed", type=float, help="goto: average m/s (0.5); trajectory: speed factor (1)")
     parser.add_argument("--laps", type=int, default=1, help="trajectory laps")

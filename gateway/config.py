@@ -17,7 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
+from gateway.commands import SafetySettings
 from gateway.control.controller import CONTROLLER_KINDS
 from gateway.control.errors import TuningRejected
 from gateway.control.tuning import design, preset
@@ -25,6 +27,7 @@ from gateway.control.vehicle import ThrustCurve, VehicleParams
 from gateway.core import GatewaySettings
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings
+from mhg_common.mavlink_signing import parse_key_file
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 """The project's config tree (next to the package in a source checkout)."""
@@ -202,6 +205,7 @@ FLEET_ENTRY_KEYS = {
     "local_port",
     "yaw_offset_deg",
     "origin_ned_m",
+    "signing_key_file",
 }
 """What one ``[[vehicles]]`` entry may set; everything else is shared by the whole fleet."""
 
@@ -225,15 +229,17 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         file,
         doc.get("mavlink", {}),
         "mavlink",
-        {"local_port", "bind_host", "link_latency_s", "uplink_rate_hz", "signing_key_file"},
+        {"local_port", "bind_host", "link_latency_s", "uplink_rate_hz", "signing_key_file", "unsigned_allowed"},
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
     mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
-    sa = _known(file, doc.get("safety", {}), "safety", {"geofence_min_ned_m", "geofence_max_ned_m"})
-    fence = (_vector(file, sa, "safety", "geofence_min_ned_m", [-5.0, -5.0, -3.0]),
-             _vector(file, sa, "safety", "geofence_max_ned_m", [5.0, 5.0, 0.5]))  # fmt: skip
-    if not np.all(fence[0] < fence[1]):
-        raise ConfigError(file, "safety", f"geofence_min_ned_m {fence[0]} must lie below geofence_max_ned_m {fence[1]}")
+    sa = _known(
+        file,
+        doc.get("safety", {}),
+        "safety",
+        {"geofence_min_ned_m", "geofence_max_ned_m", "min_height_m", "stopping_margin_m", "max_deceleration_m_s2"},
+    )
+    fence = _safety(file, sa)
     if fleet is None:
         single = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
         vehicles: tuple[VehicleConfig, ...] = (_vehicle(file, "vehicle", single, 0, c, m, ml, mi, fence),)
@@ -277,7 +283,7 @@ def _vehicle(
     m: Mapping[str, object],
     ml: Mapping[str, object],
     mi: Mapping[str, object],
-    fence: tuple[np.ndarray, np.ndarray],
+    fence: SafetySettings,
 ) -> VehicleConfig:
     """One vehicle from its own table ``v`` (at ``prefix``) over the shared sections."""
 
@@ -314,8 +320,10 @@ def _vehicle(
         if "origin_ned_m" in v
         else _vector(file, m, "mocap", "origin_ned_m", [0.0, 0.0, 0.0])
     )
-    key_file = _typed(file, ml, "mavlink", "signing_key_file", str, "")
-    signing_key = _signing_key(file, Path(file).parent / key_file) if key_file else None
+    key_file = pick("signing_key_file", ml, "mavlink", str, "")
+    where_key = where("signing_key_file", "mavlink")
+    signing_key = _signing_key(file, where_key, Path(file).parent / key_file) if key_file else None
+    unsigned_allowed = _message_ids(file, ml, "unsigned_allowed", ["RADIO_STATUS"])
     frames = {"ned": 0, "z_up": 1, "y_up": 2}
     default_frame = _typed(file, m, "mocap", "default_frame", str, "z_up")
     if default_frame not in frames:
@@ -349,11 +357,11 @@ def _vehicle(
             alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), origin),
             link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
             uplink_rate_hz=uplink_rate,
-            geofence_min_ned_m=fence[0],
-            geofence_max_ned_m=fence[1],
+            safety=fence,
             mission_altitude_m=altitude,
             mission_laps=laps,
             signing_key=signing_key,
+            unsigned_allowed=unsigned_allowed,
         )
         if controller == "mpc":
             design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
@@ -365,26 +373,65 @@ def _vehicle(
     return VehicleConfig(name=name, body=body, pose_key=key, local_port=local_port, settings=settings)
 
 
+def _safety(file: str, sa: Mapping[str, object]) -> SafetySettings:
+    """[safety]: the fence (its floor no lower than the ground, NED z = 0) and the command margins."""
+    default = SafetySettings()
+    low = _vector(file, sa, "safety", "geofence_min_ned_m", default.geofence_min_ned_m.tolist())
+    high = _vector(file, sa, "safety", "geofence_max_ned_m", default.geofence_max_ned_m.tolist())
+    if not np.all(low < high):
+        raise ConfigError(file, "safety", f"geofence_min_ned_m {low} must lie below geofence_max_ned_m {high}")
+    if high[2] > 0.0:
+        raise ConfigError(file, "safety.geofence_max_ned_m", f"z {high[2]} lies below the ground (NED z = 0)")
+    margins = {}
+    for name, lo, hi in (
+        ("min_height_m", 0.0, 5.0),
+        ("stopping_margin_m", 0.0, 5.0),
+        ("max_deceleration_m_s2", 0.1, 50.0),
+    ):
+        value = _typed(file, sa, "safety", name, float, getattr(default, name))
+        if not lo <= value <= hi:
+            raise ConfigError(file, f"safety.{name}", f"must lie in {lo:g}..{hi:g}, got {value}")
+        margins[name] = value
+    return SafetySettings(low, high, **margins)
+
+
 def _vector(file: str, table: Mapping[str, object], prefix: str, name: str, default: list[float]) -> np.ndarray:
     value = _typed(file, table, prefix, name, list, default)
-    if len(value) != 3 or not all(isinstance(x, int | float) and math.isfinite(x) for x in value):
+    if len(value) != 3 or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in value
+    ):
         raise ConfigError(
             file, f"{prefix}.{name}", f"must be three numbers (m, NED); got {value!r}, not three finite numbers"
         )
     return np.array(value, dtype=float)
 
 
-def _signing_key(file: str, path: Path) -> bytes:
-    """PX4's key file layout: a 32-byte key and a little-endian uint64 timestamp (40 bytes)."""
+def _signing_key(file: str, key: str, path: Path) -> bytes:
+    """A key file in PX4's layout (mhg_common.mavlink_signing); refused if others may read it."""
     try:
+        mode = path.stat().st_mode
         data = path.read_bytes()
     except OSError as err:
-        raise ConfigError(file, "mavlink.signing_key_file", f"{path} cannot be read: {err.strerror}") from None
-    if len(data) != 40 or not any(data[:32]):
-        raise ConfigError(
-            file, "mavlink.signing_key_file", f"{path} must hold a non-zero 32-byte key and 8 bytes of timestamp"
-        )
-    return data[:32]
+        raise ConfigError(file, key, f"{path} cannot be read: {err.strerror}") from None
+    if mode & 0o077:
+        raise ConfigError(file, key, f"{path} is open to group or others (mode {mode & 0o777:o}): chmod 600 it")
+    try:
+        secret, _ = parse_key_file(data)
+    except ValueError as err:
+        raise ConfigError(file, key, f"{path}: {err}") from None
+    return secret
+
+
+def _message_ids(file: str, table: Mapping[str, object], name: str, default: list[str]) -> frozenset[int]:
+    """MAVLink message names (RADIO_STATUS) as ids; an unknown name is refused."""
+    names = _typed(file, table, "mavlink", name, list, default)
+    ids = set()
+    for entry in names:
+        msg_id = getattr(mav, f"MAVLINK_MSG_ID_{entry}", None) if isinstance(entry, str) else None
+        if not isinstance(msg_id, int):
+            raise ConfigError(file, f"mavlink.{name}", f"{entry!r} is not a MAVLink message name (e.g. RADIO_STATUS)")
+        ids.add(msg_id)
+    return frozenset(ids)
 
 
 def load_gateway_config(path: Path) -> GatewayProcessConfig:

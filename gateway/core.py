@@ -10,13 +10,14 @@ act: now + link latency + half the hold interval.
 from __future__ import annotations
 
 import math
-from collections import Counter
-from collections.abc import Mapping
+from collections import Counter, deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from gateway.commands import SafetySettings, check_path, checked_arguments
 from gateway.control.controller import Controller
 from gateway.control.rotations import (
     FloatArray,
@@ -32,11 +33,22 @@ from gateway.control.vehicle import VehicleParams
 from gateway.estimator import EstimatorSettings, PoseEstimator
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
-from gateway.mavlink_session import OFFBOARD, ArmedChanged, CommandAcked, MavlinkSession, ModeChanged, ModeConfirmed
+from gateway.mavlink_session import (
+    DEFAULT_UNSIGNED_ALLOWED,
+    OFFBOARD,
+    ArmedChanged,
+    CommandAcked,
+    MavlinkSession,
+    ModeChanged,
+    ModeConfirmed,
+)
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import Decision, Observation, Output, State, Supervisor, SupervisorSettings
 
 ON_GROUND = 1
+GROUND_TOLERANCE_M = 0.05
+"""How far below the fence's floor (the ground, NED z = 0) a measured position may be: a vehicle
+standing on the floor reads a few mm either side of it."""
 ATTITUDE_FROM_POSE_S = 0.1
 """How old a pose's attitude may be before the vehicle's own attitude telemetry replaces it."""
 
@@ -55,13 +67,13 @@ class GatewaySettings:
     supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
     link_latency_s: float = 0.02
     uplink_rate_hz: float = 0.0  # a radio's frame budget (the paper's 16 Hz); 0: unlimited
-    geofence_min_ned_m: FloatArray = field(default_factory=lambda: np.array([-5.0, -5.0, -3.0]))
-    geofence_max_ned_m: FloatArray = field(default_factory=lambda: np.array([5.0, 5.0, 0.5]))
+    safety: SafetySettings = field(default_factory=SafetySettings)
     max_position_std_m: float = 0.05
     descend_thrust_fraction: float = 0.92
     mission_altitude_m: float = 0.4
     mission_laps: int = 2
     signing_key: bytes | None = None
+    unsigned_allowed: frozenset[int] = DEFAULT_UNSIGNED_ALLOWED
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -112,7 +124,8 @@ class TickRecord:
 class GatewayCore:
     """One vehicle (see the module docstring)."""
 
-    def __init__(self, settings: GatewaySettings, now: float, signing_clock_10us: int = 0) -> None:
+    def __init__(self, settings: GatewaySettings, now: float, wall_clock_10us: Callable[[], int] | None = None) -> None:
+        """``wall_clock_10us`` stamps signed frames (MAVLink's 10 us since 2015); needed with a key."""
         self.settings = settings
         self.controller = Controller(settings.vehicle, settings.tuning, settings.controller)
         self.ingest = PoseIngest(settings.ingest, settings.alignment)
@@ -121,7 +134,8 @@ class GatewayCore:
             settings.target_sysid,
             now,
             signing_key=settings.signing_key,
-            signing_clock_10us=signing_clock_10us,
+            wall_clock_10us=wall_clock_10us,
+            unsigned_allowed=settings.unsigned_allowed,
             uplink_rate_hz=settings.uplink_rate_hz,
         )
         self.supervisor = Supervisor(settings.supervisor)
@@ -135,7 +149,10 @@ class GatewayCore:
         self._reference: Reference | None = None
         self._mission: Mission | None = None
         self._state = State.DISCONNECTED
-        self._pending: tuple[str, dict[str, Any]] | None = None
+        self._pending: Mission | None = None
+        self._ticket = 0
+        self._tickets: deque[int] = deque()
+        self._replies: deque[tuple[int, dict[str, str]]] = deque()
         self._yaw_offset: float | None = None
         self._now = now
         self.last_sent_capture_s: float | None = None
@@ -154,22 +171,53 @@ class GatewayCore:
         if now >= self._next_tick_s - 0.25 * self._period:
             self._tick(now)
 
-    def receive_datagram(self, data: bytes, now: float) -> None:
-        """MAVLink from the vehicle."""
-        self.session.receive_datagram(data, now)
+    def receive_datagram(self, data: bytes, now: float) -> bool:
+        """MAVLink from the vehicle; True if a frame of it was taken from the vehicle (signed, when
+        signing is on): only then may the sender's address be taken for the vehicle's."""
+        taken = self.session.receive_datagram(data, now)
         self._drain_session_events()
+        return taken
 
-    def command(self, name: str, args: Mapping[str, Any] | None = None) -> None:
-        """An operator command: arm, start (or takeoff), hold, resume, land, estop, and
-        goto {"position_ned_m": [x, y, z], "speed_m_s": 0.5} or trajectory {"name": "figure8" |
-        "circle", "laps": 1, "speed": 1.0}. Bad arguments raise ValueError naming them."""
+    def command(self, name: str, args: Mapping[str, Any] | None, now: float) -> int:
+        """Queue an operator command; its reply comes from ``next_reply`` after the tick that takes it.
+
+        arm, start (or takeoff), hold, resume, land, estop, and goto {"position_ned_m": [x, y, z],
+        "speed_m_s": 0.5} or trajectory {"name": "figure8" | "circle", "laps": 1, "speed": 1.0}.
+        goto and trajectory paths are built from the present estimate and checked against the fence
+        now (command_safety); bad arguments and unsafe paths raise ValueError naming the rule.
+        estop is taken at once, not at the next tick. Returns the command's ticket."""
         args = dict(args or {})
         if name == "takeoff":
             name = "start"
         if name in ("goto", "trajectory"):
-            self._pending = (name, _checked(name, args))
+            self._pending = self._planned(name, checked_arguments(name, args), now)
             name = "track"
         self.supervisor.command(name)
+        self._ticket += 1
+        self._tickets.append(self._ticket)
+        if name == "estop":
+            self._tick(now)
+        return self._ticket
+
+    def next_reply(self) -> tuple[int, dict[str, str]] | None:
+        """(ticket, reply) for the oldest answered command: {"accepted": name, "detail": why} or
+        {"refused": name, "reason": why}; None when no answer is waiting."""
+        return self._replies.popleft() if self._replies else None
+
+    def _planned(self, name: str, args: dict[str, Any], now: float) -> Mission:
+        """The goto or trajectory mission from where the vehicle is now, refused if its path is unsafe."""
+        estimate = self.estimator.predict(now)
+        if estimate is None:
+            raise ValueError(f"{name} refused: no position estimate yet")
+        here = estimate.position_ned_m
+        yaw = float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
+        t = self.supervisor.mission_time(now)
+        if name == "goto":
+            mission = goto_mission(t, here, np.array(args["position_ned_m"], dtype=float), args["speed_m_s"], yaw)
+        else:
+            mission = trajectory_mission(t, here, args["name"], args["laps"], args["speed"], yaw)
+        check_path(mission, t, self.settings.safety)
+        return mission
 
     # -- outputs --------------------------------------------------------------------------------
 
@@ -207,7 +255,8 @@ class GatewayCore:
         pose_age = now - self._last_pose.capture_s if self._last_pose is not None else float("inf")
         # The fence is judged on measured positions: an extrapolation through a mocap gap is not evidence.
         last = self._last_pose.position_ned_m if self._last_pose is not None else None
-        inside = last is None or bool(np.all(last >= s.geofence_min_ned_m) and np.all(last <= s.geofence_max_ned_m))
+        fence_high = s.safety.geofence_max_ned_m + np.array([0.0, 0.0, GROUND_TOLERANCE_M])
+        inside = last is None or bool(np.all(last >= s.safety.geofence_min_ned_m) and np.all(last <= fence_high))
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
         return Observation(
             now=now,
@@ -228,10 +277,13 @@ class GatewayCore:
         self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
         try:
             decision = self.supervisor.step(self._observation(now))
+            self._answer(decision)
             self._arm_refused = False
             self._on_transition(decision, now)
-            if self._pending is not None and decision.state is State.TRACKING and decision.reason == "track":
-                self._follow(*self._pending, now)
+            if any(v.command == "track" and v.accepted for v in decision.verdicts) and self._pending is not None:
+                self._mission = self._reference = self._pending
+                self.counters["command:track"] += 1
+            if any(v.command == "track" for v in decision.verdicts):
                 self._pending = None
             self._act(decision, now)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
@@ -271,20 +323,14 @@ class GatewayCore:
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
 
-    def _follow(self, name: str, args: dict[str, Any], now: float) -> None:
-        """Replace the mission with a goto or a trajectory from where the vehicle is."""
-        estimate = self.estimator.predict(now)
-        if estimate is None:
-            return
-        here = estimate.position_ned_m
-        yaw = float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
-        t = self.supervisor.mission_time(now)
-        if name == "goto":
-            self._mission = goto_mission(t, here, np.array(args["position_ned_m"], dtype=float), args["speed_m_s"], yaw)
-        else:
-            self._mission = trajectory_mission(t, here, args["name"], args["laps"], args["speed"], yaw)
-        self._reference = self._mission
-        self.counters[f"command:{name}"] += 1
+    def _answer(self, decision: Decision) -> None:
+        for verdict in decision.verdicts:
+            ticket = self._tickets.popleft()
+            if verdict.accepted:
+                self._replies.append((ticket, {"accepted": verdict.command, "detail": verdict.reason}))
+            else:
+                self.counters[f"command_refused:{verdict.command}"] += 1
+                self._replies.append((ticket, {"refused": verdict.command, "reason": verdict.reason}))
 
     def _act(self, decision: Decision, now: float) -> None:
         if decision.request_offboard:
@@ -292,7 +338,7 @@ class GatewayCore:
         if decision.request_arm:
             self.session.arm(now)
         if decision.request_kill:
-            self.session.disarm(now, kill=True)
+            self.session.emergency_stop(now)
         t_act = now + self.settings.link_latency_s + 0.5 * self._period
         record: dict[str, Any] = {"rates": None, "thrust": None, "reference": None, "u": None}
         if decision.output is Output.IDLE:
@@ -414,28 +460,3 @@ class GatewayCore:
             "estimator": dict(self.estimator.counters),
             "link": dict(self.session.counters),
         }
-
-
-def _checked(name: str, args: dict[str, Any]) -> dict[str, Any]:
-    """Validate goto/trajectory arguments, filling defaults; ValueError says which one is wrong."""
-    if name == "goto":
-        p = args.get("position_ned_m")
-        if not (
-            isinstance(p, list | tuple)
-            and len(p) == 3
-            and all(isinstance(c, int | float) and np.isfinite(c) for c in p)
-        ):
-            raise ValueError(f"goto needs position_ned_m as three finite numbers, got {p!r}")
-        speed = args.get("speed_m_s", 0.5)
-        if not (isinstance(speed, int | float) and 0.05 <= speed <= 3.0):
-            raise ValueError(f"goto speed_m_s must lie in 0.05..3, got {speed!r}")
-        return {"position_ned_m": [float(c) for c in p], "speed_m_s": float(speed)}
-    kind = args.get("name", "figure8")
-    laps, speed = args.get("laps", 1), args.get("speed", 1.0)
-    if kind not in ("figure8", "circle"):
-        raise ValueError(f"trajectory name must be figure8 or circle, got {kind!r}")
-    if not (isinstance(laps, int) and 1 <= laps <= 20):
-        raise ValueError(f"trajectory laps must be 1..20, got {laps!r}")
-    if not (isinstance(speed, int | float) and 0.1 <= speed <= 4.0):
-        raise ValueError(f"trajectory speed must lie in 0.1..4, got {speed!r}")
-    return {"name": kind, "laps": laps, "speed": float(speed)}

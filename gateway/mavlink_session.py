@@ -16,8 +16,15 @@ Theory of operation.
     reported mode changes.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
-  * Signing (optional, a 32-byte key): every frame out is signed; only signed frames are taken in,
-    except heartbeats (PX4 also sends those unsigned to unprovisioned peers).
+  * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
+    clock (never below the last stamp + 1); a frame in changes state only if it comes from the
+    target system with a valid signature and a fresh timestamp (mhg_common.mavlink_signing checks
+    the signature before any replay state changes, so a forged frame changes nothing). HEARTBEAT
+    is no exception: mode and armed come only from signed heartbeats. Unsigned frames are taken
+    only for the ids in ``unsigned_allowed`` (default RADIO_STATUS). Every refusal is counted by
+    reason (``signing_rejected:<reason>``).
+  * ``receive_datagram`` says whether the datagram carried a frame it took from the target system
+    (signed, when signing is on): only such a datagram may teach the caller the vehicle's address.
   * What it never does: raise on bad bytes (counted), act on frames from other systems.
 """
 
@@ -25,10 +32,13 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
+
+from mhg_common.mavlink_signing import Rejection, SigningState
 
 HEARTBEAT_PERIOD_S = 1.0
 VEHICLE_TIMEOUT_S = 3.0
@@ -38,7 +48,8 @@ IN_PROGRESS_TIMEOUT_S = 3.0
 FORCE_MAGIC = 21196
 OFFBOARD = (6, 0)
 HOLD = (4, 3)
-LAND = (4, 6)
+DEFAULT_UNSIGNED_ALLOWED = frozenset({mav.MAVLINK_MSG_ID_RADIO_STATUS})
+"""Taken unsigned while signing is on: a radio modem's own reports cannot be signed."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,20 +152,27 @@ class MavlinkSession:
         own_sysid: int = 200,
         own_compid: int = 191,
         signing_key: bytes | None = None,
-        signing_clock_10us: int = 0,
+        wall_clock_10us: Callable[[], int] | None = None,
         uplink_rate_hz: float = 0.0,
+        unsigned_allowed: Collection[int] = DEFAULT_UNSIGNED_ALLOWED,
     ) -> None:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
         self.target_sysid = target_sysid
         self._codec = mav.MAVLink(_Sink(), srcSystem=own_sysid, srcComponent=own_compid)
         self._codec.robust_parsing = True
+        # pymavlink verifies signatures only when its codec holds the key, and then unsafely (see
+        # mhg_common.mavlink_signing): the decoder never holds it, the encoder only signs.
+        self._decoder = mav.MAVLink(_Sink(), srcSystem=own_sysid, srcComponent=own_compid)
+        self._decoder.robust_parsing = True
+        self._signing: SigningState | None = None
+        self._wall_clock_10us = wall_clock_10us
+        self._unsigned_allowed = frozenset(unsigned_allowed)
         if signing_key is not None:
-            if len(signing_key) != 32:
-                raise ValueError(f"a MAVLink signing key is 32 bytes, got {len(signing_key)}")
-            s = self._codec.signing
-            s.secret_key, s.sign_outgoing, s.timestamp = signing_key, True, signing_clock_10us
-            s.allow_unsigned_callback = lambda _mav, msg_id: msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT
+            if wall_clock_10us is None:
+                raise ValueError("signing needs a wall clock (10 us since 2015) to stamp frames")
+            self._signing = SigningState(signing_key, wall_clock_10us())
+            self._codec.signing.secret_key, self._codec.signing.sign_outgoing = signing_key, True
         self._boot_s = now
         if not (math.isfinite(uplink_rate_hz) and uplink_rate_hz >= 0):
             raise ValueError(f"uplink_rate_hz must be >= 0 (0: unlimited), got {uplink_rate_hz}")
@@ -178,22 +196,36 @@ class MavlinkSession:
 
     # -- sans-IO surface ------------------------------------------------------------------------
 
-    def receive_datagram(self, data: bytes, now: float) -> None:
-        """Parse one datagram from the vehicle's port."""
+    def receive_datagram(self, data: bytes, now: float) -> bool:
+        """Parse one datagram from the vehicle's port; True if it carried a frame taken from the
+        target system (signed and fresh, when signing is on)."""
         try:
-            messages = self._codec.parse_buffer(data) or []
+            messages = self._decoder.parse_buffer(data) or []
         except mav.MAVError:
             self.counters["bad_frames"] += 1
-            return
+            return False
+        taken = False
         for message in messages:
             if message.get_type() == "BAD_DATA":
                 self.counters["bad_frames"] += 1
             elif message.get_srcSystem() != self.target_sysid:
                 self.counters["other_systems"] += 1
+            elif (rejection := self._signing_rejection(message)) is not None:
+                self.counters[f"signing_rejected:{rejection.value}"] += 1
             else:
+                taken = True
                 handler = getattr(self, f"_on_{message.get_type().lower()}", None)
                 if handler is not None:
                     handler(message, now)
+        return taken
+
+    def _signing_rejection(self, message: Any) -> Rejection | None:
+        if self._signing is None:
+            return None
+        rejection = self._signing.check(bytes(message.get_msgbuf()))
+        if rejection is Rejection.UNSIGNED and message.get_msgId() in self._unsigned_allowed:
+            return None
+        return rejection
 
     @property
     def boot_s(self) -> float:
@@ -294,6 +326,13 @@ class MavlinkSession:
         """ARM_DISARM 0; ``kill`` adds PX4's force value, which stops the motors even in the air."""
         self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, float(FORCE_MAGIC) if kill else math.nan), now)
 
+    def emergency_stop(self, now: float) -> None:
+        """PX4's kill (ARM_DISARM 0 with the force value) and nothing else: every queued setpoint and
+        every pending command is dropped first, so no frame but the kill (and heartbeats) follows."""
+        self._queue = [e for e in self._queue if e[0] == _HEARTBEAT]
+        self._pending.clear()
+        self.disarm(now, kill=True)
+
     def command(self, command: int, params: tuple[float, ...], now: float) -> None:
         """Send a COMMAND_LONG (unused params NaN) and track it until ACKed or failed."""
         pending = _Pending(command, params + (math.nan,) * (7 - len(params)), now, 0)
@@ -314,6 +353,8 @@ class MavlinkSession:
         self._order += 1
 
     def _pack(self, message: Any) -> bytes:
+        if self._signing is not None and self._wall_clock_10us is not None:
+            self._codec.signing.timestamp = self._signing.next_outgoing(self._wall_clock_10us())
         data = bytes(message.pack(self._codec))
         self._codec.seq = (self._codec.seq + 1) % 256
         return data

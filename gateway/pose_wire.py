@@ -67,10 +67,11 @@ def decode_json(data: bytes) -> WirePose:
         doc: Any = json.loads(data)
         if not isinstance(doc, dict) or doc.get("v") != 1:
             raise ValueError("not a version-1 pose object")
-        position = [float(v) for v in doc["p"]]
-        q = [float(v) for v in doc["q"]]
-        if len(position) != 3 or len(q) != 4:
+        position, q = doc["p"], doc["q"]
+        if not (isinstance(position, list) and isinstance(q, list) and len(position) == 3 and len(q) == 4):
             raise ValueError("p needs 3 numbers and q 4")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (*position, *q)):
+            raise ValueError("p and q must be numbers (not booleans or strings)")
         frame = _FRAME_LABELS[doc["frame"]]
         seq, t_ns = doc["seq"], doc["t_ns"]
         if not (isinstance(seq, int) and isinstance(t_ns, int)) or isinstance(seq, bool) or isinstance(t_ns, bool):
@@ -79,9 +80,9 @@ def decode_json(data: bytes) -> WirePose:
         quality = doc.get("quality", 255)
         if not (isinstance(valid, bool) and isinstance(host, bool) and isinstance(quality, int)):
             raise ValueError("valid/host_stamped must be booleans and quality an integer")
-    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
-        raise PoseRejected("malformed", f"JSON pose: {err}") from None
-    return WirePose(seq, t_ns, np.array(position), np.array(q), frame, valid, host, quality)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, KeyError, TypeError, ValueError) as err:
+        raise PoseRejected("malformed", f"JSON pose: {type(err).__name__}: {err}") from None
+    return WirePose(seq, t_ns, np.array(position, dtype=float), np.array(q, dtype=float), frame, valid, host, quality)
 
 
 def decode_cdr(data: bytes, seq: int, default_frame_id: int) -> WirePose:

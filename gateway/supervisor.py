@@ -19,13 +19,18 @@ Theory of operation (docs/gateway.md draws it):
                  ENGAGING: stream a hold at the present position from hover thrust (no thrust
                  jump), request OFFBOARD, and once it is confirmed -> HOLD (5 s timeout: STOPPED)
 
+Commands. Each queued command gets a ``Verdict`` in the Decision of the tick that takes it:
+accepted (it changed what the supervisor does) or refused with the reason; nothing is
+silently ignored. estop wins over anything queued with it in the same tick: the tick ends in
+STOPPED with the kill, and every other command of that tick is refused.
+
 What it never does: keep streaming a stale setpoint (STOPPED and LANDED send nothing, so PX4's
 own failsafe takes over), fight a vehicle that left OFFBOARD, take control without a command.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 
@@ -98,6 +103,15 @@ class SupervisorSettings:
 
 
 @dataclass(frozen=True, slots=True)
+class Verdict:
+    """What became of one operator command."""
+
+    command: str
+    accepted: bool
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
 class Decision:
     """The supervisor's verdict for one tick: what to stream, and requests for the session."""
 
@@ -107,6 +121,7 @@ class Decision:
     request_arm: bool = False
     request_kill: bool = False
     reason: str = ""
+    verdicts: tuple[Verdict, ...] = ()
 
 
 @dataclass(slots=True)
@@ -124,9 +139,11 @@ class Supervisor:
     hold_started_s: float | None = None
     paused_s: float = 0.0
     transitions: list[tuple[float, State, State, str]] = field(default_factory=list)
+    _answers: dict[str, tuple[bool, str]] = field(default_factory=dict)
 
     def command(self, name: str) -> None:
-        """Queue an operator command: start, hold, resume, land, estop."""
+        """Queue an operator command (arm, start, hold, resume, track, land, estop); the next
+        ``step`` answers it with a Verdict."""
         if name not in COMMANDS:
             raise ValueError(f"unknown command {name!r}; known: {', '.join(COMMANDS)}")
         self._commands.append(name)
@@ -152,36 +169,61 @@ class Supervisor:
         return now - self.paused_s - held
 
     def step(self, o: Observation) -> Decision:
-        """Advance the state machine by one tick."""
-        s, now = self.settings, o.now
+        """Advance the state machine by one tick; every command queued since the last one gets a Verdict."""
         commands, self._commands = self._commands, []
-        kill = False
         if "estop" in commands:
-            kill = o.vehicle_armed
-            self._go(State.STOPPED, now, "emergency stop")
+            self._go(State.STOPPED, o.now, "emergency stop")
+            verdicts = tuple(
+                Verdict(c, True, "emergency stop")
+                if c == "estop"
+                else Verdict(c, False, "refused: estop in the same tick")
+                for c in commands
+            )
+            return Decision(
+                self.state, Output.NOTHING, request_kill=o.vehicle_armed, reason=self.reason, verdicts=verdicts
+            )
+        self._answers = {}
+        decision = self._advance(o, commands)
+        verdicts = tuple(
+            Verdict(c, *self._answers.get(c, (False, f"{c} refused: not possible in state {decision.state.value}")))
+            for c in commands
+        )
+        return replace(decision, verdicts=verdicts)
+
+    def _took(self, command: str, state: State, now: float, reason: str) -> None:
+        """``command`` is acted on: go to ``state``."""
+        self._go(state, now, reason)
+        self._answers[command] = (True, reason)
+
+    def _refused(self, command: str, why: str) -> None:
+        self.reason = why
+        self._answers[command] = (False, why)
+
+    def _advance(self, o: Observation, commands: list[str]) -> Decision:
+        s, now = self.settings, o.now
         if self.state is State.DISCONNECTED:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._go(State.CONNECTED, now, "vehicle and mocap up")
         elif self.state is State.CONNECTED and "arm" in commands and not o.vehicle_armed:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._arm_only = True
-                self._go(State.ARMING, now, "arm")
+                self._took("arm", State.ARMING, now, "arm")
             else:
-                self.reason = "arm refused: no vehicle or no fresh mocap estimate"
+                self._refused("arm", "arm refused: no vehicle or no fresh mocap estimate")
         elif self.state is State.ARMED:
             if not o.vehicle_armed or not o.vehicle_offboard:
                 self._go(State.CONNECTED, now, "disarmed on the ground")
             elif "start" in commands:
-                self._go(State.TAKEOFF, now, "take-off")
+                self._took("start", State.TAKEOFF, now, "take-off")
         elif self.state in (State.CONNECTED, State.STOPPED) and "start" in commands:
             if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
-                self.reason = "start refused: no vehicle or no fresh mocap estimate"
+                self._refused("start", "start refused: no vehicle or no fresh mocap estimate")
             elif o.vehicle_armed and not o.vehicle_on_ground:
-                self._go(State.ENGAGING, now, "start: taking over a flying vehicle")
+                self._took("start", State.ENGAGING, now, "start: taking over a flying vehicle")
             elif not o.vehicle_armed:
-                self._go(State.ARMING, now, "start")
+                self._took("start", State.ARMING, now, "start")
             else:
-                self.reason = "start refused: the vehicle is armed on the ground under another controller"
+                self._refused("start", "start refused: the vehicle is armed on the ground under another controller")
         elif self.state is State.CONNECTED:
             if not o.vehicle_connected:
                 self._go(State.DISCONNECTED, now, "vehicle silent")
@@ -209,7 +251,7 @@ class Supervisor:
             if o.mode_confirmed and o.vehicle_offboard and not self._arm_requested:
                 request_arm = self._arm_requested = True
         return Decision(
-            self.state, STREAMING.get(self.state, Output.NOTHING), request_offboard, request_arm, kill, self.reason
+            self.state, STREAMING.get(self.state, Output.NOTHING), request_offboard, request_arm, False, self.reason
         )
 
     def _arming(self, o: Observation) -> None:
@@ -238,14 +280,16 @@ class Supervisor:
             return
         elif not o.inside_geofence or not o.estimate_ok:
             self._go(State.LANDING, now, "geofence" if not o.inside_geofence else "estimate diverged")
-        elif "land" in commands or (o.mission_phase in ("land", "touchdown") and self.state is not State.HOLD):
+        elif "land" in commands:
+            self._took("land", State.LANDING, now, "land")
+        elif o.mission_phase in ("land", "touchdown") and self.state is not State.HOLD:
             self._go(State.LANDING, now, "land")
         elif "hold" in commands and self.state in (State.TRACKING, State.TAKEOFF):
-            self._go(State.HOLD, now, "hold")
+            self._took("hold", State.HOLD, now, "hold")
         elif "resume" in commands and self.state is State.HOLD:
-            self._go(State.TRACKING, now, "resume")
+            self._took("resume", State.TRACKING, now, "resume")
         elif "track" in commands and self.state in (State.HOLD, State.TRACKING):
-            self._go(State.TRACKING, now, "track")
+            self._took("track", State.TRACKING, now, "track")
             self.reason = "track"
         elif self.state is State.TAKEOFF and o.mission_phase not in ("takeoff", ""):
             self._go(State.TRACKING, now, "airborne")

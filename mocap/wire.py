@@ -146,8 +146,8 @@ def decode_json(body: str, data: bytes) -> PoseSample:
     """Parse the JSON form; raises PoseDecodeError naming what is wrong."""
     try:
         doc = json.loads(data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise PoseDecodeError(f"JSON pose for {body!r} is not JSON: {err}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:  # deep nesting: RecursionError
+        raise PoseDecodeError(f"JSON pose for {body!r} is not JSON: {type(err).__name__}: {err}") from None
     if not isinstance(doc, dict):
         raise PoseDecodeError(f"JSON pose for {body!r} must be an object")
     if _field(doc, "v", int, body) != NATIVE_VERSION:

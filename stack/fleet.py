@@ -235,7 +235,7 @@ link_latency_s = 0.0
 
 [safety]
 geofence_min_ned_m = [-5.0, -5.0, -3.0]
-geofence_max_ned_m = [5.0, {reach}, 0.5]
+geofence_max_ned_m = [5.0, {reach}, 0.0]
 
 [zenoh]
 mode = "client"

@@ -4,6 +4,7 @@ the gateway core, joined in memory (what the system test does over sockets, minu
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +31,17 @@ class StackInMemory:
     t: float = 0.0
     truth_log: list[tuple[float, np.ndarray]] = field(default_factory=list)
     mocap_blackout: tuple[float, float] | None = None
+
+    def command(self, name: str, args: dict[str, Any] | None = None) -> int:
+        """An operator command to the gateway now (its ticket); ValueError if refused outright."""
+        return self.gateway.command(name, args, self.t)
+
+    def replies(self) -> list[dict[str, str]]:
+        """Every command reply the gateway has given since the last call."""
+        out = []
+        while (reply := self.gateway.next_reply()) is not None:
+            out.append(reply[1])
+        return out
 
     def run(self, seconds: float) -> None:
         end = self.t + seconds

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mhg_common.mavlink_signing import parse_key_file
 from vehicle_sim.errors import SimConfigError
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import PRESETS_DIR, load_model
@@ -228,18 +229,21 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
 
 
 def _read_key(file: str, path: Path) -> bytes:
-    """PX4's key file: 32-byte key then a little-endian uint64 timestamp (40 bytes)."""
+    """PX4's key file (mhg_common.mavlink_signing: 32-byte key, uint64 LE timestamp); refused if
+    group or others may read it (PX4 keeps it 0600 on the SD card)."""
+    key = "mavlink.signing_key_file"
     try:
+        mode = path.stat().st_mode
         data = path.read_bytes()
     except OSError as err:
-        raise SimConfigError(file, "mavlink.signing_key_file", f"{path} cannot be read: {err.strerror}") from None
-    if len(data) != 40:
-        raise SimConfigError(
-            file, "mavlink.signing_key_file", f"{path} must hold 40 bytes (32 key + 8 timestamp), has {len(data)}"
-        )
-    if not any(data[:32]) and not any(data[32:]):
-        raise SimConfigError(file, "mavlink.signing_key_file", f"{path} holds an all-zero key, which means no signing")
-    return data[:32]
+        raise SimConfigError(file, key, f"{path} cannot be read: {err.strerror}") from None
+    if mode & 0o077:
+        raise SimConfigError(file, key, f"{path} is open to group or others (mode {mode & 0o777:o}): chmod 600 it")
+    try:
+        secret, _ = parse_key_file(data)
+    except ValueError as err:
+        raise SimConfigError(file, key, f"{path}: {err}") from None
+    return secret
 
 
 def load_config(path: Path | None) -> SimProcessConfig:

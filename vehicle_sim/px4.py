@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from mhg_common.mavlink_signing import Rejection, SigningState
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray
 from vehicle_sim.modes import FALLBACK_CHAIN, Mode, mode_from_numbers
 
@@ -140,6 +141,7 @@ class Link:
     onboard: bool
     default_remote: Address
     codec: mav.MAVLink
+    decoder: mav.MAVLink
     partner: Address | None = None
     intervals_s: dict[int, float] = field(default_factory=dict)
     next_due_s: dict[int, float] = field(default_factory=dict)
@@ -185,7 +187,7 @@ class Px4Endpoint:
         self.links = [self._make_link(name, onboard, remote, i) for i, (name, onboard, remote) in enumerate(links)]
         self.counters: Counter[str] = Counter()
         self._out: list[_Outgoing] = []
-        self._signing_key: bytes | None = None
+        self._signing: SigningState | None = None
         self._wall_clock_10us = wall_clock_10us
         if signing_key is not None:
             self.set_signing_key(signing_key)
@@ -217,7 +219,11 @@ class Px4Endpoint:
         codec = mav.MAVLink(_Sink(), srcSystem=self.sysid, srcComponent=1)
         codec.robust_parsing = True
         codec.signing.link_id = index
-        link = Link(name, onboard, remote, codec)
+        # The decoder never holds the key: pymavlink would store a stream's timestamp before
+        # verifying the signature; mhg_common.mavlink_signing checks every frame instead.
+        decoder = mav.MAVLink(_Sink(), srcSystem=self.sysid, srcComponent=1)
+        decoder.robust_parsing = True
+        link = Link(name, onboard, remote, codec, decoder)
         rates = ONBOARD_STREAMS_HZ if onboard else NORMAL_STREAMS_HZ
         link.intervals_s = {msg_id: 1.0 / hz for msg_id, hz in rates.items()}
         return link
@@ -226,17 +232,21 @@ class Px4Endpoint:
         """Provision (32-byte key) or clear (None) MAVLink 2 signing on every link."""
         if key is not None and len(key) != 32:
             raise ValueError(f"a signing key is 32 bytes, got {len(key)}")
-        self._signing_key = key
         now_10us = self._wall_clock_10us() if self._wall_clock_10us else 0
+        previous = self._signing
+        # PX4: max(requested, the current stamp if the key is the same, the wall clock).
+        same = previous is not None and previous.key == key
+        stamp = max(timestamp_10us, now_10us, previous.timestamp_10us if same and previous else 0)
+        self._signing = SigningState(key, stamp) if key is not None else None
         for link in self.links:
-            s = link.codec.signing
-            s.secret_key = key
-            s.sign_outgoing = key is not None
-            s.allow_unsigned_callback = (lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED) if key is not None else None
-            s.timestamp = max(s.timestamp, timestamp_10us, now_10us)
+            link.codec.signing.secret_key = key
+            link.codec.signing.sign_outgoing = key is not None
 
     def _send(self, link_index: int, message: Any) -> None:
         link = self.links[link_index]
+        if self._signing is not None:
+            wall = self._wall_clock_10us() if self._wall_clock_10us else 0
+            link.codec.signing.timestamp = self._signing.next_outgoing(wall)
         data = bytes(message.pack(link.codec))
         link.codec.seq = (link.codec.seq + 1) % 256
         self._out.append(_Outgoing(link_index, data, link.partner or link.default_remote))
@@ -261,20 +271,22 @@ class Px4Endpoint:
             self.counters["partner_set"] += 1
         self.counters["datagrams_in"] += 1
         try:
-            messages = link.codec.parse_buffer(data) or []
+            messages = link.decoder.parse_buffer(data) or []
         except mav.MAVError as err:  # pymavlink raises this for frames it cannot take even when robust
             self.counters["bad_frames"] += 1
             self.counters[f"bad_frames:{type(err).__name__}"] += 1
             return
         for message in messages:
             if message.get_type() == "BAD_DATA":
-                reason = str(getattr(message, "reason", "bad data"))
-                self.counters[
-                    "rejected_unsigned"
-                    if "signature" in reason.lower() or "unsigned" in reason.lower()
-                    else "bad_frames"
-                ] += 1
+                self.counters["bad_frames"] += 1
                 continue
+            if self._signing is not None:
+                rejection = self._signing.check(bytes(message.get_msgbuf()))
+                if rejection is not None and not (
+                    rejection is Rejection.UNSIGNED and message.get_msgId() in UNSIGNED_ALLOWED
+                ):
+                    self.counters[f"signing_rejected:{rejection.value}"] += 1
+                    continue
             self._dispatch(link_index, message, now)
 
     def _dispatch(self, link_index: int, message: Any, now: float) -> None:

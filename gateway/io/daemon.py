@@ -32,14 +32,16 @@ from typing import Any, cast
 
 import zenoh
 
+from gateway.commands import parse_command
 from gateway.config import GatewayProcessConfig, VehicleConfig
 from gateway.core import GatewayCore
 from gateway.io.zenoh_config import zenoh_config
 from gateway.supervisor import State
+from mhg_common.mavlink_signing import timestamp_10us
 
 log = logging.getLogger("gateway")
-MAVLINK_EPOCH_S = 1_420_070_400  # MAVLink 2 signing timestamps count 10 us from 2015-01-01 UTC
 SIGTERM_LANDING_LIMIT_S = 20.0
+COMMAND_REPLY_TIMEOUT_S = 2.0
 
 
 class _VehiclePort(asyncio.DatagramProtocol):
@@ -52,10 +54,12 @@ class _VehiclePort(asyncio.DatagramProtocol):
         self.transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
-        if self.vehicle_addr is None:
-            self.vehicle_addr = (str(addr[0]), int(addr[1]))
-            log.info("vehicle found at %s:%d", *self.vehicle_addr)
-        self.core.receive_datagram(data, self.loop.time())
+        sender = (str(addr[0]), int(addr[1]))
+        # Only a datagram the core took from the vehicle (signed, with signing on) moves the
+        # address: a stray or forged datagram diverts nothing.
+        if self.core.receive_datagram(data, self.loop.time()) and sender != self.vehicle_addr:
+            log.info("vehicle %s at %s:%d", "moved to" if self.vehicle_addr else "found", *sender)
+            self.vehicle_addr = sender
         self.wake.set()
 
 
@@ -68,12 +72,18 @@ class _Flown:
     port: _VehiclePort
     transport: asyncio.DatagramTransport
     latencies: list[float] = field(default_factory=list)
+    replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
     started: bool = False
     status: Any = None
     token: Any = None
 
     def flush(self, now: float) -> None:
-        """Send what the core queued; a setpoint's latency is measured as it leaves the socket."""
+        """Answer commands the core has decided; send what it queued (a setpoint's latency is
+        measured as it leaves the socket)."""
+        while (reply := self.core.next_reply()) is not None:
+            future = self.replies.pop(reply[0], None)
+            if future is not None and not future.done():
+                future.set_result(reply[1])
         out = self.core.datagrams_to_send(now)
         if out and self.port.vehicle_addr is not None:
             for data in out:
@@ -81,6 +91,11 @@ class _Flown:
             if self.core.last_sent_capture_s is not None:
                 self.latencies.append(now - self.core.last_sent_capture_s)
                 self.core.last_sent_capture_s = None
+
+
+def wall_clock_10us() -> int:
+    """The wall clock as a MAVLink signing timestamp (the one clock the signing layer reads)."""
+    return timestamp_10us(time.time())
 
 
 async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
@@ -95,15 +110,14 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
         if not landing_since:
             landing_since.append(loop.time())
             for v in flown:
-                v.core.command("land")
+                v.core.command("land", None, loop.time())
             log.info("SIGTERM: landing %d vehicle(s), then exiting", len(flown))
         wake.set()
 
     for signum in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(signum, on_sigterm)
-    signing_clock = int((time.time() - MAVLINK_EPOCH_S) * 1e5)
     for vehicle in config.vehicles:
-        core = GatewayCore(vehicle.settings, loop.time(), signing_clock)
+        core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
         try:
             transport, port = await loop.create_datagram_endpoint(
                 functools.partial(_VehiclePort, core, loop, wake),
@@ -139,16 +153,21 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
 
             def apply() -> None:
                 try:
-                    request = json.loads(body)
-                    name = str(request.pop("command"))
-                    v.core.command(name, request)
-                    done.set_result({"accepted": name})
-                except (ValueError, KeyError, TypeError, AttributeError) as err:
-                    done.set_result({"error": f'expected {{"command": ..., args}}: {err}'})
+                    name, args = parse_command(body)
+                    v.replies[v.core.command(name, args, loop.time())] = done
+                    v.flush(loop.time())  # an estop is taken at once: its kill leaves now
+                except ValueError as err:
+                    v.core.counters["command_malformed"] += 1
+                    done.set_result({"refused": "?", "reason": str(err)})
                 wake.set()
 
             loop.call_soon_threadsafe(apply)
-            reply = asyncio.run_coroutine_threadsafe(asyncio.wait_for(asyncio.shield(done), 2.0), loop).result()
+            try:
+                reply = asyncio.run_coroutine_threadsafe(
+                    asyncio.wait_for(asyncio.shield(done), COMMAND_REPLY_TIMEOUT_S), loop
+                ).result()
+            except TimeoutError:
+                reply = {"refused": "?", "reason": f"no verdict within {COMMAND_REPLY_TIMEOUT_S:g} s"}
             query.reply(query.key_expr, json.dumps(reply))
 
         return answer
@@ -170,7 +189,7 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
                     v.core.handle_timer(now)
                 v.flush(loop.time())
                 if config.autostart and not v.started and v.core.supervisor.state is State.CONNECTED:
-                    v.core.command("start")
+                    v.core.command("start", None, now)
                     v.started = True
             if now >= next_status:
                 for v in flown:

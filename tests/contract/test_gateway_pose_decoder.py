@@ -46,3 +46,17 @@ def test_any_bytes_decode_or_are_rejected_as_malformed(data: bytes, encoding: st
         assert rejection.reason == "malformed"
     else:
         assert isinstance(pose, WirePose) and np.shape(pose.q_wxyz) == (4,)
+
+
+@pytest.mark.parametrize(
+    ("body", "why"),
+    [
+        (b"[" * 5000 + b"]" * 5000, "RecursionError"),
+        (b'{"v": 1, "p": [true, 0, 0], "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 1}', "not booleans"),
+        (b'{"v": 1, "p": "abc", "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 1}', "3 numbers"),
+    ],
+)
+def test_hostile_json_poses_are_rejected_as_malformed(body: bytes, why: str) -> None:
+    with pytest.raises(PoseRejected, match=why) as rejection:
+        decode(body, JSON_ENCODING)
+    assert rejection.value.reason == "malformed"

@@ -157,6 +157,7 @@ def test_native_rejections_say_what_is_wrong(data: bytes, message: str) -> None:
     ("text", "message"),
     [
         (b"{", "not JSON"),
+        (b"[" * 5000 + b"]" * 5000, "RecursionError"),
         (b"[]", "must be an object"),
         (b'{"v": 2}', "version 2"),
         (b'{"v": 1, "frame": "z_up", "seq": 1, "t_ns": 5, "p": [1, 2], "q": [1, 0, 0, 0]}', "'p' must be 3 numbers"),

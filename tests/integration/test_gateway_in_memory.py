@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
@@ -27,7 +28,7 @@ def test_paper_mission_with_20_percent_loss_tracks_the_figure_eight_within_2_cm(
     s = _stack(loss=0.2, latency_s=0.02)
     s.run(2.0)
     assert s.gateway.supervisor.state is State.CONNECTED
-    s.gateway.command("start")
+    s.command("start")
     while s.t < 100.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
         s.run(1.0)
     final: State = s.gateway.supervisor.state
@@ -43,7 +44,7 @@ def test_paper_mission_with_20_percent_loss_tracks_the_figure_eight_within_2_cm(
 def test_mocap_cut_mid_flight_ends_in_a_level_descent() -> None:
     s = _stack(loss=0.0, latency_s=0.0)
     s.run(2.0)
-    s.gateway.command("start")
+    s.command("start")
     s.run(12.0)  # hovering at the step by now
     cut = s.t
     s.mocap_blackout = (cut, cut + 30.0)
@@ -62,19 +63,19 @@ def test_mocap_cut_mid_flight_ends_in_a_level_descent() -> None:
 def test_hold_then_goto_then_circle_on_command() -> None:
     s = _stack(loss=0.0, latency_s=0.0)
     s.run(2.0)
-    s.gateway.command("takeoff")
+    s.command("takeoff")
     s.run(10.0)
-    s.gateway.command("hold")
+    s.command("hold")
     s.run(1.0)
     held: State = s.gateway.supervisor.state
     assert held is State.HOLD
     target = [0.5, 0.5, -0.8]
-    s.gateway.command("goto", {"position_ned_m": target, "speed_m_s": 0.5})
+    s.command("goto", {"position_ned_m": target, "speed_m_s": 0.5})
     s.run(6.0)
     moving: State = s.gateway.supervisor.state
     assert moving is State.TRACKING
     assert np.linalg.norm(s.sim.truth(0).position_ned_m - np.array(target)) < 0.03
-    s.gateway.command("trajectory", {"name": "circle", "laps": 1, "speed": 1.0})
+    s.command("trajectory", {"name": "circle", "laps": 1, "speed": 1.0})
     s.run(8.0)
     assert s.gateway.log[-1].phase == "circle"
     errors = [
@@ -88,8 +89,56 @@ def test_hold_then_goto_then_circle_on_command() -> None:
 def test_bad_command_arguments_are_refused_by_name() -> None:
     s = _stack(loss=0.0, latency_s=0.0)
     with pytest.raises(ValueError, match="position_ned_m"):
-        s.gateway.command("goto", {"position_ned_m": [1, 2]})
+        s.command("goto", {"position_ned_m": [1, 2]})
     with pytest.raises(ValueError, match="figure8 or circle"):
-        s.gateway.command("trajectory", {"name": "spiral"})
+        s.command("trajectory", {"name": "spiral"})
     with pytest.raises(ValueError, match="unknown command"):
-        s.gateway.command("barrel_roll")
+        s.command("barrel_roll")
+
+
+@pytest.mark.slow
+def test_unsafe_gotos_are_refused_and_every_command_is_answered_truly() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.command("hold")
+    s.run(0.1)
+    assert s.replies() == [{"refused": "hold", "reason": "hold refused: not possible in state connected"}]
+    s.command("takeoff")
+    s.run(10.0)
+    assert s.replies() == [{"accepted": "start", "detail": "start"}]
+    for target, rule in (([8.0, 0.0, -0.4], "geofence"), ([0.0, 0.0, 0.4], "above the ground")):
+        with pytest.raises(ValueError, match=rule):
+            s.command("goto", {"position_ned_m": target})
+    with pytest.raises(ValueError, match="finite numbers"):
+        s.command("goto", {"position_ned_m": [True, False, -1.0]})
+    s.command("goto", {"position_ned_m": [0.5, 0.0, -0.6]})
+    s.run(0.2)
+    assert s.replies() == [{"accepted": "track", "detail": "track"}]
+    assert s.gateway.log[-1].phase == "goto"
+
+
+@pytest.mark.slow
+def test_estop_wins_over_a_command_in_the_same_tick_and_only_the_kill_goes_out() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.command("takeoff")
+    s.run(8.0)
+    assert s.gateway.supervisor.state is State.TRACKING
+    s.replies()
+    s.command("land")
+    s.command("estop")  # taken at once: the queued land is refused in the same tick
+    replies = s.replies()
+    assert replies == [
+        {"refused": "land", "reason": "refused: estop in the same tick"},
+        {"accepted": "estop", "detail": "emergency stop"},
+    ]
+    out = s.gateway.datagrams_to_send(s.t)
+    codec = mav.MAVLink(None)
+    kinds = [codec.parse_char(d).get_type() for d in out]
+    assert kinds == ["COMMAND_LONG"], kinds
+    sent = s.gateway.session.counters["setpoints_sent"]
+    s.run(1.0)
+    stopped: State = s.gateway.supervisor.state
+    assert stopped is State.STOPPED
+    assert s.gateway.session.counters["setpoints_sent"] == sent  # nothing after the kill
+    assert not s.sim.truth(0).armed

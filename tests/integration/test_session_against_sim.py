@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from gateway.mavlink_session import (
     HOLD,
@@ -122,14 +123,16 @@ def test_a_signed_session_flies_a_signed_vehicle() -> None:
     spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
     loop = Loop()
     loop.sim = Simulation([spec], SimSettings(signing_key=key), 0.0, signing_clock_10us=lambda: clock)
-    loop.session = MavlinkSession(1, 0.0, signing_key=key, signing_clock_10us=clock + 1)
+    loop.session = MavlinkSession(1, 0.0, signing_key=key, wall_clock_10us=lambda: clock + 1)
     loop.run(1.2)
     loop.thrust = 0.3
     loop.run(0.5)
     loop.session.request_mode(*OFFBOARD, loop.t)
     loop.run(1.2)
     assert ModeConfirmed(*OFFBOARD) in loop.events
-    assert loop.sim.vehicles[0].endpoint.counters["rejected_unsigned"] == 0
+    counters = loop.sim.vehicles[0].endpoint.counters
+    assert not [k for k in counters if k.startswith("signing_rejected")], counters
+    assert not [k for k in loop.session.counters if k.startswith("signing_rejected")], loop.session.counters
 
 
 def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_go_first() -> None:
@@ -148,3 +151,104 @@ def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_g
             assert loop.session.armed and loop.session.counters["commands_sent"] == 2  # no retry needed
         else:
             assert counters["dropped_rate"] > 10
+
+
+KEY = bytes(range(32))
+WALL_10US = 60_000_000_000  # any wall clock, in 10 us units since 2015
+
+
+class SignedLoop(Loop):
+    """Loop with signing on both ends; each end has its own virtual wall clock."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gateway_wall = WALL_10US
+        self.vehicle_wall = WALL_10US
+        self.restart_vehicle()
+        self.session = MavlinkSession(1, 0.0, signing_key=KEY, wall_clock_10us=lambda: self.gateway_wall)
+
+    def restart_vehicle(self) -> None:
+        spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
+        self.sim = Simulation(
+            [spec], SimSettings(signing_key=KEY), self.t, signing_clock_10us=lambda: self.vehicle_wall
+        )
+
+    def run(self, seconds: float) -> None:
+        steps = round(seconds / 0.005)
+        for _ in range(steps):
+            self.gateway_wall += 500
+            self.vehicle_wall += 500
+            super().run(0.005)
+
+
+def _vehicle_frame(message: object, key: bytes, stamp_10us: int) -> bytes:
+    """A frame from sysid 1 / compid 1 (the vehicle's identity), signed with ``key`` at ``stamp_10us``."""
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    codec.signing.secret_key, codec.signing.sign_outgoing, codec.signing.timestamp = key, True, stamp_10us
+    return bytes(message.pack(codec))  # type: ignore[attr-defined]
+
+
+def _heartbeat(custom_main: int, armed: bool) -> object:
+    base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return mav.MAVLink_heartbeat_message(
+        mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, custom_main << 16, mav.MAV_STATE_ACTIVE, 3
+    )
+
+
+def test_a_forged_far_future_frame_changes_nothing_in_the_gateway() -> None:
+    loop = SignedLoop()
+    loop.run(1.2)
+    assert loop.session.connected
+    year = 3_153_600_000_000
+    forged = _vehicle_frame(_heartbeat(6, True), bytes(32 * [9]), loop.gateway_wall + year)
+    assert loop.session.receive_datagram(forged, loop.t) is False
+    assert loop.session.counters["signing_rejected:bad_signature"] == 1
+    assert not loop.session.armed and loop.session.mode != OFFBOARD
+    heard = loop.session.last_heartbeat_s
+    loop.run(1.1)
+    assert loop.session.last_heartbeat_s > heard  # the vehicle's next signed heartbeat is taken
+    assert not [k for k in loop.session.counters if k in ("signing_rejected:replayed", "signing_rejected:stale_stream")]
+
+
+def test_with_signing_an_unsigned_heartbeat_changes_neither_mode_nor_armed() -> None:
+    loop = SignedLoop()
+    loop.run(1.2)
+    mode = loop.session.mode
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    spoof = bytes(_heartbeat(4, True).pack(codec))  # type: ignore[attr-defined]
+    assert loop.session.receive_datagram(spoof, loop.t) is False
+    assert loop.session.mode == mode and not loop.session.armed
+    assert loop.session.counters["signing_rejected:unsigned"] == 1
+
+
+def test_with_signing_an_unsigned_radio_status_is_still_taken() -> None:
+    loop = SignedLoop()
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    radio = bytes(codec.radio_status_encode(200, 190, 0, 0, 0, 0, 0).pack(codec))
+    assert loop.session.receive_datagram(radio, 0.0) is True
+
+
+def test_a_vehicle_restarted_after_ten_minutes_of_gateway_uptime_accepts_the_gateway() -> None:
+    loop = SignedLoop()
+    loop.run(1.2)
+    loop.thrust = 0.0
+    loop.gateway_wall += 600 * 100_000  # ten minutes of uptime on the wall clock
+    loop.vehicle_wall += 600 * 100_000
+    loop.run(0.5)
+    loop.restart_vehicle()  # a new process: no streams, its local stamp is its wall clock
+    loop.run(1.2)
+    loop.session.request_mode(*OFFBOARD, loop.t)
+    loop.run(1.2)
+    counters = loop.sim.vehicles[0].endpoint.counters
+    assert not [k for k in counters if k.startswith("signing_rejected")], counters
+    assert loop.session.mode == OFFBOARD
+
+
+def test_only_frames_taken_from_the_vehicle_may_teach_its_address() -> None:
+    session = MavlinkSession(1, 0.0)
+    assert session.receive_datagram(b"\x00stray datagram\x00", 0.0) is False
+    other = MavlinkSession(1, 0.0, own_sysid=7, own_compid=1)
+    other.handle_timer(0.0)
+    assert [session.receive_datagram(d, 0.0) for d in other.datagrams_to_send()] == [False]
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    assert session.receive_datagram(bytes(_heartbeat(4, False).pack(codec)), 0.0) is True  # type: ignore[attr-defined]

@@ -169,6 +169,7 @@ def _signed(conn: Any, key: bytes) -> None:
 def test_signed_peer_is_obeyed_unsigned_and_wrong_key_are_ignored(tmp_path: Path) -> None:
     key = bytes(range(1, 33))
     (tmp_path / "key.bin").write_bytes(key + (0).to_bytes(8, "little"))
+    (tmp_path / "key.bin").chmod(0o600)
     ports = free_udp_ports(4)
     config = _sim_config(tmp_path, ports, extra='signing_key_file = "key.bin"')
     with started(["-m", "vehicle_sim", "--config", str(config)], tmp_path / "sim.log"):

@@ -23,6 +23,7 @@ from typing import Any, cast
 
 import zenoh
 
+from mhg_common.mavlink_signing import timestamp_10us
 from vehicle_sim.config import SimProcessConfig, ZenohSettings
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
@@ -30,13 +31,12 @@ from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
 log = logging.getLogger("vehicle_sim")
 TRUTH_FORMAT = struct.Struct("<BBHIq3d3d4d3dd4d")
 TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-v1"
-MAVLINK_EPOCH_S = 1_420_070_400  # 2015-01-01, the origin of MAVLink 2 signing timestamps
 MAX_WAKE_S = 0.002
 
 
 def signing_clock_10us() -> int:
     """MAVLink 2 signing time: 10 us units since 2015-01-01 UTC (the wall clock, read here only)."""
-    return int((time.time() - MAVLINK_EPOCH_S) * 1e5)
+    return timestamp_10us(time.time())
 
 
 def encode_truth(seq: int, truth: Truth) -> bytes:

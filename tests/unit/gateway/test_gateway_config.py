@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from gateway import keygen
 from gateway.config import ConfigError, load_gateway_config
+from vehicle_sim.config import load_config
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -35,7 +37,10 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ("[fleet]\n", "fleet", "unknown key"),
         ("[safety]\ngeofence = 3\n", "safety.geofence", "unknown key"),
         ("[safety]\ngeofence_max_ned_m = [1, 2]\n", "safety.geofence_max_ned_m", "three finite numbers"),
-        ("[safety]\ngeofence_max_ned_m = [-9, 5, 0.5]\n", "safety", "must lie below"),
+        ("[safety]\ngeofence_max_ned_m = [-9, 5, 0.0]\n", "safety", "must lie below"),
+        ("[safety]\ngeofence_max_ned_m = [5, 5, 0.5]\n", "safety.geofence_max_ned_m", "below the ground"),
+        ("[safety]\ngeofence_max_ned_m = [5, true, 0]\n", "safety.geofence_max_ned_m", "three finite numbers"),
+        ("[safety]\nmin_height_m = -1\n", "safety.min_height_m", "must lie in"),
         ('[control]\ncontroller = "pid"\n', "control.controller", "must be one of mpc, cascade"),
         ('[vehicle]\nname = "a"\n[[vehicles]]\nname = "b"\n', "vehicles", "not both"),
         ("vehicles = 3\n", "vehicles", "array of tables"),
@@ -59,11 +64,56 @@ def test_bad_configs_name_file_key_and_rule(tmp_path: Path, text: str, key: str,
     assert err.value.file == str(path) and err.value.key == key and rule in err.value.rule
 
 
+def _key(path: Path, fill: int, mode: int = 0o600) -> bytes:
+    key = bytes([fill]) * 32
+    path.write_bytes(key + bytes(8))
+    path.chmod(mode)
+    return key
+
+
 def test_signing_key_file(tmp_path: Path) -> None:
-    (tmp_path / "key.bin").write_bytes(bytes(range(1, 33)) + bytes(8))
+    key = _key(tmp_path / "key.bin", 3)
     path = tmp_path / "gateway.toml"
     path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
-    assert load_gateway_config(path).vehicles[0].settings.signing_key == bytes(range(1, 33))
+    settings = load_gateway_config(path).vehicles[0].settings
+    assert settings.signing_key == key
+    assert settings.unsigned_allowed == frozenset({109})  # RADIO_STATUS by default, HEARTBEAT not
+
+
+def test_a_key_file_others_may_read_is_refused(tmp_path: Path) -> None:
+    _key(tmp_path / "key.bin", 3, mode=0o644)
+    path = tmp_path / "gateway.toml"
+    path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
+    with pytest.raises(ConfigError, match="chmod 600") as err:
+        load_gateway_config(path)
+    assert err.value.key == "mavlink.signing_key_file"
+
+
+def test_each_fleet_vehicle_may_have_its_own_key_and_the_unsigned_list_is_configurable(tmp_path: Path) -> None:
+    shared, own = _key(tmp_path / "shared.bin", 1), _key(tmp_path / "own.bin", 2)
+    path = tmp_path / "gateway.toml"
+    path.write_text(
+        '[mavlink]\nsigning_key_file = "shared.bin"\nunsigned_allowed = ["RADIO_STATUS", "ADSB_VEHICLE"]\n'
+        '[[vehicles]]\nname = "a"\n[[vehicles]]\nname = "b"\nsigning_key_file = "own.bin"\n'
+    )
+    vehicles = load_gateway_config(path).vehicles
+    assert [v.settings.signing_key for v in vehicles] == [shared, own]
+    assert vehicles[0].settings.unsigned_allowed == frozenset({109, 246})
+    path.write_text('[mavlink]\nunsigned_allowed = ["HEARTBEET"]\n')
+    with pytest.raises(ConfigError, match="not a MAVLink message name"):
+        load_gateway_config(path)
+
+
+def test_keygen_writes_a_0600_key_that_both_loaders_take_and_never_overwrites(tmp_path: Path) -> None:
+    key = tmp_path / "key.bin"
+    assert keygen.main([str(key)]) == 0
+    assert key.stat().st_mode & 0o777 == 0o600 and len(key.read_bytes()) == 40
+    assert keygen.main([str(key)]) == 2
+    path = tmp_path / "gateway.toml"
+    path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
+    sim = tmp_path / "sim.toml"
+    sim.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
+    assert load_gateway_config(path).vehicles[0].settings.signing_key == load_config(sim).settings.signing_key
 
 
 def test_the_fleet_config_gives_each_vehicle_its_instance_port_sysid_and_keys() -> None:
@@ -84,6 +134,7 @@ def test_a_cascade_vehicle_is_not_refused_for_an_mpc_tuning_it_does_not_fly(tmp_
 
 def test_the_geofence_is_read_from_the_safety_table(tmp_path: Path) -> None:
     path = tmp_path / "gateway.toml"
-    path.write_text("[safety]\ngeofence_min_ned_m = [-1, -2, -3]\ngeofence_max_ned_m = [1, 20, 0.5]\n")
+    path.write_text("[safety]\ngeofence_min_ned_m = [-1, -2, -3]\ngeofence_max_ned_m = [1, 20, 0]\n")
     settings = load_gateway_config(path).vehicles[0].settings
-    assert list(settings.geofence_min_ned_m) == [-1, -2, -3] and list(settings.geofence_max_ned_m) == [1, 20, 0.5]
+    fence = settings.safety
+    assert list(fence.geofence_min_ned_m) == [-1, -2, -3] and list(fence.geofence_max_ned_m) == [1, 20, 0]

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from gateway.supervisor import Observation, Output, State, Supervisor, SupervisorSettings
+from gateway.supervisor import Observation, Output, State, Supervisor, SupervisorSettings, Verdict
 
 GOOD = Observation(
     now=0.0,
@@ -209,3 +209,47 @@ def test_arm_then_takeoff_on_a_second_command() -> None:
     idle.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
     idle.step(_obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True))
     assert idle.step(_obs(12.0, vehicle_offboard=True)).state is State.CONNECTED  # PX4's preflight auto-disarm
+
+
+def test_estop_wins_over_a_start_queued_in_the_same_tick() -> None:
+    sup = _flying()
+    sup.command("estop")
+    sup.command("start")
+    decision = sup.step(_airborne(2.0))
+    assert decision.state is State.STOPPED and decision.output is Output.NOTHING and decision.request_kill
+    assert [(v.command, v.accepted) for v in decision.verdicts] == [("estop", True), ("start", False)]
+    assert "estop in the same tick" in decision.verdicts[1].reason
+    after = sup.step(_airborne(2.1))
+    assert after.state is State.STOPPED and after.output is Output.NOTHING and not after.verdicts
+
+
+def test_every_command_gets_a_true_verdict() -> None:
+    sup = Supervisor()
+    sup.command("hold")
+    (verdict,) = sup.step(_obs(0.0)).verdicts
+    assert not verdict.accepted and verdict.reason == "hold refused: not possible in state connected"
+    sup.command("start")
+    (verdict,) = sup.step(_obs(0.1, mocap_age_s=1.0)).verdicts
+    assert not verdict.accepted and "no fresh mocap" in verdict.reason
+    sup.command("start")
+    (verdict,) = sup.step(_obs(0.2)).verdicts
+    assert verdict.accepted and sup.state is State.ARMING
+    flying = _flying("figure8")
+    flying.step(_airborne(2.0))
+    flying.command("hold")
+    (verdict,) = flying.step(_airborne(2.1)).verdicts
+    assert verdict == Verdict("hold", True, "hold")
+    flying.command("hold")
+    (verdict,) = flying.step(_airborne(2.2)).verdicts
+    assert not verdict.accepted and "state hold" in verdict.reason
+
+
+def test_start_after_landing_is_refused_with_the_reason() -> None:
+    sup = _flying("figure8")
+    sup.command("land")
+    sup.step(_airborne(2.0))
+    sup.step(_airborne(3.0, vehicle_armed=False))
+    assert sup.state is State.LANDED
+    sup.command("start")
+    (verdict,) = sup.step(_obs(4.0)).verdicts
+    assert not verdict.accepted and "state landed" in verdict.reason

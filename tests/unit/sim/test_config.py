@@ -60,9 +60,19 @@ def test_bad_configs_name_file_key_and_rule(tmp_path: Path, text: str, key: str,
 
 def test_signing_key_file_must_be_forty_bytes(tmp_path: Path) -> None:
     (tmp_path / "key.bin").write_bytes(b"\x01" * 32)
+    (tmp_path / "key.bin").chmod(0o600)
     path = tmp_path / "sim.toml"
     path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
-    with pytest.raises(SimConfigError, match="must hold 40 bytes"):
+    with pytest.raises(SimConfigError, match="40 bytes"):
+        load_config(path)
+
+
+def test_a_signing_key_file_others_may_read_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "key.bin").write_bytes(b"\x01" * 40)
+    (tmp_path / "key.bin").chmod(0o640)
+    path = tmp_path / "sim.toml"
+    path.write_text('[mavlink]\nsigning_key_file = "key.bin"\n')
+    with pytest.raises(SimConfigError, match="chmod 600"):
         load_config(path)
 
 

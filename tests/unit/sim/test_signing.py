@@ -46,7 +46,8 @@ def test_unsigned_and_wrongly_signed_commands_are_ignored() -> None:
     h.run(1.1)
     endpoint = h.sim.vehicles[0].endpoint
     assert endpoint.intended.name == "POSCTL"
-    assert endpoint.counters["rejected_unsigned"] == 2
+    assert endpoint.counters["signing_rejected:unsigned"] == 1
+    assert endpoint.counters["signing_rejected:bad_signature"] == 1
     assert endpoint.counters["messages_in"] == 1  # the harness' unsigned GCS heartbeat at t = 1 s
 
 
@@ -78,3 +79,58 @@ def test_setup_signing_is_refused_while_armed_and_clears_the_key_when_disarmed()
     assert endpoint.counters["setup_signing_applied"] == 1
     assert endpoint.links[0].codec.signing.secret_key is None
     assert not any(a.command == 256 for a in h.peer.of_type("COMMAND_ACK"))  # SETUP_SIGNING is never ACKed
+
+
+def _forged_far_future(peer: MavPeer) -> bytes:
+    """A SET_MODE command signed with the wrong key and stamped a year ahead."""
+    forger = MavPeer(peer.sim)
+    s = forger.codec.signing
+    s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = bytes(32 * [9]), True, 0, NOW_10US + 3_153_600_000_000
+    message = forger.codec.command_long_encode(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+    return bytes(message.pack(forger.codec))
+
+
+def test_a_forged_far_future_frame_changes_nothing_and_the_next_signed_frame_is_taken() -> None:
+    h = _signed_harness()
+    _sign(h.peer, KEY)
+    h.run(0.1)
+    h.peer.send_raw(_forged_far_future(h.peer), h.t)  # same sysid/compid/link as the real peer
+    h.run(0.1)
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.counters["signing_rejected:bad_signature"] == 1
+    assert endpoint.intended.name == "POSCTL"
+    h.peer.command(mav.MAV_CMD_DO_SET_MODE, 1, 6, 0, now=h.t)  # the legitimate peer, stamped now
+    h.run(1.1)
+    assert h.acks(mav.MAV_CMD_DO_SET_MODE) == [0]
+    assert endpoint.intended.name == "OFFBOARD"
+
+
+def test_a_replayed_signed_frame_is_refused() -> None:
+    h = _signed_harness()
+    _sign(h.peer, KEY)
+    h.run(0.1)
+    message = h.peer.codec.command_long_encode(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+    frame = bytes(message.pack(h.peer.codec))
+    h.peer.send_raw(frame, h.t)
+    h.peer.send_raw(frame, h.t)
+    h.run(0.1)
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.counters["signing_rejected:replayed"] == 1
+    assert h.acks(mav.MAV_CMD_DO_SET_MODE) == [0]
+
+
+def test_outgoing_stamps_follow_the_wall_clock() -> None:
+    clock = [NOW_10US]
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    sim = Simulation([spec], SimSettings(signing_key=KEY), 0.0, signing_clock_10us=lambda: clock[0])
+
+    def stamps(now: float) -> list[int]:
+        sim.advance(now)
+        out = [d for _, link, d, _ in sim.datagrams_to_send(now) if link == OFFBOARD_LINK]
+        return [int.from_bytes(d[-12:-6], "little") for d in out]
+
+    first = stamps(0.01)
+    clock[0] += 600 * 100_000  # ten minutes later on the wall clock
+    later = stamps(1.01)
+    assert first and later and min(later) >= clock[0] > max(first)
+    assert first == sorted(set(first))  # strictly increasing within one wall-clock tick
