@@ -10,7 +10,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast faults lint typecheck unit bench clean
+.PHONY: demo test test-fast faults lint typecheck unit bench certs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,9 @@ faults: $(STAMP)
 	$(PY) -m pytest tests/faults
 
 test: lint typecheck unit
+
+certs: $(STAMP)
+	$(PY) -m stack.certs configs/secure/certs
 
 bench: $(STAMP)
 	mkdir -p runs/bench

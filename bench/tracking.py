@@ -35,7 +35,7 @@ from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.supervisor import State
-from stack.demo import fly_mission
+from stack.demo import PLAIN, DemoStack, fly_mission
 from stack.in_memory import StackInMemory, stack
 from vehicle_sim.config import load_link_profiles
 from vehicle_sim.link import LinkProfile
@@ -125,7 +125,8 @@ def fly_paper_mission_real(directory: Path) -> float:
         .replace("link_latency_s = 0.02", "link_latency_s = 0.03")
         .replace("laps = 2", "laps = 1")
     )
-    summary = fly_mission(directory / "run", sim_config=sim, gateway_config=gateway, timeout_s=150.0)
+    demo = DemoStack(sim, gateway, PLAIN.mocap, PLAIN.endpoint)
+    summary = fly_mission(directory / "run", demo, timeout_s=150.0)
     if not summary.get("mission_completed"):
         raise RuntimeError(f"the real-process mission failed: {summary.get('transitions')}")
     return float(summary["phases"]["figure8"]["rms_m"])

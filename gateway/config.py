@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ from gateway.core import GatewaySettings
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings
 from mhg_common.mavlink_signing import parse_key_file
+from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 """The project's config tree (next to the package in a source checkout)."""
@@ -147,6 +148,7 @@ class ZenohSettings:
     mode: str = "client"
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     multicast_scouting: bool = False
+    access: ZenohAccess = field(default_factory=ZenohAccess)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -158,6 +160,9 @@ class VehicleConfig:
     pose_key: str
     local_port: int
     settings: GatewaySettings
+    provisioning_link_trusted: bool = False
+    """Whether this vehicle's link may carry SETUP_SIGNING (the key in the clear): a USB or wired
+    bench link, never a radio (docs/security.md)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -229,9 +234,17 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         file,
         doc.get("mavlink", {}),
         "mavlink",
-        {"local_port", "bind_host", "link_latency_s", "uplink_rate_hz", "signing_key_file", "unsigned_allowed"},
+        {
+            "local_port",
+            "bind_host",
+            "link_latency_s",
+            "uplink_rate_hz",
+            "signing_key_file",
+            "unsigned_allowed",
+            "provisioning_link_trusted",
+        },
     )
-    z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting"})
+    z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
     mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
     sa = _known(
         file,
@@ -257,18 +270,11 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             if value in seen:
                 raise ConfigError(file, f"vehicles[{i}].{what}", f"{value!r} is already vehicles[{seen[value]}]'s")
             seen[value] = i
-    mode = _typed(file, z, "zenoh", "mode", str, "client")
-    if mode not in ("peer", "client"):
-        raise ConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
     return GatewayProcessConfig(
         file=file,
         vehicles=vehicles,
         bind_host=_typed(file, ml, "mavlink", "bind_host", str, "127.0.0.1"),
-        zenoh=ZenohSettings(
-            mode,
-            tuple(_typed(file, z, "zenoh", "connect", list, ["tcp/127.0.0.1:7447"])),
-            _typed(file, z, "zenoh", "multicast_scouting", bool, False),
-        ),
+        zenoh=zenoh_settings(file, z),
         autostart=_typed(file, mi, "mission", "autostart", bool, False),
         exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
     )
@@ -370,7 +376,8 @@ def _vehicle(
     key = _typed(file, v, prefix, "key", str, "") or (
         _typed(file, m, "mocap", "key", str, f"mocap/{body}/pose") if prefix == "vehicle" else f"mocap/{body}/pose"
     )
-    return VehicleConfig(name=name, body=body, pose_key=key, local_port=local_port, settings=settings)
+    trusted = _typed(file, ml, "mavlink", "provisioning_link_trusted", bool, False)
+    return VehicleConfig(name, body, key, local_port, settings, trusted)
 
 
 def _safety(file: str, sa: Mapping[str, object]) -> SafetySettings:
@@ -406,8 +413,37 @@ def _vector(file: str, table: Mapping[str, object], prefix: str, name: str, defa
     return np.array(value, dtype=float)
 
 
-def _signing_key(file: str, key: str, path: Path) -> bytes:
-    """A key file in PX4's layout (mhg_common.mavlink_signing); refused if others may read it."""
+def zenoh_settings(file: str, z: Mapping[str, object]) -> ZenohSettings:
+    """A ``[zenoh]`` table: mode, endpoints and the secure profile's keys (paths relative to the file)."""
+    mode = _typed(file, z, "zenoh", "mode", str, "client")
+    if mode not in ("peer", "client"):
+        raise ConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
+    connect = tuple(_typed(file, z, "zenoh", "connect", list, ["tcp/127.0.0.1:7447"]))
+    if not all(isinstance(e, str) for e in connect):
+        raise ConfigError(file, "zenoh.connect", f"must be a list of endpoint strings, got {list(connect)!r}")
+    here = Path(file).parent
+
+    def secret(path: str) -> str:
+        return _private_file(file, "zenoh.password_file", Path(path)).decode(errors="replace")
+
+    try:
+        access = access_from_table(z, connect, lambda p: str(here / p), secret)
+    except AccessError as err:
+        raise ConfigError(file, f"zenoh.{err.key}", err.rule) from None
+    for key, path in (
+        ("root_ca_certificate", access.root_ca_certificate),
+        ("certificate", access.certificate),
+        ("private_key", access.private_key),
+    ):
+        if path is not None and not Path(path).is_file():
+            raise ConfigError(file, f"zenoh.{key}", f"{path} does not exist (make certs makes a local set)")
+    if access.private_key is not None:
+        _private_file(file, "zenoh.private_key", Path(access.private_key))
+    return ZenohSettings(mode, connect, _typed(file, z, "zenoh", "multicast_scouting", bool, False), access)
+
+
+def _private_file(file: str, key: str, path: Path) -> bytes:
+    """A secret's bytes; refused if it cannot be read or group or others may read it."""
     try:
         mode = path.stat().st_mode
         data = path.read_bytes()
@@ -415,6 +451,12 @@ def _signing_key(file: str, key: str, path: Path) -> bytes:
         raise ConfigError(file, key, f"{path} cannot be read: {err.strerror}") from None
     if mode & 0o077:
         raise ConfigError(file, key, f"{path} is open to group or others (mode {mode & 0o777:o}): chmod 600 it")
+    return data
+
+
+def _signing_key(file: str, key: str, path: Path) -> bytes:
+    """A key file in PX4's layout (mhg_common.mavlink_signing); refused if others may read it."""
+    data = _private_file(file, key, path)
     try:
         secret, _ = parse_key_file(data)
     except ValueError as err:

@@ -151,7 +151,7 @@ class GatewayCore:
         self._state = State.DISCONNECTED
         self._pending: Mission | None = None
         self._ticket = 0
-        self._tickets: deque[int] = deque()
+        self._tickets: deque[tuple[int, str]] = deque()
         self._replies: deque[tuple[int, dict[str, str]]] = deque()
         self._yaw_offset: float | None = None
         self._now = now
@@ -187,6 +187,7 @@ class GatewayCore:
         now (command_safety); bad arguments and unsafe paths raise ValueError naming the rule.
         estop is taken at once, not at the next tick. Returns the command's ticket."""
         args = dict(args or {})
+        asked = name  # the reply names what the operator sent (takeoff, goto), not the supervisor's word
         if name == "takeoff":
             name = "start"
         if name in ("goto", "trajectory"):
@@ -194,7 +195,7 @@ class GatewayCore:
             name = "track"
         self.supervisor.command(name)
         self._ticket += 1
-        self._tickets.append(self._ticket)
+        self._tickets.append((self._ticket, asked))
         if name == "estop":
             self._tick(now)
         return self._ticket
@@ -325,12 +326,12 @@ class GatewayCore:
 
     def _answer(self, decision: Decision) -> None:
         for verdict in decision.verdicts:
-            ticket = self._tickets.popleft()
+            ticket, asked = self._tickets.popleft()
             if verdict.accepted:
-                self._replies.append((ticket, {"accepted": verdict.command, "detail": verdict.reason}))
+                self._replies.append((ticket, {"accepted": asked, "detail": verdict.reason}))
             else:
-                self.counters[f"command_refused:{verdict.command}"] += 1
-                self._replies.append((ticket, {"refused": verdict.command, "reason": verdict.reason}))
+                self.counters[f"command_refused:{asked}"] += 1
+                self._replies.append((ticket, {"refused": asked, "reason": verdict.reason}))
 
     def _act(self, decision: Decision, now: float) -> None:
         if decision.request_offboard:

@@ -8,12 +8,14 @@ configs/mocap/*.toml for commented examples.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 from mocap.errors import MocapConfigError
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams
@@ -31,6 +33,7 @@ class ZenohSettings:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    access: ZenohAccess = field(default_factory=ZenohAccess)
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,6 +178,18 @@ def _sim_params(file: str, table: Mapping[str, Any]) -> tuple[SimSourceParams, i
         raise MocapConfigError(file, f"sim.{name}", str(err)) from None
 
 
+def _secret(file: str, path: str) -> str:
+    """A password file's text; refused if it cannot be read or group or others may read it."""
+    try:
+        mode = os.stat(path).st_mode
+        text = Path(path).read_text()
+    except OSError as err:
+        raise MocapConfigError(file, "zenoh.password_file", f"{path} cannot be read: {err.strerror}") from None
+    if mode & 0o077:
+        raise MocapConfigError(file, "zenoh.password_file", f"{path} is open to group or others: chmod 600 it")
+    return text
+
+
 def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
     """Validate a parsed TOML document."""
     top = _Reader(file, doc, "")
@@ -183,11 +198,19 @@ def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
     top.finish()
 
     z = _Reader(file, _table(file, doc, "zenoh"), "zenoh")
+    connect = _strings(z, "connect")
+    z.used.update(ACCESS_KEYS)
+    here = Path(file).parent
+    try:
+        access = access_from_table(z.table, connect, lambda p: str(here / p), lambda p: _secret(file, p))
+    except AccessError as err:
+        raise MocapConfigError(file, f"zenoh.{err.key}", err.rule) from None
     zenoh = ZenohSettings(
         mode=z.choice("mode", ("peer", "client"), "peer"),
-        connect=_strings(z, "connect"),
+        connect=connect,
         listen=_strings(z, "listen"),
         multicast_scouting=z.get("multicast_scouting", bool, False, "must be true or false"),
+        access=access,
     )
     z.finish()
 

@@ -15,21 +15,29 @@ import argparse
 import contextlib
 import json
 import re
+import shutil
 import subprocess
 import sys
 import time
+import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import zenoh
 
+from gateway.config import load_gateway_config, zenoh_settings
+from mhg_common.zenoh_access import ZenohAccess
+from stack.certs import make_certs
 from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
+from vehicle_sim.config import load_config as load_sim_config
 
 SIM_CONFIG = ROOT / "configs" / "sim" / "demo.toml"
 GATEWAY_CONFIG = ROOT / "configs" / "gateway" / "demo.toml"
 MOCAP_CONFIG = ROOT / "configs" / "mocap" / "sim.toml"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+SECURE_DIR = ROOT / "configs" / "secure"
 
 
 def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
@@ -56,60 +64,119 @@ def _with(text: str, config: Path, key: str, value: str) -> str:
     return new
 
 
-def free_port_configs(run_dir: Path) -> tuple[Path, Path, Path, str]:
-    """The demo's three configs copied into run_dir on free ports (router, MAVLink; no GCS link),
-    so the stack runs beside another one; returns (sim, gateway, mocap, router endpoint)."""
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+@dataclass(frozen=True)
+class DemoStack:
+    """The files one demo run uses: three process configs, the router's endpoint and, on the
+    secure profile, the router's Zenoh config and the config whose [zenoh] table the demo's own
+    observer session uses (the operator's credentials)."""
+
+    sim: Path
+    gateway: Path
+    mocap: Path
+    endpoint: str
+    router_config: Path | None = None
+    observer: Path | None = None
+
+
+PLAIN = DemoStack(SIM_CONFIG, GATEWAY_CONFIG, MOCAP_CONFIG, DEFAULT_ENDPOINT)
+
+
+def secure_stack(run_dir: Path) -> DemoStack:
+    """configs/secure/ copied into run_dir/secure with a fresh throwaway CA, certificates,
+    passwords and signing key (stack.certs) beside it: signed MAVLink, mutual TLS, auth and ACL."""
+    target = run_dir / "secure"
+    target.mkdir(parents=True, exist_ok=True)
+    for name in ("sim.toml", "gateway.toml", "mocap.toml", "operator.toml", "router.json5"):
+        shutil.copyfile(SECURE_DIR / name, target / name)
+    make_certs(target / "certs")
+    return DemoStack(
+        target / "sim.toml",
+        target / "gateway.toml",
+        target / "mocap.toml",
+        "tls/127.0.0.1:7447",
+        target / "router.json5",
+        target / "operator.toml",
+    )
+
+
+def on_free_ports(run_dir: Path, demo: DemoStack) -> DemoStack:
+    """``demo`` with its configs rewritten onto free ports (router, MAVLink; no GCS link), so the
+    stack runs beside another one. A config already in run_dir is rewritten where it lies (its
+    relative certificate paths still hold); a shipped one is copied into run_dir first."""
+    scheme = demo.endpoint.split("/", 1)[0]
+    endpoint = f"{scheme}/127.0.0.1:{free_tcp_port()}"
     connect = f'["{endpoint}"]'
     gateway_port, sim_port = free_udp_ports(2)
-    sim = SIM_CONFIG.read_text()
-    for key, value in (
-        ("offboard_port", str(sim_port)),
-        ("offboard_remote_port", str(gateway_port)),
-        ("gcs_link", "false"),
-        ("connect", connect),
-    ):
-        sim = _with(sim, SIM_CONFIG, key, value)
-    gateway = _with(
-        _with(GATEWAY_CONFIG.read_text(), GATEWAY_CONFIG, "local_port", str(gateway_port)),
-        GATEWAY_CONFIG,
-        "connect",
-        connect,
-    )
-    mocap = _with(MOCAP_CONFIG.read_text(), MOCAP_CONFIG, "connect", connect)
     run_dir.mkdir(parents=True, exist_ok=True)
-    paths = run_dir / "vehicle_sim.toml", run_dir / "gateway.toml", run_dir / "mocap.toml"
-    for path, text in zip(paths, (sim, gateway, mocap), strict=True):
-        path.write_text(text)
-    return *paths, endpoint
+
+    def rewrite(source: Path, name: str, changes: tuple[tuple[str, str], ...]) -> Path:
+        text = source.read_text()
+        for key, value in changes:
+            text = _with(text, source, key, value)
+        target = source if source.is_relative_to(run_dir) else run_dir / name
+        target.write_text(text)
+        return target
+
+    sim = rewrite(
+        demo.sim,
+        "vehicle_sim.toml",
+        (("offboard_port", str(sim_port)), ("offboard_remote_port", str(gateway_port)), ("gcs_link", "false"),
+         ("connect", connect)),
+    )  # fmt: skip
+    gateway = rewrite(demo.gateway, "gateway.toml", (("local_port", str(gateway_port)), ("connect", connect)))
+    mocap = rewrite(demo.mocap, "mocap.toml", (("connect", connect),))
+    observer = rewrite(demo.observer, "observer.toml", (("connect", connect),)) if demo.observer else None
+    return DemoStack(sim, gateway, mocap, endpoint, demo.router_config, observer)
 
 
-def fly_mission(
-    run_dir: Path,
-    sim_config: Path = SIM_CONFIG,
-    gateway_config: Path = GATEWAY_CONFIG,
-    mocap_config: Path = MOCAP_CONFIG,
-    timeout_s: float = 170.0,
-    endpoint: str = DEFAULT_ENDPOINT,
-) -> dict[str, Any]:
+def protections(demo: DemoStack) -> dict[str, bool]:
+    """What this run was protected by, read back from the configs it used (for summary.json)."""
+    gateway = load_gateway_config(demo.gateway)
+    sim = load_sim_config(demo.sim)
+    acl = False
+    if demo.router_config is not None:
+        acl = json.loads(zenoh.Config.from_file(str(demo.router_config)).get_json("access_control/enabled")) is True
+    access = gateway.zenoh.access
+    return {
+        "mavlink_signing_gateway": all(v.settings.signing_key is not None for v in gateway.vehicles),
+        "mavlink_signing_vehicle": sim.settings.signing_key is not None,
+        "zenoh_tls": access.root_ca_certificate is not None,
+        "zenoh_client_certificates": access.certificate is not None,
+        "zenoh_user_password": access.user is not None,
+        "zenoh_acl": acl,
+    }
+
+
+def _observer_access(demo: DemoStack) -> ZenohAccess | None:
+    if demo.observer is None:
+        return None
+    table = tomllib.loads(demo.observer.read_text())["zenoh"]
+    return zenoh_settings(str(demo.observer), table).access
+
+
+def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0) -> dict[str, Any]:
     """Start router, vehicle_sim, mocap and the gateway; wait for the gateway to exit (it flies
     its autostarted mission), stop everything by PID; return the summary written to run_dir."""
+    endpoint = demo.endpoint
     run_dir.mkdir(parents=True, exist_ok=True)
     truth = TruthRecorder()
     summary: dict[str, Any] = {}
     with contextlib.ExitStack() as stack:
-        stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
-        session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
+        router = ["-m", "stack.router", "--listen", endpoint]
+        if demo.router_config is not None:
+            router += ["--config", str(demo.router_config)]
+        stack.enter_context(started(router, run_dir / "router.log"))
+        session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0, access=_observer_access(demo)))
         session.declare_subscriber("sim/vehicle1/truth", truth.on_sample)
         mocap_stats: dict[str, Any] = {}
         session.declare_subscriber(
             "stats/mocap", lambda sample: mocap_stats.update(json.loads(sample.payload.to_bytes()))
         )
-        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(sim_config)], run_dir / "vehicle_sim.log"))
-        stack.enter_context(started(["-m", "mocap", "--config", str(mocap_config)], run_dir / "mocap.log"))
+        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(demo.sim)], run_dir / "vehicle_sim.log"))
+        stack.enter_context(started(["-m", "mocap", "--config", str(demo.mocap)], run_dir / "mocap.log"))
         gateway = stack.enter_context(
             started(
-                ["-m", "gateway", "--config", str(gateway_config), "--log-dir", str(run_dir)],
+                ["-m", "gateway", "--config", str(demo.gateway), "--log-dir", str(run_dir)],
                 run_dir / "gateway.log",
                 stop_timeout_s=15.0,
             )
@@ -142,6 +209,8 @@ def fly_mission(
             "mocap_publisher": dict(mocap_stats),
             "latency_ms": {"p50": float(np.percentile(latency_ms, 50)), "p99": float(np.percentile(latency_ms, 99))},
             "transitions": transitions,
+            "protections": protections(demo),
+            "gateway_link": report.get("counters", {}).get("link", {}),
         }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     truth.dump(run_dir / "truth.jsonl")
@@ -158,14 +227,20 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="run on free ports (router, MAVLink; no GCS link) instead of PX4 SITL's and Zenoh's defaults",
     )
+    parser.add_argument(
+        "--secure",
+        action="store_true",
+        help="the secure profile (configs/secure/): signed MAVLink both ways, Zenoh mutual TLS, "
+        "user/password and the router's ACL, with a throwaway CA made for this run",
+    )
     args = parser.parse_args(argv)
     run_dir = args.runs / time.strftime("%Y%m%d-%H%M%S")
-    print("demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway")
+    demo = secure_stack(run_dir) if args.secure else PLAIN
     if args.free_ports:
-        sim, gateway, mocap, endpoint = free_port_configs(run_dir)
-        summary = fly_mission(run_dir, sim, gateway, mocap, args.timeout, endpoint)
-    else:
-        summary = fly_mission(run_dir, timeout_s=args.timeout)
+        demo = on_free_ports(run_dir, demo)
+    profile = "secure profile: signed MAVLink, Zenoh mTLS + user/password + ACL" if args.secure else "plain profile"
+    print(f"demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway; {profile}")
+    summary = fly_mission(run_dir, demo, args.timeout)
     completed = bool(summary.get("mission_completed"))
     plot = subprocess.run(
         [sys.executable, "-m", "gateway.plot", str(run_dir)], cwd=ROOT, capture_output=True, text=True, check=False

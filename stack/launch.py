@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from mhg_common.zenoh_access import ZenohAccess, zenoh_entries
+
 ROOT = Path(__file__).resolve().parent.parent
 TRUTH = struct.Struct("<BBHIq3d3d4d3dd4d")  # docs/wire.md: sim/<vehicle>/truth
 
@@ -64,13 +66,12 @@ def free_udp_ports(count: int) -> list[int]:
             s.close()
 
 
-def zenoh_client(endpoint: str, wait_s: float = 0.0) -> zenoh.Session:
-    """A Zenoh session in client mode on one router endpoint, multicast scouting off; retried for
-    up to ``wait_s`` while the router is still starting."""
+def zenoh_client(endpoint: str, wait_s: float = 0.0, access: ZenohAccess | None = None) -> zenoh.Session:
+    """A Zenoh session in client mode on one router endpoint, multicast scouting off, with the
+    secure profile's credentials if given; retried for up to ``wait_s`` while the router starts."""
     config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    for key, value in zenoh_entries("client", [endpoint], access=access):
+        config.insert_json5(key, value)
     deadline = time.monotonic() + wait_s
     while True:
         try:

@@ -1,6 +1,12 @@
 """``python -m stack.router``: a Zenoh router from zenoh-python (no zenohd binary exists here).
 
-Listens on the given endpoints with multicast scouting off, and runs until SIGTERM or SIGINT.
+Plain (the local stack): listens on ``--listen`` endpoints (default tcp/127.0.0.1:7447), multicast
+scouting off. Secure (docs/security.md): ``--config FILE.json5`` takes a whole Zenoh router config
+in Zenoh's own format — TLS, the user/password dictionary and the ACL (configs/secure/router.json5)
+— with its file paths taken relative to that file; ``--listen`` then overrides its endpoints.
+Runs until SIGTERM or SIGINT. Zenoh's own log (RUST_LOG, default ``warn``) reports refused
+connections; ``--log-acl`` logs every ACL decision (Zenoh logs them at trace level: "... is
+unauthorized to Put (ingress) on gateway/vehicle1/cmd"), which is verbose: one line a message.
 """
 
 from __future__ import annotations
@@ -11,23 +17,56 @@ import logging
 import signal
 import sys
 import threading
+from pathlib import Path
 
 import zenoh
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+PATH_KEYS = (
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/connect_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/auth/usrpwd/dictionary_file",
+)
+"""Config entries that name files: resolved against the config file's directory."""
+ACL_LOG = "zenoh::net::routing::interceptor::access_control"
+
+
+def router_config(config_file: Path | None, listen: list[str] | None) -> zenoh.Config:
+    """The router's zenoh.Config: from ``config_file`` (mode forced to router) or the plain defaults."""
+    if config_file is None:
+        config = zenoh.Config()
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("listen/endpoints", json.dumps(listen or [DEFAULT_LISTEN]))
+    else:
+        config = zenoh.Config.from_file(str(config_file))
+        for key in PATH_KEYS:
+            value = json.loads(config.get_json(key))
+            if isinstance(value, str) and not Path(value).is_absolute():
+                config.insert_json5(key, json.dumps(str((config_file.parent / value).resolve())))
+        if listen:
+            config.insert_json5("listen/endpoints", json.dumps(listen))
+    config.insert_json5("mode", json.dumps("router"))
+    return config
 
 
 def main(argv: list[str] | None = None) -> int:
     """Open a router session and hold it until signalled."""
     parser = argparse.ArgumentParser(prog="python -m stack.router", description=__doc__)
     parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_LISTEN})")
+    parser.add_argument("--config", type=Path, help="a Zenoh router config (JSON5), e.g. configs/secure/router.json5")
+    parser.add_argument("--log-acl", action="store_true", help="log every ACL decision, denials included")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    endpoints = args.listen or [DEFAULT_LISTEN]
-    config = zenoh.Config()
-    config.insert_json5("mode", json.dumps("router"))
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("listen/endpoints", json.dumps(endpoints))
+    zenoh.init_log_from_env_or(f"warn,{ACL_LOG}=trace" if args.log_acl else "warn")
+    try:
+        config = router_config(args.config, args.listen)
+    except (zenoh.ZError, OSError, ValueError) as err:
+        print(f"stack.router: cannot use {args.config}: {err}", file=sys.stderr)
+        return 2
+    endpoints = json.loads(config.get_json("listen/endpoints"))
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -36,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     except zenoh.ZError as err:
         print(f"stack.router: cannot listen on {endpoints}: {err}", file=sys.stderr)
         return 2
-    logging.getLogger("stack.router").info("zenoh router listening on %s", ", ".join(endpoints))
+    logging.getLogger("stack.router").info("zenoh router listening on %s", endpoints)
     stop.wait()
     session.close()
     return 0

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from mhg_common.mavlink_signing import parse_key_file
+from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 from vehicle_sim.errors import SimConfigError
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import PRESETS_DIR, load_model
@@ -38,6 +39,7 @@ class ZenohSettings:
     listen: tuple[str, ...] = ()
     multicast_scouting: bool = False
     truth_hz: float = 200.0
+    access: ZenohAccess = field(default_factory=ZenohAccess)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -196,7 +198,16 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
             raise SimConfigError(file, f"params.{name}", f"must be a number, got {value!r}")
 
     z = doc.get("zenoh", {})
-    _check_keys(file, z, "zenoh", {"enabled", "mode", "connect", "listen", "multicast_scouting", "truth_hz"})
+    _check_keys(
+        file, z, "zenoh", {"enabled", "mode", "connect", "listen", "multicast_scouting", "truth_hz", *ACCESS_KEYS}
+    )
+    connect = tuple(_get(file, z, "zenoh", "connect", list, []))
+    try:
+        access = access_from_table(
+            z, connect, lambda p: str(here / p), lambda p: _private(file, "zenoh.password_file", Path(p)).decode()
+        )
+    except AccessError as err:
+        raise SimConfigError(file, f"zenoh.{err.key}", err.rule) from None
     mode = _get(file, z, "zenoh", "mode", str, "peer")
     if mode not in ("peer", "client"):
         raise SimConfigError(file, "zenoh.mode", f"must be peer or client, got {mode!r}")
@@ -206,10 +217,11 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
     zenoh = ZenohSettings(
         enabled=_get(file, z, "zenoh", "enabled", bool, True),
         mode=mode,
-        connect=tuple(_get(file, z, "zenoh", "connect", list, [])),
+        connect=connect,
         listen=tuple(_get(file, z, "zenoh", "listen", list, [])),
         multicast_scouting=_get(file, z, "zenoh", "multicast_scouting", bool, False),
         truth_hz=truth_hz,
+        access=access,
     )
     settings = SimSettings(
         uplink=uplink,
@@ -228,10 +240,8 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
     )
 
 
-def _read_key(file: str, path: Path) -> bytes:
-    """PX4's key file (mhg_common.mavlink_signing: 32-byte key, uint64 LE timestamp); refused if
-    group or others may read it (PX4 keeps it 0600 on the SD card)."""
-    key = "mavlink.signing_key_file"
+def _private(file: str, key: str, path: Path) -> bytes:
+    """A secret's bytes; refused if it cannot be read or group or others may read it."""
     try:
         mode = path.stat().st_mode
         data = path.read_bytes()
@@ -239,6 +249,14 @@ def _read_key(file: str, path: Path) -> bytes:
         raise SimConfigError(file, key, f"{path} cannot be read: {err.strerror}") from None
     if mode & 0o077:
         raise SimConfigError(file, key, f"{path} is open to group or others (mode {mode & 0o777:o}): chmod 600 it")
+    return data
+
+
+def _read_key(file: str, path: Path) -> bytes:
+    """PX4's key file (mhg_common.mavlink_signing: 32-byte key, uint64 LE timestamp); refused if
+    group or others may read it (PX4 keeps it 0600 on the SD card)."""
+    key = "mavlink.signing_key_file"
+    data = _private(file, key, path)
     try:
         secret, _ = parse_key_file(data)
     except ValueError as err:

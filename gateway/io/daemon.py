@@ -44,7 +44,9 @@ SIGTERM_LANDING_LIMIT_S = 20.0
 COMMAND_REPLY_TIMEOUT_S = 2.0
 
 
-class _VehiclePort(asyncio.DatagramProtocol):
+class VehiclePort(asyncio.DatagramProtocol):
+    """One vehicle's UDP socket: datagrams to its core, the vehicle's address learnt from what the core took."""
+
     def __init__(self, core: GatewayCore, loop: asyncio.AbstractEventLoop, wake: asyncio.Event) -> None:
         self.core, self.loop, self.wake = core, loop, wake
         self.vehicle_addr: tuple[str, int] | None = None
@@ -69,7 +71,7 @@ class _Flown:
 
     config: VehicleConfig
     core: GatewayCore
-    port: _VehiclePort
+    port: VehiclePort
     transport: asyncio.DatagramTransport
     latencies: list[float] = field(default_factory=list)
     replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
@@ -120,7 +122,7 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
         core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
         try:
             transport, port = await loop.create_datagram_endpoint(
-                functools.partial(_VehiclePort, core, loop, wake),
+                functools.partial(VehiclePort, core, loop, wake),
                 local_addr=(config.bind_host, vehicle.local_port),
             )
         except OSError as err:
@@ -225,7 +227,7 @@ async def _join(config: GatewayProcessConfig, stop: asyncio.Event) -> zenoh.Sess
     delay = 0.5
     while not stop.is_set():
         try:
-            return zenoh.open(zenoh_config(config.zenoh.mode, config.zenoh.connect, config.zenoh.multicast_scouting))
+            return zenoh.open(zenoh_config(config.zenoh))
         except zenoh.ZError as err:
             log.warning("cannot join Zenoh at %s: %s; retrying in %.1f s", list(config.zenoh.connect), err, delay)
         await asyncio.sleep(delay)

@@ -1,18 +1,16 @@
-"""The gateway's one place that builds a Zenoh config (multicast scouting off unless asked for)."""
+"""The gateway's one place that builds a Zenoh config, from its ``[zenoh]`` settings."""
 
 from __future__ import annotations
 
-import json
-from collections.abc import Sequence
-
 import zenoh
 
+from gateway.config import ZenohSettings
+from mhg_common.zenoh_access import zenoh_entries
 
-def zenoh_config(mode: str, connect: Sequence[str], multicast_scouting: bool = False) -> zenoh.Config:
-    """A zenoh.Config in ``mode`` (peer or client) joining ``connect``."""
+
+def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
+    """A zenoh.Config for these settings (mhg_common.zenoh_access: multicast scouting off unless asked for)."""
     config = zenoh.Config()
-    config.insert_json5("mode", json.dumps(mode))
-    config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
-    if connect:
-        config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    for key, value in zenoh_entries(settings.mode, settings.connect, (), settings.multicast_scouting, settings.access):
+        config.insert_json5(key, value)
     return config

@@ -2,22 +2,20 @@
 
 from __future__ import annotations
 
-import json
-
 import zenoh
 
+from mhg_common.zenoh_access import zenoh_entries
 from mocap.config import ZenohSettings
 
 
 def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
-    """A zenoh.Config for these settings; multicast scouting stays off unless enabled."""
+    """A zenoh.Config for these settings (mhg_common.zenoh_access: multicast scouting off unless enabled)."""
     config = zenoh.Config()
-    config.insert_json5("mode", json.dumps(settings.mode))
-    config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
-    if settings.connect:
-        config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
-    if settings.listen:
-        config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    entries = zenoh_entries(
+        settings.mode, settings.connect, settings.listen, settings.multicast_scouting, settings.access
+    )
+    for key, value in entries:
+        config.insert_json5(key, value)
     return config
 
 

@@ -154,7 +154,7 @@ def test_killed_gateway_leaves_px4_to_its_failsafe_and_a_restarted_one_engages_o
     assert 0.8 < left - killed_at < 2.3  # COM_OF_LOSS_T = 1 s, then the next 1 Hz heartbeat
     assert untouched and all(m == HOLD for m in untouched)  # connected, yet commanding nothing
     assert status.returncode == 0 and json.loads(status.stdout)["state"] == "connected", status.stderr
-    assert start.returncode == 0 and json.loads(start.stdout) == {"accepted": "start"}, start.stderr
+    assert start.returncode == 0 and json.loads(start.stdout)["accepted"] == "start", start.stdout + start.stderr
     assert offboard_again and all(m == OFFBOARD for m in offboard_again)
     around = [f for t, f in watch.thrust if engage_at - 1.0 < t < engage_at + 4.0]
     steps = [abs(b - a) for a, b in itertools.pairwise(around)]

@@ -105,7 +105,7 @@ def test_unsafe_gotos_are_refused_and_every_command_is_answered_truly() -> None:
     assert s.replies() == [{"refused": "hold", "reason": "hold refused: not possible in state connected"}]
     s.command("takeoff")
     s.run(10.0)
-    assert s.replies() == [{"accepted": "start", "detail": "start"}]
+    assert s.replies() == [{"accepted": "takeoff", "detail": "start"}]
     for target, rule in (([8.0, 0.0, -0.4], "geofence"), ([0.0, 0.0, 0.4], "above the ground")):
         with pytest.raises(ValueError, match=rule):
             s.command("goto", {"position_ned_m": target})
@@ -113,7 +113,7 @@ def test_unsafe_gotos_are_refused_and_every_command_is_answered_truly() -> None:
         s.command("goto", {"position_ned_m": [True, False, -1.0]})
     s.command("goto", {"position_ned_m": [0.5, 0.0, -0.6]})
     s.run(0.2)
-    assert s.replies() == [{"accepted": "track", "detail": "track"}]
+    assert s.replies() == [{"accepted": "goto", "detail": "track"}]
     assert s.gateway.log[-1].phase == "goto"
 
 

@@ -35,3 +35,29 @@ def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
     assert 0 < summary["latency_ms"]["p50"] <= summary["latency_ms"]["p99"] < 100
     assert (tmp_path / "latest" / "flight.jsonl").exists()
     assert (tmp_path / "latest" / "fig4.png").exists()
+    assert not any(summary["protections"].values())  # the plain profile: nothing on
+
+
+@pytest.mark.slow
+def test_the_secure_demo_flies_with_every_protection_on(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path), "--free-ports", "--secure"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((tmp_path / "latest" / "summary.json").read_text())
+    assert summary["mission_completed"] is True
+    assert summary["protections"] == {
+        "mavlink_signing_gateway": True,
+        "mavlink_signing_vehicle": True,
+        "zenoh_tls": True,
+        "zenoh_client_certificates": True,
+        "zenoh_user_password": True,
+        "zenoh_acl": True,
+    }
+    assert summary["phases"]["figure8"]["rms_m"] < 0.02
+    assert not [k for k in summary["gateway_link"] if k.startswith("signing_rejected")]

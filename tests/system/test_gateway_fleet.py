@@ -19,12 +19,12 @@ def test_two_vehicles_fly_a_figure_eight_and_a_circle_from_one_gateway(tmp_path:
     with fleet_stack(tmp_path, 2, spacing_m=2.0) as fleet:
         assert fleet.wait_for_state(fleet.names, {"connected"}, 30.0), "vehicles or mocap never came up"
         for name in fleet.names:
-            assert fleet.command(name, {"command": "start"}) == {"accepted": "start"}
+            assert fleet.command(name, {"command": "start"}) == {"accepted": "start", "detail": "start"}
         assert fleet.wait_for_state(fleet.names, {"tracking"}, 30.0), "no take-off"
         assert fleet.wait_for_phase(fleet.names, {"hover"}, 15.0), "never reached the mission's hover"
         for name, shape in plan.items():
             reply = fleet.command(name, {"command": "trajectory", "name": shape, "laps": 1, "speed": 2.0})
-            assert reply == {"accepted": "trajectory"}
+            assert reply == {"accepted": "trajectory", "detail": "track"}
         # lead-in 4 s, one lap at twice the speed (10 s and 6.3 s), lead-out 4 s, then the hold
         assert fleet.wait_for_phase(fleet.names, {"hold"}, 60.0), "the trajectories did not finish"
         for name in fleet.names:

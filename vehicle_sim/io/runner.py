@@ -24,6 +24,7 @@ from typing import Any, cast
 import zenoh
 
 from mhg_common.mavlink_signing import timestamp_10us
+from mhg_common.zenoh_access import zenoh_entries
 from vehicle_sim.config import SimProcessConfig, ZenohSettings
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
@@ -68,12 +69,11 @@ class _Port(asyncio.DatagramProtocol):
 
 def _zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     config = zenoh.Config()
-    config.insert_json5("mode", json.dumps(settings.mode))
-    config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
-    if settings.connect:
-        config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
-    if settings.listen:
-        config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    entries = zenoh_entries(
+        settings.mode, settings.connect, settings.listen, settings.multicast_scouting, settings.access
+    )
+    for key, value in entries:
+        config.insert_json5(key, value)
     return config
 
 

@@ -1,0 +1,127 @@
+"""The secure Zenoh profile with real processes: the router (configs/secure/router.json5, a fresh
+throwaway CA from stack.certs) refuses a client without credentials, and its ACL lets each
+principal do only its part. A denial is observed as no delivery and no reply, and the router logs it."""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from mhg_common.zenoh_access import ZenohAccess
+from stack.certs import make_certs
+from stack.launch import ROOT, free_tcp_port, started, zenoh_client
+
+WAIT_S = 1.0  # for a put or a declaration to cross the router on loopback
+
+
+class _Profile:
+    def __init__(self, directory: Path, endpoint: str) -> None:
+        self.directory, self.endpoint = directory, endpoint
+
+    def access(self, principal: str) -> ZenohAccess:
+        c = self.directory / "certs"
+        password = (c / f"{principal}.password").read_text().strip()
+        return ZenohAccess(
+            str(c / "ca.pem"), str(c / f"{principal}.pem"), str(c / f"{principal}-key.pem"), principal, password
+        )
+
+    def session(self, principal: str) -> zenoh.Session:
+        return zenoh_client(self.endpoint, wait_s=10.0, access=self.access(principal))
+
+
+@pytest.fixture(scope="module")
+def profile(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_Profile]:
+    directory = tmp_path_factory.mktemp("secure")
+    shutil.copyfile(ROOT / "configs" / "secure" / "router.json5", directory / "router.json5")
+    make_certs(directory / "certs")
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    args = ["-m", "stack.router", "--config", str(directory / "router.json5"), "--listen", endpoint, "--log-acl"]
+    with started(args, directory / "router.log"):
+        yield _Profile(directory, endpoint)
+
+
+def _collect(session: zenoh.Session, key: str) -> list[bytes]:
+    got: list[bytes] = []
+    lock = threading.Lock()
+
+    def keep(sample: zenoh.Sample) -> None:
+        with lock:
+            got.append(sample.payload.to_bytes())
+
+    session.declare_subscriber(key, keep)
+    return got
+
+
+def test_a_client_without_credentials_cannot_connect(profile: _Profile) -> None:
+    base = profile.access("operator")
+    attempts = {
+        "plain TCP": ("tcp/" + profile.endpoint.split("/", 1)[1], None),
+        "TLS, no client certificate": (
+            profile.endpoint,
+            ZenohAccess(base.root_ca_certificate, user=base.user, password=base.password),
+        ),
+        "TLS, wrong password": (
+            profile.endpoint,
+            ZenohAccess(base.root_ca_certificate, base.certificate, base.private_key, base.user, "guess"),
+        ),
+    }
+    for what, (endpoint, access) in attempts.items():
+        with pytest.raises(zenoh.ZError):
+            zenoh_client(endpoint, access=access)
+            pytest.fail(f"{what} connected")
+
+
+def test_only_the_operator_may_command_and_a_viewer_gets_no_reply(profile: _Profile) -> None:
+    gateway, operator, viewer = (profile.session(p) for p in ("gateway", "operator", "viewer"))
+    try:
+        asked: list[str] = []
+
+        def answer(query: zenoh.Query) -> None:
+            asked.append(str(query.key_expr))
+            query.reply(query.key_expr, b'{"accepted": "hold"}')
+
+        gateway.declare_queryable("gateway/vehicle1/cmd", answer)
+        time.sleep(WAIT_S)
+        viewer_replies = [
+            r for r in viewer.get("gateway/vehicle1/cmd", payload=b'{"command": "estop"}', timeout=2.0) if r.ok
+        ]
+        assert viewer_replies == [] and asked == []  # the query never reached the gateway
+        operator_replies = [
+            r.ok.payload.to_bytes()
+            for r in operator.get("gateway/vehicle1/cmd", payload=b'{"command": "hold"}', timeout=2.0)
+            if r.ok
+        ]
+        assert operator_replies == [b'{"accepted": "hold"}'] and len(asked) == 1
+    finally:
+        for s in (gateway, operator, viewer):
+            s.close()
+    assert (
+        "is unauthorized to Query (ingress) on gateway/vehicle1/cmd" in (profile.directory / "router.log").read_text()
+    )
+
+
+def test_poses_come_only_from_mocap_and_mocap_cannot_publish_gateway_keys(profile: _Profile) -> None:
+    gateway, mocap, viewer, operator = (profile.session(p) for p in ("gateway", "mocap", "viewer", "operator"))
+    try:
+        poses = _collect(gateway, "mocap/vehicle1/pose")
+        statuses = _collect(operator, "gateway/vehicle1/status")
+        time.sleep(WAIT_S)
+        viewer.put("mocap/vehicle1/pose", b"spoofed by the viewer")
+        mocap.put("gateway/vehicle1/status", b"spoofed by mocap")
+        mocap.put("mocap/vehicle1/pose", b"from mocap")
+        gateway.put("gateway/vehicle1/status", b"from the gateway")
+        time.sleep(WAIT_S)
+        assert poses == [b"from mocap"]
+        assert statuses == [b"from the gateway"]
+    finally:
+        for s in (gateway, mocap, viewer, operator):
+            s.close()
+    log = (profile.directory / "router.log").read_text()
+    assert "is unauthorized to Put (ingress) on mocap/vehicle1/pose" in log
+    assert "is unauthorized to Put (ingress) on gateway/vehicle1/status" in log
