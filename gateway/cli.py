@@ -1,4 +1,4 @@
-"""``python -m gateway.cli COMMAND``: operate a running gateway over Zenoh.
+"""``mhg-cli COMMAND`` (or ``python -m gateway.cli``): operate a running gateway over Zenoh.
 
 Commands: arm, start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
 figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``), and status
@@ -10,6 +10,7 @@ or the Zenoh settings are unusable. ``--zenoh-config`` takes the secure profile'
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import sys
 import threading
@@ -38,7 +39,8 @@ def _table(path: Path) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """Send one command or print one status."""
-    parser = argparse.ArgumentParser(prog="python -m gateway.cli", description=__doc__)
+    parser = argparse.ArgumentParser(prog="mhg-cli", description=__doc__)
+    parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     parser.add_argument("command", choices=(*COMMAND_NAMES, "status"))
     parser.add_argument("args", nargs="*", help="goto: x y z (NED, m); trajectory: figure8 | circle")
     parser.add_argument("--speed", type=float, help="goto: average m/s (0.5); trajectory: speed factor (1)")

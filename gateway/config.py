@@ -9,6 +9,7 @@ only on the wire), which is why the schema is written out here and in docs/contr
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from collections.abc import Mapping
@@ -30,8 +31,8 @@ from gateway.ingest import IngestSettings
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-"""The project's config tree (next to the package in a source checkout)."""
+CONFIG_DIR = Path(str(importlib.resources.files("mhg_configs")))
+"""The shipped config tree: configs/ in a checkout, the mhg_configs package data when installed."""
 
 PARAM_UNITS: Mapping[str, str] = {
     "mass": "kg",

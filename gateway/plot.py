@@ -3,7 +3,7 @@
 Reads RUN_DIR/flight.jsonl (the gateway's log) and, when present, RUN_DIR/truth.jsonl (lines of
 ``{"t": s, "p": [x, y, z]}``, the simulator's ground truth); without truth it plots the
 gateway's own estimate. Three panels of position against reference per NED axis and the x-y
-figure-8. Needs matplotlib (installed with the test extra).
+figure-8. Needs matplotlib (the `plot` extra; `make demo` installs it).
 """
 
 from __future__ import annotations

@@ -27,17 +27,17 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from gateway.config import load_gateway_config, zenoh_settings
+from gateway.config import CONFIG_DIR, load_gateway_config, zenoh_settings
 from mhg_common.zenoh_access import ZenohAccess
 from stack.certs import make_certs
 from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
 from vehicle_sim.config import load_config as load_sim_config
 
-SIM_CONFIG = ROOT / "configs" / "sim" / "demo.toml"
-GATEWAY_CONFIG = ROOT / "configs" / "gateway" / "demo.toml"
-MOCAP_CONFIG = ROOT / "configs" / "mocap" / "sim.toml"
+SIM_CONFIG = CONFIG_DIR / "sim" / "demo.toml"
+GATEWAY_CONFIG = CONFIG_DIR / "gateway" / "demo.toml"
+MOCAP_CONFIG = CONFIG_DIR / "mocap" / "sim.toml"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-SECURE_DIR = ROOT / "configs" / "secure"
+SECURE_DIR = CONFIG_DIR / "secure"
 
 
 def _query(session: zenoh.Session, key: str) -> dict[str, Any]:

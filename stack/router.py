@@ -1,4 +1,4 @@
-"""``python -m stack.router``: a Zenoh router from zenoh-python (no zenohd binary exists here).
+"""``mhg-router`` (or ``python -m stack.router``): a Zenoh router from zenoh-python (no zenohd binary exists here).
 
 Plain (the local stack): listens on ``--listen`` endpoints (default tcp/127.0.0.1:7447), multicast
 scouting off. Secure (docs/security.md): ``--config FILE.json5`` takes a whole Zenoh router config
@@ -12,6 +12,7 @@ unauthorized to Put (ingress) on gateway/vehicle1/cmd"), which is verbose: one l
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import logging
 import signal
@@ -54,7 +55,8 @@ def router_config(config_file: Path | None, listen: list[str] | None) -> zenoh.C
 
 def main(argv: list[str] | None = None) -> int:
     """Open a router session and hold it until signalled."""
-    parser = argparse.ArgumentParser(prog="python -m stack.router", description=__doc__)
+    parser = argparse.ArgumentParser(prog="mhg-router", description=__doc__)
+    parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_LISTEN})")
     parser.add_argument("--config", type=Path, help="a Zenoh router config (JSON5), e.g. configs/secure/router.json5")
     parser.add_argument("--log-acl", action="store_true", help="log every ACL decision, denials included")

@@ -1,4 +1,4 @@
-"""``python -m vehicle_sim [--config FILE]``: PX4-like simulated quadrotors on PX4 SITL's ports.
+"""``mhg-vehicle-sim [--config FILE]`` (or ``python -m vehicle_sim``): PX4-like quadrotors on PX4 SITL ports.
 
 With no arguments: one default vehicle (iris), offboard link on UDP 14580 sending to 14540,
 GCS link 18570 -> 14550, truth on Zenoh in peer mode.
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import importlib.metadata
 import logging
 import sys
 from pathlib import Path
@@ -18,16 +19,22 @@ from vehicle_sim.errors import SimConfigError
 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, load the config, run the simulator."""
-    parser = argparse.ArgumentParser(prog="python -m vehicle_sim", description=__doc__)
+    parser = argparse.ArgumentParser(prog="mhg-vehicle-sim", description=__doc__)
     parser.add_argument("--config", type=Path, help="vehicle_sim TOML config (default: built-in defaults)")
+    parser.add_argument("--check-config", type=Path, metavar="FILE", help="validate FILE and exit (0, or 2)")
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        config = load_config(args.config)
+        config = load_config(args.check_config or args.config)
     except SimConfigError as err:
         print(f"vehicle_sim: bad config: {err}", file=sys.stderr)
         return 2
+    if args.check_config:
+        names = ", ".join(f"{v.name} (sysid {v.sysid})" for v in config.vehicles)
+        print(f"vehicle_sim: {args.check_config} is valid: {names}")
+        return 0
     from vehicle_sim.io.runner import run  # noqa: PLC0415 - sockets and zenoh load only once the config is good
 
     return asyncio.run(run(config))

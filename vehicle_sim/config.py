@@ -25,7 +25,7 @@ from vehicle_sim.model import PRESETS_DIR, load_model
 from vehicle_sim.px4 import DEFAULT_PARAMS
 from vehicle_sim.sim import SimSettings, VehicleSpec
 
-CONFIG_ROOT = Path(__file__).resolve().parent.parent / "configs"
+CONFIG_ROOT = PRESETS_DIR.parent
 LINKS_DIR = CONFIG_ROOT / "links"
 
 

@@ -8,6 +8,7 @@ keeps the two in step. Rotor layout follows the paper's eq. 8 for ``plus`` (roto
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -22,7 +23,8 @@ from vehicle_sim.errors import SimConfigError
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 GRAVITY_M_S2 = 9.80665
-PRESETS_DIR = Path(__file__).resolve().parent.parent / "configs" / "vehicles"
+PRESETS_DIR = Path(str(importlib.resources.files("mhg_configs"))) / "vehicles"
+"""The shipped presets (configs/vehicles in a checkout, mhg_configs package data when installed)."""
 
 PARAM_UNITS = {
     "mass": "kg",
