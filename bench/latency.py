@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         _emit(case, "latency_ms_p50", float(np.percentile(ms, 50)), "ms", **extra)
         _emit(case, "latency_ms_p99", float(np.percentile(ms, 99)), "ms", **extra)
         _emit(case, "latency_ms_max", float(np.max(ms)), "ms", **extra)
-        baseline = float(np.percentile(np.array(m.at_gateway_socket_s) * 1e3, 50))
+        baseline = m.at_gateway_socket.percentile_s(50) * 1e3
         _emit(case, "at_gateway_socket_ms_p50", baseline, "ms", **extra)
         inside = np.array(m.in_gateway_s) * 1e3
         _emit(case, "in_gateway_ms_p50", float(np.percentile(inside, 50)), "ms", **extra)

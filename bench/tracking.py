@@ -85,12 +85,12 @@ def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], spe
     s = _stack(controller, link, seed=7)
     s.run(2.0)
     s.command("start")
-    while s.t < 30.0 and not (s.gateway.log and s.gateway.log[-1].phase == "hover"):
+    while s.t < 30.0 and not (s.log and s.log[-1].phase == "hover"):
         s.run(0.25)
     s.run(1.0)
     s.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
     limit = s.t + 12.0 + laps * 20.0 / speed
-    while s.t < limit and not (s.gateway.log and s.gateway.log[-1].phase == "lead_out"):
+    while s.t < limit and not (s.log and s.log[-1].phase == "lead_out"):
         s.run(0.5)
     errors = s.errors_by_phase().get("figure8", np.array([]))
     if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:

@@ -11,45 +11,10 @@ import argparse
 import asyncio
 import importlib.metadata
 import json
-import logging
 import sys
 from pathlib import Path
-from typing import Any
 
-from gateway.config import ConfigError, GatewayProcessConfig, load_gateway_config
-
-
-def resolved(config: GatewayProcessConfig) -> dict[str, Any]:
-    """The settings a config resolves to, for people (``--check-config``)."""
-    return {
-        "file": config.file,
-        "vehicles": [
-            {
-                "name": v.name,
-                "sysid": v.settings.target_sysid,
-                "udp": f"{config.bind_host}:{v.local_port}",
-                "pose_key": v.pose_key,
-                "preset": v.settings.vehicle.name,
-                "controller": v.settings.controller,
-                "rate_hz": v.settings.tuning.rate_hz,
-                "signing": v.settings.signing_key is not None,
-                "geofence_ned_m": [
-                    v.settings.safety.geofence_min_ned_m.tolist(),
-                    v.settings.safety.geofence_max_ned_m.tolist(),
-                ],
-            }
-            for v in config.vehicles
-        ],
-        "zenoh": {
-            "mode": config.zenoh.mode,
-            "connect": list(config.zenoh.connect),
-            "tls": config.zenoh.access.root_ca_certificate is not None,
-            "user": config.zenoh.access.user,
-        },
-        "autostart": config.autostart,
-        "exit_when_landed": config.exit_when_landed,
-        "status_hz": config.status_hz,
-    }
+from gateway.config import ConfigError, describe, load_gateway_config
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--log-dir", type=Path, help="write the flight log (flight.jsonl, rotated) and gateway.json here"
     )
-    parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--log-level", help="override [service] log_level")
+    parser.add_argument("--log-format", choices=("text", "json"), default="text", help="log lines as text or JSON")
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     args = parser.parse_args(argv)
     path = args.check_config or args.config
@@ -72,12 +38,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mhg-gateway: bad config: {err}", file=sys.stderr)
         return 2
     if args.check_config:
-        print(json.dumps(resolved(config), indent=2))
+        print(json.dumps(describe(config), indent=2))
         return 0
-    logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from gateway.io.daemon import run  # noqa: PLC0415 - sockets and zenoh load only once the config is good
+    from gateway.io.logs import setup_logging  # noqa: PLC0415
 
-    return asyncio.run(run(config, args.log_dir))
+    setup_logging(args.log_level or config.service.log_level, args.log_format)
+    return asyncio.run(run(config, args.log_dir, Path(config.file), pinned_log_level=args.log_level))
 
 
 if __name__ == "__main__":

@@ -166,6 +166,18 @@ class VehicleConfig:
     bench link, never a radio (docs/security.md)."""
 
 
+@dataclass(frozen=True, slots=True)
+class ServiceSettings:
+    """How the process runs as a service ([service]); SIGHUP reloads log_level and status_hz."""
+
+    log_level: str = "INFO"
+    status_hz: float = 10.0
+    metrics_host: str = "127.0.0.1"
+    metrics_port: int = 0
+    """The Prometheus endpoint (/metrics); 0: none."""
+    log_rotate_mb: float = 64.0
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class GatewayProcessConfig:
     """The validated gateway config: the vehicles one process flies, how it joins Zenoh, its mission."""
@@ -176,7 +188,7 @@ class GatewayProcessConfig:
     zenoh: ZenohSettings = ZenohSettings()
     autostart: bool = False
     exit_when_landed: bool = False
-    status_hz: float = 10.0
+    service: ServiceSettings = ServiceSettings()
 
 
 def _typed(file: str, table: Mapping[str, object], prefix: str, name: str, kind: type, default: object) -> Any:
@@ -218,7 +230,9 @@ FLEET_ENTRY_KEYS = {
 
 def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProcessConfig:
     """Validate a parsed gateway.toml: one ``[vehicle]`` or a fleet of ``[[vehicles]]``."""
-    _known(file, doc, "", {"vehicle", "vehicles", "control", "mocap", "mavlink", "zenoh", "mission", "safety"})
+    _known(
+        file, doc, "", {"vehicle", "vehicles", "control", "mocap", "mavlink", "zenoh", "mission", "safety", "service"}
+    )
     if "vehicle" in doc and "vehicles" in doc:
         raise ConfigError(file, "vehicles", "give either [vehicle] (one) or [[vehicles]] (a fleet), not both")
     fleet = doc.get("vehicles")
@@ -278,7 +292,70 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         zenoh=zenoh_settings(file, z),
         autostart=_typed(file, mi, "mission", "autostart", bool, False),
         exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
+        service=_service(file, doc.get("service", {})),
     )
+
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def _service(file: str, table: object) -> ServiceSettings:
+    s = _known(file, table, "service", {"log_level", "status_hz", "metrics_host", "metrics_port", "log_rotate_mb"})
+    default = ServiceSettings()
+    level = _typed(file, s, "service", "log_level", str, default.log_level).upper()
+    if level not in LOG_LEVELS:
+        raise ConfigError(file, "service.log_level", f"must be one of {', '.join(LOG_LEVELS)}, got {level!r}")
+    status_hz = _typed(file, s, "service", "status_hz", float, default.status_hz)
+    if not 0.5 <= status_hz <= 50.0:
+        raise ConfigError(file, "service.status_hz", f"must lie in 0.5..50, got {status_hz}")
+    port = _typed(file, s, "service", "metrics_port", int, default.metrics_port)
+    if not 0 <= port <= 65535:
+        raise ConfigError(file, "service.metrics_port", f"must be a TCP port (0: no endpoint), got {port}")
+    rotate = _typed(file, s, "service", "log_rotate_mb", float, default.log_rotate_mb)
+    if not 0.01 <= rotate <= 10_000:
+        raise ConfigError(file, "service.log_rotate_mb", f"must lie in 0.01..10000, got {rotate}")
+    host = _typed(file, s, "service", "metrics_host", str, default.metrics_host)
+    return ServiceSettings(level, status_hz, host, port, rotate)
+
+
+def describe(config: GatewayProcessConfig) -> dict[str, Any]:
+    """The settings a config resolves to, for people (``--check-config``) and for SIGHUP's diff."""
+    return {
+        "file": config.file,
+        "vehicles": [
+            {
+                "name": v.name,
+                "sysid": v.settings.target_sysid,
+                "udp": f"{config.bind_host}:{v.local_port}",
+                "pose_key": v.pose_key,
+                "preset": v.settings.vehicle.name,
+                "controller": v.settings.controller,
+                "rate_hz": v.settings.tuning.rate_hz,
+                "signing": v.settings.signing_key is not None,
+                "geofence_ned_m": [
+                    v.settings.safety.geofence_min_ned_m.tolist(),
+                    v.settings.safety.geofence_max_ned_m.tolist(),
+                ],
+            }
+            for v in config.vehicles
+        ],
+        "zenoh": {
+            "mode": config.zenoh.mode,
+            "connect": list(config.zenoh.connect),
+            "tls": config.zenoh.access.root_ca_certificate is not None,
+            "user": config.zenoh.access.user,
+        },
+        "autostart": config.autostart,
+        "exit_when_landed": config.exit_when_landed,
+        "service": {
+            "log_level": config.service.log_level,
+            "status_hz": config.service.status_hz,
+            "metrics": f"{config.service.metrics_host}:{config.service.metrics_port}"
+            if config.service.metrics_port
+            else None,
+            "log_rotate_mb": config.service.log_rotate_mb,
+        },
+    }
 
 
 def _vehicle(

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -43,12 +43,14 @@ from gateway.mavlink_session import (
     ModeConfirmed,
 )
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
-from gateway.supervisor import Decision, Observation, Output, State, Supervisor, SupervisorSettings
+from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
 
 ON_GROUND = 1
 GROUND_TOLERANCE_M = 0.05
 """How far below the fence's floor (the ground, NED z = 0) a measured position may be: a vehicle
 standing on the floor reads a few mm either side of it."""
+RECORD_BUFFER = 1024
+"""Tick records kept for the consumer to take (about a minute at 16 Hz); the rest is the consumer's."""
 ATTITUDE_FROM_POSE_S = 0.1
 """How old a pose's attitude may be before the vehicle's own attitude telemetry replaces it."""
 
@@ -140,7 +142,8 @@ class GatewayCore:
         )
         self.supervisor = Supervisor(settings.supervisor)
         self.counters: Counter[str] = Counter()
-        self.log: list[TickRecord] = []
+        self._records: deque[TickRecord] = deque(maxlen=RECORD_BUFFER)
+        self.last_record: TickRecord | None = None
         self._period = settings.tuning.period_s
         self._next_tick_s = now
         self._last_pose: Measurement | None = None
@@ -199,6 +202,23 @@ class GatewayCore:
         if name == "estop":
             self._tick(now)
         return self._ticket
+
+    def shut_down(self, now: float) -> bool:
+        """The first SIGTERM: a vehicle in the air is landed (True: wait until it is down); one on
+        the ground is stood down and disarmed if armed (False: done within a second)."""
+        state = self.supervisor.state
+        if state in IN_AIR:
+            if state not in (State.LANDING, State.DESCENDING):
+                self.command("land", None, now)
+            return True
+        self.supervisor.stand_down(now, "shutdown: stood down on the ground")
+        if self.session.armed:
+            self.session.disarm(now)
+        return False
+
+    def set_safety(self, safety: SafetySettings) -> None:
+        """A new fence and command margins (SIGHUP; the caller checks that it only tightens)."""
+        self.settings = replace(self.settings, safety=safety)
 
     def next_reply(self) -> tuple[int, dict[str, str]] | None:
         """(ticket, reply) for the oldest answered command: {"accepted": name, "detail": why} or
@@ -275,6 +295,7 @@ class GatewayCore:
 
     def _tick(self, now: float) -> None:
         self._now = now
+        self.counters["ticks"] += 1
         self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
         try:
             decision = self.supervisor.step(self._observation(now))
@@ -335,6 +356,7 @@ class GatewayCore:
 
     def _act(self, decision: Decision, now: float) -> None:
         if decision.request_offboard:
+            self._mode_confirmed = False  # confirmed anew, by a heartbeat after this request
             self.session.request_mode(*OFFBOARD, now)
         if decision.request_arm:
             self.session.arm(now)
@@ -427,29 +449,34 @@ class GatewayCore:
             pose.capture_s if pose is not None and decision.output is not Output.NOTHING else None
         )
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
-        self.log.append(
-            TickRecord(
-                now,
-                decision.state.value,
-                phase,
-                None if estimate is None else estimate.position_ned_m,
-                None if estimate is None else estimate.velocity_ned_m_s,
-                record["reference"],
-                record["rates"],
-                record["thrust"],
-                None if pose is None else pose.capture_s,
-                float("inf") if pose is None else now - pose.capture_s,
-                record["u"],
-                sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
-                self.session.connected,
-                self.session.mode,
-                None if pose is None else pose.arrival_s,
-            )
+        self.last_record = TickRecord(
+            now,
+            decision.state.value,
+            phase,
+            None if estimate is None else estimate.position_ned_m,
+            None if estimate is None else estimate.velocity_ned_m_s,
+            record["reference"],
+            record["rates"],
+            record["thrust"],
+            None if pose is None else pose.capture_s,
+            float("inf") if pose is None else now - pose.capture_s,
+            record["u"],
+            sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
+            self.session.connected,
+            self.session.mode,
+            None if pose is None else pose.arrival_s,
         )
+        if len(self._records) == RECORD_BUFFER:
+            self.counters["log_records_dropped"] += 1  # nobody drained them: the oldest goes
+        self._records.append(self.last_record)
+
+    def next_record(self) -> TickRecord | None:
+        """The oldest tick record not yet taken (the daemon streams them to the flight log)."""
+        return self._records.popleft() if self._records else None
 
     def status(self) -> dict[str, Any]:
         """A JSON-ready status (published at ~10 Hz by the daemon)."""
-        last = self.log[-1].to_json() if self.log else {}
+        last = self.last_record.to_json() if self.last_record is not None else {}
         return {
             "state": self.supervisor.state.value,
             "reason": self.supervisor.reason,

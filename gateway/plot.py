@@ -1,9 +1,9 @@
 """``python -m gateway.plot RUN_DIR``: the paper's Fig. 4-style plot of a flight as PNG.
 
-Reads RUN_DIR/flight.jsonl (the gateway's log) and, when present, RUN_DIR/truth.jsonl (lines of
-``{"t": s, "p": [x, y, z]}``, the simulator's ground truth); without truth it plots the
-gateway's own estimate. Three panels of position against reference per NED axis and the x-y
-figure-8. Needs matplotlib (the `plot` extra; `make demo` installs it).
+Reads the gateway's flight log in RUN_DIR (flight.jsonl and its rotated parts) and, when
+present, RUN_DIR/truth.jsonl (lines of ``{"t": s, "p": [x, y, z]}``, the simulator's ground
+truth); without truth it plots the gateway's own estimate. Three panels of position against
+reference per NED axis and the x-y figure-8. Needs matplotlib (the `plot` extra; `make demo` installs it).
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gateway.io.flight_log import read_flight_log
 
 
 def _truth(path: Path) -> tuple[list[float], list[list[float]]] | None:
@@ -33,7 +35,7 @@ def render(run_dir: Path, out: Path) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    flight: list[dict[str, Any]] = [json.loads(line) for line in (run_dir / "flight.jsonl").read_text().splitlines()]
+    flight: list[dict[str, Any]] = read_flight_log(run_dir)
     truth = _truth(run_dir / "truth.jsonl")
     times, ref, measured, phases = [], [], [], []
     for row in flight:

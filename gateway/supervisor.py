@@ -11,10 +11,11 @@ Theory of operation (docs/gateway.md draws it):
   TRACKING     --hold--> HOLD --resume--> TRACKING (the mission clock pauses while holding)
   HOLD/TRACKING --track (goto, trajectory)--> TRACKING on the new reference
   TRACKING/HOLD/TAKEOFF --land, the mission's 'land' phase, geofence, divergence--> LANDING
-  LANDING      --on the ground or disarmed--> LANDED
+  LANDING      --on the ground or disarmed--> LANDED  (arm / start fly it again, as from CONNECTED)
   any flying state --mocap stale > descend_after_s--> DESCENDING (level, below-hover thrust)
   any armed state  --vehicle leaves OFFBOARD (its failsafe or a pilot)--> STOPPED
   any state        --estop--> STOPPED (kill); --internal fault--> STOPPED (stream stops)
+  ENGAGING     --land--> LANDING (a shutdown lands a vehicle it was taking over)
   CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway)-->
                  ENGAGING: stream a hold at the present position from hover thrust (no thrust
                  jump), request OFFBOARD, and once it is confirmed -> HOLD (5 s timeout: STOPPED)
@@ -61,6 +62,8 @@ class Output(Enum):
 
 
 FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
+IN_AIR = (*FLYING, State.ENGAGING, State.DESCENDING)
+"""A vehicle in one of these states may be in the air: a shutdown lands it before exiting."""
 COMMANDS = ("arm", "start", "hold", "resume", "track", "land", "estop")
 """'track' follows a new reference (the core builds it for goto and trajectory commands)."""
 STREAMING = {
@@ -148,6 +151,13 @@ class Supervisor:
             raise ValueError(f"unknown command {name!r}; known: {', '.join(COMMANDS)}")
         self._commands.append(name)
 
+    def stand_down(self, now: float, why: str) -> bool:
+        """Shutting down on the ground: ARMING or ARMED stop (the caller disarms); True if it did."""
+        if self.state in (State.ARMING, State.ARMED):
+            self._go(State.STOPPED, now, why)
+            return True
+        return False
+
     def fault(self, now: float, why: str) -> None:
         """An internal fault (exception, NaN, overrun): stop streaming at once."""
         self._go(State.STOPPED, now, f"internal fault: {why}")
@@ -204,7 +214,7 @@ class Supervisor:
         if self.state is State.DISCONNECTED:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._go(State.CONNECTED, now, "vehicle and mocap up")
-        elif self.state is State.CONNECTED and "arm" in commands and not o.vehicle_armed:
+        elif self.state in (State.CONNECTED, State.LANDED) and "arm" in commands and not o.vehicle_armed:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._arm_only = True
                 self._took("arm", State.ARMING, now, "arm")
@@ -215,7 +225,7 @@ class Supervisor:
                 self._go(State.CONNECTED, now, "disarmed on the ground")
             elif "start" in commands:
                 self._took("start", State.TAKEOFF, now, "take-off")
-        elif self.state in (State.CONNECTED, State.STOPPED) and "start" in commands:
+        elif self.state in (State.CONNECTED, State.STOPPED, State.LANDED) and "start" in commands:
             if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
                 self._refused("start", "start refused: no vehicle or no fresh mocap estimate")
             elif o.vehicle_armed and not o.vehicle_on_ground:
@@ -228,7 +238,9 @@ class Supervisor:
             if not o.vehicle_connected:
                 self._go(State.DISCONNECTED, now, "vehicle silent")
         elif self.state is State.ENGAGING:
-            if o.vehicle_offboard and o.mode_confirmed:
+            if "land" in commands:
+                self._took("land", State.LANDING, now, "land")
+            elif o.vehicle_offboard and o.mode_confirmed:
                 self._go(State.HOLD, now, "engaged in OFFBOARD")
             elif now - self.entered_s > s.arming_timeout_s or not o.vehicle_armed:
                 self._go(State.STOPPED, now, "engaging failed: OFFBOARD not confirmed")
@@ -248,7 +260,10 @@ class Supervisor:
         if self.state is State.ARMING:
             if now - self.entered_s >= s.stream_before_offboard_s and not self._offboard_requested:
                 request_offboard = self._offboard_requested = True
-            if o.mode_confirmed and o.vehicle_offboard and not self._arm_requested:
+            # Arm only once this ARMING has streamed and asked for OFFBOARD itself: a vehicle still in
+            # OFFBOARD from an earlier flight would otherwise be asked to arm before any setpoint.
+            ready = self._offboard_requested and not request_offboard
+            if ready and o.mode_confirmed and o.vehicle_offboard and not self._arm_requested:
                 request_arm = self._arm_requested = True
         return Decision(
             self.state, STREAMING.get(self.state, Output.NOTHING), request_offboard, request_arm, False, self.reason

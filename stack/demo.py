@@ -28,6 +28,8 @@ import numpy as np
 import zenoh
 
 from gateway.config import CONFIG_DIR, load_gateway_config, zenoh_settings
+from gateway.io.flight_log import read_flight_log
+from gateway.latency import LatencyHistogram
 from mhg_common.zenoh_access import ZenohAccess
 from stack.certs import make_certs
 from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
@@ -187,8 +189,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
             print(f"demo: the mission did not finish within {timeout_s:.0f} s")
             code = -1
         link = _query(session, "sim/vehicle1/link")
-        flight_path = run_dir / "flight.jsonl"
-        flight = [json.loads(line) for line in flight_path.read_text().splitlines()] if flight_path.exists() else []
+        flight = read_flight_log(run_dir)
         report = json.loads((run_dir / "gateway.json").read_text()) if (run_dir / "gateway.json").exists() else {}
         transitions = report.get("transitions", [])
         completed = (
@@ -197,7 +198,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
             and transitions[-1][2] == "landed"
             and any(r["phase"] == "touchdown" for r in flight)
         )
-        latency_ms = np.array(report.get("latency_s", [0.0])) * 1e3
+        latency = LatencyHistogram.from_json(report["latency"]) if "latency" in report else LatencyHistogram()
         uplink = link.get("uplink", {}).get("counters", {})
         summary = {
             "mission_completed": completed,
@@ -207,7 +208,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
             "uplink": uplink,
             "mocap_ingest": report.get("counters", {}).get("mocap", {}),
             "mocap_publisher": dict(mocap_stats),
-            "latency_ms": {"p50": float(np.percentile(latency_ms, 50)), "p99": float(np.percentile(latency_ms, 99))},
+            "latency_ms": {"p50": latency.percentile_s(50) * 1e3, "p99": latency.percentile_s(99) * 1e3},
             "transitions": transitions,
             "protections": protections(demo),
             "gateway_link": report.get("counters", {}).get("link", {}),

@@ -29,6 +29,8 @@ from typing import Any
 
 import zenoh
 
+from gateway.io.flight_log import read_flight_log
+from gateway.latency import LatencyHistogram
 from stack.launch import TruthRecorder, free_tcp_port, started, zenoh_client
 
 SET_ATTITUDE_TARGET = 82
@@ -293,7 +295,7 @@ def gateway_logs(run_dir: Path, names: list[str]) -> dict[str, tuple[list[dict[s
     out = {}
     for n in names:
         directory = base if len(names) == 1 else base / n
-        rows = [json.loads(line) for line in (directory / "flight.jsonl").read_text().splitlines()]
+        rows = read_flight_log(directory)
         out[n] = (rows, json.loads((directory / "gateway.json").read_text()))
     return out
 
@@ -310,7 +312,7 @@ class FleetMeasurement:
     latencies_s: list[float]
     rates_hz: dict[str, float]
     gateway_cpu_s: float
-    at_gateway_socket_s: list[float]
+    at_gateway_socket: LatencyHistogram
     in_gateway_s: list[float]
 
 
@@ -339,7 +341,7 @@ def hover_and_measure(
     logs = gateway_logs(run_dir, fleet.names)
     latencies: list[float] = []
     inside: list[float] = []
-    at_socket: list[float] = []
+    at_socket = LatencyHistogram()
     rates: dict[str, float] = {}
     for name, received in zip(fleet.names, arrivals, strict=True):
         rows, report = logs[name]
@@ -353,5 +355,7 @@ def hover_and_measure(
         rates[name] = len(window) / (end - start)
         latencies += [t - capture[ms][0] for ms, t in window if ms in capture]
         inside += [t - capture[ms][1] for ms, t in window if ms in capture]
-        at_socket += [float(x) for x in report["latency_s"]]
+        at_socket.counts += LatencyHistogram.from_json(report["latency"]).counts
+        at_socket.count += int(report["latency"]["count"])
+        at_socket.max_s = max(at_socket.max_s, float(report["latency"]["max_s"]))
     return FleetMeasurement(count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside)

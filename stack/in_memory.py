@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from gateway.core import GatewayCore, GatewaySettings
+from gateway.core import GatewayCore, GatewaySettings, TickRecord
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams, SimulatedMocap
 from mocap.wire import NATIVE_ENCODING, TruthSample, encode_native
@@ -30,6 +30,8 @@ class StackInMemory:
     )
     t: float = 0.0
     truth_log: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    log: list[TickRecord] = field(default_factory=list)
+    """Every tick record of the run (a run in memory is short: kept whole, unlike the daemon)."""
     mocap_blackout: tuple[float, float] | None = None
 
     def command(self, name: str, args: dict[str, Any] | None = None) -> int:
@@ -68,11 +70,13 @@ class StackInMemory:
             for _, link, data, _ in self.sim.datagrams_to_send(self.t):
                 if link == OFFBOARD_LINK:
                     self.gateway.receive_datagram(data, self.t)
+            while (record := self.gateway.next_record()) is not None:
+                self.log.append(record)
 
     def errors_by_phase(self) -> dict[str, np.ndarray]:
         """Per mission phase: |true position - reference| (m) at each control tick with a reference."""
         errors: dict[str, list[float]] = {}
-        for r in self.gateway.log:
+        for r in self.log:
             if r.reference_ned_m is not None:
                 error = float(np.linalg.norm(self.truth_at(r.time_s) - r.reference_ned_m))
                 errors.setdefault(r.phase, []).append(error)

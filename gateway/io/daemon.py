@@ -1,19 +1,27 @@
 """The gateway daemon for one or many vehicles: Zenoh poses in, MAVLink over UDP, status and
-commands on Zenoh.
+commands on Zenoh, a streamed flight log and a Prometheus endpoint.
 
 Composition root. One Zenoh session serves every vehicle; each vehicle has its own core, its own
 UDP socket on its own port (PX4 SITL's 14540 + instance) and its own keys below. Zenoh's
 callback threads hand samples to the loop with ``call_soon_threadsafe``; the cores are stepped
-on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt from its first
-datagram (PX4 sends first). A tick a pose ran is sent at once, and the pose-to-setpoint latency
-is measured at the socket: send time minus the capture time of the pose the setpoint came from.
-Publishes status at ``status_hz`` on ``gateway/<vehicle>/status``, answers JSON commands on
-``gateway/<vehicle>/cmd`` ({"command": "start" | "hold" | "resume" | "land" | "estop"}), holds a
-liveliness token ``gateway/<vehicle>/alive``. Commands with arguments: {"command": "goto",
-"position_ned_m": [x, y, z], "speed_m_s": 0.5}, {"command": "trajectory", "name": "figure8",
-"laps": 1, "speed": 1.0}; a refused one is answered {"error": ...}. SIGTERM lands every vehicle,
-then exits (20 s at most). With several vehicles the process exits when all have landed, and
-each writes its log to its own sub-directory ``<log_dir>/<vehicle>/``.
+on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt (and re-learnt) only
+from datagrams the core took from the vehicle. A tick a pose ran is sent at once, and the
+pose-to-setpoint latency is measured at the socket into a fixed-size histogram.
+
+Zenoh: status at ``[service] status_hz`` on ``gateway/<vehicle>/status``; JSON commands on
+``gateway/<vehicle>/cmd`` (gateway/commands.py), each answered with the verdict of the tick that
+takes it; a liveliness token ``gateway/<vehicle>/alive``.
+
+Lifecycle (docs/operations.md):
+  * SIGTERM or SIGINT: a vehicle in the air (supervisor.IN_AIR) is landed, 20 s at most; one on
+    the ground is stood down and disarmed if armed; the process exits when every vehicle is down
+    (within a second if none flew) — also while Zenoh is still unreachable. A second SIGTERM or
+    SIGINT exits at once: the vehicles are left to PX4's offboard-loss failsafe (COM_OF_LOSS_T).
+  * SIGHUP re-reads the config: the log level, ``status_hz`` and a tighter geofence (with its
+    margins) are applied; any other change is refused with a log line; it never stops anything.
+  * With ``--log-dir``, each vehicle's tick records stream to ``flight.jsonl`` (rotated, gzipped;
+    gateway/io/flight_log.py) and ``gateway.json`` (transitions, latency histogram, counters) is
+    rewritten every 5 s and at exit, so a killed gateway leaves its log up to its last second.
 """
 
 from __future__ import annotations
@@ -23,25 +31,40 @@ import contextlib
 import functools
 import json
 import logging
+import os
 import signal
+import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
 import zenoh
 
-from gateway.commands import parse_command
-from gateway.config import GatewayProcessConfig, VehicleConfig
+from gateway.commands import SafetySettings, parse_command
+from gateway.config import ConfigError, GatewayProcessConfig, VehicleConfig, describe, load_gateway_config
 from gateway.core import GatewayCore
+from gateway.io.flight_log import FlightLog
+from gateway.io.logs import for_vehicle
+from gateway.io.metrics import GatewayMetrics, serve, snapshot
 from gateway.io.zenoh_config import zenoh_config
-from gateway.supervisor import State
+from gateway.latency import LatencyHistogram
+from gateway.supervisor import IN_AIR, State
 from mhg_common.mavlink_signing import timestamp_10us
 
 log = logging.getLogger("gateway")
 SIGTERM_LANDING_LIMIT_S = 20.0
+GROUND_DISARM_WAIT_S = 1.0
+"""How long a shutdown waits for a grounded vehicle to report itself disarmed."""
+SUMMARY_PERIOD_S = 5.0
 COMMAND_REPLY_TIMEOUT_S = 2.0
+
+
+def wall_clock_10us() -> int:
+    """The wall clock as a MAVLink signing timestamp (the one clock the signing layer reads)."""
+    return timestamp_10us(time.time())
 
 
 class VehiclePort(asyncio.DatagramProtocol):
@@ -67,57 +90,97 @@ class VehiclePort(asyncio.DatagramProtocol):
 
 @dataclass(eq=False)
 class _Flown:
-    """One vehicle in this process: its core, socket, Zenoh declarations and latency samples."""
+    """One vehicle in this process: its core, socket, Zenoh declarations, log and latency."""
 
     config: VehicleConfig
     core: GatewayCore
     port: VehiclePort
     transport: asyncio.DatagramTransport
-    latencies: list[float] = field(default_factory=list)
+    flight_log: FlightLog | None = None
+    latency: LatencyHistogram = field(default_factory=LatencyHistogram)
+    latency_sum_s: float = 0.0
     replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
     started: bool = False
     status: Any = None
     token: Any = None
 
     def flush(self, now: float) -> None:
-        """Answer commands the core has decided; send what it queued (a setpoint's latency is
-        measured as it leaves the socket)."""
+        """Answer decided commands, stream tick records, send what the core queued (a setpoint's
+        latency is measured as it leaves the socket)."""
         while (reply := self.core.next_reply()) is not None:
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
+        while (record := self.core.next_record()) is not None:
+            if self.flight_log is not None:
+                self.flight_log.write(record.to_json(), now)
         out = self.core.datagrams_to_send(now)
         if out and self.port.vehicle_addr is not None:
             for data in out:
                 self.transport.sendto(data, self.port.vehicle_addr)
             if self.core.last_sent_capture_s is not None:
-                self.latencies.append(now - self.core.last_sent_capture_s)
+                self.latency.add(now - self.core.last_sent_capture_s)
+                self.latency_sum_s += now - self.core.last_sent_capture_s
                 self.core.last_sent_capture_s = None
 
+    def summary(self) -> dict[str, Any]:
+        """gateway.json: transitions, the latency histogram, every counter."""
+        core = self.core
+        return {
+            "transitions": [[t, a.value, b.value, why] for t, a, b, why in core.supervisor.transitions],
+            "latency": self.latency.to_json(),
+            "session_boot_s": core.session.boot_s,  # ticks' time_boot_ms count from here (monotonic clock)
+            "counters": {
+                "gateway": dict(core.counters),
+                "mocap": dict(core.ingest.counters),
+                "link": dict(core.session.counters),
+            },
+        }
 
-def wall_clock_10us() -> int:
-    """The wall clock as a MAVLink signing timestamp (the one clock the signing layer reads)."""
-    return timestamp_10us(time.time())
+
+@dataclass
+class _Lifecycle:
+    """What the signal handlers change: the shutdown's start, the status rate, the running config."""
+
+    config: GatewayProcessConfig
+    status_hz: float
+    signalled: asyncio.Event
+    at_once: asyncio.Event
+    shutdown_s: float | None = None
 
 
-async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
+async def run(
+    config: GatewayProcessConfig,
+    log_dir: Path | None = None,
+    config_path: Path | None = None,
+    pinned_log_level: str | None = None,
+) -> int:
     """Run until stopped (or every vehicle landed, with exit_when_landed); returns the exit code."""
     loop = asyncio.get_running_loop()
-    stop = asyncio.Event()
     wake = asyncio.Event()
-    landing_since: list[float] = []
+    life = _Lifecycle(config, config.service.status_hz, asyncio.Event(), asyncio.Event())
     flown: list[_Flown] = []
 
-    def on_sigterm() -> None:
-        if not landing_since:
-            landing_since.append(loop.time())
-            for v in flown:
-                v.core.command("land", None, loop.time())
-            log.info("SIGTERM: landing %d vehicle(s), then exiting", len(flown))
+    def on_stop(signum: int) -> None:
+        name = signal.Signals(signum).name
+        if life.shutdown_s is not None:
+            log.warning("second %s: exiting now; PX4's offboard-loss failsafe takes any vehicle in the air", name)
+            life.at_once.set()
+        else:
+            life.shutdown_s = loop.time()
+            life.signalled.set()
+            airborne = [v.config.name for v in flown if v.core.shut_down(loop.time())]
+            log.info("%s: landing %s, then exiting", name, ", ".join(airborne) if airborne else "nothing (none flies)")
+        wake.set()
+
+    def on_hup() -> None:
+        if config_path is not None:
+            life.config = _reload(life, flown, config_path, pinned_log_level)
         wake.set()
 
     for signum in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(signum, on_sigterm)
+        loop.add_signal_handler(signum, on_stop, signum)
+    loop.add_signal_handler(signal.SIGHUP, on_hup)
     for vehicle in config.vehicles:
         core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
         try:
@@ -130,12 +193,40 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
             for v in flown:
                 v.transport.close()
             return 3
-        flown.append(_Flown(vehicle, core, port, transport))
-    session = await _join(config, stop)
-    if session is None:
+        where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)
+        rotate = int(config.service.log_rotate_mb * 1024 * 1024)
+        flown.append(_Flown(vehicle, core, port, transport, FlightLog(where, rotate) if where else None))
+    metrics = GatewayMetrics()
+    if config.service.metrics_port:
+        serve(metrics, config.service.metrics_host, config.service.metrics_port)
+        log.info("metrics on http://%s:%d/metrics", config.service.metrics_host, config.service.metrics_port)
+    session = await _join(config, life.signalled)
+    try:
+        if session is None:
+            return 0
+        return await _fly(config, session, flown, life, loop, wake, metrics, log_dir)
+    finally:
         for v in flown:
             v.transport.close()
-        return 0
+            if v.flight_log is not None:
+                v.flight_log.close()
+                _write_summary(v)
+            for_vehicle(log, v.config.name).info(
+                "stopped in state %s (%s)", v.core.supervisor.state.value, v.core.supervisor.reason
+            )
+
+
+async def _fly(
+    config: GatewayProcessConfig,
+    session: zenoh.Session,
+    flown: list[_Flown],
+    life: _Lifecycle,
+    loop: asyncio.AbstractEventLoop,
+    wake: asyncio.Event,
+    metrics: GatewayMetrics,
+    log_dir: Path | None,
+) -> int:
+    """The joined daemon: declarations, then the loop until every vehicle is down."""
 
     def on_pose(v: _Flown) -> Callable[[zenoh.Sample], None]:
         def receive(sample: zenoh.Sample) -> None:
@@ -144,8 +235,7 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
         return receive
 
     def handle_pose(v: _Flown, payload: bytes, encoding: str) -> None:
-        now = loop.time()
-        v.core.receive_pose(payload, encoding, now)
+        v.core.receive_pose(payload, encoding, loop.time())
         v.flush(loop.time())  # a tick this pose ran goes out at once, not after the next wake-up
 
     def on_command(v: _Flown) -> Callable[[zenoh.Query], None]:
@@ -181,73 +271,171 @@ async def run(config: GatewayProcessConfig, log_dir: Path | None = None) -> int:
         session.declare_queryable(f"{prefix}/cmd", on_command(v))
         v.token = session.liveliness().declare_token(f"{prefix}/alive")
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
-    next_status = loop.time()
+    next_status = next_summary = loop.time()
     code = 0
     try:
-        while not stop.is_set():
+        while not life.at_once.is_set():
             now = loop.time()
             for v in flown:
                 if now >= v.core.get_timer():
                     v.core.handle_timer(now)
                 v.flush(loop.time())
-                if config.autostart and not v.started and v.core.supervisor.state is State.CONNECTED:
+                startable = config.autostart and not v.started and life.shutdown_s is None
+                if startable and v.core.supervisor.state is State.CONNECTED:
                     v.core.command("start", None, now)
                     v.started = True
             if now >= next_status:
                 for v in flown:
                     v.status.put(json.dumps(v.core.status()))
-                next_status = now + 1.0 / config.status_hz
-            states = [v.core.supervisor.state for v in flown]
-            down = all(state in (State.LANDED, State.STOPPED) for state in states)
-            finished = down and (config.exit_when_landed or landing_since)
-            if finished or (landing_since and now - landing_since[0] > SIGTERM_LANDING_LIMIT_S):
-                if State.STOPPED in states and not landing_since:
-                    code = 1
-                break
+                metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)
+                next_status = now + 1.0 / life.status_hz
+            if log_dir is not None and now >= next_summary:
+                for v in flown:
+                    _write_summary(v)
+                next_summary = now + SUMMARY_PERIOD_S
+            if life.shutdown_s is not None:
+                if all(_stood_down(v, now - life.shutdown_s) for v in flown):
+                    break
+                if now - life.shutdown_s > SIGTERM_LANDING_LIMIT_S:
+                    log.warning("landing took longer than %.0f s: exiting anyway", SIGTERM_LANDING_LIMIT_S)
+                    break
+            else:
+                states = [v.core.supervisor.state for v in flown]
+                if config.exit_when_landed and all(s in (State.LANDED, State.STOPPED) for s in states):
+                    code = 1 if State.STOPPED in states else 0
+                    break
             wake.clear()
             deadline = min(*(v.core.get_timer() for v in flown), next_status)
+            if life.shutdown_s is not None:
+                deadline = min(deadline, now + 0.05)  # re-check the shutdown's progress often
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(wake.wait(), timeout=max(0.0, deadline - loop.time()))
     finally:
         for v in flown:
+            v.flush(loop.time())
             v.status.put(json.dumps(v.core.status()))
             v.token.undeclare()
         session.close()
-        for v in flown:
-            v.transport.close()
-            if log_dir is not None:
-                _write_log(log_dir if len(flown) == 1 else log_dir / v.config.name, v.core, v.latencies)
-            log.info(
-                "%s stopped in state %s (%s)", v.config.name, v.core.supervisor.state.value, v.core.supervisor.reason
-            )
     return code
 
 
-async def _join(config: GatewayProcessConfig, stop: asyncio.Event) -> zenoh.Session | None:
+def _stood_down(v: _Flown, since_signal_s: float) -> bool:
+    """Down for the shutdown: not in the air, and disarmed (or given a second to report it)."""
+    if v.core.supervisor.state in IN_AIR:
+        return False
+    return not v.core.session.armed or since_signal_s >= GROUND_DISARM_WAIT_S
+
+
+async def _join(config: GatewayProcessConfig, signalled: asyncio.Event) -> zenoh.Session | None:
+    """Open the Zenoh session, retrying with back-off; None if a signal comes first.
+
+    zenoh.open runs on a daemon thread, so a signal is handled while it blocks (an unreachable
+    router), and the process can exit without waiting for it."""
+    loop = asyncio.get_running_loop()
     delay = 0.5
-    while not stop.is_set():
-        try:
-            return zenoh.open(zenoh_config(config.zenoh))
-        except zenoh.ZError as err:
-            log.warning("cannot join Zenoh at %s: %s; retrying in %.1f s", list(config.zenoh.connect), err, delay)
-        await asyncio.sleep(delay)
+    while not signalled.is_set():
+        opened: asyncio.Future[zenoh.Session | zenoh.ZError] = loop.create_future()
+
+        def attempt(result: asyncio.Future[zenoh.Session | zenoh.ZError] = opened) -> None:
+            try:
+                outcome: zenoh.Session | zenoh.ZError = zenoh.open(zenoh_config(config.zenoh))
+            except zenoh.ZError as err:
+                outcome = err
+            loop.call_soon_threadsafe(_settle, result, outcome)
+
+        threading.Thread(target=attempt, name="zenoh open", daemon=True).start()
+        stop: asyncio.Future[object] = asyncio.ensure_future(signalled.wait())
+        waiting: set[asyncio.Future[Any]] = {opened, stop}
+        await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+        stop.cancel()
+        if not opened.done():
+            return None
+        outcome = opened.result()
+        if isinstance(outcome, zenoh.Session):
+            return outcome
+        log.warning("cannot join Zenoh at %s: %s; retrying in %.1f s", list(config.zenoh.connect), outcome, delay)
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(signalled.wait(), timeout=delay)
         delay = min(5.0, 2 * delay)
     return None
 
 
-def _write_log(log_dir: Path, core: GatewayCore, latencies: list[float]) -> None:
-    log_dir.mkdir(parents=True, exist_ok=True)
-    with (log_dir / "flight.jsonl").open("w") as f:
-        for record in core.log:
-            f.write(json.dumps(record.to_json()) + "\n")
-    summary = {
-        "transitions": [[t, a.value, b.value, why] for t, a, b, why in core.supervisor.transitions],
-        "latency_s": latencies,
-        "session_boot_s": core.session.boot_s,  # ticks' time_boot_ms count from here (monotonic clock)
-        "counters": {
-            "gateway": dict(core.counters),
-            "mocap": dict(core.ingest.counters),
-            "link": dict(core.session.counters),
-        },
-    }
-    (log_dir / "gateway.json").write_text(json.dumps(summary))
+def _settle(future: asyncio.Future[Any], value: object) -> None:
+    if not future.done():
+        future.set_result(value)
+
+
+def _reload(life: _Lifecycle, flown: list[_Flown], path: Path, pinned_log_level: str | None) -> GatewayProcessConfig:
+    """SIGHUP: apply the log level, status_hz and a tighter fence; refuse the rest; returns the config now in force."""
+    old = life.config
+    try:
+        new = load_gateway_config(path)
+    except ConfigError as err:
+        log.error("SIGHUP: %s; keeping the running settings", err)
+        return old
+    applied: list[str] = []
+    if new.service.log_level != old.service.log_level and pinned_log_level is None:
+        logging.getLogger().setLevel(new.service.log_level)
+        applied.append(f"log_level {new.service.log_level}")
+    if new.service.status_hz != old.service.status_hz:
+        life.status_hz = new.service.status_hz
+        applied.append(f"status_hz {new.service.status_hz:g}")
+    fences = {v.name: v.settings.safety for v in new.vehicles}
+    kept = {v.name: v.settings.safety for v in old.vehicles}
+    for v in flown:
+        fence, was = fences.get(v.config.name), kept[v.config.name]
+        if fence is None or _same_fence(fence, was):
+            continue
+        if _tighter(fence, was):
+            v.core.set_safety(fence)
+            kept[v.config.name] = fence
+            applied.append(
+                f"{v.config.name}'s fence {fence.geofence_min_ned_m.tolist()}..{fence.geofence_max_ned_m.tolist()}"
+            )
+        else:
+            log.warning("SIGHUP: %s's new fence is not inside the running one: not applied", v.config.name)
+    if _comparable(describe(new)) != _comparable(describe(old)):
+        log.warning("SIGHUP: %s changed more than log level, status_hz and fences: restart to apply the rest", path)
+    log.info("SIGHUP: applied %s", ", ".join(applied) if applied else "nothing")
+    vehicles = tuple(replace(c, settings=replace(c.settings, safety=kept[c.name])) for c in old.vehicles)
+    level = new.service.log_level if pinned_log_level is None else old.service.log_level
+    return replace(old, vehicles=vehicles, service=replace(old.service, log_level=level, status_hz=life.status_hz))
+
+
+def _same_fence(a: SafetySettings, b: SafetySettings) -> bool:
+    return bool(
+        np.array_equal(a.geofence_min_ned_m, b.geofence_min_ned_m)
+        and np.array_equal(a.geofence_max_ned_m, b.geofence_max_ned_m)
+        and (a.min_height_m, a.stopping_margin_m, a.max_deceleration_m_s2)
+        == (b.min_height_m, b.stopping_margin_m, b.max_deceleration_m_s2)
+    )
+
+
+def _tighter(new: SafetySettings, old: SafetySettings) -> bool:
+    """Inside the old fence on every side, with margins no smaller."""
+    return bool(
+        np.all(new.geofence_min_ned_m >= old.geofence_min_ned_m)
+        and np.all(new.geofence_max_ned_m <= old.geofence_max_ned_m)
+        and new.min_height_m >= old.min_height_m
+        and new.stopping_margin_m >= old.stopping_margin_m
+        and new.max_deceleration_m_s2 <= old.max_deceleration_m_s2
+    )
+
+
+def _comparable(described: dict[str, Any]) -> dict[str, Any]:
+    """describe() without what SIGHUP may change."""
+    out: dict[str, Any] = json.loads(json.dumps(described))
+    out["service"].pop("log_level")
+    out["service"].pop("status_hz")
+    for v in out["vehicles"]:
+        v.pop("geofence_ned_m")
+    return out
+
+
+def _write_summary(v: _Flown) -> None:
+    """gateway.json beside the flight log, replaced atomically (a reader never sees half of it)."""
+    assert v.flight_log is not None
+    target = v.flight_log.directory / "gateway.json"
+    partial = target.with_suffix(".json.partial")
+    partial.write_text(json.dumps(v.summary()))
+    os.replace(partial, target)

@@ -77,10 +77,10 @@ def test_hold_then_goto_then_circle_on_command() -> None:
     assert np.linalg.norm(s.sim.truth(0).position_ned_m - np.array(target)) < 0.03
     s.command("trajectory", {"name": "circle", "laps": 1, "speed": 1.0})
     s.run(8.0)
-    assert s.gateway.log[-1].phase == "circle"
+    assert s.log[-1].phase == "circle"
     errors = [
         float(np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m))
-        for r in s.gateway.log[-64:]
+        for r in s.log[-64:]
         if r.reference_ned_m is not None
     ]
     assert max(errors) < 0.05
@@ -114,7 +114,7 @@ def test_unsafe_gotos_are_refused_and_every_command_is_answered_truly() -> None:
     s.command("goto", {"position_ned_m": [0.5, 0.0, -0.6]})
     s.run(0.2)
     assert s.replies() == [{"accepted": "goto", "detail": "track"}]
-    assert s.gateway.log[-1].phase == "goto"
+    assert s.log[-1].phase == "goto"
 
 
 @pytest.mark.slow
@@ -142,3 +142,27 @@ def test_estop_wins_over_a_command_in_the_same_tick_and_only_the_kill_goes_out()
     assert stopped is State.STOPPED
     assert s.gateway.session.counters["setpoints_sent"] == sent  # nothing after the kill
     assert not s.sim.truth(0).armed
+
+
+@pytest.mark.slow
+def test_after_landing_the_vehicle_flies_again_on_start_without_a_restart() -> None:
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.command("takeoff")
+    s.run(8.0)
+    s.command("land")
+    landed = False
+    for _ in range(30):
+        s.run(0.5)
+        if s.gateway.supervisor.state is State.LANDED and not s.sim.truth(0).armed:
+            landed = True
+            break
+    assert landed, s.gateway.supervisor.reason
+    s.run(1.0)
+    s.replies()
+    s.command("start")
+    s.run(8.0)
+    assert s.replies()[0]["accepted"] == "start"
+    second: State = s.gateway.supervisor.state
+    assert second is State.TRACKING, s.gateway.supervisor.reason
+    assert -s.sim.truth(0).position_ned_m[2] > 0.3  # airborne again

@@ -28,8 +28,16 @@ class StackConfigs:
     gateway_port: int
 
 
-def write_configs(tmp: Path, endpoint: str, sim_mavlink: str = "", gateway_mavlink: str = "") -> StackConfigs:
-    """Configs for one vehicle on free ports; extra ``[mavlink]`` lines for each side (e.g. signing)."""
+def write_configs(
+    tmp: Path,
+    endpoint: str,
+    sim_mavlink: str = "",
+    gateway_mavlink: str = "",
+    gateway_extra: str = "",
+    autostart: bool = True,
+) -> StackConfigs:
+    """Configs for one vehicle on free ports; extra ``[mavlink]`` lines for each side (e.g. signing),
+    extra tables for the gateway (e.g. ``[service]``)."""
     offboard, remote = free_udp_ports(2)
     sim = tmp / "sim.toml"
     sim.write_text(
@@ -41,7 +49,7 @@ def write_configs(tmp: Path, endpoint: str, sim_mavlink: str = "", gateway_mavli
     gateway = tmp / "gateway.toml"
     gateway.write_text(
         f'[mavlink]\nlocal_port = {remote}\n{gateway_mavlink}\n[zenoh]\nconnect = ["{endpoint}"]\n'
-        "[mission]\nautostart = true\n"
+        f"[mission]\nautostart = {str(autostart).lower()}\n{gateway_extra}\n"
     )
     return StackConfigs(sim, mocap, gateway, offboard, remote)
 
@@ -86,11 +94,20 @@ class Recorder:
         return False
 
 
-def fly(tmp_path: Path, act: Any, sim_mavlink: str = "", gateway_mavlink: str = "") -> tuple[Recorder, Any]:
-    """Router, vehicle_sim, mocap and an autostarting gateway; once tracking (plus 3 s),
-    ``act(recorder, mocap_process, gateway_process, configs)``; every process stopped after."""
+def fly(
+    tmp_path: Path,
+    act: Any,
+    sim_mavlink: str = "",
+    gateway_mavlink: str = "",
+    gateway_extra: str = "",
+    gateway_args: tuple[str, ...] = (),
+    autostart: bool = True,
+) -> tuple[Recorder, Any]:
+    """Router, vehicle_sim, mocap and a gateway (autostarting unless told not to); once tracking
+    (or connected, without autostart) plus 3 s, ``act(recorder, mocap_process, gateway_process,
+    configs)``; every process stopped after."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    configs = write_configs(tmp_path, endpoint, sim_mavlink, gateway_mavlink)
+    configs = write_configs(tmp_path, endpoint, sim_mavlink, gateway_mavlink, gateway_extra, autostart)
     sim, mocap, gateway = configs.sim, configs.mocap, configs.gateway
     with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
         time.sleep(1.0)
@@ -100,9 +117,12 @@ def fly(tmp_path: Path, act: Any, sim_mavlink: str = "", gateway_mavlink: str = 
             with (
                 started(["-m", "vehicle_sim", "--config", str(sim)], tmp_path / "sim.log"),
                 started(["-m", "mocap", "--config", str(mocap)], tmp_path / "mocap.log") as mocap_process,
-                started(["-m", "gateway", "--config", str(gateway)], tmp_path / "gateway.log") as gateway_process,
+                started(
+                    ["-m", "gateway", "--config", str(gateway), *gateway_args], tmp_path / "gateway.log"
+                ) as gateway_process,
             ):
-                assert recorder.wait_for("tracking", 40.0), (tmp_path / "gateway.log").read_text()
+                ready = "tracking" if autostart else "connected"
+                assert recorder.wait_for(ready, 40.0), (tmp_path / "gateway.log").read_text()
                 time.sleep(3.0)
                 result = act(recorder, mocap_process, gateway_process, configs)
         finally:

@@ -244,12 +244,29 @@ def test_every_command_gets_a_true_verdict() -> None:
     assert not verdict.accepted and "state hold" in verdict.reason
 
 
-def test_start_after_landing_is_refused_with_the_reason() -> None:
+def test_after_landing_start_flies_again_and_engaging_may_land() -> None:
     sup = _flying("figure8")
     sup.command("land")
     sup.step(_airborne(2.0))
     sup.step(_airborne(3.0, vehicle_armed=False))
     assert sup.state is State.LANDED
     sup.command("start")
-    (verdict,) = sup.step(_obs(4.0)).verdicts
-    assert not verdict.accepted and "state landed" in verdict.reason
+    decision = sup.step(_obs(4.0))
+    assert decision.verdicts[0].accepted and decision.state is State.ARMING
+    engaging = Supervisor()
+    engaging.step(_obs(0.0))
+    engaging.command("start")
+    engaging.step(_airborne(0.1, vehicle_offboard=False, mode_confirmed=False))
+    assert engaging.state is State.ENGAGING
+    engaging.command("land")
+    assert engaging.step(_airborne(0.2, vehicle_offboard=False)).state is State.LANDING
+
+
+def test_standing_down_stops_only_arming_and_armed() -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    assert not sup.stand_down(0.1, "shutdown") and sup.state is State.CONNECTED
+    sup.command("arm")
+    assert sup.step(_obs(0.2)).state is State.ARMING
+    assert sup.stand_down(0.3, "shutdown")
+    assert sup.step(_obs(0.4)).state is State.STOPPED

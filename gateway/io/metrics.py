@@ -1,0 +1,121 @@
+"""The gateway's Prometheus endpoint (prometheus-client): per vehicle state, ticks, setpoints,
+latency, mocap rejections by reason, link and signing counters.
+
+The event loop owns every core; prometheus-client serves scrapes from its own thread. So the loop
+hands over an immutable snapshot (``publish``, at the status rate) and a scrape only reads the
+newest one: no lock, no counter read while the loop changes it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+from prometheus_client import CollectorRegistry, start_http_server
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily, Metric
+from prometheus_client.registry import Collector
+
+from gateway.core import GatewayCore
+from gateway.latency import LatencyHistogram
+from gateway.supervisor import State
+
+LATENCY_EDGES_S = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """One vehicle's figures at one instant (plain values, safe to read from another thread)."""
+
+    name: str
+    state: str
+    connected: bool
+    armed: bool
+    gateway: dict[str, int]
+    mocap: dict[str, int]
+    link: dict[str, int]
+    latency_buckets: list[int]
+    latency_count: int
+    latency_sum_s: float
+
+
+def snapshot(name: str, core: GatewayCore, latency: LatencyHistogram, latency_sum_s: float) -> VehicleSnapshot:
+    """Copy what the metrics show from a core (on the event loop)."""
+    return VehicleSnapshot(
+        name,
+        core.supervisor.state.value,
+        core.session.connected,
+        core.session.armed,
+        dict(core.counters),
+        dict(core.ingest.counters),
+        dict(core.session.counters),
+        latency.cumulative(LATENCY_EDGES_S),
+        latency.count,
+        latency_sum_s,
+    )
+
+
+class GatewayMetrics(Collector):
+    """A prometheus-client collector over the newest snapshot."""
+
+    def __init__(self) -> None:
+        self._vehicles: Sequence[VehicleSnapshot] = ()
+        self._joined = False
+
+    def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool) -> None:
+        """Replace the snapshot (one reference assignment: atomic for the scraping thread)."""
+        self._vehicles, self._joined = tuple(vehicles), joined
+
+    def collect(self) -> Iterator[Metric]:
+        """The metric families for one scrape."""
+        vehicles = self._vehicles
+        joined = GaugeMetricFamily("mhg_gateway_zenoh_joined", "1 once the gateway has joined Zenoh")
+        joined.add_metric([], 1.0 if self._joined else 0.0)
+        yield joined
+        state = GaugeMetricFamily(
+            "mhg_gateway_state", "1 for the supervisor's present state", labels=["vehicle", "state"]
+        )
+        connected = GaugeMetricFamily(
+            "mhg_gateway_vehicle_connected", "the vehicle's MAVLink is alive", labels=["vehicle"]
+        )
+        armed = GaugeMetricFamily(
+            "mhg_gateway_vehicle_armed", "armed, from the vehicle's heartbeat", labels=["vehicle"]
+        )
+        ticks = CounterMetricFamily("mhg_gateway_ticks", "control ticks run", labels=["vehicle"])
+        sent = CounterMetricFamily("mhg_gateway_setpoints_sent", "SET_ATTITUDE_TARGET frames sent", labels=["vehicle"])
+        mocap = CounterMetricFamily(
+            "mhg_gateway_mocap_samples", "pose samples by ingest outcome", labels=["vehicle", "outcome"]
+        )
+        link = CounterMetricFamily(
+            "mhg_gateway_link_events",
+            "MAVLink session counters (signing refusals included)",
+            labels=["vehicle", "event"],
+        )
+        events = CounterMetricFamily(
+            "mhg_gateway_events", "gateway counters (commands refused, faults, states)", labels=["vehicle", "event"]
+        )
+        latency = HistogramMetricFamily(
+            "mhg_gateway_pose_to_setpoint_latency_seconds", "capture to socket", labels=["vehicle"]
+        )
+        for v in vehicles:
+            for s in State:
+                state.add_metric([v.name, s.value], 1.0 if s.value == v.state else 0.0)
+            connected.add_metric([v.name], float(v.connected))
+            armed.add_metric([v.name], float(v.armed))
+            ticks.add_metric([v.name], v.gateway.get("ticks", 0))
+            sent.add_metric([v.name], v.link.get("setpoints_sent", 0))
+            for outcome, n in v.mocap.items():
+                mocap.add_metric([v.name, outcome], n)
+            for event, n in v.link.items():
+                link.add_metric([v.name, event], n)
+            for event, n in v.gateway.items():
+                events.add_metric([v.name, event], n)
+            buckets = [(f"{edge:g}", n) for edge, n in zip(LATENCY_EDGES_S, v.latency_buckets, strict=True)]
+            latency.add_metric([v.name], [*buckets, ("+Inf", v.latency_count)], v.latency_sum_s)
+        yield from (state, connected, armed, ticks, sent, mocap, link, events, latency)
+
+
+def serve(metrics: Collector, host: str, port: int) -> None:
+    """Serve ``metrics`` on http://host:port/metrics from prometheus-client's daemon thread."""
+    registry = CollectorRegistry()
+    registry.register(metrics)
+    start_http_server(port, addr=host, registry=registry)
