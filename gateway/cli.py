@@ -1,10 +1,17 @@
 """``mhg-cli COMMAND`` (or ``python -m gateway.cli``): operate a running gateway over Zenoh.
 
 Commands: arm, start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
-figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``), and status
-(prints the next sample of ``gateway/<vehicle>/status``). Exit code 0 on an accepted command or
-a status received, 1 when the gateway refused it (the reply says why), 2 when nothing answered
-or the Zenoh settings are unusable. ``--zenoh-config`` takes the secure profile's credentials.
+figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``); status (the next
+``gateway/<vehicle>/status``, for people, or ``--json``; ``--watch`` keeps printing); health
+(exit 0 once the daemon publishes, i.e. it runs and has joined Zenoh; ``--vehicles`` also needs
+every vehicle connected and none STOPPED: what compose healthchecks and systemd use).
+
+Vehicles: ``--vehicle NAME`` (repeatable; default vehicle1), or every vehicle of ``--config
+gateway.toml``, whose [zenoh] table is then used too. ``--zenoh-config FILE`` takes the secure
+profile's credentials from another file's [zenoh] table (e.g. configs/secure/operator.toml).
+
+Exit code: 0 accepted / status received / healthy; 1 refused (the reply says why) / unhealthy;
+2 nothing answered or the settings are unusable.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import importlib.metadata
 import json
 import sys
 import threading
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -21,8 +29,23 @@ from typing import Any
 import zenoh
 
 from gateway.commands import COMMAND_NAMES
-from gateway.config import ConfigError, ZenohSettings, zenoh_settings
+from gateway.config import ConfigError, ZenohSettings, load_gateway_config, zenoh_settings
 from gateway.io.zenoh_config import zenoh_config
+
+PX4_MODES = {
+    (1, 0): "MANUAL",
+    (2, 0): "ALTCTL",
+    (3, 0): "POSCTL",
+    (4, 2): "TAKEOFF",
+    (4, 3): "HOLD",
+    (4, 4): "MISSION",
+    (4, 5): "RTL",
+    (4, 6): "LAND",
+    (5, 0): "ACRO",
+    (6, 0): "OFFBOARD",
+    (7, 0): "STABILIZED",
+}
+"""PX4's (main, sub) custom modes by name (px4-conformance §1)."""
 
 
 def _table(path: Path) -> dict[str, Any]:
@@ -37,71 +60,174 @@ def _table(path: Path) -> dict[str, Any]:
     return table
 
 
+def describe_status(name: str, status: dict[str, Any]) -> str:
+    """One vehicle's status for people: state and reason, mode, armed, mocap age, link quality."""
+    mode = status.get("mode")
+    mode_name = PX4_MODES.get(tuple(mode), f"{mode[0]}/{mode[1]}") if mode else "-"
+    tick = status.get("tick") or {}
+    age = tick.get("mocap_age")
+    link = status.get("link") or {}
+    refused = sum(n for k, n in link.items() if k.startswith("signing_rejected"))
+    parts = [
+        f"{name}: {status.get('state', '?').upper()}",
+        f"({status['reason']})" if status.get("reason") else "",
+        f"mode {mode_name}",
+        "armed" if status.get("armed") else "disarmed",
+        "vehicle connected" if status.get("connected") else "vehicle NOT connected",
+        f"mocap age {age * 1e3:.0f} ms" if isinstance(age, int | float) else "no mocap",
+        f"setpoints sent {link.get('setpoints_sent', 0)}",
+        f"bad frames {link.get('bad_frames', 0)}",
+    ]
+    if refused:
+        parts.append(f"signing refusals {refused}")
+    return "  ".join(p for p in parts if p)
+
+
+def _statuses(session: zenoh.Session, names: list[str]) -> tuple[dict[str, dict[str, Any]], threading.Condition]:
+    latest: dict[str, dict[str, Any]] = {}
+    changed = threading.Condition()
+
+    def keep(name: str) -> Any:
+        def on_status(sample: zenoh.Sample) -> None:
+            try:
+                status = json.loads(sample.payload.to_bytes())
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                return  # not a gateway's status: the CLI reports only what it can read
+            with changed:
+                latest[name] = status
+                changed.notify_all()
+
+        return on_status
+
+    for name in names:
+        session.declare_subscriber(f"gateway/{name}/status", keep(name))
+    return latest, changed
+
+
+def _status(session: zenoh.Session, names: list[str], args: argparse.Namespace) -> int:
+    latest, changed = _statuses(session, names)
+    deadline = time.monotonic() + args.timeout
+    with changed:
+        while len(latest) < len(names) and changed.wait(max(0.0, deadline - time.monotonic())):
+            pass
+        missing = [n for n in names if n not in latest]
+        if missing:
+            print(f"mhg-cli: no status from {', '.join(missing)} within {args.timeout:g} s", file=sys.stderr)
+            return 2
+        shown = dict(latest)
+    _print(shown, args.json)
+    while args.watch:
+        time.sleep(args.watch_period)
+        with changed:
+            shown = dict(latest)
+        _print(shown, args.json)
+    return 0
+
+
+def _print(statuses: dict[str, dict[str, Any]], as_json: bool) -> None:
+    for name, status in statuses.items():
+        print(json.dumps({"vehicle": name, **status}) if as_json else describe_status(name, status), flush=True)
+
+
+def _health(session: zenoh.Session, names: list[str], args: argparse.Namespace) -> int:
+    latest, changed = _statuses(session, names)
+    deadline = time.monotonic() + args.timeout
+    with changed:
+        while time.monotonic() < deadline:
+            if latest and (not args.vehicles or len(latest) == len(names)):
+                break
+            changed.wait(max(0.0, deadline - time.monotonic()))
+        if not latest:
+            print(f"mhg-cli health: no gateway publishes for {', '.join(names)}", file=sys.stderr)
+            return 1
+        if not args.vehicles:
+            print("mhg-cli health: the gateway runs and has joined Zenoh")
+            return 0
+        problems = [f"{n}: no status" for n in names if n not in latest]
+        for name, status in latest.items():
+            if not status.get("connected"):
+                problems.append(f"{name}: vehicle not connected")
+            if status.get("state") == "stopped":
+                problems.append(f"{name}: STOPPED ({status.get('reason', '')})")
+    if problems:
+        print("mhg-cli health: " + "; ".join(problems), file=sys.stderr)
+        return 1
+    print(f"mhg-cli health: {len(names)} vehicle(s) connected, none stopped")
+    return 0
+
+
+def _command(session: zenoh.Session, name: str, args: argparse.Namespace) -> int:
+    request: dict[str, object] = {"command": args.command}
+    if args.command == "goto":
+        if len(args.args) != 3:
+            print("mhg-cli: goto needs x y z (NED metres)", file=sys.stderr)
+            return 2
+        request.update(position_ned_m=[float(v) for v in args.args], speed_m_s=args.speed or 0.5)
+    elif args.command == "trajectory":
+        request.update(name=args.args[0] if args.args else "figure8", laps=args.laps, speed=args.speed or 1.0)
+    for reply in session.get(f"gateway/{name}/cmd", payload=json.dumps(request), timeout=args.timeout):
+        if reply.ok is not None:
+            answer = json.loads(reply.ok.payload.to_bytes())
+            print(json.dumps(answer))
+            return 0 if "accepted" in answer else 1  # refused: the reply says why
+    print(f"mhg-cli: no gateway for {name} answered", file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Send one command or print one status."""
-    parser = argparse.ArgumentParser(prog="mhg-cli", description=__doc__)
+    """Send one command, print status, or check health."""
+    parser = argparse.ArgumentParser(prog="mhg-cli", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
-    parser.add_argument("command", choices=(*COMMAND_NAMES, "status"))
+    parser.add_argument("command", choices=(*COMMAND_NAMES, "status", "health"))
     parser.add_argument("args", nargs="*", help="goto: x y z (NED, m); trajectory: figure8 | circle")
     parser.add_argument("--speed", type=float, help="goto: average m/s (0.5); trajectory: speed factor (1)")
     parser.add_argument("--laps", type=int, default=1, help="trajectory laps")
-    parser.add_argument("--vehicle", default="vehicle1")
+    parser.add_argument("--vehicle", action="append", help="a vehicle's name (repeatable; default vehicle1)")
+    parser.add_argument("--config", type=Path, help="a gateway.toml: its vehicles and its [zenoh] table")
     parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="a Zenoh router endpoint")
-    parser.add_argument(
-        "--zenoh-config",
-        type=Path,
-        help="a TOML file whose [zenoh] table (endpoints, certificates, user) is used instead of --connect, "
-        "e.g. configs/secure/operator.toml",
-    )
+    parser.add_argument("--zenoh-config", type=Path, help="a TOML file whose [zenoh] table has the credentials")
     parser.add_argument("--timeout", type=float, default=3.0)
+    parser.add_argument("--json", action="store_true", help="status: JSON lines instead of text")
+    parser.add_argument("--watch", action="store_true", help="status: keep printing")
+    parser.add_argument("--watch-period", type=float, default=1.0, help="status --watch: seconds between prints")
+    parser.add_argument("--vehicles", action="store_true", help="health: also every vehicle connected, none STOPPED")
     args = parser.parse_args(argv)
     try:
-        settings = (
-            zenoh_settings(str(args.zenoh_config), _table(args.zenoh_config))
-            if args.zenoh_config
-            else ZenohSettings("client", (args.connect,))
-        )
+        names, settings = _target(args)
     except ConfigError as err:
-        print(f"gateway.cli: {err}", file=sys.stderr)
+        print(f"mhg-cli: {err}", file=sys.stderr)
         return 2
     try:
         session = zenoh.open(zenoh_config(settings))
     except zenoh.ZError as err:
-        print(f"gateway.cli: cannot reach Zenoh at {list(settings.connect)}: {err}", file=sys.stderr)
-        return 2
+        print(f"mhg-cli: cannot reach Zenoh at {list(settings.connect)}: {err}", file=sys.stderr)
+        return 2 if args.command != "health" else 1
     try:
         if args.command == "status":
-            got = threading.Event()
-            text: list[str] = []
-
-            def on_status(sample: zenoh.Sample) -> None:
-                if not got.is_set():
-                    text.append(sample.payload.to_bytes().decode())
-                    got.set()
-
-            session.declare_subscriber(f"gateway/{args.vehicle}/status", on_status)
-            if not got.wait(args.timeout):
-                print(f"gateway.cli: no status from {args.vehicle} within {args.timeout:g} s", file=sys.stderr)
-                return 2
-            print(json.dumps(json.loads(text[0]), indent=2))
-            return 0
-        request: dict[str, object] = {"command": args.command}
-        if args.command == "goto":
-            if len(args.args) != 3:
-                print("gateway.cli: goto needs x y z (NED metres)", file=sys.stderr)
-                return 2
-            request.update(position_ned_m=[float(v) for v in args.args], speed_m_s=args.speed or 0.5)
-        elif args.command == "trajectory":
-            request.update(name=args.args[0] if args.args else "figure8", laps=args.laps, speed=args.speed or 1.0)
-        for reply in session.get(f"gateway/{args.vehicle}/cmd", payload=json.dumps(request), timeout=args.timeout):
-            if reply.ok is not None:
-                answer = json.loads(reply.ok.payload.to_bytes())
-                print(json.dumps(answer))
-                return 0 if "accepted" in answer else 1  # refused: the reply says why
-        print(f"gateway.cli: no gateway for {args.vehicle} answered", file=sys.stderr)
-        return 2
+            return _status(session, names, args)
+        if args.command == "health":
+            return _health(session, names, args)
+        if len(names) != 1:
+            print("mhg-cli: a command goes to one vehicle: give --vehicle NAME", file=sys.stderr)
+            return 2
+        return _command(session, names[0], args)
+    except KeyboardInterrupt:
+        return 0
     finally:
         session.close()
+
+
+def _target(args: argparse.Namespace) -> tuple[list[str], ZenohSettings]:
+    """The vehicles to address and the Zenoh settings to use."""
+    settings = ZenohSettings("client", (args.connect,))
+    names = list(args.vehicle or [])
+    if args.config is not None:
+        config = load_gateway_config(args.config)
+        settings = config.zenoh
+        names = names or [v.name for v in config.vehicles]
+    if args.zenoh_config is not None:
+        settings = zenoh_settings(str(args.zenoh_config), _table(args.zenoh_config))
+    return names or ["vehicle1"], settings
 
 
 if __name__ == "__main__":

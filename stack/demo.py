@@ -18,6 +18,7 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
 import tomllib
 from dataclasses import dataclass
@@ -48,6 +49,52 @@ def _query(session: zenoh.Session, key: str) -> dict[str, Any]:
             result: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
             return result
     return {}
+
+
+class Progress:
+    """What the demo prints while it flies: a line at each state or phase change, and one every 5 s
+    (phase, position error against the simulator's truth, setpoints sent)."""
+
+    PERIOD_S = 5.0
+
+    def __init__(self, truth: TruthRecorder) -> None:
+        self.truth = truth
+        self._latest: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._shown: tuple[str, str] = ("", "")
+        self._next_s = 0.0
+
+    def on_status(self, sample: zenoh.Sample) -> None:
+        """Keep the newest status (Zenoh calls this from its own threads)."""
+        status = json.loads(sample.payload.to_bytes())
+        with self._lock:
+            self._latest = status
+
+    def report(self, now: float) -> None:
+        """Print what changed, or the periodic line when it is due."""
+        with self._lock:
+            status = dict(self._latest)
+        if not status:
+            return
+        tick = status.get("tick") or {}
+        state, phase = str(status.get("state", "")), str(tick.get("phase", ""))
+        if (state, phase) != self._shown:
+            why = f" ({status['reason']})" if state != self._shown[0] and status.get("reason") else ""
+            print(f"demo: {state}{' / ' + phase if phase else ''}{why}", flush=True)
+            self._shown = (state, phase)
+            self._next_s = now + self.PERIOD_S
+        elif now >= self._next_s:
+            self._next_s = now + self.PERIOD_S
+            error = self._error_mm(tick)
+            sent = (status.get("link") or {}).get("setpoints_sent", 0)
+            print(f"demo:   {phase or state}: error {error}, {sent} setpoints sent", flush=True)
+
+    def _error_mm(self, tick: dict[str, Any]) -> str:
+        reference, t = tick.get("reference"), tick.get("t")
+        true = self.truth.at(float(t)) if reference is not None and t is not None else None
+        if true is None or reference is None:
+            return "-"
+        return f"{float(np.linalg.norm(np.array(reference) - true)) * 1e3:.0f} mm"
 
 
 def _phase_table(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str, dict[str, float]]:
@@ -183,9 +230,14 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
                 stop_timeout_s=15.0,
             )
         )
-        try:
-            code = gateway.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
+        progress = Progress(truth)
+        session.declare_subscriber("gateway/vehicle1/status", progress.on_status)
+        deadline = time.monotonic() + timeout_s
+        while gateway.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.25)
+            progress.report(time.monotonic())
+        code = gateway.poll()
+        if code is None:
             print(f"demo: the mission did not finish within {timeout_s:.0f} s")
             code = -1
         link = _query(session, "sim/vehicle1/link")

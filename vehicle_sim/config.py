@@ -52,6 +52,11 @@ class SimProcessConfig:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     bind_host: str = "127.0.0.1"
     realtime: bool = True
+    behind_margin_s: float = 0.05
+    """How late the real-time loop may wake before it reports falling behind real time."""
+    metrics_host: str = "127.0.0.1"
+    metrics_port: int = 0
+    """The Prometheus endpoint (/metrics); 0: none."""
 
 
 def _get(file: str, table: Mapping[str, Any], prefix: str, name: str, kind: type, default: Any) -> Any:
@@ -106,14 +111,23 @@ def _profile(file: str, table: Mapping[str, Any], key: str, base: LinkProfile | 
 
 def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
     """Validate a parsed document."""
-    _check_keys(file, doc, "", {"sim", "mavlink", "link", "disturbance", "zenoh", "params"})
+    _check_keys(file, doc, "", {"sim", "mavlink", "link", "disturbance", "zenoh", "params", "service"})
     here = Path(file).parent
     sim = doc.get("sim", {})
     _check_keys(
         file,
         sim,
         "sim",
-        {"vehicles", "preset", "seed", "position_estimate", "rate_feedforward", "realtime", "spacing_m"},
+        {
+            "vehicles",
+            "preset",
+            "seed",
+            "position_estimate",
+            "rate_feedforward",
+            "realtime",
+            "spacing_m",
+            "behind_margin_s",
+        },
     )
     count = _get(file, sim, "sim", "vehicles", int, 1)
     if not 1 <= count <= 50:
@@ -236,8 +250,27 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
         params={k: float(v) for k, v in params.items()},
     )
     return SimProcessConfig(
-        file, tuple(vehicles), settings, zenoh, bind_host, _get(file, sim, "sim", "realtime", bool, True)
+        file,
+        tuple(vehicles),
+        settings,
+        zenoh,
+        bind_host,
+        _get(file, sim, "sim", "realtime", bool, True),
+        *_behind_and_metrics(file, sim, doc.get("service", {})),
     )
+
+
+def _behind_and_metrics(file: str, sim: Mapping[str, Any], service: object) -> tuple[float, str, int]:
+    margin = _get(file, sim, "sim", "behind_margin_s", float, 0.05)
+    if not 0.001 <= margin <= 10.0:
+        raise SimConfigError(file, "sim.behind_margin_s", f"must lie in 0.001..10 s, got {margin}")
+    if not isinstance(service, Mapping):
+        raise SimConfigError(file, "service", "must be a table")
+    _check_keys(file, service, "service", {"metrics_host", "metrics_port"})
+    port = _get(file, service, "service", "metrics_port", int, 0)
+    if not 0 <= port <= 65535:
+        raise SimConfigError(file, "service.metrics_port", f"must be a TCP port (0: no endpoint), got {port}")
+    return margin, _get(file, service, "service", "metrics_host", str, "127.0.0.1"), port
 
 
 def _private(file: str, key: str, path: Path) -> bytes:

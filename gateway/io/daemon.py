@@ -49,6 +49,7 @@ from gateway.core import GatewayCore
 from gateway.io.flight_log import FlightLog
 from gateway.io.logs import for_vehicle
 from gateway.io.metrics import GatewayMetrics, serve, snapshot
+from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
 from gateway.supervisor import IN_AIR, State
@@ -271,7 +272,9 @@ async def _fly(
         session.declare_queryable(f"{prefix}/cmd", on_command(v))
         v.token = session.liveliness().declare_token(f"{prefix}/alive")
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
-    next_status = next_summary = loop.time()
+    notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
+    watchdog = watchdog_period_s()
+    next_status = next_summary = next_watchdog = loop.time()
     code = 0
     try:
         while not life.at_once.is_set():
@@ -289,6 +292,9 @@ async def _fly(
                     v.status.put(json.dumps(v.core.status()))
                 metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)
                 next_status = now + 1.0 / life.status_hz
+            if watchdog is not None and now >= next_watchdog:
+                notify("WATCHDOG=1")  # from the loop itself: a stuck loop misses it and systemd restarts us
+                next_watchdog = now + watchdog
             if log_dir is not None and now >= next_summary:
                 for v in flown:
                     _write_summary(v)
@@ -306,11 +312,14 @@ async def _fly(
                     break
             wake.clear()
             deadline = min(*(v.core.get_timer() for v in flown), next_status)
+            if watchdog is not None:
+                deadline = min(deadline, next_watchdog)
             if life.shutdown_s is not None:
                 deadline = min(deadline, now + 0.05)  # re-check the shutdown's progress often
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(wake.wait(), timeout=max(0.0, deadline - loop.time()))
     finally:
+        notify("STOPPING=1")
         for v in flown:
             v.flush(loop.time())
             v.status.put(json.dumps(v.core.status()))

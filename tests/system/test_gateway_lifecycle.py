@@ -7,8 +7,11 @@ the rest without stopping anything; a SIGKILLed gateway leaves its flight log up
 
 from __future__ import annotations
 
+import json
 import signal
+import socket
 import subprocess
+import sys
 import time
 import urllib.request
 from pathlib import Path
@@ -17,7 +20,7 @@ from typing import Any
 import pytest
 
 from gateway.io.flight_log import read_flight_log
-from stack.launch import free_tcp_port, free_udp_ports, started
+from stack.launch import ROOT, free_tcp_port, free_udp_ports, started
 from tests.support.one_vehicle_stack import Recorder, StackConfigs, fly
 
 pytestmark = pytest.mark.slow
@@ -114,13 +117,28 @@ def _scrape(port: int) -> dict[str, float]:
     return samples
 
 
-def test_the_metrics_endpoint_shows_state_setpoints_latency_and_link(tmp_path: Path) -> None:
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gateway.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=30, check=False
+    )
+
+
+def test_metrics_status_and_health_of_a_flying_gateway(tmp_path: Path) -> None:
     port = free_tcp_port()
 
-    def scrape(recorder: Recorder, mocap: Any, gateway: subprocess.Popen[bytes], _: StackConfigs) -> dict[str, float]:
+    def look(recorder: Recorder, mocap: Any, gateway: subprocess.Popen[bytes], c: StackConfigs) -> dict[str, float]:
+        config = str(c.gateway)
+        status = _cli("status", "--config", config)
+        assert status.returncode == 0 and status.stdout.startswith("vehicle1: TRACKING"), status.stdout + status.stderr
+        assert "mode OFFBOARD" in status.stdout and " armed " in status.stdout
+        as_json = _cli("status", "--config", config, "--json")
+        assert json.loads(as_json.stdout)["state"] == "tracking"
+        assert _cli("health", "--config", config, "--vehicles").returncode == 0
+        absent = _cli("health", "--config", config, "--vehicle", "vehicle9", "--vehicles", "--timeout", "1")
+        assert absent.returncode == 1 and "vehicle9" in absent.stderr
         return _scrape(port)
 
-    _, metrics = fly(tmp_path, scrape, gateway_extra=f"[service]\nmetrics_port = {port}\n")
+    _, metrics = fly(tmp_path, look, gateway_extra=f"[service]\nmetrics_port = {port}\n")
     assert metrics['mhg_gateway_state{state="tracking",vehicle="vehicle1"}'] == 1.0
     assert metrics['mhg_gateway_state{state="connected",vehicle="vehicle1"}'] == 0.0
     assert metrics["mhg_gateway_zenoh_joined"] == 1.0
@@ -128,3 +146,27 @@ def test_the_metrics_endpoint_shows_state_setpoints_latency_and_link(tmp_path: P
     assert metrics['mhg_gateway_pose_to_setpoint_latency_seconds_count{vehicle="vehicle1"}'] > 50
     assert metrics['mhg_gateway_mocap_samples_total{outcome="accepted",vehicle="vehicle1"}'] > 500
     assert metrics['mhg_gateway_ticks_total{vehicle="vehicle1"}'] > 50
+
+
+def test_under_systemd_the_gateway_reports_ready_once_joined_and_stopping(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    (port,) = free_udp_ports(1)
+    config = tmp_path / "gateway.toml"
+    config.write_text(f'[mavlink]\nlocal_port = {port}\n[zenoh]\nconnect = ["{endpoint}"]\n')
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as listener:
+        listener.bind(str(tmp_path / "notify"))
+        listener.settimeout(20.0)
+        monkeypatch.setenv("NOTIFY_SOCKET", str(tmp_path / "notify"))
+        monkeypatch.setenv("WATCHDOG_USEC", "1000000")
+        with (
+            started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"),
+            started(["-m", "gateway", "--config", str(config)], tmp_path / "gateway.log") as gateway,
+        ):
+            assert listener.recv(200).startswith(b"READY=1")
+            assert listener.recv(200) == b"WATCHDOG=1"
+            gateway.send_signal(signal.SIGTERM)
+            while listener.recv(200) != b"STOPPING=1":  # watchdog pings may come first; a timeout fails
+                pass
+            assert gateway.wait(timeout=5.0) == 0

@@ -17,6 +17,7 @@ import json
 import logging
 import signal
 import struct
+import threading
 import time
 from dataclasses import fields
 from typing import Any, cast
@@ -26,6 +27,7 @@ import zenoh
 from mhg_common.mavlink_signing import timestamp_10us
 from mhg_common.zenoh_access import zenoh_entries
 from vehicle_sim.config import SimProcessConfig, ZenohSettings
+from vehicle_sim.io.metrics import SimMetrics, serve
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
 
@@ -77,6 +79,69 @@ def _zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     return config
 
 
+class _Lag:
+    """How late the real-time loop wakes: a log line when it falls behind by more than the margin
+    (once per episode) and when it catches up; the worst of an episode and the count of episodes."""
+
+    def __init__(self, margin_s: float) -> None:
+        self.margin_s = margin_s
+        self.last_s = 0.0
+        self.events = 0
+        self._behind_since: float | None = None
+        self._worst_s = 0.0
+
+    def woke(self, late_s: float, now: float) -> None:
+        self.last_s = max(0.0, late_s)
+        if late_s > self.margin_s:
+            if self._behind_since is None:
+                self._behind_since, self._worst_s = now, late_s
+                self.events += 1
+                log.warning(
+                    "fell behind real time by %.3f s (margin %.3f s): the host is too busy", late_s, self.margin_s
+                )
+            self._worst_s = max(self._worst_s, late_s)
+        elif self._behind_since is not None and now - self._behind_since > 1.0:
+            log.info("back on real time (worst lag %.3f s)", self._worst_s)
+            self._behind_since = None
+
+
+async def _join(settings: ZenohSettings, stop: asyncio.Event) -> zenoh.Session | None:
+    """Open the Zenoh session, retrying with logged back-off until it opens; None if stopped first.
+    zenoh.open runs on a daemon thread, so SIGTERM is handled while it blocks."""
+    loop = asyncio.get_running_loop()
+    delay = 0.5
+    while not stop.is_set():
+        opened: asyncio.Future[zenoh.Session | zenoh.ZError] = loop.create_future()
+
+        def attempt(result: asyncio.Future[zenoh.Session | zenoh.ZError] = opened) -> None:
+            try:
+                outcome: zenoh.Session | zenoh.ZError = zenoh.open(_zenoh_config(settings))
+            except zenoh.ZError as err:
+                outcome = err
+            loop.call_soon_threadsafe(_settle, result, outcome)
+
+        threading.Thread(target=attempt, name="zenoh open", daemon=True).start()
+        stopping: asyncio.Future[Any] = asyncio.ensure_future(stop.wait())
+        waiting: set[asyncio.Future[Any]] = {opened, stopping}
+        await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+        stopping.cancel()
+        if not opened.done():
+            return None
+        outcome = opened.result()
+        if isinstance(outcome, zenoh.Session):
+            return outcome
+        log.warning("cannot join Zenoh at %s: %s; retrying in %.1f s", list(settings.connect), outcome, delay)
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(stop.wait(), timeout=delay)
+        delay = min(5.0, 2 * delay)
+    return None
+
+
+def _settle(future: asyncio.Future[Any], value: object) -> None:
+    if not future.done():
+        future.set_result(value)
+
+
 def _link_report(sim: Simulation, vehicle: int) -> dict[str, Any]:
     v = sim.vehicles[vehicle]
     return {
@@ -85,6 +150,11 @@ def _link_report(sim: Simulation, vehicle: int) -> dict[str, Any]:
         "downlink": {"profile": _profile_dict(v.downlink.profile), "counters": dict(v.downlink.counters)},
         "endpoint": dict(v.endpoint.counters),
     }
+
+
+def _with_lag(report: dict[str, Any], lag: _Lag) -> dict[str, Any]:
+    """The link report with the real-time loop's lag (the process's status, on sim/<vehicle>/link)."""
+    return {**report, "realtime": {"behind_s": lag.last_s, "behind_events": lag.events, "margin_s": lag.margin_s}}
 
 
 def _describe(profile: LinkProfile) -> str:
@@ -145,7 +215,18 @@ async def run(config: SimProcessConfig) -> int:
             if protocol.transport is not None:
                 protocol.transport.close()
         return 3
-    session = zenoh.open(_zenoh_config(config.zenoh)) if config.zenoh.enabled else None
+    metrics = SimMetrics()
+    if config.metrics_port:
+        serve(metrics, config.metrics_host, config.metrics_port)
+        log.info("metrics on http://%s:%d/metrics", config.metrics_host, config.metrics_port)
+    session = None
+    if config.zenoh.enabled:
+        session = await _join(config.zenoh, stop)
+        if session is None:  # stopped while waiting for the router
+            for protocol in ports.values():
+                if protocol.transport is not None:
+                    protocol.transport.close()
+            return 0
     publishers = []
     queryables = []
     if session is not None:
@@ -160,7 +241,7 @@ async def run(config: SimProcessConfig) -> int:
                 try:
                     if payload:
                         _apply_link_change(sim, vehicle, json.loads(payload), loop.time())
-                    done.set_result(json.dumps(_link_report(sim, vehicle)))
+                    done.set_result(json.dumps(_with_lag(_link_report(sim, vehicle), lag)))
                 except (ValueError, json.JSONDecodeError) as err:
                     done.set_result(json.dumps({"error": str(err)}))
 
@@ -179,9 +260,16 @@ async def run(config: SimProcessConfig) -> int:
     truth_period = 1.0 / config.zenoh.truth_hz
     next_truth = loop.time()
     seq = 0
+    lag = _Lag(config.behind_margin_s)
+    next_report = loop.time()
+    wake = loop.time()
     try:
         while not stop.is_set():
             now = loop.time()
+            lag.woke(now - wake, now)
+            if now >= next_report:
+                metrics.publish(sim, lag.last_s, lag.events)
+                next_report = now + 0.5
             sim.advance(now)
             for vehicle, link, data, addr in sim.datagrams_to_send(now):
                 transport = ports[(vehicle, link)].transport
@@ -193,6 +281,7 @@ async def run(config: SimProcessConfig) -> int:
                 seq += 1
                 next_truth = max(next_truth + truth_period, now - truth_period)
             wake = min(sim.get_timer(), now + MAX_WAKE_S, next_truth if publishers else now + MAX_WAKE_S)
+            wake = max(wake, loop.time())
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=max(0.0, wake - loop.time()))
     finally:
