@@ -11,7 +11,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-test
 DEMO_STAMP := $(VENV)/.installed-demo
 
-.PHONY: demo test test-fast faults lint typecheck unit bench certs clean
+.PHONY: demo test test-fast faults lint lint-docker typecheck unit bench certs compose-demo clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,9 +29,16 @@ $(STAMP): pyproject.toml | $(VENV)/bin/python
 demo: $(DEMO_STAMP)
 	$(PY) -m stack.demo
 
-lint: $(STAMP)
+lint: $(STAMP) lint-docker
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
+
+# Debian's docker-compose validates the compose file (installed when missing: CI is root on Debian).
+lint-docker: $(STAMP)
+	command -v docker-compose > /dev/null || (apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends docker-compose > /dev/null)
+	cd docker && docker-compose -f compose.yaml config -q
+	$(VENV)/bin/hadolint docker/Dockerfile
 
 typecheck: $(STAMP)
 	$(PY) -m mypy
@@ -46,6 +53,10 @@ faults: $(STAMP)
 	$(PY) -m pytest tests/faults
 
 test: lint typecheck unit
+
+# The compose stack from a fresh machine to a landed mission (docker/compose-demo.sh).
+compose-demo: $(DEMO_STAMP)
+	PY=$(PY) bash docker/compose-demo.sh
 
 certs: $(STAMP)
 	$(PY) -m stack.certs configs/secure/certs
