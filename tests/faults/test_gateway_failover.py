@@ -135,7 +135,7 @@ def test_killed_gateway_leaves_px4_to_its_failsafe_and_a_restarted_one_engages_o
                     time.sleep(2.0)
                     untouched = [m for t, m in watch.beats if t > time.monotonic() - 1.5]
                     status = subprocess.run(
-                        [sys.executable, "-m", "gateway.cli", "status", "--connect", endpoint],
+                        [sys.executable, "-m", "gateway.cli", "status", "--json", "--connect", endpoint],
                         cwd=ROOT, capture_output=True, text=True, timeout=30, check=False,
                     )  # fmt: skip
                     engage_at = time.monotonic()
