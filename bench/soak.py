@@ -12,7 +12,9 @@ Prints JSON Lines (DESIGN.md section 7):
   fds_start, fds_end      open file descriptors
   tick_period_ms_p99      99th percentile of the time between control ticks (16 Hz: 62.5 ms)
   latency_ms_p99          pose-to-setpoint latency at the gateway's socket (its histogram)
-  growth_kb               tracemalloc: the largest growth sites between minute 1 and the end (context: site)
+  ticks                   control ticks logged, with the count per supervisor state (context: states)
+  growth_kb               tracemalloc, traced from minute 1: the largest sites still holding memory
+                          allocated since then at the end (context: site)
 Run: python bench/soak.py [--minutes 10]
 """
 
@@ -40,6 +42,7 @@ from gateway.latency import LatencyHistogram
 from stack.demo import PLAIN, on_free_ports
 from stack.launch import started, zenoh_client
 
+LAP = json.dumps({"command": "trajectory", "name": "figure8", "laps": 1, "speed": 1.0})
 SAMPLE_S = 10.0
 WARM_UP_S = 60.0
 
@@ -73,16 +76,21 @@ async def _pilot(endpoint: str, minutes: float, samples: list[tuple[float, float
             now = time.monotonic()
             phase = (latest.get("tick") or {}).get("phase")
             if phase in ("hover", "hold", "hold_step", "hover_end") and now - lap_sent > 5.0:
-                request = {"command": "trajectory", "name": "figure8", "laps": 1, "speed": 1.0}
-                list(session.get("gateway/vehicle1/cmd", payload=json.dumps(request), timeout=2.0))
+                # On a thread: the gateway answers on this very event loop, which must keep running.
+                await asyncio.to_thread(lambda: list(session.get("gateway/vehicle1/cmd", payload=LAP, timeout=2.0)))
                 lap_sent = now
             if now >= next_sample:
                 samples.append((now - start, _rss_mb(), _fds()))
                 next_sample += SAMPLE_S
-                if "baseline" not in marks and now - start >= WARM_UP_S:
-                    marks["baseline"] = tracemalloc.take_snapshot()
+                if "traced" not in marks and now - start >= WARM_UP_S:
+                    # Traced from here on, one frame deep (deeper tracing slows the daemon it measures):
+                    # what is still allocated at the end was allocated during the soak and kept.
+                    tracemalloc.start(1)
+                    marks["traced"] = True
             await asyncio.sleep(0.2)
-        marks["end"] = tracemalloc.take_snapshot()
+        if tracemalloc.is_tracing():
+            marks["end"] = tracemalloc.take_snapshot()
+            tracemalloc.stop()
         os.kill(os.getpid(), 2)  # SIGINT: the daemon lands the vehicle and returns
     finally:
         session.close()
@@ -111,7 +119,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--minutes", type=float, default=10.0, help="how long to fly loops (default 10)")
     args = parser.parse_args(argv)
     setup_logging("WARNING", "text")
-    tracemalloc.start(10)
     context = {"machine": platform.machine(), "cpus": os.cpu_count(), "minutes": args.minutes}
     with tempfile.TemporaryDirectory() as tmp:
         samples, marks = asyncio.run(_soak(Path(tmp), args.minutes))
@@ -130,9 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     _emit("tick_period_ms_p99", float(np.percentile(ticks, 99) * 1e3), "ms", **context, ticks=len(ticks) + 1)
     latency = LatencyHistogram.from_json(report["latency"])
     _emit("latency_ms_p99", latency.percentile_s(99) * 1e3, "ms", **context, setpoints=latency.count)
-    if "baseline" in marks:
-        for stat in marks["end"].compare_to(marks["baseline"], "lineno")[:5]:
-            _emit("growth_kb", stat.size_diff / 1e3, "kB", **context, site=str(stat.traceback[0]))
+    states = {s: [r["state"] for r in rows].count(s) for s in {r["state"] for r in rows}}
+    _emit("ticks", float(len(rows)), "count", **context, states=states)
+    if "end" in marks:
+        for stat in marks["end"].statistics("lineno")[:5]:
+            _emit("growth_kb", stat.size / 1e3, "kB", **context, site=str(stat.traceback[0]))
     return 0
 
 

@@ -212,6 +212,7 @@ async def run(
             if v.flight_log is not None:
                 v.flight_log.close()
                 _write_summary(v)
+                v.flight_log = None  # a pose callback still queued on the loop must not write to it
             for_vehicle(log, v.config.name).info(
                 "stopped in state %s (%s)", v.core.supervisor.state.value, v.core.supervisor.reason
             )
@@ -443,7 +444,8 @@ def _comparable(described: dict[str, Any]) -> dict[str, Any]:
 
 def _write_summary(v: _Flown) -> None:
     """gateway.json beside the flight log, replaced atomically (a reader never sees half of it)."""
-    assert v.flight_log is not None
+    if v.flight_log is None:
+        return
     target = v.flight_log.directory / "gateway.json"
     partial = target.with_suffix(".json.partial")
     partial.write_text(json.dumps(v.summary()))
