@@ -22,17 +22,9 @@ import pytest
 from gateway.io.flight_log import read_flight_log
 from stack.launch import ROOT, free_tcp_port, free_udp_ports, started
 from tests.support.one_vehicle_stack import Recorder, StackConfigs, fly
+from tests.support.waits import wait_for_line
 
 pytestmark = pytest.mark.slow
-
-
-def _wait_for_line(path: Path, text: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
@@ -41,7 +33,7 @@ def test_a_gateway_that_cannot_reach_zenoh_stops_within_a_second(tmp_path: Path,
     config = tmp_path / "gateway.toml"
     config.write_text(f'[mavlink]\nlocal_port = {port}\n[zenoh]\nconnect = ["tcp/127.0.0.1:{free_tcp_port()}"]\n')
     with started(["-m", "gateway", "--config", str(config)], tmp_path / "gateway.log") as gateway:
-        assert _wait_for_line(tmp_path / "gateway.log", "cannot join Zenoh", 20.0)
+        assert wait_for_line(tmp_path / "gateway.log", "cannot join Zenoh", 20.0)
         at = time.monotonic()
         gateway.send_signal(signum)
         code = gateway.wait(timeout=10.0)
@@ -75,13 +67,13 @@ def test_sighup_applies_what_it_may_and_a_second_sigint_stops_at_once(tmp_path: 
         )
         gateway.send_signal(signal.SIGHUP)
         log = c.gateway.parent / "gateway.log"
-        assert _wait_for_line(log, "SIGHUP: applied status_hz 5", 5.0), log.read_text()
+        assert wait_for_line(log, "SIGHUP: applied status_hz 5", 5.0), log.read_text()
         assert "vehicle1's fence [-4.0, -4.0, -2.5]..[4.0, 4.0, 0.0]" in log.read_text()
-        assert _wait_for_line(log, "restart to apply the rest", 1.0)
+        assert wait_for_line(log, "restart to apply the rest", 1.0)
         time.sleep(1.0)
         assert recorder.state() == "tracking" and gateway.poll() is None  # SIGHUP stopped nothing
         gateway.send_signal(signal.SIGINT)  # the first lands ...
-        assert _wait_for_line(log, "SIGINT: landing vehicle1", 2.0)
+        assert wait_for_line(log, "SIGINT: landing vehicle1", 2.0)
         at = time.monotonic()
         gateway.send_signal(signal.SIGINT)  # ... the second exits now
         gateway.wait(timeout=10.0)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
+from tests.support.waits import wait_for_line
 
 pytestmark = pytest.mark.slow
 
@@ -26,19 +27,10 @@ def _config(tmp_path: Path, endpoint: str, metrics_port: int = 0) -> Path:
     return path
 
 
-def _wait_for_line(path: Path, text: str, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text():
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def test_vehicle_sim_waits_for_its_router_then_publishes_truth(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with started(["-m", "vehicle_sim", "--config", str(_config(tmp_path, endpoint))], tmp_path / "sim.log"):
-        assert _wait_for_line(tmp_path / "sim.log", "cannot join Zenoh", 20.0), (tmp_path / "sim.log").read_text()
+        assert wait_for_line(tmp_path / "sim.log", "cannot join Zenoh", 20.0), (tmp_path / "sim.log").read_text()
         assert "Traceback" not in (tmp_path / "sim.log").read_text()
         with started(["-m", "stack.router", "--listen", endpoint], tmp_path / "router.log"):
             session = zenoh_client(endpoint, wait_s=10.0)
@@ -53,7 +45,7 @@ def test_vehicle_sim_waits_for_its_router_then_publishes_truth(tmp_path: Path) -
 def test_vehicle_sim_stops_on_sigterm_while_waiting_for_its_router(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with started(["-m", "vehicle_sim", "--config", str(_config(tmp_path, endpoint))], tmp_path / "sim.log") as sim:
-        assert _wait_for_line(tmp_path / "sim.log", "cannot join Zenoh", 20.0)
+        assert wait_for_line(tmp_path / "sim.log", "cannot join Zenoh", 20.0)
         at = time.monotonic()
         sim.send_signal(signal.SIGTERM)
         assert sim.wait(timeout=10.0) == 0 and time.monotonic() - at < 1.0
