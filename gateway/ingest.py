@@ -8,7 +8,14 @@ Every sample is decoded, checked and converted, or rejected with a counted reaso
   as not tracked in that frame).
 Clocks: with ``shared_clock`` the capture time is on the gateway's monotonic clock (vehicle_sim's
 sim time, host-stamped SDK frames), so age = now - capture. Otherwise the offset is learnt as the
-smallest (arrival - capture) seen over a window, so age excludes the unknown minimum latency.
+smallest (arrival - capture) seen over a window, so age excludes the unknown minimum latency; a
+sample claiming to be more than ``clock_jump_s`` newer than that offset allows is ``future`` and
+teaches the offset nothing, so one future-stamped pose cannot poison it.
+Clock restarts: a capture time more than ``clock_jump_s`` behind the last accepted one (a mocap
+host that restarted its clock), or that far ahead of the learnt offset, is refused; but
+``restart_after`` such samples in a row re-anchor the gate (order and offset learnt afresh,
+counted as ``clock_restart``), so a restarted clock is followed, where before every later pose was
+"reordered" for good.
 """
 
 from __future__ import annotations
@@ -49,6 +56,8 @@ class IngestSettings:
     quaternion_tolerance: float = 1e-3
     default_frame_id: int = 1
     offset_window: int = 400
+    clock_jump_s: float = 0.5
+    restart_after: int = 5
 
 
 class PoseIngest:
@@ -61,6 +70,7 @@ class PoseIngest:
         self._last_capture_ns: int | None = None
         self._cdr_seq = 0
         self._offsets: deque[float] = deque(maxlen=settings.offset_window)
+        self._jumps = 0
 
     def receive(self, data: bytes, encoding: str, now: float) -> Measurement | PoseRejected:
         """Decode and check one sample arriving at ``now``; the rejection is returned, and counted."""
@@ -83,11 +93,19 @@ class PoseIngest:
             raise PoseRejected("non_unit_quaternion", f"seq {wire.seq} quaternion norm {norm:.6f}")
         if not wire.valid:
             raise PoseRejected("untracked", f"seq {wire.seq} is flagged as not tracked")
+        capture_s = wire.capture_time_ns * 1e-9
+        jump = self._clock_jump(wire.capture_time_ns, now - capture_s)
+        if jump is not None:
+            self._jumps += 1
+            if self._jumps < s.restart_after:
+                raise PoseRejected(*jump)
+            self._last_capture_ns, self._jumps = None, 0
+            self._offsets.clear()
+            self.counters["clock_restart"] += 1
         if self._last_capture_ns is not None and wire.capture_time_ns <= self._last_capture_ns:
             raise PoseRejected(
                 "reordered", f"seq {wire.seq} captured at {wire.capture_time_ns} ns, not after {self._last_capture_ns}"
             )
-        capture_s = wire.capture_time_ns * 1e-9
         if s.shared_clock:
             if capture_s > now + s.future_tolerance_s:
                 raise PoseRejected("future", f"seq {wire.seq} captured {capture_s - now:.4f} s in the future")
@@ -104,7 +122,19 @@ class PoseIngest:
         except KeyError:
             raise PoseRejected("malformed", f"seq {wire.seq} has unknown frame id {wire.frame_id}") from None
         self._last_capture_ns = wire.capture_time_ns
+        self._jumps = 0
         return Measurement(wire.seq, capture_s, now, position, q)
+
+    def _clock_jump(self, capture_ns: int, offset_s: float) -> tuple[str, str] | None:
+        """(reason, detail) when the capture time jumped by more than clock_jump_s, else None."""
+        jump_s = self.settings.clock_jump_s
+        if self._last_capture_ns is not None and (self._last_capture_ns - capture_ns) * 1e-9 > jump_s:
+            behind = (self._last_capture_ns - capture_ns) * 1e-9
+            return "reordered", f"captured {behind:.3f} s before the last accepted pose (a clock restart?)"
+        if not self.settings.shared_clock and self._offsets and offset_s < min(self._offsets) - jump_s:
+            ahead = min(self._offsets) - offset_s
+            return "future", f"captured {ahead:.3f} s later than the mocap clock's learnt offset allows"
+        return None
 
     @property
     def clock_offset_s(self) -> float:

@@ -147,3 +147,42 @@ def test_prediction_extrapolates_to_when_the_setpoint_acts() -> None:
     assert ahead is not None and ahead.position_ned_m[0] == pytest.approx(199 / 200 + 0.05, abs=1e-3)
     assert PoseEstimator().predict(0.0) is None
     assert est.update(_measure(0.5, np.zeros(3))).outcome == "outlier"  # older than the filter: refused
+
+
+def test_one_future_stamped_pose_is_refused_and_poisons_nothing() -> None:
+    ingest = _ingest(shared_clock=False)
+    for k in range(10):
+        assert isinstance(
+            ingest.receive(_native(k, 1000.0 + k * 0.005, [0, 0, 0]), NATIVE_ENCODING, 5.0 + k * 0.005 + 0.004),
+            Measurement,
+        )
+    spoofed = ingest.receive(_native(10, 2000.0, [0, 0, 0]), NATIVE_ENCODING, 5.054)  # 1000 s ahead
+    assert isinstance(spoofed, PoseRejected) and spoofed.reason == "future"
+    after = ingest.receive(_native(11, 1000.055, [0, 0, 0]), NATIVE_ENCODING, 5.059)
+    assert isinstance(after, Measurement) and after.age_s == pytest.approx(0.0, abs=1e-6)
+    assert ingest.clock_offset_s == pytest.approx(5.004 - 1000.0)
+
+
+@pytest.mark.parametrize("shared_clock", [True, False])
+def test_a_mocap_clock_that_restarts_is_followed_after_a_few_samples(shared_clock: bool) -> None:
+    ingest = _ingest(shared_clock=shared_clock, stale_after_s=10.0)
+    for k in range(5):
+        assert isinstance(
+            ingest.receive(_native(k, 9.0 + k * 0.005, [0, 0, 0]), NATIVE_ENCODING, 9.001 + k * 0.005), Measurement
+        )
+    outcomes = [
+        ingest.receive(_native(100 + k, 1.0 + k * 0.005, [0, 0, 0]), NATIVE_ENCODING, 9.03 + k * 0.005)
+        for k in range(8)
+    ]
+    assert [isinstance(o, PoseRejected) and o.reason == "reordered" for o in outcomes[:4]] == [True] * 4
+    assert all(isinstance(o, Measurement) for o in outcomes[4:])  # re-anchored on the fifth
+    assert ingest.counters["clock_restart"] == 1
+
+
+def test_a_small_reordering_is_still_refused_however_long_it_lasts() -> None:
+    ingest = _ingest()
+    assert isinstance(ingest.receive(_native(1, 10.0, [0, 0, 0]), NATIVE_ENCODING, 10.001), Measurement)
+    for k in range(10):
+        result = ingest.receive(_native(2 + k, 9.99, [0, 0, 0]), NATIVE_ENCODING, 10.002)
+        assert isinstance(result, PoseRejected) and result.reason == "reordered"
+    assert ingest.counters["clock_restart"] == 0
