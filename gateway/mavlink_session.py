@@ -7,7 +7,9 @@ Theory of operation.
   * Identity: sysid/compid of an onboard computer (default 200/191), never PX4's 1/1 nor QGC's
     255; HEARTBEAT type GCS at 1 Hz (PX4 counts those for its data-link check).
   * The vehicle: the first HEARTBEAT from ``target_sysid`` compid 1 with autopilot PX4 connects
-    (``VehicleConnected``); 3 s without one loses it (``VehicleLost``), as MAVSDK does.
+    (``VehicleConnected``); 3 s without any frame taken from it loses it (``VehicleLost``):
+    MAVSDK's rule, so a lossy link that drops the 1 Hz heartbeats while ~50 other telemetry
+    messages a second still arrive does not lose a healthy vehicle.
   * Commands: COMMAND_LONG with NaN in unused params; the ACK must come from the target and echo
     the command. Without one within 0.5 s the command is sent again, 3 retries (MAVSDK's timing);
     IN_PROGRESS extends the wait to 3 s. ``CommandAcked`` / ``CommandFailed`` report the outcome.
@@ -61,7 +63,7 @@ class VehicleConnected:
 
 @dataclass(frozen=True, slots=True)
 class VehicleLost:
-    """No heartbeat for VEHICLE_TIMEOUT_S."""
+    """No frame from the vehicle for VEHICLE_TIMEOUT_S."""
 
     silent_s: float
 
@@ -186,6 +188,8 @@ class MavlinkSession:
         self.counters: Counter[str] = Counter()
         self.connected = False
         self.last_heartbeat_s = -math.inf
+        self.last_heard_s = -math.inf
+        """When a frame was last taken from the vehicle (any message): what liveness is judged on."""
         self.mode: tuple[int, int] | None = None
         self.armed = False
         self.system_status = 0
@@ -214,6 +218,7 @@ class MavlinkSession:
                 self.counters[f"signing_rejected:{rejection.value}"] += 1
             else:
                 taken = True
+                self.last_heard_s = now
                 handler = getattr(self, f"_on_{message.get_type().lower()}", None)
                 if handler is not None:
                     handler(message, now)
@@ -267,7 +272,7 @@ class MavlinkSession:
         if self._queue and self._frame_period_s > 0:
             due.append(self._next_frame_s)
         if self.connected:
-            due.append(self.last_heartbeat_s + VEHICLE_TIMEOUT_S)
+            due.append(self.last_heard_s + VEHICLE_TIMEOUT_S)
         return min(due)
 
     def handle_timer(self, now: float) -> None:
@@ -287,9 +292,9 @@ class MavlinkSession:
                 self.counters["commands_failed"] += 1
             else:
                 self._transmit(pending, now)
-        if self.connected and now - self.last_heartbeat_s >= VEHICLE_TIMEOUT_S:
+        if self.connected and now - self.last_heard_s >= VEHICLE_TIMEOUT_S:
             self.connected = False
-            self._events.append(VehicleLost(now - self.last_heartbeat_s))
+            self._events.append(VehicleLost(now - self.last_heard_s))
 
     # -- requests -------------------------------------------------------------------------------
 

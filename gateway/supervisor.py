@@ -287,8 +287,12 @@ class Supervisor:
             not o.vehicle_armed or (o.vehicle_on_ground and o.mission_phase == "touchdown")
         ):
             self._go(State.LANDED, now, "on the ground")
-        elif not o.vehicle_armed or not o.vehicle_offboard or not o.vehicle_connected:
-            self._go(State.STOPPED, now, "the vehicle left OFFBOARD or disarmed: its own failsafe flies it")
+        elif not o.vehicle_connected:
+            self._go(State.STOPPED, now, "the vehicle fell silent: its own failsafe flies it")
+        elif not o.vehicle_armed:
+            self._go(State.STOPPED, now, "the vehicle disarmed")
+        elif not o.vehicle_offboard:
+            self._go(State.STOPPED, now, "the vehicle left OFFBOARD (its failsafe or a pilot): not fought")
         elif o.mocap_age_s > self.settings.descend_after_s:
             self._go(State.DESCENDING, now, f"mocap stale for {o.mocap_age_s:.2f} s")
         elif self.state is State.LANDING:

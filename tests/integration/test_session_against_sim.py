@@ -35,6 +35,7 @@ class Loop:
         self.t = 0.0
         self.thrust: float | None = None
         self.deliver_to_gateway = True
+        self.drop_heartbeats = False
         self.events: list[Event] = []
 
     def run(self, seconds: float) -> None:
@@ -49,7 +50,8 @@ class Loop:
             for data in self.session.datagrams_to_send(self.t):
                 self.sim.receive_datagram(0, OFFBOARD_LINK, data, GATEWAY_ADDR, self.t)
             for _, link, data, _ in self.sim.datagrams_to_send(self.t):
-                if link == OFFBOARD_LINK and self.deliver_to_gateway:
+                heartbeat = data[0] == 0xFD and data[7:10] == b"\x00\x00\x00"  # MAVLink 2, message id 0
+                if link == OFFBOARD_LINK and self.deliver_to_gateway and not (self.drop_heartbeats and heartbeat):
                     self.session.receive_datagram(data, self.t)
             while (event := self.session.next_event()) is not None:
                 self.events.append(event)
@@ -103,7 +105,16 @@ def test_a_silent_vehicle_is_detected_after_three_seconds() -> None:
     lost = [e for e in loop.events if isinstance(e, VehicleLost)]
     assert len(lost) == 1 and not loop.session.connected
     assert 3.0 <= lost[0].silent_s <= 3.01  # reported on the first tick after the timeout
-    assert quiet_from - 1.0 <= loop.session.last_heartbeat_s <= quiet_from
+    assert quiet_from - 0.05 <= loop.session.last_heard_s <= quiet_from
+
+
+def test_a_vehicle_whose_heartbeats_are_lost_but_whose_telemetry_arrives_stays_connected() -> None:
+    loop = Loop()
+    loop.run(1.5)
+    loop.drop_heartbeats = True  # the radio loses every HEARTBEAT; attitude, status etc. still arrive
+    loop.run(6.0)
+    assert loop.session.connected and not loop.of(VehicleLost)
+    assert loop.t - loop.session.last_heartbeat_s > 5.0
 
 
 def test_garbage_and_other_systems_are_counted_not_raised() -> None:
