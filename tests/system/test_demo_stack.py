@@ -7,16 +7,17 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from stack.launch import ROOT
 
 
-@pytest.mark.slow
-def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
+def _fly_demo(tmp_path: Path, *flags: str) -> dict[str, Any]:
+    """python -m stack.demo on free ports (and ``flags``); its summary.json, once it exited 0."""
     result = subprocess.run(
-        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path), "--free-ports"],
+        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path), "--free-ports", *flags],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -24,8 +25,14 @@ def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
         check=False,
     )
     assert result.returncode == 0, result.stdout + result.stderr
-    summary = json.loads((tmp_path / "latest" / "summary.json").read_text())
+    summary: dict[str, Any] = json.loads((tmp_path / "latest" / "summary.json").read_text())
     assert summary["mission_completed"] is True
+    return summary
+
+
+@pytest.mark.slow
+def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
+    summary = _fly_demo(tmp_path)
     phases = summary["phases"]
     assert {"takeoff", "hover", "step", "figure8", "land"} <= set(phases)
     for row in phases.values():
@@ -40,17 +47,7 @@ def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_the_secure_demo_flies_with_every_protection_on(tmp_path: Path) -> None:
-    result = subprocess.run(
-        [sys.executable, "-m", "stack.demo", "--runs", str(tmp_path), "--free-ports", "--secure"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=False,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
-    summary = json.loads((tmp_path / "latest" / "summary.json").read_text())
-    assert summary["mission_completed"] is True
+    summary = _fly_demo(tmp_path, "--secure")
     assert summary["protections"] == {
         "mavlink_signing_gateway": True,
         "mavlink_signing_vehicle": True,
