@@ -41,6 +41,7 @@ from gateway.mavlink_session import (
     MavlinkSession,
     ModeChanged,
     ModeConfirmed,
+    VehicleRestarted,
 )
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
@@ -149,6 +150,7 @@ class GatewayCore:
         self._last_pose: Measurement | None = None
         self._mode_confirmed = False
         self._arm_refused = False
+        self._vehicle_restarted = False
         self._reference: Reference | None = None
         self._mission: Mission | None = None
         self._state = State.DISCONNECTED
@@ -268,6 +270,9 @@ class GatewayCore:
                 self._mode_confirmed = False
             elif isinstance(event, CommandAcked) and event.command == 400 and event.result != 0:
                 self._arm_refused = True
+            elif isinstance(event, VehicleRestarted):
+                self._vehicle_restarted = True
+                self._mode_confirmed = False
             elif isinstance(event, ArmedChanged):
                 self.counters["armed" if event.armed else "disarmed"] += 1
 
@@ -291,6 +296,7 @@ class GatewayCore:
             estimate_ok=self.estimator.initialised and self.estimator.position_std_m < s.max_position_std_m,
             inside_geofence=inside,
             mission_phase=phase,
+            vehicle_restarted=self._vehicle_restarted,
         )
 
     def _tick(self, now: float) -> None:
@@ -300,7 +306,7 @@ class GatewayCore:
         try:
             decision = self.supervisor.step(self._observation(now))
             self._answer(decision)
-            self._arm_refused = False
+            self._arm_refused = self._vehicle_restarted = False
             self._on_transition(decision, now)
             if any(v.command == "track" and v.accepted for v in decision.verdicts) and self._pending is not None:
                 self._mission = self._reference = self._pending

@@ -25,6 +25,12 @@ Theory of operation.
     is no exception: mode and armed come only from signed heartbeats. Unsigned frames are taken
     only for the ids in ``unsigned_allowed`` (default RADIO_STATUS). Every refusal is counted by
     reason (``signing_rejected:<reason>``).
+  * Restarts: a ``time_boot_ms`` from the vehicle more than RESTART_BACKSTEP_MS below the highest
+    seen means its autopilot booted again (``VehicleRestarted``), noticed with its first attitude
+    message, well before any silence timeout: a restarted vehicle is disarmed on the ground.
+  * Hostile traffic is cheap: a datagram is first split into frames by their headers alone
+    (mhg_common.mavlink_frames); one that is not whole MAVLink frames is refused unparsed
+    (``bad_datagrams``), other systems' frames are counted and never decoded (``other_systems``).
   * ``receive_datagram`` says whether the datagram carried a frame it took from the target system
     (signed, when signing is on): only such a datagram may teach the caller the vehicle's address.
   * What it never does: raise on bad bytes (counted), act on frames from other systems.
@@ -40,6 +46,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from mhg_common.mavlink_frames import split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -47,6 +54,10 @@ VEHICLE_TIMEOUT_S = 3.0
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 IN_PROGRESS_TIMEOUT_S = 3.0
+RESTART_BACKSTEP_MS = 1000
+"""A boot clock this far behind its highest value is a reboot: reordering never reaches 1 s."""
+BOOT_MS_WRAP_GUARD = 1 << 31
+"""A backstep beyond half of uint32 is time_boot_ms wrapping after 49.7 days, not a reboot."""
 FORCE_MAGIC = 21196
 OFFBOARD = (6, 0)
 HOLD = (4, 3)
@@ -66,6 +77,14 @@ class VehicleLost:
     """No frame from the vehicle for VEHICLE_TIMEOUT_S."""
 
     silent_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleRestarted:
+    """The vehicle's boot clock went back: its autopilot restarted (it is on the ground, disarmed)."""
+
+    previous_boot_ms: int
+    boot_ms: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +137,7 @@ class StatusText:
 Event = (
     VehicleConnected
     | VehicleLost
+    | VehicleRestarted
     | ModeChanged
     | ModeConfirmed
     | ArmedChanged
@@ -196,6 +216,7 @@ class MavlinkSession:
         self.landed_state = 0
         self.q_wxyz: tuple[float, float, float, float] | None = None
         self.attitude_time_s = -math.inf
+        self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
 
     # -- sans-IO surface ------------------------------------------------------------------------
@@ -203,8 +224,17 @@ class MavlinkSession:
     def receive_datagram(self, data: bytes, now: float) -> bool:
         """Parse one datagram from the vehicle's port; True if it carried a frame taken from the
         target system (signed and fresh, when signing is on)."""
+        frames = split_frames(data)
+        if frames is None:
+            self.counters["bad_datagrams"] += 1
+            return False
+        ours = [f for f in frames if f.sysid == self.target_sysid]
+        if len(ours) < len(frames):
+            self.counters["other_systems"] += len(frames) - len(ours)
+        if not ours:
+            return False
         try:
-            messages = self._decoder.parse_buffer(data) or []
+            messages = self._decoder.parse_buffer(b"".join(data[f.start : f.end] for f in ours)) or []
         except mav.MAVError:
             self.counters["bad_frames"] += 1
             return False
@@ -219,10 +249,22 @@ class MavlinkSession:
             else:
                 taken = True
                 self.last_heard_s = now
+                boot_ms = getattr(message, "time_boot_ms", None)
+                if boot_ms is not None:
+                    self._note_boot_ms(int(boot_ms))
                 handler = getattr(self, f"_on_{message.get_type().lower()}", None)
                 if handler is not None:
                     handler(message, now)
         return taken
+
+    def _note_boot_ms(self, boot_ms: int) -> None:
+        backstep = self._boot_ms_high - boot_ms
+        if RESTART_BACKSTEP_MS < backstep < BOOT_MS_WRAP_GUARD:
+            self._events.append(VehicleRestarted(self._boot_ms_high, boot_ms))
+            self.counters["vehicle_restarts"] += 1
+            self._boot_ms_high = boot_ms
+        elif boot_ms > self._boot_ms_high or backstep >= BOOT_MS_WRAP_GUARD:
+            self._boot_ms_high = boot_ms
 
     def _signing_rejection(self, message: Any) -> Rejection | None:
         if self._signing is None:

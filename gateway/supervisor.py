@@ -13,7 +13,9 @@ Theory of operation (docs/gateway.md draws it):
   TRACKING/HOLD/TAKEOFF --land, the mission's 'land' phase, geofence, divergence--> LANDING
   LANDING      --on the ground or disarmed--> LANDED  (arm / start fly it again, as from CONNECTED)
   any flying state --mocap stale > descend_after_s--> DESCENDING (level, below-hover thrust)
-  any armed state  --vehicle leaves OFFBOARD (its failsafe or a pilot)--> STOPPED
+  any armed state  --vehicle leaves OFFBOARD (its failsafe or a pilot), falls silent, or
+                 restarts (its boot clock went back)--> STOPPED  (DESCENDING included: nothing
+                 is streamed to a vehicle that is gone; a restarted one flies again on 'start')
   any state        --estop--> STOPPED (kill); --internal fault--> STOPPED (stream stops)
   ENGAGING     --land--> LANDING (a shutdown lands a vehicle it was taking over)
   CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway)-->
@@ -93,6 +95,12 @@ class Observation:
     estimate_ok: bool
     inside_geofence: bool
     mission_phase: str
+    vehicle_restarted: bool = False
+    """The session saw the vehicle's boot clock go back since the last tick."""
+
+
+ACTIVE = (State.ARMING, State.ARMED, *IN_AIR)
+"""States that command the vehicle: a vehicle restart ends every one of them."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +201,8 @@ class Supervisor:
                 self.state, Output.NOTHING, request_kill=o.vehicle_armed, reason=self.reason, verdicts=verdicts
             )
         self._answers = {}
+        if o.vehicle_restarted and self.state in ACTIVE:
+            self._go(State.STOPPED, o.now, "the vehicle restarted (its boot clock went back): on the ground")
         decision = self._advance(o, commands)
         verdicts = tuple(
             Verdict(c, *self._answers.get(c, (False, f"{c} refused: not possible in state {decision.state.value}")))
@@ -248,8 +258,8 @@ class Supervisor:
             self._arming(o)
         elif self.state in FLYING:
             self._flying(o, commands)
-        elif self.state is State.DESCENDING and (o.vehicle_on_ground or not o.vehicle_armed):
-            self._go(State.LANDED, now, "descended without mocap")
+        elif self.state is State.DESCENDING:
+            self._descending(o)
         request_offboard = request_arm = False
         if (
             self.state is State.ENGAGING
@@ -280,6 +290,14 @@ class Supervisor:
             self._go(State.CONNECTED, now, "arming timed out")
         elif not o.vehicle_connected:
             self._go(State.DISCONNECTED, now, "vehicle silent")
+
+    def _descending(self, o: Observation) -> None:
+        if o.vehicle_on_ground or not o.vehicle_armed:
+            self._go(State.LANDED, o.now, "descended without mocap")
+        elif not o.vehicle_connected:
+            self._go(State.STOPPED, o.now, "the vehicle fell silent while descending: its own failsafe flies it")
+        elif not o.vehicle_offboard:
+            self._go(State.STOPPED, o.now, "the vehicle left OFFBOARD while descending: not fought")
 
     def _flying(self, o: Observation, commands: list[str]) -> None:
         now = o.now

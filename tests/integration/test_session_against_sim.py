@@ -17,6 +17,7 @@ from gateway.mavlink_session import (
     StatusText,
     VehicleConnected,
     VehicleLost,
+    VehicleRestarted,
 )
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
@@ -124,8 +125,33 @@ def test_garbage_and_other_systems_are_counted_not_raised() -> None:
     other.handle_timer(0.0)
     for data in other.datagrams_to_send():
         session.receive_datagram(data, 0.0)
-    assert session.counters["bad_frames"] >= 1 and session.counters["other_systems"] == 1
+    assert session.counters["bad_datagrams"] == 1 and session.counters["other_systems"] == 1
     assert session.next_event() is None
+
+
+def test_a_frame_with_a_bad_crc_from_the_vehicle_is_counted_not_taken() -> None:
+    session = MavlinkSession(1, 0.0)
+    vehicle = MavlinkSession(200, 0.0, own_sysid=1, own_compid=1)
+    vehicle.handle_timer(0.0)
+    (frame,) = vehicle.datagrams_to_send()
+    assert not session.receive_datagram(frame[:-1] + bytes([frame[-1] ^ 0xFF]), 0.0)
+    assert session.counters["bad_frames"] == 1 and session.last_heard_s == -float("inf")
+
+
+def test_a_boot_clock_that_goes_back_reports_a_restart_once() -> None:
+    session = MavlinkSession(1, 0.0)
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def attitude(boot_ms: int) -> bytes:
+        return bytes(codec.attitude_quaternion_encode(boot_ms, 1, 0, 0, 0, 0, 0, 0, [0.0] * 4).pack(codec))
+
+    for boot_ms in (40_000, 40_100, 39_900, 40_200):  # a reordered frame is no restart
+        session.receive_datagram(attitude(boot_ms), 0.0)
+    assert session.next_event() is None
+    session.receive_datagram(attitude(300), 1.0)
+    session.receive_datagram(attitude(400), 1.1)
+    assert session.next_event() == VehicleRestarted(40_200, 300) and session.next_event() is None
+    assert session.counters["vehicle_restarts"] == 1
 
 
 def test_a_signed_session_flies_a_signed_vehicle() -> None:

@@ -19,7 +19,7 @@ import pytest
 from stack.launch import ROOT
 
 pytestmark = pytest.mark.slow
-ENTRY_POINTS = ("mhg-gateway", "mhg-cli", "mhg-vehicle-sim", "mhg-mocap", "mhg-router")
+ENTRY_POINTS = ("mhg-gateway", "mhg-cli", "mhg-vehicle-sim", "mhg-mocap", "mhg-router", "mhg-netfault")
 
 
 def _run(venv: Path, *args: str) -> subprocess.CompletedProcess[str]:

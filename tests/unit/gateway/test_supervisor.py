@@ -138,6 +138,36 @@ def test_short_mocap_gaps_are_flown_through_and_long_ones_descend_level() -> Non
     assert sup.step(_airborne(3.5, mocap_age_s=1.5, vehicle_on_ground=True)).state is State.LANDED
 
 
+@pytest.mark.parametrize(
+    ("changes", "why"),
+    [({"vehicle_connected": False}, "fell silent"), ({"vehicle_offboard": False}, "left OFFBOARD")],
+)
+def test_a_descent_streams_nothing_to_a_vehicle_that_is_gone(changes: dict[str, object], why: str) -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0))
+    assert sup.step(_airborne(2.8, mocap_age_s=0.8)).state is State.DESCENDING
+    gone = sup.step(_airborne(3.0, mocap_age_s=1.0, **changes))
+    assert gone.state is State.STOPPED and gone.output is Output.NOTHING and why in gone.reason
+
+
+@pytest.mark.parametrize("descending", [False, True])
+def test_a_vehicle_restart_stops_the_stream_and_start_flies_it_again(descending: bool) -> None:
+    sup = _flying()
+    sup.step(_airborne(2.0, mocap_age_s=0.8 if descending else 0.005))
+    restarted = sup.step(_obs(2.5, vehicle_restarted=True))  # the new autopilot: disarmed on the ground
+    assert restarted.state is State.STOPPED and restarted.output is Output.NOTHING
+    assert "restarted" in restarted.reason
+    assert sup.step(_obs(2.6)).state is State.STOPPED  # nothing happens without a command
+    sup.command("start")
+    assert sup.step(_obs(2.7)).state is State.ARMING
+
+
+def test_a_restart_seen_on_the_ground_changes_nothing() -> None:
+    sup = Supervisor()
+    sup.step(_obs(0.0))
+    assert sup.step(_obs(0.1, vehicle_restarted=True)).state is State.CONNECTED
+
+
 def test_a_vehicle_that_leaves_offboard_is_not_fought() -> None:
     sup = _flying()
     sup.step(_airborne(2.0))
