@@ -102,6 +102,9 @@ class _Flown:
     latency_sum_s: float = 0.0
     replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
     started: bool = False
+    autostart_ticket: int | None = None
+    autostart_after_s: float = 0.0
+    """A refused autostart (mocap not fresh yet at that tick) is asked again from this time on."""
     status: Any = None
     token: Any = None
 
@@ -109,6 +112,10 @@ class _Flown:
         """Answer decided commands, stream tick records, send what the core queued (a setpoint's
         latency is measured as it leaves the socket)."""
         while (reply := self.core.next_reply()) is not None:
+            if reply[0] == self.autostart_ticket and "refused" in reply[1]:
+                why = reply[1]["reason"]
+                log.warning("autostart: %s; asking again in 1 s", why, extra={"vehicle": self.config.name})
+                self.started, self.autostart_ticket, self.autostart_after_s = False, None, now + 1.0
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
@@ -285,8 +292,8 @@ async def _fly(
                     v.core.handle_timer(now)
                 v.flush(loop.time())
                 startable = config.autostart and not v.started and life.shutdown_s is None
-                if startable and v.core.supervisor.state is State.CONNECTED:
-                    v.core.command("start", None, now)
+                if startable and v.core.supervisor.state is State.CONNECTED and now >= v.autostart_after_s:
+                    v.autostart_ticket = v.core.command("start", None, now)
                     v.started = True
             if now >= next_status:
                 for v in flown:
