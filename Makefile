@@ -4,7 +4,7 @@
 # Test tiers (budgets on a clean clone of two cores):
 #   make test-fast   unit, contract, integration without the slow flights: the inner loop (~1 min)
 #   make test        lint, types, and every test but the fault tier (<= 15 min)
-#   make faults      tests/faults: faults injected into real processes mid-flight (<= 30 min)
+#   make faults      tests/faults: the fault matrix on real processes, heavy fuzzing (<= 30 min)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -68,7 +68,10 @@ bench: $(STAMP)
 	$(PY) bench/tracking.py > runs/bench/tracking.jsonl
 	$(PY) bench/latency.py > runs/bench/latency.jsonl
 	$(PY) bench/scale.py > runs/bench/scale.jsonl
-	$(PY) bench/render_performance.py runs/bench/*.jsonl > docs/performance.md
+	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
+	    runs/bench/tracking.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl > docs/performance.md
+	$(PY) bench/faults.py > runs/bench/faults.jsonl
+	$(PY) bench/render_reliability.py runs/bench/faults.jsonl > docs/reliability.md
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .mypy_cache .ruff_cache

@@ -182,10 +182,14 @@ def encode_cdr(sample: PoseSample, frame_id: str | None = None) -> bytes:
     """PoseStamped in CDR (with its 4-byte encapsulation header), as rosbags serialises it.
 
     header.stamp carries the capture time; frame_id defaults to the frame's label. PoseStamped
-    has no sequence, validity or quality: only valid samples should be sent in this form.
+    has no sequence, validity or quality: only valid samples should be sent in this form. A
+    capture time outside ROS Time's int32 seconds (before 1901 or after 2038 on a Unix clock)
+    raises ValueError instead of a struct error from the serialiser.
     """
     t = _TYPESTORE.types
     sec, nanosec = divmod(sample.capture_time_ns, 1_000_000_000)
+    if not -(2**31) <= sec < 2**31:
+        raise ValueError(f"capture time {sample.capture_time_ns} ns is outside ROS Time's int32 seconds")
     msg = t[POSE_STAMPED](
         header=t["std_msgs/msg/Header"](
             stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),

@@ -2,7 +2,7 @@
 
 Each ``Case`` runs on a fresh ``FaultRun`` (stack/fault_run.py): the stack with the netfault
 proxy between vehicle and gateway, the paper's mission once. Link impairments through the proxy
-are on from the start (``uplink``/``downlink``, both ways unless said); every other fault is
+are on from the start (``impairment``, both ways); every other fault is
 injected by ``act`` 3 s into the figure-8. ``judge(figures)`` returns the broken target, or None.
 Targets (issue 12): figure-8 RMS <= 2 cm at 20% loss + 30 ms and <= 3 cm at 40% + 50 ms; at 60%
 it completes or lands with a reason; a 0.5 s blackout and a flood change no state (and a flood
@@ -40,14 +40,10 @@ class Case:
     target: str
     judge: Callable[[Figures], str | None]
     act: Callable[[FaultRun], None] | None = None
-    uplink: dict[str, float] = field(default_factory=dict)
-    downlink: dict[str, float] = field(default_factory=dict)
+    impairment: dict[str, float] = field(default_factory=dict)
+    """What the proxy does from the start, both ways (netfault.impairment.Impairment keys)."""
     gateway_extra: str = ""
     quick: bool = False
-
-
-def _both(**impairment: float) -> dict[str, dict[str, float]]:
-    return {"uplink": dict(impairment), "downlink": dict(impairment)}
 
 
 # -- judges -------------------------------------------------------------------------------------
@@ -267,21 +263,21 @@ CASES: tuple[Case, ...] = (
     Case("baseline", "none (the proxy passes everything)", "completes, figure-8 <= 2 cm",
          _completes_within(0.02), quick=True),
     Case("loss_10", "10% i.i.d. loss both ways + 10 ms", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), **_both(loss=0.1, delay_s=0.01)),
+         _completes_within(0.02), impairment=dict(loss=0.1, delay_s=0.01)),
     Case("loss_20_30ms", "20% i.i.d. loss both ways + 30 ms", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), quick=True, **_both(loss=0.2, delay_s=0.03)),
+         _completes_within(0.02), quick=True, impairment=dict(loss=0.2, delay_s=0.03)),
     Case("loss_40_50ms", "40% i.i.d. loss both ways + 50 ms", "completes, figure-8 <= 3 cm",
-         _completes_within(0.03), **_both(loss=0.4, delay_s=0.05)),
+         _completes_within(0.03), impairment=dict(loss=0.4, delay_s=0.05)),
     Case("loss_60_50ms", "60% i.i.d. loss both ways + 50 ms", "completes, or lands with the reason",
-         _completes_or_lands, **_both(loss=0.6, delay_s=0.05)),
+         _completes_or_lands, impairment=dict(loss=0.6, delay_s=0.05)),
     Case("bursts", "Gilbert-Elliott bursts both ways (mean 4 datagrams, ~8% bad)", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), **_both(burst_enter=0.02, burst_leave=0.25, burst_loss=0.9, loss=0.01)),
+         _completes_within(0.02), impairment=dict(burst_enter=0.02, burst_leave=0.25, burst_loss=0.9, loss=0.01)),
     Case("latency_100ms", "100 ms + 30 ms jitter both ways", "completes, or lands with the reason",
-         _completes_or_lands, **_both(delay_s=0.1, jitter_s=0.03)),
+         _completes_or_lands, impairment=dict(delay_s=0.1, jitter_s=0.03)),
     Case("reorder", "20% reordered by 30 ms both ways", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), **_both(reorder=0.2, reorder_extra_s=0.03, delay_s=0.005)),
+         _completes_within(0.02), impairment=dict(reorder=0.2, reorder_extra_s=0.03, delay_s=0.005)),
     Case("duplicate", "20% duplicated both ways", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), **_both(duplicate=0.2)),
+         _completes_within(0.02), impairment=dict(duplicate=0.2)),
     Case("blackout_0_5s", "0.5 s blackout both ways", "no state change, figure-8 <= 2 cm",
          _no_state_change(0.02), _proxy_blackout(0.5), quick=True),
     Case("blackout_3s", "3 s blackout both ways", "let go, taken back only on command, from a hold",
@@ -315,7 +311,7 @@ CASES: tuple[Case, ...] = (
 
 def run_case(case: Case, run_dir: Path, seed: int = 1) -> tuple[Figures, str | None]:
     """Fly ``case`` once; its figures and the broken target (None: passed)."""
-    run = FaultRun(run_dir, case.uplink, case.downlink, case.gateway_extra, seed=seed)
+    run = FaultRun(run_dir, case.impairment, case.impairment, case.gateway_extra, seed=seed)
     error: str | None = None
     with run:
         try:

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from mhg_common.mavlink_frames import split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray
 from vehicle_sim.modes import FALLBACK_CHAIN, Mode, mode_from_numbers
@@ -264,8 +265,13 @@ class Px4Endpoint:
     # -- input ----------------------------------------------------------------------------------
 
     def receive_datagram(self, link_index: int, data: bytes, addr: Address, now: float) -> None:
-        """Parse one UDP datagram from ``addr`` on a link; anything malformed is counted and dropped."""
+        """Parse one UDP datagram from ``addr`` on a link; anything malformed is counted and dropped.
+        A datagram that is not whole MAVLink frames (mhg_common.mavlink_frames) is refused before
+        the robust parser scans it byte by byte, and cannot become the link's partner."""
         link = self.links[link_index]
+        if split_frames(data) is None:
+            self.counters["bad_datagrams"] += 1
+            return
         if link.partner is None:
             link.partner = addr
             self.counters["partner_set"] += 1

@@ -43,6 +43,7 @@ from typing import Any, cast
 import numpy as np
 import zenoh
 
+from gateway.autostart import Autostart
 from gateway.commands import SafetySettings, parse_command
 from gateway.config import ConfigError, GatewayProcessConfig, VehicleConfig, describe, load_gateway_config
 from gateway.core import GatewayCore
@@ -101,10 +102,7 @@ class _Flown:
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
     latency_sum_s: float = 0.0
     replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
-    started: bool = False
-    autostart_ticket: int | None = None
-    autostart_after_s: float = 0.0
-    """A refused autostart (mocap not fresh yet at that tick) is asked again from this time on."""
+    autostart: Autostart = field(default_factory=Autostart)
     status: Any = None
     token: Any = None
 
@@ -112,10 +110,8 @@ class _Flown:
         """Answer decided commands, stream tick records, send what the core queued (a setpoint's
         latency is measured as it leaves the socket)."""
         while (reply := self.core.next_reply()) is not None:
-            if reply[0] == self.autostart_ticket and "refused" in reply[1]:
-                why = reply[1]["reason"]
-                log.warning("autostart: %s; asking again in 1 s", why, extra={"vehicle": self.config.name})
-                self.started, self.autostart_ticket, self.autostart_after_s = False, None, now + 1.0
+            if (why := self.autostart.replied(reply[0], reply[1], now)) is not None:
+                log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": self.config.name})
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
@@ -291,10 +287,12 @@ async def _fly(
                 if now >= v.core.get_timer():
                     v.core.handle_timer(now)
                 v.flush(loop.time())
-                startable = config.autostart and not v.started and life.shutdown_s is None
-                if startable and v.core.supervisor.state is State.CONNECTED and now >= v.autostart_after_s:
-                    v.autostart_ticket = v.core.command("start", None, now)
-                    v.started = True
+                if config.autostart and life.shutdown_s is None:
+                    state = v.core.supervisor.state
+                    if (why := v.autostart.observe(state, now)) is not None:
+                        log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": v.config.name})
+                    if v.autostart.due(state, now):
+                        v.autostart.issued(v.core.command("start", None, now))
             if now >= next_status:
                 for v in flown:
                     v.status.put(json.dumps(v.core.status()))
