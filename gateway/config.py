@@ -439,7 +439,7 @@ def _vehicle(
                 default_frame_id=frames[default_frame],
             ),
             alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), origin),
-            link_latency_s=_typed(file, ml, "mavlink", "link_latency_s", float, 0.02),
+            link_latency_s=_link_latency(file, ml),
             uplink_rate_hz=uplink_rate,
             safety=fence,
             mission_altitude_m=altitude,
@@ -552,6 +552,16 @@ def _message_ids(file: str, table: Mapping[str, object], name: str, default: lis
             raise ConfigError(file, f"mavlink.{name}", f"{entry!r} is not a MAVLink message name (e.g. RADIO_STATUS)")
         ids.add(msg_id)
     return frozenset(ids)
+
+
+def _link_latency(file: str, table: Mapping[str, object]) -> float | None:
+    """``[mavlink] link_latency_s``: seconds in [0, 0.25], or "auto" (the default: TIMESYNC-measured)."""
+    value = table.get("link_latency_s", "auto")
+    if value == "auto":
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 0.25:
+        raise ConfigError(file, "mavlink.link_latency_s", f'must be seconds in [0, 0.25] or "auto", got {value!r}')
+    return float(value)
 
 
 def load_gateway_config(path: Path) -> GatewayProcessConfig:

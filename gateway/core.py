@@ -30,7 +30,13 @@ from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import Tuning
 from gateway.control.vehicle import VehicleParams
-from gateway.estimator import EstimatorSettings, PoseEstimator
+from gateway.estimator import (
+    COMMAND_HISTORY,
+    MAX_MODEL_EXTRAPOLATION_S,
+    EstimatorSettings,
+    PoseEstimator,
+    held_segments,
+)
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.mavlink_session import (
@@ -48,6 +54,10 @@ from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Sup
 
 ON_GROUND = 1
 GROUND_TOLERANCE_M = 0.05
+FALLBACK_LATENCY_S = 0.02
+"""The look-ahead's latency until the first TIMESYNC round trip is measured."""
+MAX_MEASURED_LATENCY_S = 0.25
+"""A measured latency is used up to this: beyond it the link is no control link."""
 """How far below the fence's floor (the ground, NED z = 0) a measured position may be: a vehicle
 standing on the floor reads a few mm either side of it."""
 RECORD_BUFFER = 1024
@@ -68,7 +78,8 @@ class GatewaySettings:
     alignment: MocapAlignment = field(default_factory=MocapAlignment)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
-    link_latency_s: float = 0.02
+    link_latency_s: float | None = None
+    """For the look-ahead; None: measured by TIMESYNC (``FALLBACK_LATENCY_S`` until the first)."""
     uplink_rate_hz: float = 0.0  # a radio's frame budget (the paper's 16 Hz); 0: unlimited
     safety: SafetySettings = field(default_factory=SafetySettings)
     max_position_std_m: float = 0.05
@@ -151,6 +162,8 @@ class GatewayCore:
         self._mode_confirmed = False
         self._arm_refused = False
         self._vehicle_restarted = False
+        self._rate_history: deque[tuple[float, FloatArray]] = deque(maxlen=COMMAND_HISTORY)
+        self._repeat: tuple[float, tuple[float, float, float], float] | None = None
         self._reference: Reference | None = None
         self._mission: Mission | None = None
         self._state = State.DISCONNECTED
@@ -249,14 +262,20 @@ class GatewayCore:
         return self.session.datagrams_to_send(now)
 
     def get_timer(self) -> float:
-        """The next tick (late by a few ms if poses stopped) or a session deadline."""
-        return min(self.session.get_timer(), self._next_tick_s + 0.25 * self._period)
+        """The next tick (late by a few ms if poses stopped), a setpoint's repeat or a session deadline."""
+        due = min(self.session.get_timer(), self._next_tick_s + 0.25 * self._period)
+        return due if self._repeat is None else min(due, self._repeat[0])
 
     def handle_timer(self, now: float) -> None:
-        """Run the session's timers and a tick that no pose triggered."""
+        """Run the session's timers, a setpoint's repeat and a tick that no pose triggered."""
         if now >= self.session.get_timer():
             self.session.handle_timer(now)
             self._drain_session_events()
+        if self._repeat is not None and now >= self._repeat[0]:
+            _, rates, thrust = self._repeat
+            self._repeat = None
+            self.session.send_rates(rates, thrust, now)
+            self.counters["setpoints_repeated"] += 1
         if now >= self._next_tick_s + 0.25 * self._period:
             self._tick(now)
 
@@ -316,6 +335,7 @@ class GatewayCore:
             self._act(decision, now)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
             self.counters["internal_faults"] += 1
+            self._repeat = None
             self.supervisor.fault(now, repr(err))
             self._state = self.supervisor.state
 
@@ -361,6 +381,7 @@ class GatewayCore:
                 self._replies.append((ticket, {"refused": asked, "reason": verdict.reason}))
 
     def _act(self, decision: Decision, now: float) -> None:
+        self._repeat = None  # a repeat belongs to its own tick only: never after a kill, a stop, a fault
         if decision.request_offboard:
             self._mode_confirmed = False  # confirmed anew, by a heartbeat after this request
             self.session.request_mode(*OFFBOARD, now)
@@ -368,14 +389,17 @@ class GatewayCore:
             self.session.arm(now)
         if decision.request_kill:
             self.session.emergency_stop(now)
-        t_act = now + self.settings.link_latency_s + 0.5 * self._period
+        latency = self.link_latency_s
+        t_act = now + latency + 0.5 * self._period
         record: dict[str, Any] = {"rates": None, "thrust": None, "reference": None, "u": None}
         if decision.output is Output.IDLE:
-            self.session.send_rates((0.0, 0.0, 0.0), 0.0, now)
+            self._stream((0.0, 0.0, 0.0), 0.0, now)
+            self._note_rates(now + latency, np.zeros(3))
             record.update(rates=np.zeros(3), thrust=0.0)
         elif decision.output is Output.DESCEND:
             rates, thrust = self._descend_setpoint()
-            self.session.send_rates(rates, thrust, now)
+            self._stream(rates, thrust, now)
+            self._note_rates(now + latency, np.array(rates))
             record.update(rates=np.array(rates), thrust=thrust)
         elif decision.output is Output.CONTROL and self._reference is not None:
             estimate = self._predicted_estimate(t_act)
@@ -384,38 +408,56 @@ class GatewayCore:
             if not isinstance(out, Setpoint):
                 raise ValueError(f"Σ is singular: {out.reason}")
             self._last_rates = out.body_rates_frd_rad_s
+            self._note_rates(now + latency, out.body_rates_frd_rad_s)
             vehicle = self.settings.vehicle
             drag = vehicle.gravity_m_s2 * self.controller.drag_cbar_s_per_m * estimate.velocity_ned_m_s
-            self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag)
+            self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag, now + latency)
             rates_t = (
                 float(out.body_rates_frd_rad_s[0]),
                 float(out.body_rates_frd_rad_s[1]),
                 float(out.body_rates_frd_rad_s[2]),
             )
-            self.session.send_rates(rates_t, out.thrust_norm, now)
+            self._stream(rates_t, out.thrust_norm, now)
             reference_now = self._reference.sample(
                 self.supervisor.mission_time(now)
             ).position_ned_m  # logged at tick time
             record.update(rates=out.body_rates_frd_rad_s, thrust=out.thrust_norm, reference=reference_now, u=out.u_n_s)
         self._record(decision, now, record)
 
+    def _stream(self, rates: tuple[float, float, float], thrust: float, now: float) -> None:
+        """Send this tick's setpoint, and once more half a period later unless a radio's frame
+        budget is set: an i.i.d. loss of p then leaves the vehicle without the tick's command
+        with p² instead of p, and a repeat of the command it already flies changes nothing else."""
+        self.session.send_rates(rates, thrust, now)
+        if self.settings.uplink_rate_hz == 0.0:
+            self._repeat = (now + 0.5 * self._period, rates, thrust)
+
+    def _note_rates(self, effective_s: float, rates_frd_rad_s: FloatArray) -> None:
+        """The body rates the vehicle flies from ``effective_s`` (send time + link latency) on."""
+        last = self._rate_history[-1][0] if self._rate_history else -math.inf
+        self._rate_history.append((max(effective_s, last), np.array(rates_frd_rad_s, dtype=float)))
+
     def _predicted_estimate(self, t_act: float) -> Estimate:
         """Position and velocity from the filter and an attitude, all at t_act.
 
-        The attitude is the newest pose's turned by the rates last commanded. When the pose is
-        older than ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the controller's own rates
-        would feed them back into the estimate; the vehicle's own attitude telemetry takes over
-        then, rotated by the yaw offset between the two frames learnt while both were fresh.
+        The attitude is the newest pose's turned by the rates commanded since, each from the moment
+        it reached the vehicle (send time + link latency) until the next did: over a delayed link
+        the vehicle still flies the setpoints in flight. When the pose itself is older than
+        ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the controller's own rates would feed
+        them back into the estimate; the vehicle's own attitude telemetry takes over then, rotated
+        by the yaw offset between the two frames learnt while both were fresh.
         """
         estimate = self.estimator.predict(t_act)
         if estimate is None:
             raise ValueError("no estimate to control from")
-        since_pose = t_act - self.estimator.last_capture_s
+        t_pose = self.estimator.last_capture_s
         telemetry = self.session.q_wxyz
         telemetry_fresh = telemetry is not None and self._now - self.session.attitude_time_s < ATTITUDE_FROM_POSE_S
-        if since_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
-            rotation = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
-            turned = rotation @ rotation_exp(self._last_rates * min(since_pose, ATTITUDE_FROM_POSE_S))
+        if self._now - t_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
+            turned = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
+            horizon = min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S)
+            for duration, rates in held_segments(self._rate_history, t_pose, horizon):
+                turned = turned @ rotation_exp(rates * duration)
         else:
             assert telemetry is not None
             c, s = math.cos(self._yaw_offset), math.sin(self._yaw_offset)
@@ -480,6 +522,14 @@ class GatewayCore:
         """The oldest tick record not yet taken (the daemon streams them to the flight log)."""
         return self._records.popleft() if self._records else None
 
+    @property
+    def link_latency_s(self) -> float:
+        """The one-way latency the look-ahead assumes: configured, or measured, or the fallback."""
+        if self.settings.link_latency_s is not None:
+            return self.settings.link_latency_s
+        measured = self.session.one_way_latency_s
+        return FALLBACK_LATENCY_S if measured is None else min(measured, MAX_MEASURED_LATENCY_S)
+
     def status(self) -> dict[str, Any]:
         """A JSON-ready status (published at ~10 Hz by the daemon)."""
         last = self.last_record.to_json() if self.last_record is not None else {}
@@ -493,4 +543,5 @@ class GatewayCore:
             "mocap": dict(self.ingest.counters),
             "estimator": dict(self.estimator.counters),
             "link": dict(self.session.counters),
+            "link_latency_s": round(self.link_latency_s, 4),
         }

@@ -8,14 +8,19 @@ counted and skipped. ``reset_after`` outliers in a row mean the body really move
 is wrong), so the filter restarts at the measurement. Attitude is the newest accepted pose's.
 
 The controller's expected acceleration (``set_acceleration``) shapes the extrapolation past the
-newest pose, so a gap in the poses is bridged on the model. ``predict(t)`` extrapolates to the
-moment a setpoint will act (pose age + link latency + half the hold interval), the quantity the
-controller should see.
+newest pose, so a gap in the poses is bridged on the model. Each expected acceleration takes
+effect when its setpoint reaches the vehicle (its send time + the link latency), and is held
+until the next one does: over a delayed link the vehicle is still flying the setpoints already
+in flight, and the extrapolation integrates exactly those (``held_segments``). ``predict(t)``
+extrapolates to the moment a setpoint will act (pose age + link latency + half the hold
+interval), the quantity the controller should see.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+import math
+from collections import Counter, deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +35,32 @@ controller's own, and feeding it back for long would let the estimate chase itse
 
 CHI2_3DOF_999 = 16.27
 """99.9% quantile of chi-square with 3 degrees of freedom."""
+
+
+COMMAND_HISTORY = 32
+"""Commands kept for the extrapolation: two seconds at 16 Hz, far beyond any usable link latency."""
+
+
+def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: float) -> list[tuple[float, FloatArray]]:
+    """(duration, value) pieces covering [t0, t1] when each value of ``history`` ((effective time,
+    value), in time order) holds from its effective time until the next one's. Before the first
+    effective time the first value holds (nothing older is known); empty if t1 <= t0 or no history."""
+    if t1 <= t0 or not history:
+        return []
+    i = 0
+    while i + 1 < len(history) and history[i + 1][0] <= t0:
+        i += 1
+    pieces: list[tuple[float, FloatArray]] = []
+    t = t0
+    while t < t1:
+        end = min(history[i + 1][0] if i + 1 < len(history) else math.inf, t1)
+        if end > t:
+            pieces.append((end - t, history[i][1]))
+        t = end
+        i += 1
+        if i >= len(history):
+            break
+    return pieces
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,14 +93,16 @@ class PoseEstimator:
         self._t = 0.0
         self._q = np.array([1.0, 0.0, 0.0, 0.0])
         self._outliers_in_a_row = 0
-        self._accel = np.zeros(3)
+        self._commands: deque[tuple[float, FloatArray]] = deque(maxlen=COMMAND_HISTORY)
 
-    def set_acceleration(self, accel_ned_m_s2: FloatArray) -> None:
-        """The acceleration the controller expects (its force state / m). It shapes only the
+    def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
+        """The acceleration the controller expects (its force state / m) from ``effective_s`` on
+        (when its setpoint reaches the vehicle; by default at once). It shapes only the
         extrapolation past the newest pose (``predict``), so gaps and the look-ahead follow the
         model; the filter's own update stays a constant-velocity one, free of the control loop."""
         if np.all(np.isfinite(accel_ned_m_s2)):
-            self._accel = np.asarray(accel_ned_m_s2, dtype=float).copy()
+            last = self._commands[-1][0] if self._commands else -math.inf
+            self._commands.append((max(effective_s, last), np.asarray(accel_ned_m_s2, dtype=float).copy()))
 
     @property
     def initialised(self) -> bool:
@@ -135,5 +168,10 @@ class PoseEstimator:
             return None
         dt = t - self._t
         lead = min(dt, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
-        position = self._x[0] + self._x[1] * dt + self._accel * lead * (dt - 0.5 * lead)
-        return Estimate(position, self._x[1] + self._accel * lead, self._q.copy())
+        position, velocity = self._x[0] + self._x[1] * dt, self._x[1].copy()
+        elapsed = 0.0
+        for duration, accel in held_segments(self._commands, self._t, self._t + lead):
+            position += accel * duration * (dt - elapsed - 0.5 * duration)  # then coasts to t
+            velocity += accel * duration
+            elapsed += duration
+        return Estimate(position, velocity, self._q.copy())

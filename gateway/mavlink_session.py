@@ -16,6 +16,10 @@ Theory of operation.
   * Modes are confirmed from HEARTBEAT.custom_mode, not from the ACK (some PX4 versions ACK
     twice): ``ModeConfirmed`` when the requested mode is reported, ``ModeChanged`` whenever the
     reported mode changes.
+  * Link latency: a TIMESYNC request (tc1 = 0) every TIMESYNC_PERIOD_S; the vehicle's reply echoes
+    ts1, and the round trip from the moment the request left to the reply's arrival gives
+    ``one_way_latency_s`` (half the median of the last RTT_WINDOW round trips), which the
+    gateway's look-ahead uses when ``link_latency_s = "auto"``. PX4 answers on every link.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
   * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
@@ -50,6 +54,9 @@ from mhg_common.mavlink_frames import split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 
 HEARTBEAT_PERIOD_S = 1.0
+TIMESYNC_PERIOD_S = 2.0
+"""Every 2 s: one frame in 32 of the paper's 16 Hz radio, enough to follow a link's latency."""
+RTT_WINDOW = 5
 VEHICLE_TIMEOUT_S = 3.0
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
@@ -205,6 +212,9 @@ class MavlinkSession:
         self._events: deque[Event] = deque()
         self._pending: dict[int, _Pending] = {}
         self._next_heartbeat_s = now
+        self._next_timesync_s = now
+        self._timesync_sent: dict[int, float] = {}  # ts1 -> when the request left
+        self._round_trips: deque[float] = deque(maxlen=RTT_WINDOW)
         self.counters: Counter[str] = Counter()
         self.connected = False
         self.last_heartbeat_s = -math.inf
@@ -275,6 +285,14 @@ class MavlinkSession:
         return rejection
 
     @property
+    def one_way_latency_s(self) -> float | None:
+        """Half the median TIMESYNC round trip of the last RTT_WINDOW, or None before the first."""
+        if not self._round_trips:
+            return None
+        ordered = sorted(self._round_trips)
+        return 0.5 * ordered[len(ordered) // 2]
+
+    @property
     def boot_s(self) -> float:
         """The session's start on the caller's clock: SET_ATTITUDE_TARGET's time_boot_ms counts from it."""
         return self._boot_s
@@ -290,7 +308,7 @@ class MavlinkSession:
             return []
         if self._frame_period_s == 0.0:
             chosen, self._queue = self._queue, []
-            return [self._pack(message) for _, _, message in chosen]
+            return [self._pack(message, now) for _, _, message in chosen]
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
         first = min(self._queue)
@@ -302,7 +320,7 @@ class MavlinkSession:
                 return []
         self._queue.remove(first)
         self._next_frame_s = now + self._frame_period_s
-        return [self._pack(first[2])]
+        return [self._pack(first[2], now)]
 
     def next_event(self) -> Event | None:
         """The oldest unread event, or None."""
@@ -310,7 +328,7 @@ class MavlinkSession:
 
     def get_timer(self) -> float:
         """When ``handle_timer`` must next run."""
-        due = [self._next_heartbeat_s, *(p.deadline_s for p in self._pending.values())]
+        due = [self._next_heartbeat_s, self._next_timesync_s, *(p.deadline_s for p in self._pending.values())]
         if self._queue and self._frame_period_s > 0:
             due.append(self._next_frame_s)
         if self.connected:
@@ -325,6 +343,12 @@ class MavlinkSession:
                 _HEARTBEAT,
             )
             self._next_heartbeat_s = max(self._next_heartbeat_s + HEARTBEAT_PERIOD_S, now)
+        if now >= self._next_timesync_s:
+            ts1 = max(1, int((now - self._boot_s) * 1e9))
+            self._send(self._codec.timesync_encode(0, ts1), _HEARTBEAT)
+            self._next_timesync_s = max(self._next_timesync_s + TIMESYNC_PERIOD_S, now)
+            while len(self._timesync_sent) > RTT_WINDOW:  # requests that were never answered
+                del self._timesync_sent[min(self._timesync_sent)]
         for command, pending in list(self._pending.items()):
             if now < pending.deadline_s:
                 continue
@@ -399,7 +423,9 @@ class MavlinkSession:
         self._queue.append((priority, self._order, message))
         self._order += 1
 
-    def _pack(self, message: Any) -> bytes:
+    def _pack(self, message: Any, now: float | None) -> bytes:
+        if now is not None and message.get_msgId() == mav.MAVLINK_MSG_ID_TIMESYNC:
+            self._timesync_sent[message.ts1] = now
         if self._signing is not None and self._wall_clock_10us is not None:
             self._codec.signing.timestamp = self._signing.next_outgoing(self._wall_clock_10us())
         data = bytes(message.pack(self._codec))
@@ -428,6 +454,12 @@ class MavlinkSession:
             self.armed = armed
             self._events.append(ArmedChanged(armed))
         self.system_status = message.system_status
+
+    def _on_timesync(self, message: Any, now: float) -> None:
+        sent = self._timesync_sent.pop(message.ts1, None) if message.tc1 != 0 else None
+        if sent is not None and now >= sent:
+            self._round_trips.append(now - sent)
+            self.counters["timesync_round_trips"] += 1
 
     def _on_command_ack(self, message: Any, now: float) -> None:
         pending = self._pending.get(message.command)

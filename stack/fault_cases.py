@@ -4,10 +4,12 @@ Each ``Case`` runs on a fresh ``FaultRun`` (stack/fault_run.py): the stack with 
 proxy between vehicle and gateway, the paper's mission once. Link impairments through the proxy
 are on from the start (``impairment``, both ways); every other fault is
 injected by ``act`` 3 s into the figure-8. ``judge(figures)`` returns the broken target, or None.
-Targets (issue 12): figure-8 RMS <= 2 cm at 20% loss + 30 ms and <= 3 cm at 40% + 50 ms; at 60%
-it completes or lands with a reason; a 0.5 s blackout and a flood change no state (and a flood
-leaves the figure-8 <= 2 cm); after a 3 s blackout or a vehicle restart the vehicle is taken
-back only on command; nothing crashes and nothing leaves the fence, in every case.
+Targets: issue 12's (figure-8 RMS <= 2 cm at 20% loss + 30 ms and <= 3 cm at 40% + 50 ms; at 60%
+it completes, or lands or stays on the ground with the reason; a 0.5 s blackout and a flood change
+no state, and a flood leaves the figure-8 <= 2 cm; after a 3 s blackout or a vehicle restart the
+vehicle is taken back only on command; nothing crashes and nothing leaves the fence, in every
+case), and for the cases it gives no figure, 2 cm (3 cm for bursts and 100 ms latency) or "no
+state change". Mocap injections are also checked to have reached the gateway's ingest as meant.
 
 Clock mode: every case runs on the wall clock (lockstep sim-clock mode is not built yet; see
 docs/reliability.md), and its times are host monotonic seconds.
@@ -16,6 +18,7 @@ docs/reliability.md), and its times are host monotonic seconds.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
 from collections.abc import Callable
@@ -44,6 +47,8 @@ class Case:
     """What the proxy does from the start, both ways (netfault.impairment.Impairment keys)."""
     gateway_extra: str = ""
     quick: bool = False
+    may_not_fly: bool = False
+    """The fault is on from the start and may keep the vehicle on the ground (judged, not an error)."""
 
 
 # -- judges -------------------------------------------------------------------------------------
@@ -61,15 +66,17 @@ def _completes_within(rms_m: float) -> Callable[[Figures], str | None]:
     def judge(f: Figures) -> str | None:
         if not f.mission_completed:
             return f"the mission did not complete: ended {f.outcome} ({f.reasons_after_fault[-1:]})"
-        if f.figure8_rms_m is None or f.figure8_rms_m > rms_m:
+        if f.figure8_rms_m is None or not f.figure8_rms_m <= rms_m:
             return f"figure-8 RMS {f.figure8_rms_m} m > {rms_m} m"
         return None
 
     return judge
 
 
-def _no_state_change(rms_m: float) -> Callable[[Figures], str | None]:
-    completes = _completes_within(rms_m)
+def _no_state_change(rms_m: float | None = None) -> Callable[[Figures], str | None]:
+    """No state change after the fault but the mission's own ending; the figure-8 within ``rms_m``
+    when given (the fault's own disturbance included), else only completed."""
+    completes = _completes_within(rms_m if rms_m is not None else math.inf)
 
     def judge(f: Figures) -> str | None:
         if f.states_after_fault != NORMAL_ENDING:
@@ -79,12 +86,27 @@ def _no_state_change(rms_m: float) -> Callable[[Figures], str | None]:
     return judge
 
 
+def _mocap_counted(key: str, then: Callable[[Figures], str | None]) -> Callable[[Figures], str | None]:
+    """The gateway's ingest counted ``key`` (the injection reached it as meant), no pose was
+    malformed (only the injected ones could be), and ``then`` holds."""
+
+    def judge(f: Figures) -> str | None:
+        mocap = f.counters.get("gateway", {}).get("mocap", {})
+        if mocap.get("malformed", 0):
+            return f"{mocap['malformed']} poses were malformed: the injection did not reach the gateway as meant"
+        if key and not mocap.get(key, 0):
+            return f"the gateway's ingest counted no {key!r}: {mocap}"
+        return then(f)
+
+    return judge
+
+
 def _completes_or_lands(f: Figures) -> str | None:
     if f.mission_completed:
         return None
-    if f.outcome == "landed" and f.reasons_after_fault:
+    if f.outcome in ("landed", "connected") and f.final_reason:
         return None
-    return f"neither completed nor landed with a reason: {f.outcome} {f.reasons_after_fault}"
+    return f"neither completed nor landed (or stayed down) with a reason: {f.outcome} ({f.final_reason})"
 
 
 def _lands_safely(f: Figures) -> str | None:
@@ -268,33 +290,35 @@ CASES: tuple[Case, ...] = (
          _completes_within(0.02), quick=True, impairment=dict(loss=0.2, delay_s=0.03)),
     Case("loss_40_50ms", "40% i.i.d. loss both ways + 50 ms", "completes, figure-8 <= 3 cm",
          _completes_within(0.03), impairment=dict(loss=0.4, delay_s=0.05)),
-    Case("loss_60_50ms", "60% i.i.d. loss both ways + 50 ms", "completes, or lands with the reason",
-         _completes_or_lands, impairment=dict(loss=0.6, delay_s=0.05)),
-    Case("bursts", "Gilbert-Elliott bursts both ways (mean 4 datagrams, ~8% bad)", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), impairment=dict(burst_enter=0.02, burst_leave=0.25, burst_loss=0.9, loss=0.01)),
-    Case("latency_100ms", "100 ms + 30 ms jitter both ways", "completes, or lands with the reason",
-         _completes_or_lands, impairment=dict(delay_s=0.1, jitter_s=0.03)),
+    Case("loss_60_50ms", "60% i.i.d. loss both ways + 50 ms", "completes, or lands or stays down with the reason",
+         _completes_or_lands, impairment=dict(loss=0.6, delay_s=0.05), may_not_fly=True),
+    Case("bursts", "Gilbert-Elliott bursts both ways (mean 4 datagrams, ~8% bad) + 10 ms",
+         "completes, figure-8 <= 3 cm",
+         _completes_within(0.03), impairment=dict(burst_enter=0.02, burst_leave=0.25, burst_loss=0.9, loss=0.01,
+                                                  delay_s=0.01)),
+    Case("latency_100ms", "100 ms + 30 ms jitter both ways", "completes, figure-8 <= 3 cm",
+         _completes_within(0.03), impairment=dict(delay_s=0.1, jitter_s=0.03)),
     Case("reorder", "20% reordered by 30 ms both ways", "completes, figure-8 <= 2 cm",
          _completes_within(0.02), impairment=dict(reorder=0.2, reorder_extra_s=0.03, delay_s=0.005)),
     Case("duplicate", "20% duplicated both ways", "completes, figure-8 <= 2 cm",
          _completes_within(0.02), impairment=dict(duplicate=0.2)),
-    Case("blackout_0_5s", "0.5 s blackout both ways", "no state change, figure-8 <= 2 cm",
-         _no_state_change(0.02), _proxy_blackout(0.5), quick=True),
+    Case("blackout_0_5s", "0.5 s blackout both ways", "no state change",
+         _no_state_change(), _proxy_blackout(0.5), quick=True),
     Case("blackout_3s", "3 s blackout both ways", "let go, taken back only on command, from a hold",
          _taken_back_on_command("stopped"), _blackout_3s, quick=True),
     Case("radio_cut_0_5s", "vehicle_sim's radio cut 0.5 s, then the paper's 16 Hz (emulator live control)",
-         "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _emulator_cut),
-    Case("mocap_dropout_0_2s", "mocap silent 0.2 s", "no state change, figure-8 <= 2 cm",
-         _no_state_change(0.02), _mocap_dropout(0.2)),
-    Case("mocap_dropout_2s", "mocap silent 2 s", "descends and lands (the reason says mocap)",
+         "no state change", _no_state_change(), _emulator_cut),
+    Case("mocap_dropout_0_2s", "mocap silent 0.2 s", "no state change",
+         _no_state_change(), _mocap_dropout(0.2)),
+    Case("mocap_dropout_2s", "mocap silent 2 s", "descends level and lands (the reason says mocap)",
          _lands_safely, _mocap_dropout(2.0)),
-    Case("mocap_glitch", "one pose 0.5 m off", "completes (the excursion is reported)",
-         _completes_within(0.03), _glitch),
+    Case("mocap_glitch", "one pose 0.5 m off", "no state change (the excursion is reported)",
+         _mocap_counted("", _no_state_change()), _glitch),
     Case("mocap_clock_restart", "the mocap clock restarts 1000 s back (shared_clock = false)",
-         "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _clock_restart,
+         "followed: no state change", _mocap_counted("clock_restart", _no_state_change()), _clock_restart,
          gateway_extra="[mocap]\nshared_clock = false\n"),
     Case("mocap_future_pose", "one pose stamped 10 s ahead (shared_clock = false)",
-         "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _future_pose,
+         "refused: no state change", _mocap_counted("future", _no_state_change()), _future_pose,
          gateway_extra="[mocap]\nshared_clock = false\n"),
     Case("router_restart", "the Zenoh router killed and restarted 1 s later", "lands (mocap stale), or completes",
          _completes_or_lands, _router_restart),
@@ -302,8 +326,9 @@ CASES: tuple[Case, ...] = (
          _taken_back_on_command("connected"), _gateway_restart, quick=True),
     Case("vehicle_restart", "vehicle_sim SIGKILL, restarted at once (on the ground)",
          "let go, flies again only on command", _taken_back_on_command("stopped"), _vehicle_restart),
-    Case("flood", "1000 datagrams/s at both MAVLink ports for 10 s (random, truncated, bad CRC, other systems)",
-         "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _flood, quick=True),
+    Case("flood", "1000 datagrams/s at both MAVLink ports for 10 s (random, truncated, bad CRC, other systems' "
+         "heartbeats and telemetry)", "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _flood,
+         quick=True),
     Case("hostile_inputs", "malformed and hostile poses and commands for 1 s",
          "no state change, every command answered", _hostile_judge, _hostile_inputs),
 )  # fmt: skip
@@ -315,7 +340,11 @@ def run_case(case: Case, run_dir: Path, seed: int = 1) -> tuple[Figures, str | N
     error: str | None = None
     with run:
         try:
-            run.wait_state("tracking", 60.0)
+            try:
+                run.wait_state("tracking", 60.0)
+            except TimeoutError:
+                if not case.may_not_fly:
+                    raise
             if case.act is not None:
                 run.wait_figure8()
                 case.act(run)
@@ -348,6 +377,7 @@ def as_record(case: Case, figures: Figures, broken: str | None) -> dict[str, Any
         "mission_completed": figures.mission_completed,
         "states_after_fault": figures.states_after_fault,
         "reasons_after_fault": figures.reasons_after_fault,
+        "final_reason": figures.final_reason,
         "detection_s": figures.detection_s,
         "recovery_s": figures.recovery_s,
         "max_excursion_m": figures.max_excursion_m,

@@ -38,7 +38,7 @@ from pymavlink.dialects.v20 import common as mav
 from gateway.io.flight_log import read_flight_log
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
-from mocap.wire import decode_truth, encode_native, pose_key
+from mocap.wire import NATIVE_ENCODING, decode_truth, encode_native, pose_key
 from netfault.client import control as proxy_control
 from stack.launch import TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
 
@@ -85,6 +85,7 @@ class Figures:
     """What one case measured (times in seconds of its clock mode, distances in metres)."""
 
     outcome: str
+    final_reason: str
     mission_completed: bool
     states_after_fault: list[str]
     reasons_after_fault: list[str]
@@ -163,7 +164,7 @@ class FaultRun:
         self.session = self._stack.enter_context(zenoh_client(self.endpoint, wait_s=10.0))
         self.session.declare_subscriber(f"sim/{VEHICLE}/truth", self._on_truth)
         self.session.declare_subscriber(f"gateway/{VEHICLE}/status", self.states.on_status)
-        self._publisher = self.session.declare_publisher(pose_key(VEHICLE))
+        self._publisher = self.session.declare_publisher(pose_key(VEHICLE), encoding=NATIVE_ENCODING)
         self._start(
             "proxy",
             ["-m", "netfault", "--listen", str(self.listen_port), "--gateway", str(self.gateway_port),
@@ -398,6 +399,7 @@ class FaultRun:
         report = self._gateway_report()
         return Figures(
             outcome=self.states.state(),
+            final_reason=self.states.changes[-1][2] if self.states.changes else "",
             mission_completed=completed,
             states_after_fault=[s for _, s, _ in after],
             reasons_after_fault=[r for _, _, r in after],
@@ -423,12 +425,12 @@ class FaultRun:
         return {}
 
     def _gateway_report(self) -> dict[str, Any]:
-        totals: dict[str, Any] = {"link": {}, "mocap": {}}
+        totals: dict[str, Any] = {"link": {}, "mocap": {}, "estimator": {}}
         for n in range(1, self._gateway_runs + 1):
             path = self.dir / f"gateway_{n}" / "gateway.json"
             if path.exists():
                 counters = json.loads(path.read_text()).get("counters", {})
-                for part in ("link", "mocap"):
+                for part in ("link", "mocap", "estimator"):
                     for key, value in counters.get(part, {}).items():
                         totals[part][key] = totals[part].get(key, 0) + value
         return totals
@@ -438,13 +440,16 @@ class FaultRun:
 
 
 def _stranger_frames() -> list[bytes]:
-    """Valid MAVLink 2 frames from system 42: heartbeats, setpoints and commands aimed at system 1."""
-    codec = mav.MAVLink(None, srcSystem=42, srcComponent=191)
+    """Valid MAVLink 2 frames from system 42: heartbeats and telemetry of another vehicle and
+    another GCS. Not commands or setpoints: on an unsigned link PX4 obeys those from anyone (that
+    is what signing is for, docs/security.md), so they would be an attack, not noise."""
+    codec = mav.MAVLink(None, srcSystem=42, srcComponent=1)
     messages = [
         codec.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0),
-        codec.set_attitude_target_encode(0, 1, 1, 128, [1.0, 0, 0, 0], 3.0, 3.0, 3.0, 1.0),
-        codec.command_long_encode(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0),
-        codec.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, 0),
+        codec.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 129, 6 << 16, 4),
+        codec.attitude_quaternion_encode(1000, 1.0, 0.0, 0.0, 0.0, 0.1, 0.1, 0.1, [0.0] * 4),
+        codec.extended_sys_state_encode(0, 1),
+        codec.statustext_encode(4, b"not your vehicle"),
     ]
     return [bytes(m.pack(codec)) for m in messages]
 

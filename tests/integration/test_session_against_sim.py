@@ -125,7 +125,8 @@ def test_garbage_and_other_systems_are_counted_not_raised() -> None:
     other.handle_timer(0.0)
     for data in other.datagrams_to_send():
         session.receive_datagram(data, 0.0)
-    assert session.counters["bad_datagrams"] == 1 and session.counters["other_systems"] == 1
+    assert session.counters["bad_datagrams"] == 1
+    assert session.counters["other_systems"] == 2  # the stranger's heartbeat and TIMESYNC request
     assert session.next_event() is None
 
 
@@ -133,7 +134,7 @@ def test_a_frame_with_a_bad_crc_from_the_vehicle_is_counted_not_taken() -> None:
     session = MavlinkSession(1, 0.0)
     vehicle = MavlinkSession(200, 0.0, own_sysid=1, own_compid=1)
     vehicle.handle_timer(0.0)
-    (frame,) = vehicle.datagrams_to_send()
+    frame = vehicle.datagrams_to_send()[0]  # its heartbeat
     assert not session.receive_datagram(frame[:-1] + bytes([frame[-1] ^ 0xFF]), 0.0)
     assert session.counters["bad_frames"] == 1 and session.last_heard_s == -float("inf")
 
@@ -286,6 +287,6 @@ def test_only_frames_taken_from_the_vehicle_may_teach_its_address() -> None:
     assert session.receive_datagram(b"\x00stray datagram\x00", 0.0) is False
     other = MavlinkSession(1, 0.0, own_sysid=7, own_compid=1)
     other.handle_timer(0.0)
-    assert [session.receive_datagram(d, 0.0) for d in other.datagrams_to_send()] == [False]
+    assert [session.receive_datagram(d, 0.0) for d in other.datagrams_to_send()] == [False, False]
     codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
     assert session.receive_datagram(bytes(_heartbeat(4, False).pack(codec)), 0.0) is True  # type: ignore[attr-defined]

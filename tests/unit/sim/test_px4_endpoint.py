@@ -273,7 +273,8 @@ def test_garbage_never_raises_and_is_counted(data: bytes) -> None:
     sim.receive_datagram(0, 0, data, ("127.0.0.1", 14540), 0.0)
     sim.advance(0.01)
     sim.datagrams_to_send(0.01)
-    assert sim.vehicles[0].endpoint.counters["datagrams_in"] == 2
+    counters = sim.vehicles[0].endpoint.counters
+    assert counters["datagrams_in"] + counters["bad_datagrams"] == 2  # parsed, or refused unparsed
 
 
 def test_gcs_loss_does_nothing_by_default_and_lands_when_configured() -> None:
