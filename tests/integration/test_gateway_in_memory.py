@@ -3,6 +3,8 @@ memory on a virtual clock: figure-8 at 16 Hz with 20% setpoint loss and 20 ms la
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
@@ -166,3 +168,32 @@ def test_after_landing_the_vehicle_flies_again_on_start_without_a_restart() -> N
     second: State = s.gateway.supervisor.state
     assert second is State.TRACKING, s.gateway.supervisor.reason
     assert -s.sim.truth(0).position_ned_m[2] > 0.3  # airborne again
+
+
+@pytest.mark.slow
+def test_a_delayed_lossy_link_is_measured_and_flown_through() -> None:
+    """40% loss both ways + 50 ms, latency not configured: TIMESYNC measures it, the look-ahead
+    integrates the setpoints in flight, every setpoint goes twice, and the figure-8 holds 2 cm."""
+    spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    lossy = LinkProfile(loss=0.4, latency_s=0.05)
+    sim = Simulation([spec], SimSettings(uplink=lossy, downlink=lossy, seed=1), 0.0)
+    s = stack(GatewaySettings(shipped_vehicle("iris"), default_tuning(), mission_laps=1), sim)
+    s.run(2.0)
+    s.command("start")
+    while s.t < 100.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
+        s.run(1.0)
+    assert s.gateway.supervisor.state is State.LANDED, s.gateway.supervisor.transitions
+    assert s.gateway.link_latency_s == pytest.approx(0.05, abs=0.005)
+    counters = s.gateway.counters
+    assert counters["setpoints_repeated"] >= 0.9 * counters["ticks"] - 200  # all but the ground ticks
+    rms = float(np.sqrt(np.mean(s.errors_by_phase()["figure8"] ** 2)))
+    assert rms <= 0.02, f"figure-8 RMS {rms * 1000:.1f} mm"
+
+
+def test_a_radio_budget_turns_the_repeats_off() -> None:
+    s = _stack(loss=0.0, latency_s=0.02)
+    s.gateway.settings = dataclasses.replace(s.gateway.settings, uplink_rate_hz=16.0)
+    s.run(2.0)
+    s.command("arm")
+    s.run(3.0)
+    assert s.gateway.supervisor.state is State.ARMED and s.gateway.counters["setpoints_repeated"] == 0

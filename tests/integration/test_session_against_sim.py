@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from gateway.mavlink_session import (
@@ -290,3 +291,21 @@ def test_only_frames_taken_from_the_vehicle_may_teach_its_address() -> None:
     assert [session.receive_datagram(d, 0.0) for d in other.datagrams_to_send()] == [False, False]
     codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
     assert session.receive_datagram(bytes(_heartbeat(4, False).pack(codec)), 0.0) is True  # type: ignore[attr-defined]
+
+
+def test_timesync_round_trips_give_the_one_way_latency() -> None:
+    session = MavlinkSession(1, 0.0)
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    assert session.one_way_latency_s is None
+    for k in range(3):
+        now = 2.0 * k
+        session.handle_timer(now)
+        sent = [mav.MAVLink(None).parse_buffer(d) for d in session.datagrams_to_send(now)]
+        (request,) = [m for batch in sent for m in batch or [] if m.get_type() == "TIMESYNC"]
+        assert request.tc1 == 0
+        reply = codec.timesync_encode(123, request.ts1)
+        session.receive_datagram(bytes(reply.pack(codec)), now + 0.08)
+    stray = codec.timesync_encode(5, 999)  # answers no request of ours
+    session.receive_datagram(bytes(stray.pack(codec)), 7.0)
+    assert session.one_way_latency_s == pytest.approx(0.04)
+    assert session.counters["timesync_round_trips"] == 3

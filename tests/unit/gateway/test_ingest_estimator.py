@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gateway.control.rotations import quaternion_from_rotation, rotation_from_euler, rotation_from_quaternion
-from gateway.estimator import EstimatorSettings, PoseEstimator
+from gateway.estimator import EstimatorSettings, PoseEstimator, held_segments
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
@@ -186,3 +186,22 @@ def test_a_small_reordering_is_still_refused_however_long_it_lasts() -> None:
         result = ingest.receive(_native(2 + k, 9.99, [0, 0, 0]), NATIVE_ENCODING, 10.002)
         assert isinstance(result, PoseRejected) and result.reason == "reordered"
     assert ingest.counters["clock_restart"] == 0
+
+
+def test_held_segments_cover_the_window_with_what_each_moment_flew() -> None:
+    history = [(1.0, np.array([1.0])), (2.0, np.array([2.0])), (3.0, np.array([3.0]))]
+    pieces = held_segments(history, 0.5, 2.5)
+    assert [(d, float(v[0])) for d, v in pieces] == [(1.5, 1.0), (0.5, 2.0)]  # the first holds before 1.0
+    assert [(d, float(v[0])) for d, v in held_segments(history, 3.5, 4.0)] == [(0.5, 3.0)]
+    assert held_segments(history, 2.0, 2.0) == [] and held_segments([], 0.0, 1.0) == []
+
+
+def test_the_extrapolation_integrates_the_accelerations_in_flight() -> None:
+    est = PoseEstimator()
+    est.update(_measure(0.0, np.zeros(3)))
+    est.set_acceleration(np.array([1.0, 0.0, 0.0]), effective_s=-1.0)  # acting already
+    est.set_acceleration(np.array([-1.0, 0.0, 0.0]), effective_s=0.1)  # reaches the vehicle at 0.1 s
+    ahead = est.predict(0.2)
+    assert ahead is not None
+    # +1 for 0.1 s, then -1 for 0.1 s: v back to 0, x = 0.5*0.01 + 0.1*0.1 - 0.5*0.01 = 0.01
+    assert ahead.velocity_ned_m_s[0] == pytest.approx(0.0) and ahead.position_ned_m[0] == pytest.approx(0.01)
