@@ -20,6 +20,7 @@ counted as ``clock_restart``), so a restarted clock is followed, where before ev
 
 from __future__ import annotations
 
+import math
 from collections import Counter, deque
 from dataclasses import dataclass
 
@@ -88,7 +89,8 @@ class PoseIngest:
         wire = decode(data, encoding, self._cdr_seq, s.default_frame_id)
         if not (np.all(np.isfinite(wire.position_m)) and np.all(np.isfinite(wire.q_wxyz))):
             raise PoseRejected("non_finite", f"seq {wire.seq} holds NaN or infinity")
-        norm = float(np.linalg.norm(wire.q_wxyz))
+        # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
+        norm = float(np.linalg.norm(wire.q_wxyz)) if float(np.max(np.abs(wire.q_wxyz))) <= 2.0 else math.inf
         if abs(norm - 1.0) > s.quaternion_tolerance:
             raise PoseRejected("non_unit_quaternion", f"seq {wire.seq} quaternion norm {norm:.6f}")
         if not wire.valid:

@@ -29,9 +29,10 @@ Theory of operation.
     is no exception: mode and armed come only from signed heartbeats. Unsigned frames are taken
     only for the ids in ``unsigned_allowed`` (default RADIO_STATUS). Every refusal is counted by
     reason (``signing_rejected:<reason>``).
-  * Restarts: a ``time_boot_ms`` from the vehicle more than RESTART_BACKSTEP_MS below the highest
-    seen means its autopilot booted again (``VehicleRestarted``), noticed with its first attitude
-    message, well before any silence timeout: a restarted vehicle is disarmed on the ground.
+  * Restarts: a ``time_boot_ms`` from the vehicle's autopilot (component 1) more than
+    RESTART_BACKSTEP_MS below the highest seen means it booted again (``VehicleRestarted``),
+    noticed with its first attitude message, well before any silence timeout: a restarted
+    vehicle is disarmed on the ground.
   * Hostile traffic is cheap: a datagram is first split into frames by their headers alone
     (mhg_common.mavlink_frames); one that is not whole MAVLink frames is refused unparsed
     (``bad_datagrams``), other systems' frames are counted and never decoded (``other_systems``).
@@ -259,8 +260,8 @@ class MavlinkSession:
             else:
                 taken = True
                 self.last_heard_s = now
-                boot_ms = getattr(message, "time_boot_ms", None)
-                if boot_ms is not None:
+                boot_ms = getattr(message, "time_boot_ms", None)  # the autopilot's clock, not a camera's
+                if boot_ms is not None and message.get_srcComponent() == 1:
                     self._note_boot_ms(int(boot_ms))
                 handler = getattr(self, f"_on_{message.get_type().lower()}", None)
                 if handler is not None:

@@ -57,7 +57,10 @@ def check_sample(sample: PoseSample, last_capture_time_ns: int | None) -> str | 
         return "malformed"
     if not (np.all(np.isfinite(sample.position_m)) and np.all(np.isfinite(sample.q_wxyz))):
         return "non_finite"
-    if abs(math.sqrt(float(np.dot(sample.q_wxyz, sample.q_wxyz))) - 1.0) > QUATERNION_NORM_TOLERANCE:
+    # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
+    if float(np.max(np.abs(sample.q_wxyz))) > 2.0 or (
+        abs(math.sqrt(float(np.dot(sample.q_wxyz, sample.q_wxyz))) - 1.0) > QUATERNION_NORM_TOLERANCE
+    ):
         return "non_unit_quaternion"
     if last_capture_time_ns is not None and sample.capture_time_ns <= last_capture_time_ns:
         return "time_not_increasing"
