@@ -41,6 +41,30 @@ tests (`tests/faults/test_fault_matrix.py`), each asserting its target.
 """
 
 
+TAIL = """
+## Not built yet: lockstep sim-clock mode
+
+On the wall clock a starved process falls behind and the stack fakes its own faults (a stalled
+vehicle_sim publishes truth late, mocap skips frames, the gateway descends for "mocap stale").
+The remedy is lockstep, as PX4 SITL runs with its simulator; the protocol this project intends,
+for the next engineer, not yet in the code:
+
+* vehicle_sim is the clock: after step k (physics to t_k, truth for t_k published, every MAVLink
+  datagram due by t_k sent) it puts `sim/clock` = {k, t_k, datagrams sent per link so far}.
+* Each participant (mocap, gateway, netfault) handles everything up to t_k, using t_k as its
+  clock, then puts `sim/clock/done/<name>` = {k, datagrams it sent per peer}; a receiver first
+  waits until it has read the datagram counts its peers announced (UDP and Zenoh are not ordered
+  with each other), so a step's traffic is never judged missing.
+* vehicle_sim starts step k+1 only when every participant named in its config is done with k.
+  When the clock stops (vehicle_sim or the router gone), every participant holds its state: no
+  timeout fires, since no time passes; the wall-clock cases (killing vehicle_sim or the router)
+  therefore stay on the wall clock and the report says so.
+
+Until then, a test of this matrix under CPU hogs would fail for the host's sake, not the
+gateway's, and is not written.
+"""
+
+
 def _fmt(value: Any, unit: str = "", scale: float = 1.0, digits: int = 2) -> str:
     if value is None:
         return "–"
@@ -75,7 +99,7 @@ def render(records: list[dict[str, Any]]) -> str:
     if reasons:
         lines.append("\nThe gateway's reasons, as it reported them after each fault:\n")
         lines += [f"* **{case}**: {'; '.join(why)}" for case, why in reasons]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + TAIL
 
 
 def main(argv: list[str]) -> int:

@@ -362,6 +362,8 @@ class FaultRun:
             flight += read_flight_log(self.dir / f"gateway_{n}")
         flight.sort(key=lambda row: row["t"])
         fault_at = self.fault_at if self.fault_at is not None else math.inf
+        # An impairment on from the start (no injection) disturbs the whole flight.
+        excursion_from = self.fault_at if self.fault_at is not None else -math.inf
         after = self.states.after(fault_at)
         detection = after[0][0] - fault_at if after else None
         recovery = None
@@ -372,13 +374,13 @@ class FaultRun:
         drift = []
         last_reference: list[float] | None = None
         for row in flight:
-            if row["t"] < fault_at:
+            if row["t"] < excursion_from:
                 last_reference = row["reference"] or last_reference
                 continue
             true = self.truth.at(row["t"])
             if true is None:
                 continue
-            if row["reference"] is not None:
+            if row["reference"] is not None and row["phase"] != "touchdown":  # it aims below the ground
                 last_reference = row["reference"]
                 excursions.append(float(np.linalg.norm(true - np.array(row["reference"]))))
             elif last_reference is not None and row["state"] in ("stopped", "connected", "disconnected"):
