@@ -50,6 +50,7 @@ from gateway.core import GatewayCore
 from gateway.io.flight_log import FlightLog
 from gateway.io.logs import for_vehicle
 from gateway.io.metrics import GatewayMetrics, serve, snapshot
+from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
@@ -57,6 +58,7 @@ from gateway.supervisor import IN_AIR, State
 from mhg_common.mavlink_signing import timestamp_10us
 
 log = logging.getLogger("gateway")
+HANDLED_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 SIGTERM_LANDING_LIMIT_S = 20.0
 GROUND_DISARM_WAIT_S = 1.0
 """How long a shutdown waits for a grounded vehicle to report itself disarmed."""
@@ -182,9 +184,32 @@ async def run(
             life.config = _reload(life, flown, config_path, pinned_log_level)
         wake.set()
 
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(signum, on_stop, signum)
-    loop.add_signal_handler(signal.SIGHUP, on_hup)
+    # Python-level handlers, not loop.add_signal_handler: asyncio's dispatch rides on the loop's
+    # self-pipe, and a signal that arrives while that pipe is full is lost (gateway/io/pose_slot.py).
+    # A Python handler runs on the main thread at the next bytecode, full pipe or not.
+    def python_handler(signum: int, _frame: object) -> None:
+        if signum == signal.SIGHUP:
+            loop.call_soon_threadsafe(on_hup)
+        else:
+            loop.call_soon_threadsafe(on_stop, signum)
+
+    previous = {signum: signal.signal(signum, python_handler) for signum in HANDLED_SIGNALS}
+    try:
+        return await _serve(config, log_dir, life, loop, wake, flown)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+async def _serve(
+    config: GatewayProcessConfig,
+    log_dir: Path | None,
+    life: _Lifecycle,
+    loop: asyncio.AbstractEventLoop,
+    wake: asyncio.Event,
+    flown: list[_Flown],
+) -> int:
+    """Bind every vehicle's socket, join Zenoh, fly; the sockets and logs closed whatever happens."""
     for vehicle in config.vehicles:
         core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
         try:
@@ -234,12 +259,16 @@ async def _fly(
     """The joined daemon: declarations, then the loop until every vehicle is down."""
 
     def on_pose(v: _Flown) -> Callable[[zenoh.Sample], None]:
+        slot = PoseSlot(loop, functools.partial(handle_pose, v))
+
         def receive(sample: zenoh.Sample) -> None:
-            loop.call_soon_threadsafe(handle_pose, v, sample.payload.to_bytes(), str(sample.encoding))
+            slot.put(sample.payload.to_bytes(), str(sample.encoding))
 
         return receive
 
-    def handle_pose(v: _Flown, payload: bytes, encoding: str) -> None:
+    def handle_pose(v: _Flown, payload: bytes, encoding: str, superseded: int) -> None:
+        if superseded:
+            v.core.ingest.counters["superseded"] += superseded
         v.core.receive_pose(payload, encoding, loop.time())
         v.flush(loop.time())  # a tick this pose ran goes out at once, not after the next wake-up
 
