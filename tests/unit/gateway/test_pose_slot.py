@@ -31,7 +31,12 @@ def test_poses_from_another_thread_all_arrive_or_are_counted() -> None:
         loop = asyncio.get_running_loop()
         got: list[tuple[bytes, str, int]] = []
         slot = PoseSlot(loop, lambda p, e, n: got.append((p, e, n)))
-        thread = threading.Thread(target=lambda: [slot.put(i.to_bytes(2, "little"), "n") for i in range(2000)])
+
+        def burst() -> None:
+            for i in range(2000):
+                slot.put(i.to_bytes(2, "little"), "n")
+
+        thread = threading.Thread(target=burst)
         thread.start()
         while thread.is_alive():
             await asyncio.sleep(0.001)
