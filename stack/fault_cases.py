@@ -283,7 +283,7 @@ def _hostile_judge(f: Figures) -> str | None:
 
 CASES: tuple[Case, ...] = (
     Case("baseline", "none (the proxy passes everything)", "completes, figure-8 <= 2 cm",
-         _completes_within(0.02), quick=True),
+         _completes_within(0.02)),
     Case("loss_10", "10% i.i.d. loss both ways + 10 ms", "completes, figure-8 <= 2 cm",
          _completes_within(0.02), impairment=dict(loss=0.1, delay_s=0.01)),
     Case("loss_20_30ms", "20% i.i.d. loss both ways + 30 ms", "completes, figure-8 <= 2 cm",
@@ -303,7 +303,7 @@ CASES: tuple[Case, ...] = (
     Case("duplicate", "20% duplicated both ways", "completes, figure-8 <= 2 cm",
          _completes_within(0.02), impairment=dict(duplicate=0.2)),
     Case("blackout_0_5s", "0.5 s blackout both ways", "no state change",
-         _no_state_change(), _proxy_blackout(0.5), quick=True),
+         _no_state_change(), _proxy_blackout(0.5)),
     Case("blackout_3s", "3 s blackout both ways", "let go, taken back only on command, from a hold",
          _taken_back_on_command("stopped"), _blackout_3s, quick=True),
     Case("radio_cut_0_5s", "vehicle_sim's radio cut 0.5 s, then the paper's 16 Hz (emulator live control)",
