@@ -5,8 +5,8 @@ missed, or null), "clock_mode", "outcome", "detection_s", "recovery_s", "max_exc
 "uncontrolled_drift_m", "figure8_rms_m", "setpoints_sent", "setpoints_lost", "left_fence", ...}
 and a last {"summary": ...} with the pass count and the wall time. Each case flies the paper's
 mission once (about a minute); the whole matrix took 18 minutes on this 2-core host,
-``--quick`` (a link loss, a long blackout, a gateway restart, a flood) about 4. bench/render_reliability.py turns the output into
-docs/reliability.md (make bench).
+``--quick`` (a link loss, a long blackout, a gateway restart, a flood) about 4.
+bench/render_reliability.py turns the output into docs/reliability.md (make bench).
 
 Run: python bench/faults.py [--quick] [--case NAME ...] [--runs DIR]
 """

@@ -344,6 +344,11 @@ class GatewayCore:
             return
         previous, self._state = self._state, decision.state
         self.counters[f"state:{decision.state.value}"] += 1
+        if previous is State.ARMING and decision.state in (State.CONNECTED, State.DISCONNECTED):
+            # The gateway gave up arming, but its ARM_DISARM may still land (a late ACK over a lossy
+            # link): take it back, so no vehicle is left armed on the ground by an attempt abandoned.
+            self.session.disarm(now)
+            self.counters["disarm_after_failed_arming"] += 1
         estimate = self.estimator.predict(now)
         here = estimate.position_ned_m if estimate is not None else np.zeros(3)
         yaw = (

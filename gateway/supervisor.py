@@ -4,7 +4,8 @@ Theory of operation (docs/gateway.md draws it):
 
   DISCONNECTED --vehicle heartbeat + fresh mocap + estimate--> CONNECTED
   CONNECTED    --start--> ARMING: stream idle setpoints, then request OFFBOARD, confirm it from
-                 HEARTBEAT, then arm                      (refusal or 5 s timeout: back to CONNECTED)
+                 HEARTBEAT, then arm                      (refusal or 5 s timeout: back to CONNECTED;
+                 the core then sends a disarm, since an abandoned ARM may still land)
   ARMING       --armed in OFFBOARD--> TAKEOFF --mission past 'takeoff'--> TRACKING
                (after 'arm' instead of 'start': --> ARMED, idle on the ground, until 'start';
                 PX4 disarms it after COM_DISARM_PRFLT, which returns it to CONNECTED)

@@ -239,15 +239,20 @@ class FaultRun:
         time.sleep(into_s)
 
     def wait_mission_end(self, timeout_s: float = 90.0) -> bool:
-        """Wait until the gateway reports LANDED, or STOPPED for 5 s (nothing more will happen
-        without a command), or it exits; False if none of that within ``timeout_s``."""
+        """Wait until the gateway reports LANDED, or STOPPED for 5 s or CONNECTED for 15 s (nothing
+        more will happen without a command: autostart has given up), or it exits; False if none of
+        that within ``timeout_s``."""
         gateway = self.processes["gateway"]
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and gateway.poll() is None:
             with self.states.lock:
                 last = self.states.changes[-1] if self.states.changes else None
-            settled = last is not None and time.monotonic() - last[0] > 5.0
-            if last is not None and (last[1] == "landed" or (last[1] == "stopped" and settled)):
+            quiet_s = time.monotonic() - last[0] if last is not None else 0.0
+            if last is not None and (
+                last[1] == "landed"
+                or (last[1] == "stopped" and quiet_s > 5.0)
+                or (last[1] == "connected" and quiet_s > 15.0)
+            ):
                 return True
             time.sleep(0.1)
         return gateway.poll() is not None

@@ -197,3 +197,23 @@ def test_a_radio_budget_turns_the_repeats_off() -> None:
     s.command("arm")
     s.run(3.0)
     assert s.gateway.supervisor.state is State.ARMED and s.gateway.counters["setpoints_repeated"] == 0
+
+
+def test_an_abandoned_arming_is_taken_back_with_a_disarm() -> None:
+    """The vehicle arms, but nothing it says reaches the gateway: the gateway gives up ARMING (the
+    vehicle fell silent), and the ARM it sent is taken back, so no vehicle stays armed by an
+    attempt given up."""
+    s = _stack(loss=0.0, latency_s=0.02)
+    s.run(2.0)
+    vehicle = s.sim.vehicles[0]
+    s.command("start")
+    while s.t < 10.0 and s.gateway.session.counters["commands_sent"] < 2:  # OFFBOARD, then the ARM
+        s.run(0.01)
+    vehicle.downlink.set_profile(LinkProfile(loss=1.0), s.t)
+    s.run(2.0)
+    assert vehicle.endpoint.armed  # armed, though the gateway cannot know it
+    s.run(5.0)
+    assert s.gateway.supervisor.transitions[-1][1:3] == (State.ARMING, State.DISCONNECTED)
+    assert s.gateway.counters["disarm_after_failed_arming"] == 1
+    s.run(1.0)
+    assert not vehicle.endpoint.armed
