@@ -28,12 +28,14 @@ tests (`tests/faults/test_fault_matrix.py`), each asserting its target.
 * **Each case** flies the paper's mission once (take-off, hover, step, one figure-8 lap, land) with
   an autostarting gateway; link impairments are on from the start, every other fault is injected
   3 s into the figure-8. Take-backs are the operator's `start`, then `land`.
-* **Columns.** *detection*: injection to the gateway's first state change. *recovery*: the
+* **Columns.** *detection*: injection to the gateway's first state change that is not the
+  mission's own landing ("–": the fault changed nothing). *recovery*: the
   operator's `start` to HOLD/TRACKING/TAKEOFF. *max excursion*: the largest |truth − reference|
   while the gateway streamed after the fault. *drift*: the largest distance of the vehicle from the
   last reference while nobody streamed (PX4's failsafe flying it). *fig-8 RMS*: truth against the
   reference over the figure-8. *lost*: setpoints the proxy dropped (loss + blackout) of those the
-  gateway sent.
+  gateway sent. For vehicle_restart the distances compare the restarted vehicle, back on the
+  ground at the origin, with the old flight's reference: they say where it was, not that it flew.
 * **Clock mode.** Every case runs on the wall clock (the host's monotonic seconds). The lockstep
   sim-clock mode that makes verdicts independent of a busy machine (issue 12, part 4) is not
   built yet: on a loaded host the stack can still fake its own faults, which is why vehicle_sim's
@@ -95,6 +97,10 @@ def render(records: list[dict[str, Any]]) -> str:
             f"| {_fmt(r['figure8_rms_m'], ' mm', 1000, 1)} | {r['setpoints_lost']} / {r['setpoints_sent']} "
             f"| {r['clock_mode']} | {verdict} |"
         )
+    reruns = [(r["case"], r["rerun"]) for r in cases if r.get("rerun")]
+    if reruns:
+        lines.append("\nRows from a separate run of the same code:\n")
+        lines += [f"* **{case}**: {why}" for case, why in reruns]
     reasons = [(r["case"], r["reasons_after_fault"]) for r in cases if r["reasons_after_fault"]]
     if reasons:
         lines.append("\nThe gateway's reasons, as it reported them after each fault:\n")

@@ -45,7 +45,8 @@ from stack.launch import TruthRecorder, errors_by_phase, free_tcp_port, free_udp
 VEHICLE = "vehicle1"
 FENCE_MIN_NED_M = np.array([-5.0, -5.0, -3.0])
 FENCE_MAX_NED_M = np.array([5.0, 5.0, 0.05])  # the gateway's default fence; the floor with 5 cm of contact
-MISSION_END_STATES = ("landed",)
+MISSION_REASONS = ("land", "on the ground")
+"""Reasons of the mission's own ending (LANDING at its 'land' phase, then LANDED): not a reaction to a fault."""
 
 
 @dataclass
@@ -370,7 +371,8 @@ class FaultRun:
         # An impairment on from the start (no injection) disturbs the whole flight.
         excursion_from = self.fault_at if self.fault_at is not None else -math.inf
         after = self.states.after(fault_at)
-        detection = after[0][0] - fault_at if after else None
+        reactions = [t for t, _, why in after if why not in MISSION_REASONS]  # not the mission's own landing
+        detection = reactions[0] - fault_at if reactions else None
         recovery = None
         if self.recovery_command_at is not None:
             back = [t for t, s, _ in after if t > self.recovery_command_at and s in ("hold", "tracking", "takeoff")]
