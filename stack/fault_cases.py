@@ -190,17 +190,26 @@ def _mocap_dropout(seconds: float) -> Callable[[FaultRun], None]:
     return act
 
 
+def _in_place_of_a_frame(run: FaultRun, offset_m: float, ahead_ns: int) -> None:
+    """One mocap frame replaced by an injected one: mocap paused 30 ms around it, so no real pose
+    supersedes it in the gateway's latest-wins slot (gateway/io/pose_slot.py) before it is read."""
+    run.signal("mocap", signal.SIGSTOP)
+    try:
+        truth = run.latest_truth()
+        run.mark_fault()
+        run.publish_pose(truth.position_ned_m + np.array([offset_m, 0.0, 0.0]), truth.q_wxyz_frd_to_ned,
+                         truth.sim_time_ns + ahead_ns, truth.seq)  # fmt: skip
+        time.sleep(0.03)
+    finally:
+        run.signal("mocap", signal.SIGCONT)
+
+
 def _glitch(run: FaultRun) -> None:
-    truth = run.latest_truth()
-    run.mark_fault()
-    run.publish_pose(truth.position_ned_m + np.array([0.5, 0.0, 0.0]), truth.q_wxyz_frd_to_ned,
-                     truth.sim_time_ns + 1_000_000, truth.seq)  # fmt: skip
+    _in_place_of_a_frame(run, 0.5, 1_000_000)
 
 
 def _future_pose(run: FaultRun) -> None:
-    truth = run.latest_truth()
-    run.mark_fault()
-    run.publish_pose(truth.position_ned_m, truth.q_wxyz_frd_to_ned, truth.sim_time_ns + 10_000_000_000, truth.seq)
+    _in_place_of_a_frame(run, 0.0, 10_000_000_000)
 
 
 def _clock_restart(run: FaultRun) -> None:
