@@ -36,6 +36,7 @@ from gateway.estimator import (
     EstimatorSettings,
     PoseEstimator,
     held_segments,
+    hold_from,
 )
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
@@ -54,12 +55,12 @@ from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Sup
 
 ON_GROUND = 1
 GROUND_TOLERANCE_M = 0.05
+"""How far below the fence's floor (the ground, NED z = 0) a measured position may be: a vehicle
+standing on the floor reads a few mm either side of it."""
 FALLBACK_LATENCY_S = 0.02
 """The look-ahead's latency until the first TIMESYNC round trip is measured."""
 MAX_MEASURED_LATENCY_S = 0.25
 """A measured latency is used up to this: beyond it the link is no control link."""
-"""How far below the fence's floor (the ground, NED z = 0) a measured position may be: a vehicle
-standing on the floor reads a few mm either side of it."""
 RECORD_BUFFER = 1024
 """Tick records kept for the consumer to take (about a minute at 16 Hz); the rest is the consumer's."""
 ATTITUDE_FROM_POSE_S = 0.1
@@ -439,8 +440,7 @@ class GatewayCore:
 
     def _note_rates(self, effective_s: float, rates_frd_rad_s: FloatArray) -> None:
         """The body rates the vehicle flies from ``effective_s`` (send time + link latency) on."""
-        last = self._rate_history[-1][0] if self._rate_history else -math.inf
-        self._rate_history.append((max(effective_s, last), np.array(rates_frd_rad_s, dtype=float)))
+        hold_from(self._rate_history, effective_s, rates_frd_rad_s)
 
     def _predicted_estimate(self, t_act: float) -> Estimate:
         """Position and velocity from the filter and an attitude, all at t_act.

@@ -41,6 +41,13 @@ COMMAND_HISTORY = 32
 """Commands kept for the extrapolation: two seconds at 16 Hz, far beyond any usable link latency."""
 
 
+def hold_from(history: deque[tuple[float, FloatArray]], effective_s: float, value: FloatArray) -> None:
+    """Append ``value``, held from ``effective_s`` on; never before the newest entry's time, so the
+    history stays in time order when the measured latency shrinks."""
+    last = history[-1][0] if history else -math.inf
+    history.append((max(effective_s, last), np.array(value, dtype=float)))
+
+
 def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: float) -> list[tuple[float, FloatArray]]:
     """(duration, value) pieces covering [t0, t1] when each value of ``history`` ((effective time,
     value), in time order) holds from its effective time until the next one's. Before the first
@@ -101,8 +108,7 @@ class PoseEstimator:
         extrapolation past the newest pose (``predict``), so gaps and the look-ahead follow the
         model; the filter's own update stays a constant-velocity one, free of the control loop."""
         if np.all(np.isfinite(accel_ned_m_s2)):
-            last = self._commands[-1][0] if self._commands else -math.inf
-            self._commands.append((max(effective_s, last), np.asarray(accel_ned_m_s2, dtype=float).copy()))
+            hold_from(self._commands, effective_s, accel_ned_m_s2)
 
     @property
     def initialised(self) -> bool:
