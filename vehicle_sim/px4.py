@@ -670,7 +670,11 @@ class Px4Endpoint:
             self.effective = mode
             self.mode_entered_s = now
             self.mode_anchor = self.view.position_ned_m.copy()
-            self._rtl_phase = "climb"
+            # PX4's navigator does not fly RTL from the ground ("for safety reasons"): it idles there
+            # and the auto-disarm takes it; climbing to RTL_RETURN_ALT from a pad is not PX4.
+            self._rtl_phase = "idle" if mode is Mode.RTL and self.view.landed else "climb"
+            if self._rtl_phase == "idle":
+                self._statustext("RTL: already landed, not executing", mav.MAV_SEVERITY_INFO)
             self.counters[f"mode:{mode.name}"] += 1
 
     def _failsafe_mode(self, now: float) -> Mode:
@@ -795,6 +799,8 @@ class Px4Endpoint:
             self._rtl_phase = "return"
         if self._rtl_phase == "return" and np.linalg.norm(p[:2] - home[:2]) < 0.5:
             self._rtl_phase = "land"
+        if self._rtl_phase == "idle":
+            return Demand("descend", target_ned_m=p.copy(), yaw_rad=yaw, descent_m_s=land_speed)
         if self._rtl_phase == "climb":
             return Demand("position", target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw)
         if self._rtl_phase == "return":

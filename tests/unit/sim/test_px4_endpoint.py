@@ -131,6 +131,24 @@ def test_offboard_loss_failsafe_timing_status_and_resume() -> None:
     assert h.last_heartbeat().custom_mode == Mode.OFFBOARD.custom_mode and h.last_heartbeat().system_status == 4
 
 
+def test_offboard_loss_on_the_ground_does_not_take_off_for_rtl_and_auto_disarms() -> None:
+    """CI's 60% loss case: armed in OFFBOARD on the pad, the gateway gave up arming and stopped
+    streaming. PX4 holds, then enters RTL, which it does not fly from the ground; the preflight
+    auto-disarm (COM_DISARM_PRFLT 10 s) takes the vehicle. The simulator used to climb to 60 m."""
+    h = _harness()
+    _offboard_armed(h, thrust=0.05)
+    h.thrust = None
+    h.run(7.0)
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.effective is Mode.RTL
+    assert any("already landed" in s.text for s in h.peer.of_type("STATUSTEXT"))
+    assert h.sim.truth(0).position_ned_m[2] == pytest.approx(0.0, abs=1e-6) and h.sim.truth(0).armed
+    h.run(4.0)
+    truth = h.sim.truth(0)
+    assert not truth.armed and truth.position_ned_m[2] == pytest.approx(0.0, abs=1e-6)
+    assert endpoint.counters["auto_disarm_preflight"] == 1
+
+
 def test_without_a_position_estimate_the_failsafe_descends_and_lands() -> None:
     h = _harness(position_estimate=False)
     _offboard_armed(h, thrust=0.78)
