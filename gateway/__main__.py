@@ -8,7 +8,6 @@ config and prints the resolved settings as JSON: exit 0, or 2 with the file, key
 from __future__ import annotations
 
 import argparse
-import asyncio
 import importlib.metadata
 import json
 import sys
@@ -27,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--log-level", help="override [service] log_level")
     parser.add_argument("--log-format", choices=("text", "json"), default="text", help="log lines as text or JSON")
+    parser.add_argument(
+        "--lockstep", metavar="NAME", help="run on vehicle_sim's lockstep sim clock as NAME (simulation only)"
+    )
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     args = parser.parse_args(argv)
     path = args.check_config or args.config
@@ -42,9 +44,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from gateway.io.daemon import run  # noqa: PLC0415 - sockets and zenoh load only once the config is good
     from gateway.io.logs import setup_logging  # noqa: PLC0415
+    from mhg_common import lockstep  # noqa: PLC0415
 
     setup_logging(args.log_level or config.service.log_level, args.log_format)
-    return asyncio.run(run(config, args.log_dir, Path(config.file), pinned_log_level=args.log_level))
+    return lockstep.run(run(config, args.log_dir, Path(config.file), pinned_log_level=args.log_level), args.lockstep)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import dataclasses
 import importlib.metadata
 import importlib.resources
@@ -24,6 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check-config", type=Path, metavar="FILE", help="validate FILE and exit (0, or 2)")
     parser.add_argument("--source", choices=SOURCE_KINDS, help="override [source].kind")
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument(
+        "--lockstep", metavar="NAME", help="run on vehicle_sim's lockstep sim clock as NAME (docs/wire.md sim/clock)"
+    )
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -37,9 +39,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.source:
         config = dataclasses.replace(config, source=args.source)
-    from mocap.io.daemon import run  # noqa: PLC0415 - zenoh loads only once the config is good
+    from mhg_common import lockstep  # noqa: PLC0415 - zenoh loads only once the config is good
+    from mocap.io.daemon import run  # noqa: PLC0415
 
-    return asyncio.run(run(config))
+    return lockstep.run(run(config), args.lockstep)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """``python -m netfault`` (``mhg-netfault``): run the impairment proxy until SIGTERM or SIGINT.
 
 Prints one JSON line once bound, {"listen_port": ..., "control_port": ...}, so a caller that
-asked for port 0 learns the ports. Loopback by default."""
+asked for port 0 learns the ports. Loopback by default. With ``--lockstep NAME --zenoh ENDPOINT``
+it runs on vehicle_sim's lockstep sim clock (docs/wire.md sim/clock): delays, jitter and
+blackouts are then sim seconds."""
 
 from __future__ import annotations
 
@@ -12,6 +14,10 @@ import json
 import signal
 import sys
 
+import zenoh
+
+from mhg_common import lockstep
+from mhg_common.zenoh_access import zenoh_entries
 from netfault.impairment import Impairment
 from netfault.proxy import Proxy
 
@@ -40,12 +46,21 @@ def _parser() -> argparse.ArgumentParser:
     empty = Impairment()
     parser.add_argument("--uplink", type=_impairment, default=empty, help="gateway to vehicle, JSON")
     parser.add_argument("--downlink", type=_impairment, default=empty, help="vehicle to gateway, JSON")
+    parser.add_argument("--lockstep", metavar="NAME", help="run on vehicle_sim's lockstep sim clock as NAME")
+    parser.add_argument("--zenoh", metavar="ENDPOINT", help="the Zenoh router the lockstep clock is on")
     return parser
 
 
 async def _run(args: argparse.Namespace) -> None:
     proxy = Proxy((args.host, args.gateway), args.uplink, args.downlink, args.seed)
     listen, control = await proxy.open((args.host, args.listen), (args.host, args.control))
+    member = None
+    if args.lockstep is not None:
+        config = zenoh.Config()
+        for key, value in zenoh_entries("client", [args.zenoh]):
+            config.insert_json5(key, value)
+        session = zenoh.open(config)
+        member = lockstep.join(session)
     print(json.dumps({"listen_port": listen, "control_port": control}), flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -53,15 +68,21 @@ async def _run(args: argparse.Namespace) -> None:
         loop.add_signal_handler(sig, stop.set)
     await stop.wait()
     proxy.close()
+    if member is not None:
+        member.close()
+        session.close()
     print(json.dumps({"counts": {n: dict(d.counts) for n, d in proxy.directions.items()}}), flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.lockstep is not None and args.zenoh is None:
+        parser.error("--lockstep needs --zenoh ENDPOINT (the router the clock is on)")
     try:
-        asyncio.run(_run(args))
-    except OSError as err:
+        lockstep.run(_run(args), args.lockstep)
+    except (OSError, zenoh.ZError) as err:
         print(f"mhg-netfault: {err}", file=sys.stderr)
         return 1
     return 0

@@ -7,7 +7,6 @@ GCS link 18570 -> 14550, truth on Zenoh in peer mode.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import importlib.metadata
 import logging
 import sys
@@ -23,6 +22,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, help="vehicle_sim TOML config (default: built-in defaults)")
     parser.add_argument("--check-config", type=Path, metavar="FILE", help="validate FILE and exit (0, or 2)")
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument(
+        "--lockstep-clock", metavar="NAMES",
+        help="be the lockstep sim clock of these participants (comma-separated; docs/wire.md sim/clock)",
+    )  # fmt: skip
+    parser.add_argument("--lockstep-step", type=float, default=0.005, metavar="S", help="the lockstep step (s)")
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -35,9 +39,15 @@ def main(argv: list[str] | None = None) -> int:
         names = ", ".join(f"{v.name} (sysid {v.sysid})" for v in config.vehicles)
         print(f"vehicle_sim: {args.check_config} is valid: {names}")
         return 0
-    from vehicle_sim.io.runner import run  # noqa: PLC0415 - sockets and zenoh load only once the config is good
+    from mhg_common import lockstep  # noqa: PLC0415 - sockets and zenoh load only once the config is good
+    from vehicle_sim.io.runner import run  # noqa: PLC0415
 
-    return asyncio.run(run(config))
+    if args.lockstep_clock is None:
+        return lockstep.run(run(config), None)
+    participants = [n for n in args.lockstep_clock.split(",") if n]
+    if not participants or not 0.0 < args.lockstep_step <= 0.1:
+        parser.error("--lockstep-clock needs participant names and --lockstep-step in (0, 0.1] s")
+    return lockstep.run(run(config, (participants, args.lockstep_step)), "vehicle_sim")
 
 
 if __name__ == "__main__":

@@ -55,6 +55,7 @@ from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
 from gateway.supervisor import IN_AIR, State
+from mhg_common import lockstep
 from mhg_common.mavlink_signing import timestamp_10us
 
 log = logging.getLogger("gateway")
@@ -304,6 +305,7 @@ async def _fly(
         v.status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
         session.declare_queryable(f"{prefix}/cmd", on_command(v))
         v.token = session.liveliness().declare_token(f"{prefix}/alive")
+    member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
@@ -359,6 +361,8 @@ async def _fly(
             v.flush(loop.time())
             v.status.put(json.dumps(v.core.status()))
             v.token.undeclare()
+        if member is not None:
+            member.close()
         session.close()
     return code
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from mhg_common import lockstep
 from mocap.config import SDK_KINDS, MocapConfig
 from mocap.errors import PoseDecodeError
 from mocap.gate import PoseGate
@@ -279,6 +280,10 @@ async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
             group.create_task(_report_stats(session, config.publish.stats_period_s, snapshot, stop))
             source = group.create_task(SOURCES[config.source](config, session, publisher, stop, counters))
             source.add_done_callback(lambda _task: stop.set())
+            await asyncio.sleep(0)  # the source has declared its subscribers
+            member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
+        if member is not None:
+            member.close()
         log.info("mocap stopped: %s", json.dumps(snapshot()))
     finally:
         session.close()

@@ -1,10 +1,11 @@
 """The real-time vehicle_sim process: the Simulation core on UDP sockets and Zenoh.
 
 Composition root. Per vehicle and link a UDP socket bound to the PX4 SITL port; datagrams go
-into the core stamped with the loop's monotonic clock. One task steps the core in real time
-(physics in 1 ms steps, batched per wake-up), sends what it has to send, and publishes ground
-truth on ``sim/<vehicle>/truth`` (docs/wire.md). A Zenoh queryable ``sim/<vehicle>/link``
-reports the link counters and, given a JSON body, changes a live link's profile.
+into the core stamped with the loop's clock. One task steps the core in real time (physics at
+400 Hz, batched per wake-up), sends what it has to send, and publishes ground truth on
+``sim/<vehicle>/truth`` (docs/wire.md); with ``lockstep`` it is instead the run's clock
+(mhg_common/lockstep.py) and steps only when every participant has finished the last step. A
+Zenoh queryable ``sim/<vehicle>/link`` reports the link counters and, given a JSON body, changes a live link's profile.
 SIGTERM/SIGINT stop it cleanly; a bad datagram never raises out of the core.
 """
 
@@ -24,6 +25,7 @@ from typing import Any, cast
 
 import zenoh
 
+from mhg_common.lockstep import Clock, SimClockLoop
 from mhg_common.mavlink_signing import timestamp_10us
 from mhg_common.zenoh_access import zenoh_entries
 from vehicle_sim.config import SimProcessConfig, ZenohSettings
@@ -191,8 +193,9 @@ def _apply_link_change(sim: Simulation, vehicle: int, body: dict[str, Any], now:
         raise ValueError(f"unknown field(s) {sorted(unknown)}")
 
 
-async def run(config: SimProcessConfig) -> int:
-    """Run until SIGTERM/SIGINT; returns the exit code."""
+async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None = None) -> int:
+    """Run until SIGTERM/SIGINT; returns the exit code. ``lockstep`` (participants, step in s), on
+    a SimClockLoop: be the run's clock (mhg_common/lockstep.py) instead of pacing on real time."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
@@ -257,6 +260,7 @@ async def run(config: SimProcessConfig) -> int:
         [v.offboard_local_port for v in config.vehicles], _describe(config.settings.uplink),
         _describe(config.settings.downlink),
     )  # fmt: skip
+    clock = None
     truth_period = 1.0 / config.zenoh.truth_hz
     next_truth = loop.time()
     seq = 0
@@ -264,9 +268,20 @@ async def run(config: SimProcessConfig) -> int:
     next_report = loop.time()
     wake = loop.time()
     try:
+        if lockstep is not None:
+            if session is None or not isinstance(loop, SimClockLoop):
+                log.error("lockstep needs Zenoh ([zenoh] enabled) and a SimClockLoop")
+                return 2
+            clock = Clock(loop, session, *lockstep)
+            await clock.start(stop)  # False when stopped first: the loop below then does not run
         while not stop.is_set():
+            if clock is not None:
+                stepped = await clock.next_step(stop)
+                if stepped is None:
+                    break
             now = loop.time()
-            lag.woke(now - wake, now)
+            if clock is None:  # in lockstep nothing can fall behind: the clock waits
+                lag.woke(now - wake, now)
             if now >= next_report:
                 metrics.publish(sim, lag.last_s, lag.events)
                 next_report = now + 0.5
@@ -280,11 +295,16 @@ async def run(config: SimProcessConfig) -> int:
                     publisher.put(encode_truth(seq, sim.truth(i)))
                 seq += 1
                 next_truth = max(next_truth + truth_period, now - truth_period)
+            if clock is not None:
+                clock.stepped()  # after the truth and datagrams of this step, on the same session
+                continue
             wake = min(sim.get_timer(), now + MAX_WAKE_S, next_truth if publishers else now + MAX_WAKE_S)
             wake = max(wake, loop.time())
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=max(0.0, wake - loop.time()))
     finally:
+        if clock is not None:
+            clock.close()
         for queryable in queryables:
             queryable.undeclare()
         if session is not None:
