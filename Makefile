@@ -70,7 +70,7 @@ bench: $(STAMP)
 	$(PY) bench/scale.py > runs/bench/scale.jsonl
 	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
 	    runs/bench/tracking.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl > docs/performance.md
-	$(PY) bench/faults.py > runs/bench/faults.jsonl
+	$(PY) bench/faults.py --lockstep > runs/bench/faults.jsonl
 	$(PY) bench/render_reliability.py runs/bench/faults.jsonl > docs/reliability.md
 
 clean:

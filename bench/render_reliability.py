@@ -36,34 +36,14 @@ tests (`tests/faults/test_fault_matrix.py`), each asserting its target.
   reference over the figure-8. *lost*: setpoints the proxy dropped (loss + blackout) of those the
   gateway sent. For vehicle_restart the distances compare the restarted vehicle, back on the
   ground at the origin, with the old flight's reference: they say where it was, not that it flew.
-* **Clock mode.** Every case runs on the wall clock (the host's monotonic seconds). The lockstep
-  sim-clock mode that makes verdicts independent of a busy machine (issue 12, part 4) is not
-  built yet: on a loaded host the stack can still fake its own faults, which is why vehicle_sim's
-  physics runs at 400 Hz (a 1 kHz RK4 took half a core of this 2-core machine).
-"""
-
-
-TAIL = """
-## Not built yet: lockstep sim-clock mode
-
-On the wall clock a starved process falls behind and the stack fakes its own faults (a stalled
-vehicle_sim publishes truth late, mocap skips frames, the gateway descends for "mocap stale").
-The remedy is lockstep, as PX4 SITL runs with its simulator; the protocol this project intends,
-for the next engineer, not yet in the code:
-
-* vehicle_sim is the clock: after step k (physics to t_k, truth for t_k published, every MAVLink
-  datagram due by t_k sent) it puts `sim/clock` = {k, t_k, datagrams sent per link so far}.
-* Each participant (mocap, gateway, netfault) handles everything up to t_k, using t_k as its
-  clock, then puts `sim/clock/done/<name>` = {k, datagrams it sent per peer}; a receiver first
-  waits until it has read the datagram counts its peers announced (UDP and Zenoh are not ordered
-  with each other), so a step's traffic is never judged missing.
-* vehicle_sim starts step k+1 only when every participant named in its config is done with k.
-  When the clock stops (vehicle_sim or the router gone), every participant holds its state: no
-  timeout fires, since no time passes; the wall-clock cases (killing vehicle_sim or the router)
-  therefore stay on the wall clock and the report says so.
-
-Until then, a test of this matrix under CPU hogs would fail for the host's sake, not the
-gateway's, and is not written.
+* **Clock mode.** With `--lockstep` (what `make bench` runs) every case that can runs in
+  lockstep sim-clock mode: vehicle_sim is the clock of proxy, mocap and gateway and steps only
+  when each has finished the last 5 ms step (docs/wire.md, `sim/clock`), so a busy host slows the
+  run instead of faking faults; its times are sim seconds. The cases that kill or pause the
+  clock's source (vehicle_sim), its carrier (the router) or a participant, and the flood (a
+  wall-clock rate), run on the wall clock (host monotonic seconds); the mode column says which,
+  and why. `tests/faults/test_lockstep_under_load.py` runs a lossy link and a blackout in
+  lockstep with a CPU hog on every core and asserts the same targets.
 """
 
 
@@ -95,7 +75,7 @@ def render(records: list[dict[str, Any]]) -> str:
             f"| {_fmt(r['detection_s'], ' s')} | {_fmt(r['recovery_s'], ' s')} "
             f"| {_fmt(r['max_excursion_m'], ' cm', 100, 1)} | {_fmt(r['uncontrolled_drift_m'], ' cm', 100, 1)} "
             f"| {_fmt(r['figure8_rms_m'], ' mm', 1000, 1)} | {r['setpoints_lost']} / {r['setpoints_sent']} "
-            f"| {r['clock_mode']} | {verdict} |"
+            f"| {r['clock_mode']}{' (' + r['wall_only'] + ')' if r.get('wall_only') else ''} | {verdict} |"
         )
     reruns = [(r["case"], r["rerun"]) for r in cases if r.get("rerun")]
     if reruns:
@@ -105,7 +85,7 @@ def render(records: list[dict[str, Any]]) -> str:
     if reasons:
         lines.append("\nThe gateway's reasons, as it reported them after each fault:\n")
         lines += [f"* **{case}**: {'; '.join(why)}" for case, why in reasons]
-    return "\n".join(lines) + "\n" + TAIL
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str]) -> int:

@@ -11,8 +11,10 @@ vehicle is taken back only on command; nothing crashes and nothing leaves the fe
 case), and for the cases it gives no figure, 2 cm (3 cm for bursts and 100 ms latency) or "no
 state change". Mocap injections are also checked to have reached the gateway's ingest as meant.
 
-Clock mode: every case runs on the wall clock (lockstep sim-clock mode is not built yet; see
-docs/reliability.md), and its times are host monotonic seconds.
+Clock mode: ``run_case(..., lockstep=True)`` runs a case on vehicle_sim's lockstep sim clock
+(docs/wire.md, "sim/clock"; times in sim seconds) unless its ``wall_only`` says why it cannot
+(it kills or pauses the clock's source, its carrier or a participant); otherwise, and by
+default, on the wall clock (host monotonic seconds).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 from stack.fault_run import FaultRun, Figures
 
 NORMAL_ENDING = ["landing", "landed"]
+PAUSES_MOCAP = "pauses mocap, a participant: the clock would wait for it"
 """The states a mission goes through after the figure-8 when nothing went wrong."""
 
 
@@ -49,6 +52,9 @@ class Case:
     quick: bool = False
     may_not_fly: bool = False
     """The fault is on from the start and may keep the vehicle on the ground (judged, not an error)."""
+    wall_only: str = ""
+    """Why the case cannot run in lockstep (it stops the clock's source, carrier or a participant,
+    or injects at a wall-clock rate); empty if it can."""
 
 
 # -- judges -------------------------------------------------------------------------------------
@@ -102,11 +108,17 @@ def _mocap_counted(key: str, then: Callable[[Figures], str | None]) -> Callable[
 
 
 def _completes_or_lands(f: Figures) -> str | None:
+    """Completed; or the gateway landed or never took off, with its reason; or it let go
+    (STOPPED, with its reason) and the vehicle ended on the ground disarmed (PX4's failsafe or
+    auto-disarm took it down: CI saw an arm abandoned over 60% loss disarm on the pad)."""
     if f.mission_completed:
         return None
     if f.outcome in ("landed", "connected") and f.final_reason:
         return None
-    return f"neither completed nor landed (or stayed down) with a reason: {f.outcome} ({f.final_reason})"
+    if f.outcome == "stopped" and f.final_reason and f.down_and_disarmed:
+        return None
+    down = "on the ground, disarmed" if f.down_and_disarmed else "not down and disarmed"
+    return f"neither completed nor landed (or stayed down) with a reason: {f.outcome} ({f.final_reason}), {down}"
 
 
 def _lands_safely(f: Figures) -> str | None:
@@ -158,13 +170,13 @@ def _proxy_blackout(seconds: float) -> Callable[[FaultRun], None]:
 def _take_back(run: FaultRun, let_go: str, settle_s: float = 3.0) -> None:
     """Wait for the gateway to let go, leave it alone ``settle_s``, then start and land."""
     run.wait_state(let_go, 20.0)
-    time.sleep(settle_s)
-    run.recovery_command_at = time.monotonic()
+    run.sleep(settle_s)
+    run.recovery_command_at = run.now()
     reply = run.command("start")
     if "accepted" not in reply:
         return
     run.wait_for(lambda: run.states.state() in ("hold", "tracking"), 40.0, "the take-back")
-    time.sleep(2.0)
+    run.sleep(2.0)
     run.command("land")
 
 
@@ -176,7 +188,7 @@ def _blackout_3s(run: FaultRun) -> None:
 def _emulator_cut(run: FaultRun) -> None:
     run.mark_fault(0.5)
     run.emulator({"uplink": {"loss": 1.0}, "downlink": {"loss": 1.0}})
-    time.sleep(0.5)
+    run.sleep(0.5)
     run.emulator({"uplink": {"rate_limit_hz": 16.0}, "downlink": {}})
 
 
@@ -279,7 +291,7 @@ def _hostile_inputs(run: FaultRun) -> None:
             run.publish_raw_pose(payload)
         for payload in HOSTILE_COMMANDS:
             unanswered += not run.raw_command(payload)
-        time.sleep(0.2)
+        run.sleep(0.2)
     run.commands.append({"command": "(hostile)", "unanswered": unanswered})
 
 
@@ -318,34 +330,37 @@ CASES: tuple[Case, ...] = (
     Case("radio_cut_0_5s", "vehicle_sim's radio cut 0.5 s, then the paper's 16 Hz (emulator live control)",
          "no state change", _no_state_change(), _emulator_cut),
     Case("mocap_dropout_0_2s", "mocap silent 0.2 s", "no state change",
-         _no_state_change(), _mocap_dropout(0.2)),
+         _no_state_change(), _mocap_dropout(0.2), wall_only=PAUSES_MOCAP),
     Case("mocap_dropout_2s", "mocap silent 2 s", "descends level and lands (the reason says mocap)",
-         _lands_safely, _mocap_dropout(2.0)),
+         _lands_safely, _mocap_dropout(2.0), wall_only=PAUSES_MOCAP),
     Case("mocap_glitch", "one pose 0.5 m off", "no state change (the excursion is reported)",
          _mocap_counted("", _no_state_change()), _glitch),
     Case("mocap_clock_restart", "the mocap clock restarts 1000 s back (shared_clock = false)",
          "followed: no state change", _mocap_counted("clock_restart", _no_state_change()), _clock_restart,
-         gateway_extra="[mocap]\nshared_clock = false\n"),
+         gateway_extra="[mocap]\nshared_clock = false\n", wall_only="kills mocap, a participant"),
     Case("mocap_future_pose", "one pose stamped 10 s ahead (shared_clock = false)",
          "refused: no state change", _mocap_counted("future", _no_state_change()), _future_pose,
          gateway_extra="[mocap]\nshared_clock = false\n"),
     Case("router_restart", "the Zenoh router killed and restarted 1 s later", "lands (mocap stale), or completes",
-         _completes_or_lands, _router_restart),
+         _completes_or_lands, _router_restart, wall_only="kills the router, the clock's carrier"),
     Case("gateway_restart", "gateway SIGKILL, restarted 1 s later", "taken back only on command, from a hold",
-         _taken_back_on_command("connected"), _gateway_restart, quick=True),
+         _taken_back_on_command("connected"), _gateway_restart, quick=True,
+         wall_only="kills the gateway, a participant"),
     Case("vehicle_restart", "vehicle_sim SIGKILL, restarted at once (on the ground)",
-         "let go, flies again only on command", _taken_back_on_command("stopped"), _vehicle_restart),
+         "let go, flies again only on command", _taken_back_on_command("stopped"), _vehicle_restart,
+         wall_only="kills vehicle_sim, the clock"),
     Case("flood", "1000 datagrams/s at both MAVLink ports for 10 s (random, truncated, bad CRC, other systems' "
          "heartbeats and telemetry)", "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _flood,
-         quick=True),
+         quick=True, wall_only="a flood is a wall-clock rate"),
     Case("hostile_inputs", "malformed and hostile poses and commands for 1 s",
          "no state change, every command answered", _hostile_judge, _hostile_inputs),
 )  # fmt: skip
 
 
-def run_case(case: Case, run_dir: Path, seed: int = 1) -> tuple[Figures, str | None]:
-    """Fly ``case`` once; its figures and the broken target (None: passed)."""
-    run = FaultRun(run_dir, case.impairment, case.impairment, case.gateway_extra, seed=seed)
+def run_case(case: Case, run_dir: Path, seed: int = 1, lockstep: bool = False) -> tuple[Figures, str | None]:
+    """Fly ``case`` once (in lockstep if asked and the case can); its figures and the broken target (None: passed)."""
+    mode = "lockstep" if lockstep and not case.wall_only else "wall"
+    run = FaultRun(run_dir, case.impairment, case.impairment, case.gateway_extra, seed=seed, clock_mode=mode)
     error: str | None = None
     with run:
         try:
@@ -382,6 +397,7 @@ def as_record(case: Case, figures: Figures, broken: str | None) -> dict[str, Any
         "passed": 0 if broken else 1,
         "broken": broken,
         "clock_mode": figures.clock_mode,
+        "wall_only": case.wall_only if figures.clock_mode == "wall" else "",
         "outcome": figures.outcome,
         "mission_completed": figures.mission_completed,
         "states_after_fault": figures.states_after_fault,
@@ -395,6 +411,7 @@ def as_record(case: Case, figures: Figures, broken: str | None) -> dict[str, Any
         "setpoints_sent": figures.setpoints_sent,
         "setpoints_lost": figures.setpoints_lost,
         "left_fence": figures.left_fence,
+        "down_and_disarmed": figures.down_and_disarmed,
         "crashed": figures.crashed,
         "commands": figures.commands,
     }

@@ -10,8 +10,13 @@ mocap and an autostarting gateway that flies the paper's mission once (laps = 1)
 figure-8 and injects its fault through the methods here (proxy and emulator control, signals,
 restarts, floods, hostile poses and commands). Afterwards ``measure()`` turns the flight logs,
 the truth and the gateway's state changes into a ``Figures`` record. Every process is stopped by
-its PID. Wall-clock mode: times are the host's monotonic seconds (vehicle_sim's sim time in
-real-time mode).
+its PID.
+
+Clock modes: ``wall`` (times are the host's monotonic seconds, vehicle_sim's sim time in
+real-time mode) or ``lockstep`` (vehicle_sim is the clock of proxy, mocap and gateway,
+mhg_common/lockstep.py; times are sim seconds, read here from ``sim/clock``, and a busy host
+slows the run instead of faking faults). Waits take run-clock seconds, bounded by
+``WALL_BOUND`` times as many wall seconds.
 """
 
 from __future__ import annotations
@@ -45,14 +50,19 @@ from stack.launch import TruthRecorder, errors_by_phase, free_tcp_port, free_udp
 VEHICLE = "vehicle1"
 FENCE_MIN_NED_M = np.array([-5.0, -5.0, -3.0])
 FENCE_MAX_NED_M = np.array([5.0, 5.0, 0.05])  # the gateway's default fence; the floor with 5 cm of contact
+LOCKSTEP_PARTICIPANTS = ("netfault", "mocap", "gateway")
+LOCKSTEP_STEP_S = 0.005
+WALL_BOUND = 20.0
+"""How many wall seconds a run-clock second may take before a wait gives up (a stopped clock)."""
 MISSION_REASONS = ("land", "on the ground")
 """Reasons of the mission's own ending (LANDING at its 'land' phase, then LANDED): not a reaction to a fault."""
 
 
 @dataclass
 class StateLog:
-    """The gateway's states as its status reports them, stamped on arrival (monotonic s)."""
+    """The gateway's states as its status reports them, stamped on arrival by ``clock`` (run-clock s)."""
 
+    clock: Any = time.monotonic
     changes: list[tuple[float, str, str]] = field(default_factory=list)
     latest: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
@@ -63,7 +73,7 @@ class StateLog:
         with self.lock:
             self.latest = status
             if not self.changes or self.changes[-1][1] != status["state"]:
-                self.changes.append((time.monotonic(), status["state"], status["reason"]))
+                self.changes.append((self.clock(), status["state"], status["reason"]))
 
     def state(self) -> str:
         """The newest state ('' before the first status)."""
@@ -98,6 +108,8 @@ class Figures:
     setpoints_sent: int
     setpoints_lost: int
     left_fence: bool
+    down_and_disarmed: bool
+    """At the end the vehicle was on the ground (within 5 cm) and disarmed, by truth."""
     crashed: list[str]
     commands: list[dict[str, Any]]
     counters: dict[str, Any]
@@ -115,7 +127,12 @@ class FaultRun:
         gateway_extra: str = "",
         sim_extra: str = "",
         seed: int = 1,
+        clock_mode: str = "wall",
     ) -> None:
+        if clock_mode not in ("wall", "lockstep"):
+            raise ValueError(f"clock_mode is 'wall' or 'lockstep', not {clock_mode!r}")
+        self.clock_mode = clock_mode
+        self._sim_now: float | None = None
         self.dir = run_dir
         self.dir.mkdir(parents=True, exist_ok=True)
         self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -123,7 +140,7 @@ class FaultRun:
         self._uplink, self._downlink, self._seed = uplink or {}, downlink or {}, seed
         self._gateway_extra = gateway_extra
         self.truth = TruthRecorder()
-        self.states = StateLog()
+        self.states = StateLog(self.now)
         self.fault_at: float | None = None
         self.fault_end: float | None = None
         self.recovery_command_at: float | None = None
@@ -164,16 +181,18 @@ class FaultRun:
         self.start_router()
         self.session = self._stack.enter_context(zenoh_client(self.endpoint, wait_s=10.0))
         self.session.declare_subscriber(f"sim/{VEHICLE}/truth", self._on_truth)
+        self.session.declare_subscriber("sim/clock", self._on_clock)
         self.session.declare_subscriber(f"gateway/{VEHICLE}/status", self.states.on_status)
         self._publisher = self.session.declare_publisher(pose_key(VEHICLE), encoding=NATIVE_ENCODING)
         self._start(
             "proxy",
             ["-m", "netfault", "--listen", str(self.listen_port), "--gateway", str(self.gateway_port),
              "--control", str(self.control_port), "--seed", str(self._seed),
-             "--uplink", json.dumps(self._uplink), "--downlink", json.dumps(self._downlink)],
+             "--uplink", json.dumps(self._uplink), "--downlink", json.dumps(self._downlink),
+             *self._lockstep_args("netfault"), *(["--zenoh", self.endpoint] if self.lockstep else [])],
         )  # fmt: skip
         self.start_vehicle()
-        self._start("mocap", ["-m", "mocap", "--config", str(self.dir / "mocap.toml")])
+        self._start("mocap", ["-m", "mocap", "--config", str(self.dir / "mocap.toml"), *self._lockstep_args("mocap")])
         self.start_gateway()
         return self
 
@@ -192,7 +211,13 @@ class FaultRun:
     def start_vehicle(self) -> None:
         """(Re)start vehicle_sim: a fresh autopilot, on the ground, disarmed."""
         self._sim_runs += 1
-        self._start("sim", ["-m", "vehicle_sim", "--config", str(self.dir / "sim.toml")], f"sim_{self._sim_runs}")
+        clock = (
+            ["--lockstep-clock", ",".join(LOCKSTEP_PARTICIPANTS), "--lockstep-step", str(LOCKSTEP_STEP_S)]
+            if self.lockstep
+            else []
+        )
+        args = ["-m", "vehicle_sim", "--config", str(self.dir / "sim.toml"), *clock]
+        self._start("sim", args, f"sim_{self._sim_runs}")
 
     def start_gateway(self, autostart: bool = True) -> None:
         """(Re)start the gateway, logging to gateway_<n>/ (autostart flips in its config)."""
@@ -200,11 +225,39 @@ class FaultRun:
         self._gateway_config(autostart)
         log_dir = self.dir / f"gateway_{self._gateway_runs}"
         log_dir.mkdir(exist_ok=True)
-        self._start(
-            "gateway",
-            ["-m", "gateway", "--config", str(self.dir / "gateway.toml"), "--log-dir", str(log_dir)],
-            f"gateway_{self._gateway_runs}",
-        )
+        args = ["-m", "gateway", "--config", str(self.dir / "gateway.toml"), "--log-dir", str(log_dir)]
+        self._start("gateway", [*args, *self._lockstep_args("gateway")], f"gateway_{self._gateway_runs}")
+
+    @property
+    def lockstep(self) -> bool:
+        """The run is on vehicle_sim's lockstep clock."""
+        return self.clock_mode == "lockstep"
+
+    def _lockstep_args(self, name: str) -> list[str]:
+        return ["--lockstep", name] if self.lockstep else []
+
+    def _on_clock(self, sample: zenoh.Sample) -> None:
+        try:
+            step = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if isinstance(step, dict) and step.get("k", -1) >= 0:
+            self._sim_now = float(step["t"])
+
+    def now(self) -> float:
+        """The run's clock: sim seconds in lockstep (0 before the first step), else host monotonic."""
+        if self.clock_mode == "wall":
+            return time.monotonic()
+        return self._sim_now if self._sim_now is not None else 0.0
+
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` of the run's clock pass (at most WALL_BOUND times as many wall seconds)."""
+        if not self.lockstep:
+            time.sleep(seconds)
+            return
+        end, wall_end = self.now() + seconds, time.monotonic() + WALL_BOUND * seconds
+        while self.now() < end and time.monotonic() < wall_end:
+            time.sleep(0.005)
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
         self.truth.on_sample(sample)
@@ -223,10 +276,14 @@ class FaultRun:
 
     def wait_for(self, predicate: Any, timeout_s: float, what: str) -> None:
         """Wait until ``predicate()``; TimeoutError naming ``what`` and the last states if not."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        wall_deadline, deadline = time.monotonic() + WALL_BOUND * timeout_s, None
+        while time.monotonic() < wall_deadline:
             if predicate():
                 return
+            if deadline is None and self._sim_started():  # lockstep: from the clock's first step
+                deadline = self.now() + timeout_s
+            if deadline is not None and self.now() >= deadline:
+                break
             time.sleep(0.02)
         raise TimeoutError(f"{what} not within {timeout_s:.0f} s; states {self.states.changes[-6:]}")
 
@@ -237,18 +294,18 @@ class FaultRun:
     def wait_figure8(self, into_s: float = 3.0, timeout_s: float = 60.0) -> None:
         """Wait until the figure-8 has been flown for ``into_s``."""
         self.wait_for(lambda: self.states.phase() == "figure8", timeout_s, "the figure-8")
-        time.sleep(into_s)
+        self.sleep(into_s)
 
     def wait_mission_end(self, timeout_s: float = 90.0) -> bool:
         """Wait until the gateway reports LANDED, or STOPPED for 5 s or CONNECTED for 15 s (nothing
         more will happen without a command: autostart has given up), or it exits; False if none of
         that within ``timeout_s``."""
         gateway = self.processes["gateway"]
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and gateway.poll() is None:
+        deadline, wall_deadline = self.now() + timeout_s, time.monotonic() + WALL_BOUND * timeout_s
+        while self.now() < deadline and time.monotonic() < wall_deadline and gateway.poll() is None:
             with self.states.lock:
                 last = self.states.changes[-1] if self.states.changes else None
-            quiet_s = time.monotonic() - last[0] if last is not None else 0.0
+            quiet_s = self.now() - last[0] if last is not None else 0.0
             if last is not None and (
                 last[1] == "landed"
                 or (last[1] == "stopped" and quiet_s > 5.0)
@@ -262,7 +319,7 @@ class FaultRun:
 
     def mark_fault(self, duration_s: float = 0.0) -> None:
         """The fault starts now and lasts ``duration_s``."""
-        self.fault_at = time.monotonic()
+        self.fault_at = self.now()
         self.fault_end = self.fault_at + duration_s
 
     def proxy(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -361,7 +418,10 @@ class FaultRun:
 
     # -- figures --------------------------------------------------------------------------------
 
-    def measure(self, clock_mode: str = "wall") -> Figures:
+    def _sim_started(self) -> bool:
+        return not self.lockstep or self._sim_now is not None
+
+    def measure(self) -> Figures:
         """The case's figures from what was recorded (call after the processes are done)."""
         flight: list[dict[str, Any]] = []
         for n in range(1, self._gateway_runs + 1):
@@ -420,10 +480,11 @@ class FaultRun:
             setpoints_sent=int(report.get("link", {}).get("setpoints_sent", 0)),
             setpoints_lost=int(uplink.get("lost", 0) + uplink.get("blackout", 0)),
             left_fence=left_fence,
+            down_and_disarmed=bool(len(positions)) and positions[-1][2] > -0.05 and not self.truth.armed,
             crashed=self._tracebacks(),
             commands=self.commands,
             counters={"proxy": counts, "gateway": report},
-            clock_mode=clock_mode,
+            clock_mode=self.clock_mode,
         )
 
     def _proxy_counts(self) -> dict[str, Any]:

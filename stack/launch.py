@@ -89,6 +89,8 @@ class TruthRecorder:
     def __init__(self) -> None:
         self.times: list[float] = []
         self.positions: list[tuple[float, float, float]] = []
+        self.armed = False
+        """The newest sample's armed flag."""
         self._lock = threading.Lock()
 
     def on_sample(self, sample: zenoh.Sample) -> None:
@@ -100,6 +102,7 @@ class TruthRecorder:
         with self._lock:
             self.times.append(values[4] * 1e-9)
             self.positions.append((values[5], values[6], values[7]))
+            self.armed = bool(values[1] & 1)
 
     def dump(self, path: Path) -> None:
         """Write the truth as JSON Lines {"t": s, "p": [x, y, z]} (what gateway.plot reads)."""

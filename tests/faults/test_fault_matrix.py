@@ -1,6 +1,7 @@
 """The network-fault matrix (stack/fault_cases.py) on real processes, one test per case: each
-case's target holds, nothing crashes, nothing leaves the fence. bench/faults.py runs the same
-cases for the figures in docs/reliability.md."""
+case's target holds, nothing crashes, nothing leaves the fence. Every case that can runs in
+lockstep sim-clock mode (a busy CI host then slows it instead of faking faults); the rest, on
+the wall clock. bench/faults.py --lockstep runs the same cases for docs/reliability.md."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_case_meets_its_target(case: Case, tmp_path: Path) -> None:
-    figures, broken = run_case(case, tmp_path)
+    figures, broken = run_case(case, tmp_path, lockstep=True)
+    assert figures.clock_mode == ("wall" if case.wall_only else "lockstep")
     record = as_record(case, figures, broken)
     assert broken is None, f"{case.name}: {broken}\n{json.dumps(record, indent=1)}"
