@@ -18,7 +18,9 @@ Zenoh (docs/wire.md, "sim/clock"):
   not ordered with each other, so a step's traffic is never judged missing. Zenoh samples need
   no count: each session's puts reach a subscriber in order, and a done follows its poses.
 * A datagram that never comes (a full socket buffer) is waited for ``MISSING_GRACE_S`` of wall
-  time, then logged, counted (``missing_datagrams``) and given up on: the run goes on.
+  time, then logged, counted (``missing_datagrams``) and given up on: the run goes on. A message
+  not in this form is logged, counted (``bad_clock_messages``) and ignored. The counts are logged
+  when the member closes.
 
 Time: ``SimClockLoop.time()`` follows the host's monotonic clock until the process joins (its
 hello), then stands still until the first step, then is the clock's ``t``. Every asyncio
@@ -35,6 +37,8 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
+import re
 import threading
 import time
 from collections import Counter
@@ -51,6 +55,25 @@ MISSING_GRACE_S = 1.0
 STALL_WARN_S = 5.0
 """Wall seconds between warnings while a member waits for a step that does not come."""
 T = TypeVar("T")
+_PORT_PAIR = re.compile(r"[0-9]{1,5}>[0-9]{1,5}")
+
+
+def _checked(message: object) -> dict[str, Any]:
+    """A clock or done message as docs/wire.md has it; ValueError saying what is wrong otherwise."""
+    if not isinstance(message, dict) or type(message.get("k")) is not int:
+        raise ValueError("not an object with an integer k")
+    sent = message.get("sent", {})
+    if not isinstance(sent, dict) or not all(
+        isinstance(key, str) and _PORT_PAIR.fullmatch(key) and type(n) is int and n >= 0 for key, n in sent.items()
+    ):
+        raise ValueError('"sent" must map "<src port>><dst port>" to counts')
+    t = message.get("t", 0.0)
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise ValueError(f'"t" must be a number of seconds, got {t!r}')
+    participants = message.get("participants", [])
+    if not isinstance(participants, list) or not all(isinstance(p, str) for p in participants):
+        raise ValueError('"participants" must be a list of names')
+    return message
 
 
 class _CountingTransport:
@@ -185,16 +208,15 @@ class _Member:
         self._warned_at = 0.0
         self._subscribers = [session.declare_subscriber(DONE_PREFIX + "*", self._handing_over(self._on_done))]
         self._watchdog = threading.Event()
+        self.closed = False
         threading.Thread(target=self._tick_watchdog, name="lockstep watchdog", daemon=True).start()
         loop.on_datagram(self.poll)
 
     def _handing_over(self, handler: Callable[[dict[str, Any]], None]) -> Callable[[zenoh.Sample], None]:
         def callback(sample: zenoh.Sample) -> None:
             try:
-                message = json.loads(sample.payload.to_bytes())
-                if not isinstance(message, dict) or not isinstance(message.get("k"), int):
-                    raise ValueError("not an object with an integer k")
-            except (ValueError, UnicodeDecodeError) as err:
+                message = _checked(json.loads(sample.payload.to_bytes()))
+            except (ValueError, UnicodeDecodeError, RecursionError) as err:
                 self.loop.counters["bad_clock_messages"] += 1
                 log.warning("lockstep: bad message on %s: %s", sample.key_expr, err)
                 return
@@ -266,7 +288,11 @@ class _Member:
         return what
 
     def close(self) -> None:
-        """Stop the watchdog and undeclare (the session itself is the caller's)."""
+        """Stop the watchdog, undeclare (the session itself is the caller's), log what was counted;
+        a step still queued on the loop then reports nothing (the session may be closed next)."""
+        self.closed = True
+        if self.loop.counters:
+            log.warning("lockstep %s: %s", self.loop.name, dict(self.loop.counters))
         self._watchdog.set()
         for subscriber in self._subscribers:
             subscriber.undeclare()
@@ -289,7 +315,8 @@ class Participant(_Member):
         self._say({"k": -1, "t": self.loop.time(), "sent": {}})
 
     def _say(self, message: dict[str, Any]) -> None:
-        self._publisher.put(json.dumps(message))
+        if not self.closed:
+            self._publisher.put(json.dumps(message))
 
     def _on_clock(self, message: dict[str, Any]) -> None:
         if message["k"] < 0:
@@ -366,6 +393,8 @@ class Clock(_Member):
 
     def stepped(self) -> None:
         """Step k is out (physics, datagrams, truth): announce it."""
+        if self.closed:
+            return
         self._publisher.put(
             json.dumps({"k": self.k, "t": self.loop.time(), "participants": self.participants,
                         "sent": dict(self.loop.udp_sent)})

@@ -183,3 +183,37 @@ def test_a_participant_steps_only_with_its_peers_done_and_the_datagrams_announce
         transport.close()
 
     _on_loop(body)
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [b"not json", b"[1]", b'{"k": "7"}', b'{"k": 1, "sent": {"a>b": 1}}', b'{"k": 1, "sent": {"1>2": -1}}',
+     b'{"k": 1, "t": "soon"}', b'{"k": 1, "participants": [3]}', b"[" * 100_000],
+)  # fmt: skip
+def test_a_malformed_step_message_is_counted_and_ignored(payload: bytes) -> None:
+    async def body(loop: SimClockLoop) -> None:
+        session = _Session()
+        member = Participant(loop, session)  # type: ignore[arg-type]
+        frozen = loop.time()
+        session.callbacks[CLOCK_KEY](_Sample(CLOCK_KEY, payload))
+        await _idle(loop)
+        assert loop.counters["bad_clock_messages"] == 1 and loop.time() == frozen
+        member.close()
+
+    _on_loop(body)
+
+
+def test_a_step_still_queued_when_the_member_closes_reports_nothing() -> None:
+    """The gateway closes its Zenoh session right after its member: a _settle still queued on the
+    loop must not put on it (CI-like runs logged 'session closed' tracebacks at shutdown)."""
+
+    async def body(loop: SimClockLoop) -> None:
+        session = _Session()
+        member = Participant(loop, session)  # type: ignore[arg-type]
+        hellos = len(session.puts)
+        session.deliver(CLOCK_KEY, {"k": 0, "t": loop.time() + 1.0, "participants": ["gateway"], "sent": {}})
+        member.close()  # before the loop has run the queued step
+        await _idle(loop)
+        assert len(session.puts) == hellos
+
+    _on_loop(body)
