@@ -33,8 +33,9 @@ import numpy as np
 from stack.fault_run import FaultRun, Figures
 
 NORMAL_ENDING = ["landing", "landed"]
-PAUSES_MOCAP = "pauses mocap, a participant: the clock would wait for it"
 """The states a mission goes through after the figure-8 when nothing went wrong."""
+PAUSES_MOCAP = "pauses mocap, a participant: the clock would wait for it"
+"""Why the mocap dropouts run on the wall clock (Case.wall_only)."""
 
 
 @dataclass(frozen=True)

@@ -237,16 +237,14 @@ class FaultRun:
         return ["--lockstep", name] if self.lockstep else []
 
     def _on_clock(self, sample: zenoh.Sample) -> None:
-        try:
-            step = json.loads(sample.payload.to_bytes())
-        except ValueError:
-            return
-        if isinstance(step, dict) and step.get("k", -1) >= 0:
+        """The run's own vehicle_sim's step (docs/wire.md): its time is the run's clock."""
+        step = json.loads(sample.payload.to_bytes())
+        if step["k"] >= 0:
             self._sim_now = float(step["t"])
 
     def now(self) -> float:
         """The run's clock: sim seconds in lockstep (0 before the first step), else host monotonic."""
-        if self.clock_mode == "wall":
+        if not self.lockstep:
             return time.monotonic()
         return self._sim_now if self._sim_now is not None else 0.0
 
