@@ -110,8 +110,8 @@ def _mocap_counted(key: str, then: Callable[[Figures], str | None]) -> Callable[
 
 def _completes_or_lands(f: Figures) -> str | None:
     """Completed; or the gateway landed or never took off, with its reason; or it let go
-    (STOPPED, with its reason) and the vehicle ended on the ground disarmed (PX4's failsafe or
-    auto-disarm took it down: CI saw an arm abandoned over 60% loss disarm on the pad)."""
+    (STOPPED, with its reason) and truth has the vehicle on the ground disarmed at the end (PX4's
+    failsafe or auto-disarm took it down). CI saw a 60% run end STOPPED, "the vehicle disarmed"."""
     if f.mission_completed:
         return None
     if f.outcome in ("landed", "connected") and f.final_reason:

@@ -31,7 +31,7 @@ import socket
 import subprocess
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,7 +62,7 @@ MISSION_REASONS = ("land", "on the ground")
 class StateLog:
     """The gateway's states as its status reports them, stamped on arrival by ``clock`` (run-clock s)."""
 
-    clock: Any = time.monotonic
+    clock: Callable[[], float] = time.monotonic
     changes: list[tuple[float, str, str]] = field(default_factory=list)
     latest: dict[str, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
