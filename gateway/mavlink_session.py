@@ -58,7 +58,13 @@ HEARTBEAT_PERIOD_S = 1.0
 TIMESYNC_PERIOD_S = 2.0
 """Every 2 s: one frame in 32 of the paper's 16 Hz radio, enough to follow a link's latency."""
 RTT_WINDOW = 5
-VEHICLE_TIMEOUT_S = 3.0
+VEHICLE_TIMEOUT_S = 1.5
+"""Silence after which the vehicle is lost. Above PX4's COM_OF_LOSS_T (1 s) so that, when the
+uplink died with the downlink, the vehicle's failsafe already flies it when the gateway lets go;
+and well below the 3 s blackout of the fault matrix, so a stream resumed by a returning link cannot
+pull a vehicle out of its failsafe back into OFFBOARD before the gateway has seen it leave
+(PX4 returns to OFFBOARD when setpoints resume). PX4's normal-link streams send about 36 frames
+a second, so 1.5 s of silence at 60% i.i.d. loss has odds of about 0.6⁵⁴ ≈ 10⁻¹²."""
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 IN_PROGRESS_TIMEOUT_S = 3.0

@@ -18,6 +18,7 @@ from gateway.mavlink_session import (
     StatusText,
     VehicleConnected,
     VehicleLost,
+    VEHICLE_TIMEOUT_S,
     VehicleRestarted,
 )
 from vehicle_sim.link import LinkProfile
@@ -98,7 +99,7 @@ def test_lost_acks_are_retried_then_reported() -> None:
     assert loop.session.counters["commands_sent"] == 4
 
 
-def test_a_silent_vehicle_is_detected_after_three_seconds() -> None:
+def test_a_silent_vehicle_is_detected_after_the_vehicle_timeout() -> None:
     loop = Loop()
     loop.run(1.5)
     loop.deliver_to_gateway = False
@@ -106,7 +107,7 @@ def test_a_silent_vehicle_is_detected_after_three_seconds() -> None:
     loop.run(4.0)
     lost = [e for e in loop.events if isinstance(e, VehicleLost)]
     assert len(lost) == 1 and not loop.session.connected
-    assert 3.0 <= lost[0].silent_s <= 3.01  # reported on the first tick after the timeout
+    assert VEHICLE_TIMEOUT_S <= lost[0].silent_s <= VEHICLE_TIMEOUT_S + 0.01  # the first tick after it
     assert quiet_from - 0.05 <= loop.session.last_heard_s <= quiet_from
 
 
