@@ -26,6 +26,8 @@ from gateway.control.errors import TuningRejected
 from gateway.control.tuning import design, preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
 from gateway.core import GatewaySettings
+from gateway.frame_wire import FRAME_KEY
+from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings
 from mhg_common.mavlink_signing import parse_key_file
@@ -189,6 +191,8 @@ class GatewayProcessConfig:
     autostart: bool = False
     exit_when_landed: bool = False
     service: ServiceSettings = ServiceSettings()
+    frame_key: str = FRAME_KEY
+    """Where whole mocap frames arrive (every body of a capture in one sample); "" for none."""
 
 
 def _typed(file: str, table: Mapping[str, object], prefix: str, name: str, kind: type, default: object) -> Any:
@@ -243,7 +247,16 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         file,
         doc.get("mocap", {}),
         "mocap",
-        {"body", "key", "default_frame", "shared_clock", "yaw_offset_deg", "origin_ned_m", "stale_after_s"},
+        {
+            "body",
+            "key",
+            "frame_key",
+            "default_frame",
+            "shared_clock",
+            "yaw_offset_deg",
+            "origin_ned_m",
+            "stale_after_s",
+        },
     )
     ml = _known(
         file,
@@ -285,9 +298,19 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             if value in seen:
                 raise ConfigError(file, f"vehicles[{i}].{what}", f"{value!r} is already vehicles[{seen[value]}]'s")
             seen[value] = i
+    frame_key = _typed(file, m, "mocap", "frame_key", str, FRAME_KEY)
+    for i, vehicle in enumerate(vehicles):
+        if frame_key and not 1 <= len(vehicle.body.encode()) <= FRAME_NAME_BYTES:
+            raise ConfigError(
+                file,
+                f"vehicles[{i}].body",
+                f"{vehicle.body!r} does not fit a frame's {FRAME_NAME_BYTES}-byte body name; "
+                'shorten it, or set mocap.frame_key = "" to take only per-body keys',
+            )
     return GatewayProcessConfig(
         file=file,
         vehicles=vehicles,
+        frame_key=frame_key,
         bind_host=_typed(file, ml, "mavlink", "bind_host", str, "127.0.0.1"),
         zenoh=zenoh_settings(file, z),
         autostart=_typed(file, mi, "mission", "autostart", bool, False),

@@ -50,6 +50,7 @@ from gateway.mavlink_session import (
     ModeConfirmed,
     VehicleRestarted,
 )
+from gateway.pose_wire import PoseRejected, WirePose
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
 
@@ -181,7 +182,13 @@ class GatewayCore:
 
     def receive_pose(self, data: bytes, encoding: str, now: float) -> None:
         """A pose sample arrived; a tick that is nearly due runs now, on this fresh pose."""
-        result = self.ingest.receive(data, encoding, now)
+        self._take(self.ingest.receive(data, encoding, now), now)
+
+    def receive_wire_pose(self, wire: WirePose, now: float) -> None:
+        """This vehicle's body's row of a mocap frame arrived (decoded once for every vehicle)."""
+        self._take(self.ingest.receive_wire(wire, now), now)
+
+    def _take(self, result: Measurement | PoseRejected, now: float) -> None:
         if isinstance(result, Measurement):
             verdict = self.estimator.update(result)
             if verdict.outcome in ("accepted", "initialised", "reset"):

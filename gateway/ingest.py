@@ -28,7 +28,7 @@ import numpy as np
 
 from gateway.control.rotations import FloatArray
 from gateway.frames import MocapAlignment, to_ned
-from gateway.pose_wire import PoseRejected, decode
+from gateway.pose_wire import PoseRejected, WirePose, decode
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -75,18 +75,26 @@ class PoseIngest:
 
     def receive(self, data: bytes, encoding: str, now: float) -> Measurement | PoseRejected:
         """Decode and check one sample arriving at ``now``; the rejection is returned, and counted."""
+        self._cdr_seq += 1
         try:
-            result = self._accept(data, encoding, now)
+            wire = decode(data, encoding, self._cdr_seq, self.settings.default_frame_id)
+        except PoseRejected as rejection:
+            self.counters[rejection.reason] += 1
+            return rejection
+        return self.receive_wire(wire, now)
+
+    def receive_wire(self, wire: WirePose, now: float) -> Measurement | PoseRejected:
+        """Check one already decoded sample (a body's row of a frame) arriving at ``now``."""
+        try:
+            result = self._accept(wire, now)
         except PoseRejected as rejection:
             self.counters[rejection.reason] += 1
             return rejection
         self.counters["accepted"] += 1
         return result
 
-    def _accept(self, data: bytes, encoding: str, now: float) -> Measurement:
+    def _accept(self, wire: WirePose, now: float) -> Measurement:
         s = self.settings
-        self._cdr_seq += 1
-        wire = decode(data, encoding, self._cdr_seq, s.default_frame_id)
         if not (np.all(np.isfinite(wire.position_m)) and np.all(np.isfinite(wire.q_wxyz))):
             raise PoseRejected("non_finite", f"seq {wire.seq} holds NaN or infinity")
         # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.

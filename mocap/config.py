@@ -17,12 +17,17 @@ from typing import Any
 
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 from mocap.errors import MocapConfigError
+from mocap.frame_wire import name_field
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams
 
 SDK_KINDS = ("vicon", "optitrack", "qualisys", "vrpn", "mock")
 SOURCE_KINDS = ("sim", "replay", "ros2", *SDK_KINDS)
-PUBLISH_ENCODINGS = ("native", "json", "ros2dds", "rmw_zenoh")
+FRAME_ENCODINGS = ("frame", "poses_ros2dds", "poses_rmw_zenoh")
+"""One message per capture with every body: native on ``frame_key``, or NamedPoseArray on ``poses_topic``."""
+BODY_ENCODINGS = ("native", "json", "ros2dds", "rmw_zenoh")
+"""One message per body per capture, on mocap/<body>/pose or /<ros_topic_prefix>/<body>/pose."""
+PUBLISH_ENCODINGS = (*FRAME_ENCODINGS, *BODY_ENCODINGS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,9 +43,12 @@ class ZenohSettings:
 
 @dataclass(frozen=True, slots=True)
 class PublishSettings:
-    """Which wire form to publish; ROS 2 forms use /<ros_topic_prefix>/<body>/pose."""
+    """Which wire form to publish (docs/wire.md): whole frames (``FRAME_ENCODINGS``, the default)
+    or one message per body (``BODY_ENCODINGS``; ROS 2 forms on /<ros_topic_prefix>/<body>/pose)."""
 
-    encoding: str = "native"
+    encoding: str = "frame"
+    frame_key: str = "mocap/frame"
+    poses_topic: str = "/poses"
     ros_topic_prefix: str = "mocap"
     ros_domain_id: int = 0
     stats_period_s: float = 1.0
@@ -216,7 +224,9 @@ def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
 
     p = _Reader(file, _table(file, doc, "publish"), "publish")
     publish = PublishSettings(
-        encoding=p.choice("encoding", PUBLISH_ENCODINGS, "native"),
+        encoding=p.choice("encoding", PUBLISH_ENCODINGS, "frame"),
+        frame_key=p.get("frame_key", str, "mocap/frame", "must be a Zenoh key"),
+        poses_topic=p.get("poses_topic", str, "/poses", "must be a ROS topic name"),
         ros_topic_prefix=p.get("ros_topic_prefix", str, "mocap", "must be a string"),
         ros_domain_id=p.get("ros_domain_id", int, 0, "must be an integer"),
         stats_period_s=p.get("stats_period_s", float, 1.0, "must be a number of seconds"),
@@ -250,6 +260,12 @@ def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
         b.finish()
     if len({body.name for body in bodies}) != len(bodies):
         raise MocapConfigError(file, "bodies", "body names must be unique")
+    if publish.encoding == "frame":
+        for i, body in enumerate(bodies):
+            try:
+                name_field(body.name)
+            except ValueError as err:
+                raise MocapConfigError(file, f"bodies[{i}].name", f"{err} (publish.encoding = 'frame')") from None
 
     sim, seed = _sim_params(file, _table(file, doc, "sim"))
 

@@ -1,22 +1,26 @@
 """A VICON-like simulated mocap source: samples the simulator's truth with a real system's artifacts.
 
 Sans-IO: feed ``receive_truth(body, truth, now)`` as truth arrives, publish what
-``poses_to_send(now)`` returns, and wake at ``get_timer()``. Every random draw comes from the
+``frames_to_send(now)`` returns, and wake at ``get_timer()``. Every random draw comes from the
 injected generator, so a seed reproduces a run exactly.
 
-Theory of operation, per body:
+Theory of operation. Like a real system, it captures every body at once and delivers frames
+(mocap/frame.py), and it works on arrays over bodies, so 100 bodies cost about what one does:
   * Capture instants are multiples of 1/rate on the mocap clock (= sim time + clock_offset).
-    When truth passes an instant, the pose there is interpolated between the two truth samples
-    around it (linear position, normalised-lerp attitude) and converted to the world frame.
-  * Each instant gets a frame number (``seq``), whether or not its frame survives, so a receiver
-    can see gaps.
-  * Artifacts, in order: burst occlusions (a Poisson process of occlusions with exponential
-    durations; occluded frames are sent marked invalid, or not at all), Gaussian position and
-    orientation noise, rare one-frame outliers (a jump of ``outlier_magnitude_m`` in a random
-    direction), i.i.d. network dropouts, and a delivery delay of latency + U(0, jitter),
-    never reordering a body's frames.
-  * A gap in truth longer than ``max_truth_gap_s`` produces no frames (counted), since there is
-    nothing true to show.
+    An instant is captured once every live body's truth has passed it (a body whose truth is
+    ``max_truth_gap_s`` behind the newest is not live: a dead vehicle does not hold up the
+    others). Each body's pose there is interpolated between the two truth samples around it,
+    from a short per-body history (linear position, normalised-lerp attitude), and expressed in
+    the world frame.
+  * The frame number is the instant's index on the mocap clock (instant / period, u32), so a
+    receiver sees gaps whether or not a frame survives.
+  * Artifacts: per body, burst occlusions (a Poisson process of occlusions with exponential
+    durations; occluded bodies are sent marked invalid, or left out), Gaussian position and
+    orientation noise and rare one-frame outliers (a jump of ``outlier_magnitude_m`` in a
+    random direction); per frame, i.i.d. network dropouts (the datagram carrying the frame is
+    lost) and a delivery delay of latency + U(0, jitter), never reordering frames.
+  * A body whose truth has a hole longer than ``max_truth_gap_s`` around an instant is left out
+    of that frame (counted), since there is nothing true to show.
 """
 
 from __future__ import annotations
@@ -28,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mocap.frames import FloatArray, WorldFrame, pose_from_ned
-from mocap.pose import PoseSample
+from mocap.frame import MocapFrame
+from mocap.frames import FloatArray, WorldFrame, ned_to_frame_matrix
 from mocap.wire import TruthSample
 
 
@@ -78,34 +82,33 @@ class SimSourceParams:
                 raise ValueError(f"{name} = {getattr(self, name)} {rules.get(name, 'must be >= 0')}")
 
 
-def _quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
+HISTORY = 4
+"""Truth samples kept per body: enough to bracket an instant when one body's truth runs a few
+samples ahead of another's (they arrive as separate messages)."""
+_NEVER = np.iinfo(np.int64).min // 2
+
+
+def quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton products of (n, 4) quaternions [w, x, y, z], row by row."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.stack(
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx,
             aw * bz + ax * by - ay * bx + az * bw,
-        ]
+        ],
+        axis=1,
     )
 
 
-def _small_rotation(rotation_vector: FloatArray) -> FloatArray:
-    angle = float(np.linalg.norm(rotation_vector))
-    if angle < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    axis = rotation_vector / angle
-    return np.array([math.cos(angle / 2), *(math.sin(angle / 2) * axis)])
-
-
-@dataclass(slots=True)
-class _BodyState:
-    last_truth: TruthSample | None = None
-    next_capture_ns: int | None = None
-    seq: int = 0
-    occluded_until_ns: int = -1
-    last_release_s: float = -math.inf
+def small_rotations(rotation_vectors: FloatArray) -> FloatArray:
+    """Unit quaternions (n, 4) of rotation vectors (n, 3)."""
+    angles = np.linalg.norm(rotation_vectors, axis=1)
+    half = 0.5 * angles
+    scale = np.where(angles > 1e-12, np.sin(half) / np.where(angles > 1e-12, angles, 1.0), 0.5)
+    return np.column_stack([np.cos(half), rotation_vectors * scale[:, None]])
 
 
 class SimulatedMocap:
@@ -115,87 +118,132 @@ class SimulatedMocap:
         self.params = params
         self._rng = rng
         self._period_ns = round(1e9 / params.rate_hz)
-        self._bodies = {body: _BodyState() for body in bodies}
-        self._pending: list[tuple[float, int, PoseSample]] = []
+        self._names = tuple(bodies)
+        self._row = {body: i for i, body in enumerate(bodies)}
+        n = len(bodies)
+        self._t_ns = np.full((n, HISTORY), _NEVER, dtype=np.int64)  # mocap clock, oldest first
+        self._p = np.zeros((n, HISTORY, 3))
+        self._q = np.tile([1.0, 0.0, 0.0, 0.0], (n, HISTORY, 1))
+        self._occluded_until_ns = np.full(n, _NEVER, dtype=np.int64)
+        self._next_capture_ns: int | None = None
+        c = ned_to_frame_matrix(params.frame)
+        self._c_t = c.T  # row vectors: v_frame = v_ned @ C^T (the same C turns a quaternion's vector part)
+        self._pending: list[tuple[float, int, MocapFrame]] = []
         self._order = 0
+        self._last_release_s = -math.inf
         self.counters: Counter[str] = Counter()
 
     def receive_truth(self, body: str, truth: TruthSample, now: float) -> None:
         """Take one truth sample of ``body`` arriving at ``now`` (monotonic s)."""
-        state = self._bodies.get(body)
-        if state is None:
+        row = self._row.get(body)
+        if row is None:
             self.counters["truth_unknown_body"] += 1
             return
         t_ns = truth.sim_time_ns + self.params.clock_offset_ns
-        previous = state.last_truth
-        if previous is not None and truth.sim_time_ns <= previous.sim_time_ns:
+        if t_ns <= self._t_ns[row, -1]:
             self.counters["truth_not_increasing"] += 1
             return
-        state.last_truth = truth
-        if previous is None or state.next_capture_ns is None:
-            state.next_capture_ns = -(-t_ns // self._period_ns) * self._period_ns
-            if state.next_capture_ns == t_ns:
-                self._capture(body, state, truth, truth, 1.0, t_ns, now)
-            return
-        t0_ns = previous.sim_time_ns + self.params.clock_offset_ns
-        if (t_ns - t0_ns) * 1e-9 > self.params.max_truth_gap_s:
-            skipped = (t_ns - state.next_capture_ns) // self._period_ns + 1
-            self.counters["truth_gap_frames_skipped"] += max(0, skipped)
-            state.seq = (state.seq + max(0, skipped)) % 2**32
-            state.next_capture_ns = -(-t_ns // self._period_ns) * self._period_ns
-            return
-        while state.next_capture_ns <= t_ns:
-            alpha = (state.next_capture_ns - t0_ns) / (t_ns - t0_ns)
-            self._capture(body, state, previous, truth, alpha, state.next_capture_ns, now)
+        # Truth short of the next instant cannot make that instant ready (nor retire a laggard
+        # so that it becomes ready): the common case, skipped cheaply.
+        ready_unchanged = self._next_capture_ns is not None and t_ns < self._next_capture_ns
+        self._t_ns[row, :-1] = self._t_ns[row, 1:]
+        self._p[row, :-1] = self._p[row, 1:]
+        self._q[row, :-1] = self._q[row, 1:]
+        self._t_ns[row, -1] = t_ns
+        self._p[row, -1] = truth.position_ned_m
+        self._q[row, -1] = truth.q_wxyz_frd_to_ned
+        if not ready_unchanged:
+            self._capture_due(now)
 
-    def _capture(
-        self, body: str, state: _BodyState, a: TruthSample, b: TruthSample, alpha: float, capture_ns: int, now: float
-    ) -> None:
+    def _capture_due(self, now: float) -> None:
+        latest = self._t_ns[:, -1]
+        newest = int(latest.max())
+        live = latest >= newest - round(self.params.max_truth_gap_s * 1e9)
+        ready = int(latest[live].min())
+        if self._next_capture_ns is None:
+            self._next_capture_ns = -(-ready // self._period_ns) * self._period_ns
+        if ready - self._next_capture_ns > round(self.params.max_truth_gap_s * 1e9):
+            # Every body's truth jumped (the simulator paused or restarted): nothing true to show between.
+            skipped = (ready - self._next_capture_ns) // self._period_ns
+            self.counters["truth_gap_frames_skipped"] += skipped
+            self._next_capture_ns += skipped * self._period_ns
+        while self._next_capture_ns <= ready:
+            self._capture(self._next_capture_ns, live, now)
+            self._next_capture_ns += self._period_ns
+
+    def _capture(self, capture_ns: int, live: np.ndarray, now: float) -> None:
         p = self.params
         rng = self._rng
-        seq = state.seq
-        state.seq = (state.seq + 1) % 2**32
-        state.next_capture_ns = capture_ns + self._period_ns
         self.counters["frames_captured"] += 1
-        if capture_ns >= state.occluded_until_ns and rng.random() < p.occlusion_rate_per_s * self._period_ns * 1e-9:
-            state.occluded_until_ns = capture_ns + round(rng.exponential(p.occlusion_mean_duration_s) * 1e9)
-        occluded = capture_ns < state.occluded_until_ns
-        position = (1 - alpha) * a.position_ned_m + alpha * b.position_ned_m
-        qa, qb = a.q_wxyz_frd_to_ned, b.q_wxyz_frd_to_ned
-        q = (1 - alpha) * qa + alpha * (qb if float(qa @ qb) >= 0 else -qb)
-        position_f, q_f = pose_from_ned(position, q / np.linalg.norm(q), p.frame)
-        position_f = position_f + rng.normal(0.0, p.position_noise_std_m, 3)
-        q_f = _quat_mul(q_f, _small_rotation(rng.normal(0.0, p.orientation_noise_std_rad, 3)))
-        if rng.random() < p.outlier_probability:
-            direction = rng.normal(size=3)
-            position_f = position_f + p.outlier_magnitude_m * direction / np.linalg.norm(direction)
-            self.counters["outliers_injected"] += 1
+        t = self._t_ns
+        rows = np.arange(len(self._names))
+        # Per body, the last sample at or before the instant (j) and the one after it (j1); on an
+        # exact hit both are that sample. Unfilled history slots (_NEVER) count as "before".
+        count = (t <= capture_ns).sum(axis=1)
+        j = np.maximum(count - 1, 0)
+        exact = (count > 0) & (t[rows, j] == capture_ns)
+        j1 = np.where(exact, j, np.minimum(j + 1, HISTORY - 1))
+        t0, t1 = t[rows, j], t[rows, j1]
+        bracketed = live & (exact | ((count > 0) & (count < HISTORY) & (t0 > _NEVER)))
+        hole = bracketed & ~exact & ((t1 - t0) > round(p.max_truth_gap_s * 1e9))
+        self.counters["truth_gap_frames_skipped"] += int(np.count_nonzero(hole))
+        self.counters["truth_history_missed"] += int(np.count_nonzero(live & ~bracketed))
+        take = np.flatnonzero(bracketed & ~hole)
+        if take.size == 0:
+            return
+        j, j1, t0, t1 = j[take], j1[take], t0[take], t1[take]
+        span = np.where(t1 > t0, t1 - t0, 1)
+        alpha = ((capture_ns - t0) / span)[:, None]
+        position = (1 - alpha) * self._p[take, j] + alpha * self._p[take, j1]
+        qa, qb = self._q[take, j], self._q[take, j1]
+        qb = np.where(np.einsum("ij,ij->i", qa, qb)[:, None] >= 0, qb, -qb)
+        q = (1 - alpha) * qa + alpha * qb
+        q /= np.linalg.norm(q, axis=1)[:, None]
+        n = take.size
+        starts = (capture_ns >= self._occluded_until_ns[take]) & (
+            rng.random(n) < p.occlusion_rate_per_s * self._period_ns * 1e-9
+        )
+        if starts.any():
+            lengths = rng.exponential(p.occlusion_mean_duration_s, int(starts.sum())) * 1e9
+            self._occluded_until_ns[take[starts]] = capture_ns + np.round(lengths).astype(np.int64)
+        occluded = capture_ns < self._occluded_until_ns[take]
+        position_f = position @ self._c_t + rng.normal(0.0, p.position_noise_std_m, (n, 3))
+        q_f = np.column_stack([q[:, 0], q[:, 1:] @ self._c_t])
+        q_f = quat_mul(q_f, small_rotations(rng.normal(0.0, p.orientation_noise_std_rad, (n, 3))))
+        jumps = rng.random(n) < p.outlier_probability
+        if jumps.any():
+            direction = rng.normal(size=(int(jumps.sum()), 3))
+            position_f[jumps] += p.outlier_magnitude_m * direction / np.linalg.norm(direction, axis=1)[:, None]
+            self.counters["outliers_injected"] += int(jumps.sum())
         if rng.random() < p.dropout_probability:
             self.counters["frames_dropped"] += 1
             return
-        if occluded:
-            self.counters["frames_occluded"] += 1
-            if not p.report_occluded:
-                return
-        release = max(state.last_release_s, now + p.latency_s + rng.uniform(0.0, p.jitter_s))
-        state.last_release_s = release
-        sample = PoseSample(
-            body=body,
-            seq=seq,
+        self.counters["bodies_occluded"] += int(occluded.sum())
+        keep = np.ones(n, dtype=bool) if p.report_occluded else ~occluded
+        if not keep.any():
+            return
+        q_f = q_f[keep] / np.linalg.norm(q_f[keep], axis=1)[:, None]
+        q_f *= np.where(q_f[:, :1] < 0, -1.0, 1.0)  # w >= 0, as every other encoder writes it
+        release = max(self._last_release_s, now + p.latency_s + rng.uniform(0.0, p.jitter_s))
+        self._last_release_s = release
+        frame = MocapFrame(
+            number=(capture_ns // self._period_ns) % 2**32,
             capture_time_ns=capture_ns,
-            position_m=position_f,
-            q_wxyz=q_f / np.linalg.norm(q_f),
             frame=p.frame,
-            valid=not occluded,
+            names=tuple(self._names[i] for i in take[keep]),
+            positions_m=position_f[keep],
+            q_wxyz=q_f,
+            valid=~occluded[keep],
+            quality=np.full(int(keep.sum()), 255, dtype=np.uint8),
         )
-        heapq.heappush(self._pending, (release, self._order, sample))
+        heapq.heappush(self._pending, (release, self._order, frame))
         self._order += 1
 
     def get_timer(self) -> float | None:
         """When the next frame is due for delivery (monotonic s), or None."""
         return self._pending[0][0] if self._pending else None
 
-    def poses_to_send(self, now: float) -> list[PoseSample]:
+    def frames_to_send(self, now: float) -> list[MocapFrame]:
         """Every frame due at or before ``now``, in delivery order."""
         due = []
         while self._pending and self._pending[0][0] <= now:

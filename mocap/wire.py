@@ -51,9 +51,11 @@ def ros2dds_key(topic: str) -> str:
     return topic.strip("/")
 
 
-def rmw_zenoh_key(topic: str, domain_id: int = 0, type_hash: str = POSE_STAMPED_HASH) -> str:
-    """rmw_zenoh's key for a PoseStamped topic: '<domain>/<topic>/<dds type>/<type hash>'."""
-    return f"{domain_id}/{topic.strip('/')}/{POSE_STAMPED_DDS_TYPE}/{type_hash}"
+def rmw_zenoh_key(
+    topic: str, domain_id: int = 0, type_hash: str = POSE_STAMPED_HASH, dds_type: str = POSE_STAMPED_DDS_TYPE
+) -> str:
+    """rmw_zenoh's key for a topic (PoseStamped unless told): '<domain>/<topic>/<dds type>/<type hash>'."""
+    return f"{domain_id}/{topic.strip('/')}/{dds_type}/{type_hash}"
 
 
 def rmw_zenoh_key_any_hash(topic: str, domain_id: int = 0) -> str:

@@ -207,7 +207,7 @@ mode = "client"
 connect = ["{endpoint}"]
 
 [publish]
-encoding = "native"
+encoding = "frame"
 
 [source]
 kind = "sim"

@@ -9,9 +9,11 @@ from typing import Any
 import numpy as np
 
 from gateway.core import GatewayCore, GatewaySettings, TickRecord
+from gateway.frame_wire import decode_native_frame
+from mocap.frame_wire import encode_frame
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams, SimulatedMocap
-from mocap.wire import NATIVE_ENCODING, TruthSample, encode_native
+from mocap.wire import TruthSample
 from vehicle_sim.sim import OFFBOARD_LINK, Simulation
 
 GATEWAY_ADDR = ("127.0.0.1", 14540)
@@ -60,9 +62,10 @@ class StackInMemory:
                 self.t,
             )  # fmt: skip
             blacked_out = self.mocap_blackout is not None and self.mocap_blackout[0] <= self.t < self.mocap_blackout[1]
-            for pose in self.mocap.poses_to_send(self.t):
-                if not blacked_out:
-                    self.gateway.receive_pose(encode_native(pose), NATIVE_ENCODING, self.t)
+            for frame in self.mocap.frames_to_send(self.t):
+                if not blacked_out:  # through the frame wire, as the daemon takes it by default
+                    wire = decode_native_frame(encode_frame(frame))
+                    self.gateway.receive_wire_pose(wire.pose(wire.index()["vehicle1"]), self.t)
             if self.t >= self.gateway.get_timer():
                 self.gateway.handle_timer(self.t)
             for data in self.gateway.datagrams_to_send(self.t):

@@ -3,7 +3,9 @@ commands on Zenoh, a streamed flight log and a Prometheus endpoint.
 
 Composition root. One Zenoh session serves every vehicle; each vehicle has its own core, its own
 UDP socket on its own port (PX4 SITL's 14540 + instance) and its own keys below. Zenoh's
-callback threads hand samples to the loop with ``call_soon_threadsafe``; the cores are stepped
+callback threads hand samples to the loop through latest-wins slots (gateway/io/pose_slot.py): one
+per body key (``mocap/<body>/pose``) and one for whole frames (``[mocap] frame_key``, default
+``mocap/frame``), which are decoded once and fanned out by body (gateway/frame_fanout.py); the cores are stepped
 on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt (and re-learnt) only
 from datagrams the core took from the vehicle. A tick a pose ran is sent at once, and the
 pose-to-setpoint latency is measured at the socket into a fixed-size histogram.
@@ -47,6 +49,8 @@ from gateway.autostart import Autostart
 from gateway.commands import SafetySettings, parse_command
 from gateway.config import ConfigError, GatewayProcessConfig, VehicleConfig, describe, load_gateway_config
 from gateway.core import GatewayCore
+from gateway.frame_fanout import FrameFanout, FrameSubscriber
+from gateway.frame_wire import bodies_key
 from gateway.io.flight_log import FlightLog
 from gateway.io.logs import for_vehicle
 from gateway.io.metrics import GatewayMetrics, serve, snapshot
@@ -54,6 +58,7 @@ from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
+from gateway.pose_wire import WirePose
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.mavlink_signing import timestamp_10us
@@ -273,6 +278,18 @@ async def _fly(
         v.core.receive_pose(payload, encoding, loop.time())
         v.flush(loop.time())  # a tick this pose ran goes out at once, not after the next wake-up
 
+    def handle_row(v: _Flown, row: WirePose, superseded: int) -> None:
+        if superseded:
+            v.core.ingest.counters["superseded"] += superseded
+        v.core.receive_wire_pose(row, loop.time())
+        v.flush(loop.time())
+
+    def on_frame(slot: PoseSlot) -> Callable[[zenoh.Sample], None]:
+        def receive(sample: zenoh.Sample) -> None:
+            slot.put(sample.payload.to_bytes(), str(sample.encoding))
+
+        return receive
+
     def on_command(v: _Flown) -> Callable[[zenoh.Query], None]:
         def answer(query: zenoh.Query) -> None:
             body = query.payload.to_bytes() if query.payload is not None else b""
@@ -305,6 +322,12 @@ async def _fly(
         v.status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
         session.declare_queryable(f"{prefix}/cmd", on_command(v))
         v.token = session.liveliness().declare_token(f"{prefix}/alive")
+    if config.frame_key:
+        fanout = FrameFanout(
+            {v.config.body: FrameSubscriber(functools.partial(handle_row, v), v.core.ingest.counters) for v in flown},
+            flown[0].core.ingest.settings.default_frame_id,
+        )
+        session.declare_subscriber(config.frame_key, on_frame(PoseSlot(loop, fanout.receive, bodies_key)))
     member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")

@@ -7,6 +7,10 @@ to that same socket, so a SIGTERM arriving then was lost (seen in the fault matr
 that never shut down). Here at most one wake-up per body is pending, the loop always takes the
 newest pose, and the poses it never saw are counted (``superseded``): the estimator wants the
 newest measurement, not a backlog.
+
+A frame slot holds one latest sample per *set of bodies* (``key``): a mocap that sends each body
+in a frame of its own (the ros2 source republishing PoseStamped topics) must not have one body's
+frame supersede another's; a frame of the whole fleet is one set, so one entry.
 """
 
 from __future__ import annotations
@@ -17,24 +21,30 @@ from collections.abc import Callable
 
 
 class PoseSlot:
-    """One body's slot: ``put`` from any thread, delivery on the loop."""
+    """One body's (or one key's) slot: ``put`` from any thread, delivery on the loop."""
 
-    def __init__(self, loop: asyncio.AbstractEventLoop, deliver: Callable[[bytes, str, int], None]) -> None:
-        """``deliver(payload, encoding, superseded)`` runs on the loop with the newest pose and
-        the number of poses replaced since the last delivery."""
+    def __init__(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        deliver: Callable[[bytes, str, int], None],
+        key: Callable[[bytes, str], bytes | None] | None = None,
+    ) -> None:
+        """``deliver(payload, encoding, superseded)`` runs on the loop with the newest sample of
+        each key and the number of samples of that key replaced since the last delivery; without
+        ``key`` every sample shares one entry."""
         self._loop = loop
         self._deliver = deliver
+        self._key = key
         self._lock = threading.Lock()
-        self._latest: tuple[bytes, str] | None = None
-        self._superseded = 0
+        self._latest: dict[bytes | None, tuple[bytes, str, int]] = {}
         self._pending = False
 
     def put(self, payload: bytes, encoding: str) -> None:
-        """A pose arrived (Zenoh's thread): keep it, and wake the loop unless a wake-up is pending."""
+        """A sample arrived (Zenoh's thread): keep it, and wake the loop unless a wake-up is pending."""
+        k = self._key(payload, encoding) if self._key is not None else None
         with self._lock:
-            if self._latest is not None:
-                self._superseded += 1
-            self._latest = (payload, encoding)
+            previous = self._latest.get(k)
+            self._latest[k] = (payload, encoding, 0 if previous is None else previous[2] + 1)
             if self._pending:
                 return
             self._pending = True
@@ -42,7 +52,6 @@ class PoseSlot:
 
     def _drain(self) -> None:
         with self._lock:
-            latest, superseded = self._latest, self._superseded
-            self._latest, self._superseded, self._pending = None, 0, False
-        if latest is not None:
-            self._deliver(latest[0], latest[1], superseded)
+            latest, self._latest, self._pending = self._latest, {}, False
+        for payload, encoding, superseded in latest.values():
+            self._deliver(payload, encoding, superseded)

@@ -20,8 +20,17 @@ import numpy as np
 import zenoh
 
 from mhg_common import lockstep
-from mocap.config import SDK_KINDS, MocapConfig
+from mocap.config import FRAME_ENCODINGS, SDK_KINDS, MocapConfig
 from mocap.errors import PoseDecodeError
+from mocap.frame import MocapFrame, frames_of
+from mocap.frame_wire import (
+    FRAME_ENCODING,
+    NAMED_POSE_ARRAY_DDS_TYPE,
+    NAMED_POSE_ARRAY_ENCODING,
+    NAMED_POSE_ARRAY_HASH,
+    encode_frame,
+    encode_named_pose_array,
+)
 from mocap.gate import PoseGate
 from mocap.io.sdk_bridge import SdkBridge
 from mocap.io.zenoh_session import open_session
@@ -50,13 +59,30 @@ STATS_KEY = "stats/mocap"
 
 
 class PosePublisher:
-    """Declares one Zenoh publisher per body in the configured wire form and counts what it sends."""
+    """Declares the Zenoh publishers of the configured wire form and counts what it sends.
+
+    Frame forms put one message per capture; per-body forms split the frame into one message
+    per body. ROS 2 forms carry only tracked bodies: PoseStamped and NamedPoseArray have no
+    validity flag."""
 
     def __init__(self, session: zenoh.Session, config: MocapConfig) -> None:
-        self._form = config.publish.encoding
+        publish = config.publish
+        self._form = publish.encoding
         self._publishers: dict[str, zenoh.Publisher] = {}
-        prefix = config.publish.ros_topic_prefix.strip("/")
-        for body in config.bodies:
+        self._frame_publisher: zenoh.Publisher | None = None
+        if self._form in FRAME_ENCODINGS:
+            if self._form == "frame":
+                key, encoding = publish.frame_key, FRAME_ENCODING
+            elif self._form == "poses_ros2dds":
+                key, encoding = ros2dds_key(publish.poses_topic), NAMED_POSE_ARRAY_ENCODING
+            else:
+                key = rmw_zenoh_key(
+                    publish.poses_topic, publish.ros_domain_id, NAMED_POSE_ARRAY_HASH, NAMED_POSE_ARRAY_DDS_TYPE
+                )
+                encoding = NAMED_POSE_ARRAY_ENCODING
+            self._frame_publisher = session.declare_publisher(key, encoding=zenoh.Encoding(encoding))
+        prefix = publish.ros_topic_prefix.strip("/")
+        for body in config.bodies if self._frame_publisher is None else ():
             topic = f"{prefix}/{body.name}/pose" if prefix else f"{body.name}/pose"
             if self._form == "native":
                 key, encoding = pose_key(body.name), NATIVE_ENCODING
@@ -65,23 +91,36 @@ class PosePublisher:
             elif self._form == "ros2dds":
                 key, encoding = ros2dds_key(topic), CDR_ENCODING
             else:
-                key, encoding = rmw_zenoh_key(topic, config.publish.ros_domain_id), CDR_ENCODING
+                key, encoding = rmw_zenoh_key(topic, publish.ros_domain_id), CDR_ENCODING
             self._publishers[body.name] = session.declare_publisher(key, encoding=zenoh.Encoding(encoding))
         self.counters: Counter[str] = Counter()
 
-    def publish(self, sample: PoseSample) -> None:
-        """Send one sample (ROS 2 forms carry only valid ones: PoseStamped has no validity flag)."""
-        if self._form == "native":
-            payload = encode_native(sample)
-        elif self._form == "json":
-            payload = encode_json(sample)
-        elif not sample.valid:
-            self.counters["invalid_not_sent_as_ros2"] += 1
+    def publish(self, frame: MocapFrame) -> None:
+        """Send one capture in the configured form."""
+        if self._frame_publisher is not None:
+            if self._form == "frame":
+                payload = encode_frame(frame)
+                sent = len(frame)
+            else:
+                payload = encode_named_pose_array(frame)
+                sent = int(frame.valid.sum())
+                self.counters["invalid_not_sent_as_ros2"] += len(frame) - sent
+            self._frame_publisher.put(payload)
+            self.counters["frames_published"] += 1
+            self.counters["poses_published"] += sent
             return
-        else:
-            payload = encode_cdr(sample)
-        self._publishers[sample.body].put(payload)
-        self.counters["poses_published"] += 1
+        for sample in frame.samples():
+            if self._form == "native":
+                payload = encode_native(sample)
+            elif self._form == "json":
+                payload = encode_json(sample)
+            elif not sample.valid:
+                self.counters["invalid_not_sent_as_ros2"] += 1
+                continue
+            else:
+                payload = encode_cdr(sample)
+            self._publishers[sample.body].put(payload)
+            self.counters["poses_published"] += 1
 
 
 SourceRunner = Callable[
@@ -123,8 +162,8 @@ async def _run_sim(
     ]
     try:
         while not stop.is_set():
-            for sample in core.poses_to_send(loop.time()):
-                publisher.publish(sample)
+            for frame in core.frames_to_send(loop.time()):
+                publisher.publish(frame)
             due = core.get_timer()
             wake.clear()
             timeout = None if due is None else max(0.0, due - loop.time())
@@ -154,13 +193,16 @@ async def _run_replay(
     core = ReplayCore(read_log(config.replay.path, config.replay.frame), config.replay.speed)
     core.start(loop.time())
     while not stop.is_set() and not core.finished:
+        admitted = []
         for raw in core.poses_to_send(loop.time()):
             body = gate.body_for(raw.body)
             if body is None:
                 continue
             sample = PoseSample(body, raw.seq, raw.capture_time_ns, raw.position_m, raw.q_wxyz, raw.frame, raw.valid)
             if gate.admit(sample):
-                publisher.publish(sample)
+                admitted.append(sample)
+        for frame in frames_of(admitted):
+            publisher.publish(frame)
         due = core.get_timer()
         if due is not None:
             await _wait_any(asyncio.Event(), stop, max(0.0, due - loop.time()))
@@ -185,7 +227,7 @@ async def _run_ros2(
             log.warning("ros2 input: %s", err)
             return
         if gate.admit(sample):
-            publisher.publish(sample)
+            publisher.publish(MocapFrame.of_samples([sample]))  # each ROS topic carries one body
 
     subscribers = []
     for body in config.bodies:
@@ -210,8 +252,8 @@ async def _run_sdk(
     loop = asyncio.get_running_loop()
     gate = PoseGate({b.source_name: b.name for b in config.bodies}, f"{config.source} at {config.sdk.hostname}")
 
-    def hand_over(sample: PoseSample) -> None:
-        loop.call_soon_threadsafe(publisher.publish, sample)
+    def hand_over(samples: list[PoseSample]) -> None:
+        loop.call_soon_threadsafe(publisher.publish, MocapFrame.of_samples(samples))
 
     bridge = SdkBridge(config.source, config.sdk, gate, hand_over)
     halt = threading.Event()

@@ -2,8 +2,8 @@
 
 A supervisor thread owns one SDK child process (sdk_worker.py) at a time. It waits on the pipe
 with a timeout (never spinning), turns each frame into PoseSamples for the configured bodies,
-passes them through the PoseGate and hands the admitted ones to ``on_sample`` (which, in the
-daemon, does ``loop.call_soon_threadsafe``). When the child dies, reports an error, or sends
+passes them through the PoseGate and hands the admitted ones of each frame, together, to
+``on_frame`` (which, in the daemon, does ``loop.call_soon_threadsafe``). When the child dies, reports an error, or sends
 nothing for ``frame_timeout_s`` (a dead host hangs inside connect), the supervisor kills it,
 waits an exponentially growing back-off and starts another.
 
@@ -42,14 +42,14 @@ class SdkBridge:
     """Supervises the SDK worker; call ``run(stop)`` in a thread of its own."""
 
     def __init__(
-        self, kind: str, settings: SdkSettings, gate: PoseGate, on_sample: Callable[[PoseSample], None]
+        self, kind: str, settings: SdkSettings, gate: PoseGate, on_frame: Callable[[list[PoseSample]], None]
     ) -> None:
         self._kind = kind
         self._settings = settings
         self._options = {"hostname": settings.hostname, **dict(settings.options)}
         self._gate = gate
-        self._on_sample = on_sample
-        self._seq: dict[str, int] = {}
+        self._on_frame = on_frame
+        self._number = -1
         self._context = multiprocessing.get_context("spawn")
         self.counters: Counter[str] = Counter()
 
@@ -115,16 +115,17 @@ class SdkBridge:
         return "stopped"
 
     def _frame(self, host_time_ns: int, bodies: list[tuple[str, tuple[float, ...], tuple[float, ...]]]) -> None:
+        """One SDK frame: every admitted body of it, numbered with the frame (so a body's gaps show)."""
         self.counters["frames"] += 1
+        self._number = (self._number + 1) % 2**32
+        admitted = []
         for source_name, position, rotation in bodies:
             body = self._gate.body_for(source_name)
             if body is None:
                 continue
-            seq = self._seq.get(body, -1) + 1
-            self._seq[body] = seq
             sample = PoseSample(
                 body=body,
-                seq=seq % 2**32,
+                seq=self._number,
                 capture_time_ns=host_time_ns,
                 position_m=np.array(position, dtype=np.float64),
                 q_wxyz=np.array(rotation, dtype=np.float64),
@@ -132,4 +133,6 @@ class SdkBridge:
                 host_stamped=True,
             )
             if self._gate.admit(sample):
-                self._on_sample(sample)
+                admitted.append(sample)
+        if admitted:
+            self._on_frame(admitted)

@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import common as mav
 from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
+from gateway.mavlink_session import VEHICLE_TIMEOUT_S
 from gateway.supervisor import State
 from stack.in_memory import StackInMemory, stack
 from vehicle_sim.link import LinkProfile
@@ -210,7 +211,7 @@ def test_an_abandoned_arming_is_taken_back_with_a_disarm() -> None:
     while s.t < 10.0 and s.gateway.session.counters["commands_sent"] < 2:  # OFFBOARD, then the ARM
         s.run(0.01)
     vehicle.downlink.set_profile(LinkProfile(loss=1.0), s.t)
-    s.run(2.0)
+    s.run(VEHICLE_TIMEOUT_S - 0.5)
     assert vehicle.endpoint.armed  # armed, though the gateway cannot know it
     s.run(5.0)
     assert s.gateway.supervisor.transitions[-1][1:3] == (State.ARMING, State.DISCONNECTED)

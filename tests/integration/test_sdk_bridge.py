@@ -30,7 +30,7 @@ def test_mock_system_streams_mapped_bodies_and_filters_bad_ones() -> None:
     settings = SdkSettings(options=(("rigid_bodies", bodies), ("frequency", "100")), frame_timeout_s=5.0)
     gate = PoseGate({"cf1": "vehicle1", "broken": "vehicle2", "skewed": "vehicle3"}, "mock")
     received: list[PoseSample] = []
-    bridge = SdkBridge("mock", settings, gate, received.append)
+    bridge = SdkBridge("mock", settings, gate, received.extend)
     _run(bridge, 3.0)
     assert len(received) > 20
     assert {s.body for s in received} == {"vehicle1"}
@@ -49,7 +49,7 @@ def test_dead_host_restarts_with_back_off_and_never_publishes() -> None:
     """Vicon's connect to a host with nothing listening hangs (holding the GIL): the worker process is killed."""
     settings = SdkSettings(hostname="127.0.0.1", frame_timeout_s=0.8, backoff_initial_s=0.2, backoff_max_s=0.4)
     received: list[PoseSample] = []
-    bridge = SdkBridge("vicon", settings, PoseGate({"cf1": "cf1"}, "vicon"), received.append)
+    bridge = SdkBridge("vicon", settings, PoseGate({"cf1": "cf1"}, "vicon"), received.extend)
     _run(bridge, 4.5)
     assert received == []
     assert bridge.counters["sdk_connects"] == 0

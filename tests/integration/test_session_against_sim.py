@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as mav
 from gateway.mavlink_session import (
     HOLD,
     OFFBOARD,
+    VEHICLE_TIMEOUT_S,
     ArmedChanged,
     CommandAcked,
     CommandFailed,
@@ -18,7 +19,6 @@ from gateway.mavlink_session import (
     StatusText,
     VehicleConnected,
     VehicleLost,
-    VEHICLE_TIMEOUT_S,
     VehicleRestarted,
 )
 from vehicle_sim.link import LinkProfile

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from mocap.frame_wire import decode_frame
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 from mocap.wire import decode_native, encode_cdr, rmw_zenoh_key, ros2dds_key
@@ -32,18 +33,25 @@ def _router_and_session(tmp_path: Path) -> Iterator[tuple[str, zenoh.Session]]:
 
 
 class _Collector:
-    """Native poses and the latest stats record, gathered from Zenoh's callback thread."""
+    """A body's poses, from native per-body samples or from frames (mocap's default form), and the
+    latest stats record, gathered from Zenoh's callback thread."""
 
     def __init__(self, session: zenoh.Session, body: str) -> None:
         self.poses: list[PoseSample] = []
         self.stats: dict[str, object] = {}
+        self._body = body
         self._lock = threading.Lock()
         session.declare_subscriber(f"mocap/{body}/pose", self._on_pose)
+        session.declare_subscriber("mocap/frame", self._on_frame)
         session.declare_subscriber("stats/mocap", self._on_stats)
 
     def _on_pose(self, sample: zenoh.Sample) -> None:
         with self._lock:
-            self.poses.append(decode_native("vehicle1", sample.payload.to_bytes()))
+            self.poses.append(decode_native(self._body, sample.payload.to_bytes()))
+
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            self.poses += [s for s in decode_frame(sample.payload.to_bytes()).samples() if s.body == self._body]
 
     def _on_stats(self, sample: zenoh.Sample) -> None:
         with self._lock:

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import zenoh
 
+from mocap.frame_wire import FRAME_ENCODING, decode_frame
 from mocap.frames import pose_to_ned
-from mocap.wire import NATIVE_ENCODING, decode_native
 from stack.launch import free_tcp_port, started, zenoh_client
 from tests.support.truth import circle_truth
 
@@ -65,7 +65,7 @@ def test_sim_source_over_a_router_publishes_noisy_poses_at_its_rate(tmp_path: Pa
         time.sleep(1.0)
         session = zenoh_client(endpoint)
         try:
-            session.declare_subscriber("mocap/vehicle1/pose", on_pose)
+            session.declare_subscriber("mocap/frame", on_pose)  # the default form: one frame per capture
             session.declare_subscriber("stats/mocap", lambda s: stats.append(json.loads(s.payload.to_bytes())))
             with (
                 started(
@@ -90,8 +90,8 @@ def test_sim_source_over_a_router_publishes_noisy_poses_at_its_rate(tmp_path: Pa
     duration = window[-1][0] - window[0][0]
     rate = (len(window) - 1) / duration
     assert abs(rate - RATE_HZ) < 0.1 * RATE_HZ, f"rate {rate:.1f} Hz"
-    assert {encoding for _, _, encoding in window} == {NATIVE_ENCODING}
-    samples = [decode_native("vehicle1", payload) for _, payload, _ in window]
+    assert {encoding for _, _, encoding in window} == {FRAME_ENCODING}
+    samples = [decode_frame(payload).samples()[0] for _, payload, _ in window]
     seqs = [s.seq for s in samples]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     errors = []

@@ -14,7 +14,8 @@ import pytest
 import zenoh
 from pymavlink import mavutil
 
-from mocap.wire import decode_native, decode_truth
+from mocap.frame_wire import decode_frame
+from mocap.wire import decode_truth
 from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
@@ -63,7 +64,7 @@ connect = ["{endpoint}"]
         session = zenoh_client(endpoint)
         try:
             session.declare_subscriber("sim/vehicle1/truth", on_truth)
-            session.declare_subscriber("mocap/vehicle1/pose", on_pose)
+            session.declare_subscriber("mocap/frame", on_pose)  # mocap's default form: whole frames
             with (
                 started(["-m", "vehicle_sim", "--config", str(sim_config)], tmp_path / "sim.log") as sim,
                 started(["-m", "mocap", "--config", str(mocap_config)], tmp_path / "mocap.log"),
@@ -102,7 +103,7 @@ connect = ["{endpoint}"]
     assert all(s.landed and not s.armed for s in samples)
     times = [s.sim_time_ns for s in samples]
     assert times == sorted(times)
-    assert poses and decode_native("vehicle1", poses[-1]).valid in (True, False)
+    assert poses and decode_frame(poses[-1]).names == ("vehicle1",)
     uplink = cut["uplink"]
     assert isinstance(uplink, dict) and uplink["profile"]["loss"] == 1.0
     assert lost_ack is None and ack is not None and ack.result == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -21,3 +22,10 @@ def test_python_examples_run(page: str, capsys: pytest.CaptureFixture[str]) -> N
     for block in blocks:
         exec(compile(block, f"{page} example", "exec"), {"__name__": "docs_example"})
     assert "rates FRD rad/s" in capsys.readouterr().out
+
+
+def test_the_frame_golden_bytes_in_wire_md_are_the_golden_file_s() -> None:
+    text = (DOCS / "wire.md").read_text()
+    block = text[text.index("Golden bytes (`frame_v1.json`, second case)") :].split("```")[1]
+    golden = json.loads((DOCS.parent / "tests" / "contract" / "golden" / "frame_v1.json").read_text())
+    assert "".join(block.split()) == golden["cases"][1]["native_hex"]

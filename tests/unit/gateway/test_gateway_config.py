@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parents[3]
 def test_demo_config_loads_with_defaults_that_fly() -> None:
     config = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml")
     (vehicle,) = config.vehicles
-    assert vehicle.pose_key == "mocap/vehicle1/pose" and vehicle.local_port == 14540
+    assert vehicle.pose_key == "mocap/vehicle1/pose" and config.frame_key == "mocap/frame"
+    assert vehicle.local_port == 14540
     assert vehicle.settings.tuning.rate_hz == 16.0 and config.autostart
     assert vehicle.settings.controller == "mpc"
 
@@ -53,6 +54,8 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ('[[vehicles]]\nname = "a"\ncontroller = "lqr"\n', "vehicles[0].controller", "must be one of"),
         ('[[vehicles]]\nname = "a"\nrate_hz = 10.0\n', "vehicles[0].rate_hz", "unknown key"),
         ('[mocap]\nbody = "x"\n[[vehicles]]\nname = "a"\n', "mocap.body", "per [[vehicles]] entry"),
+        ('[[vehicles]]\nname = "a"\nbody = "twenty-one-bytes-long"\n', "vehicles[0].body", "20-byte body name"),
+        ("[mocap]\nframe_key = 7\n", "mocap.frame_key", "must be str"),
         ("laps = ", "-", "not valid TOML"),
     ],
 )
@@ -138,3 +141,10 @@ def test_the_geofence_is_read_from_the_safety_table(tmp_path: Path) -> None:
     settings = load_gateway_config(path).vehicles[0].settings
     fence = settings.safety
     assert list(fence.geofence_min_ned_m) == [-1, -2, -3] and list(fence.geofence_max_ned_m) == [1, 20, 0]
+
+
+def test_per_body_keys_alone_allow_a_long_body_name(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text('[mocap]\nframe_key = ""\nbody = "a-body-name-longer-than-twenty-bytes"\n')
+    config = load_gateway_config(path)
+    assert config.frame_key == "" and config.vehicles[0].pose_key == "mocap/a-body-name-longer-than-twenty-bytes/pose"

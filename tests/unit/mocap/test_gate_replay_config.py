@@ -127,6 +127,8 @@ BASE = '[source]\nkind = "sim"\n[[bodies]]\nname = "cf1"\n'
         (BASE.replace('"sim"', '"replay"'), "replay.path", "required"),
         (BASE + "[sdk]\nframe_timeout_s = 0\n", "sdk.frame_timeout_s", "positive"),
         ("[sourc]\n" + BASE, "sourc", "unknown key"),
+        (BASE.replace('"cf1"', '"twenty-one-bytes-long"'), "bodies[0].name", "1..20 UTF-8 bytes"),
+        (BASE + '[publish]\nencoding = "poses"\n', "publish.encoding", "must be one of frame, poses_ros2dds"),
         ("kind = ", "-", "not valid TOML"),
     ],
 )
@@ -138,3 +140,11 @@ def test_bad_configs_name_file_key_and_rule(tmp_path: Path, text: str, key: str,
     assert err.value.file == str(path)
     assert err.value.key == key
     assert rule in err.value.rule
+
+
+def test_frames_are_the_default_form_and_long_names_may_go_per_body(tmp_path: Path) -> None:
+    path = tmp_path / "mocap.toml"
+    path.write_text(BASE)
+    assert load_config(path).publish.encoding == "frame" and load_config(path).publish.frame_key == "mocap/frame"
+    path.write_text(BASE.replace('"cf1"', '"twenty-one-bytes-long"') + '[publish]\nencoding = "native"\n')
+    assert load_config(path).bodies[0].name == "twenty-one-bytes-long"

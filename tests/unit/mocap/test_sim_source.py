@@ -35,9 +35,9 @@ def _drive(
     for k in range(steps + 1):
         t = k / truth_hz
         while (due := core.get_timer()) is not None and due < t:
-            out += [(due, s) for s in core.poses_to_send(due)]
+            out += [(due, s) for frame in core.frames_to_send(due) for s in frame.samples()]
         core.receive_truth("cf1", circle_truth(k, t), t)
-        out += [(t, s) for s in core.poses_to_send(t)]
+        out += [(t, s) for frame in core.frames_to_send(t) for s in frame.samples()]
     return core, out
 
 
@@ -117,14 +117,14 @@ def test_occlusions_come_in_bursts_of_the_configured_rate_and_length() -> None:
     bursts = int(np.sum(np.diff(invalid.astype(int)) == 1))
     assert _within(float(invalid.mean()), expected, expected * math.sqrt(2 / max(1, bursts)))
     assert _within(bursts / 300.0, rate / (1 + rate * mean), math.sqrt(bursts) / 300.0)
-    assert core.counters["frames_occluded"] == int(invalid.sum())
+    assert core.counters["bodies_occluded"] == int(invalid.sum())
 
 
 def test_occluded_frames_can_be_withheld_instead() -> None:
     params = dataclasses.replace(CLEAN, occlusion_rate_per_s=2.0, occlusion_mean_duration_s=0.2, report_occluded=False)
     core, out = _drive(params, 20.0, seed=2)
     assert all(s.valid for _, s in out)
-    assert len(out) + core.counters["frames_occluded"] == core.counters["frames_captured"]
+    assert len(out) + core.counters["bodies_occluded"] == core.counters["frames_captured"]
 
 
 def test_outliers_jump_by_the_configured_magnitude_for_one_frame() -> None:
@@ -153,15 +153,15 @@ def test_y_up_frame() -> None:
     assert all(s.position_m[1] == pytest.approx(1.0) for _, s in out)  # 1 m up is +y
 
 
-def test_truth_gaps_and_reordered_truth_produce_no_frames() -> None:
+def test_truth_gaps_and_reordered_truth_produce_no_frames_inside_them() -> None:
     core = SimulatedMocap(CLEAN, ["cf1"], np.random.default_rng(0))
     core.receive_truth("cf1", circle_truth(0, 0.0), 0.0)
     core.receive_truth("cf1", circle_truth(1, 0.5), 0.5)  # a 0.5 s hole in the truth
     core.receive_truth("cf1", circle_truth(2, 0.4), 0.5)  # older than the last one
     core.receive_truth("ghost", circle_truth(3, 0.6), 0.6)
-    out = core.poses_to_send(1.0)
-    assert [s.capture_time_ns for s in out] == [0]
-    assert core.counters["truth_gap_frames_skipped"] == 100
+    out = core.frames_to_send(1.0)
+    assert [f.capture_time_ns for f in out] == [0, 500_000_000]  # the instants on a truth sample
+    assert core.counters["truth_gap_frames_skipped"] == 99  # every instant inside the hole
     assert core.counters["truth_not_increasing"] == 1
     assert core.counters["truth_unknown_body"] == 1
 
@@ -171,3 +171,55 @@ def test_bad_parameters_are_refused() -> None:
         SimSourceParams(rate_hz=400.0)
     with pytest.raises(ValueError, match="dropout_probability"):
         SimSourceParams(dropout_probability=1.0)
+
+
+def test_a_fleet_is_captured_in_one_frame_per_instant_each_body_at_its_own_truth() -> None:
+    bodies = [f"cf{i}" for i in range(5)]
+    core = SimulatedMocap(CLEAN, bodies, np.random.default_rng(0))
+    frames = []
+    for k in range(201):  # 1 s of truth at 200 Hz; each body on its own circle, bodies in turn
+        t = k / 200.0
+        for i, body in enumerate(bodies):
+            core.receive_truth(body, circle_truth(k, t, radius_m=1.0 + i), t)
+        frames += core.frames_to_send(t)
+    assert len(frames) == 201 and frames[0].names == ("cf0",)  # the others had no truth yet at t = 0
+    assert all(f.names == tuple(bodies) for f in frames[1:])
+    for f in frames[::50]:
+        for i, s in enumerate(f.samples()):
+            truth = circle_truth(0, f.capture_time_ns * 1e-9, radius_m=1.0 + i)
+            p, _ = pose_from_ned(truth.position_ned_m, truth.q_wxyz_frd_to_ned, f.frame)
+            np.testing.assert_allclose(s.position_m, p, atol=1e-9)
+
+
+def test_a_body_whose_truth_stops_does_not_hold_up_the_others() -> None:
+    core = SimulatedMocap(CLEAN, ["alive", "dead"], np.random.default_rng(0))
+    frames = []
+    for k in range(100):
+        t = k / 200.0
+        core.receive_truth("alive", circle_truth(k, t), t)
+        if t < 0.1:
+            core.receive_truth("dead", circle_truth(k, t), t)
+        frames += core.frames_to_send(t)
+    late = [f for f in frames if f.capture_time_ns > 0.2e9]
+    assert late and all(f.names == ("alive",) for f in late)
+    assert len(frames) >= 99 - round(CLEAN.max_truth_gap_s * 200)  # held at most max_truth_gap_s
+
+
+def test_a_body_two_samples_ahead_of_another_is_still_interpolated_exactly() -> None:
+    core = SimulatedMocap(CLEAN, ["fast", "slow"], np.random.default_rng(0))
+    frames = []
+    for k in range(60):  # truth at 400 Hz; "slow"'s arrive three samples after "fast"'s
+        t = k / 400.0
+        core.receive_truth("fast", circle_truth(k, t), t)
+        if k >= 3:
+            core.receive_truth("slow", circle_truth(k - 3, (k - 3) / 400.0, radius_m=2.0), t)
+        frames += core.frames_to_send(t)
+    assert core.counters["truth_history_missed"] == 0
+    early = [f for f in frames if f.names == ("fast",)]  # captured before "slow" had sent any truth
+    assert [f.capture_time_ns for f in early] == [0, 5_000_000]
+    for f in frames[len(early) :]:
+        assert f.names == ("fast", "slow")
+        truth = circle_truth(0, f.capture_time_ns * 1e-9)
+        np.testing.assert_allclose(
+            f.positions_m[0], pose_from_ned(truth.position_ned_m, truth.q_wxyz_frd_to_ned, f.frame)[0], atol=1e-9
+        )
