@@ -22,7 +22,7 @@ import numpy as np
 
 from gateway.config import shipped_vehicle
 from gateway.control.controller import Controller, FleetController
-from gateway.control.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray
 from gateway.control.setpoints import Estimate, FleetEstimate
 from gateway.control.trajectory import FigureEight
 from gateway.control.tuning import default_tuning

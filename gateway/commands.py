@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray
 from gateway.references import Mission
+from mhg_geometry.rotations import FloatArray
 
 MAX_COORDINATE_M = 1000.0
 """No lab is larger: a coordinate beyond this is a typo or an attack, refused before any maths."""

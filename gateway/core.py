@@ -19,13 +19,6 @@ import numpy as np
 
 from gateway.commands import SafetySettings, check_path, checked_arguments
 from gateway.control.controller import Controller
-from gateway.control.rotations import (
-    FloatArray,
-    euler_from_rotation,
-    quaternion_from_rotation,
-    rotation_exp,
-    rotation_from_quaternion,
-)
 from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import Tuning
@@ -53,6 +46,14 @@ from gateway.mavlink_session import (
 from gateway.pose_wire import PoseRejected, WirePose
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
+from mhg_geometry.rotations import (
+    FloatArray,
+    euler_from_quaternion,
+    quaternion_from_rotation,
+    rotation_exp,
+    rotation_from_quaternion,
+    yaw_from_quaternion,
+)
 
 ON_GROUND = 1
 GROUND_TOLERANCE_M = 0.05
@@ -254,7 +255,7 @@ class GatewayCore:
         if estimate is None:
             raise ValueError(f"{name} refused: no position estimate yet")
         here = estimate.position_ned_m
-        yaw = float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
+        yaw = float(yaw_from_quaternion(estimate.q_wxyz_body_to_ned))
         t = self.supervisor.mission_time(now)
         if name == "goto":
             mission = goto_mission(t, here, np.array(args["position_ned_m"], dtype=float), args["speed_m_s"], yaw)
@@ -359,11 +360,7 @@ class GatewayCore:
             self.counters["disarm_after_failed_arming"] += 1
         estimate = self.estimator.predict(now)
         here = estimate.position_ned_m if estimate is not None else np.zeros(3)
-        yaw = (
-            float(euler_from_rotation(rotation_from_quaternion(estimate.q_wxyz_body_to_ned))[2])
-            if estimate is not None
-            else 0.0
-        )
+        yaw = float(yaw_from_quaternion(estimate.q_wxyz_body_to_ned)) if estimate is not None else 0.0
         mission_now = self.supervisor.mission_time(now)
         if decision.state is State.TAKEOFF:
             self._mission = paper_mission(
@@ -484,8 +481,8 @@ class GatewayCore:
         telemetry = self.session.q_wxyz
         if telemetry is None or pose.arrival_s - self.session.attitude_time_s > 0.05:
             return
-        mocap_yaw = float(euler_from_rotation(rotation_from_quaternion(pose.q_wxyz_frd_to_ned))[2])
-        vehicle_yaw = float(euler_from_rotation(rotation_from_quaternion(np.array(telemetry)))[2])
+        mocap_yaw = float(yaw_from_quaternion(pose.q_wxyz_frd_to_ned))
+        vehicle_yaw = float(yaw_from_quaternion(np.array(telemetry)))
         offset = math.atan2(math.sin(mocap_yaw - vehicle_yaw), math.cos(mocap_yaw - vehicle_yaw))
         if self._yaw_offset is None:
             self._yaw_offset = offset
@@ -496,7 +493,7 @@ class GatewayCore:
     def _descend_setpoint(self) -> tuple[tuple[float, float, float], float]:
         """Level the vehicle from its own attitude telemetry and sink below hover thrust."""
         q = self.session.q_wxyz or (1.0, 0.0, 0.0, 0.0)
-        roll, pitch, _ = euler_from_rotation(rotation_from_quaternion(np.array(q)))
+        roll, pitch, _ = euler_from_quaternion(np.array(q))
         gain = 4.0
         vehicle = self.settings.vehicle
         thrust = vehicle.thrust_curve.normalise(self.settings.descend_thrust_fraction * vehicle.hover_thrust_n)

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray
 from gateway.control.setpoints import Estimate
 from gateway.ingest import Measurement
+from mhg_geometry.rotations import FloatArray
 
 MAX_MODEL_EXTRAPOLATION_S = 0.25
 """Beyond this the prediction coasts at constant velocity: the expected acceleration is the

@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from gateway.control.rotations import FloatArray
 from gateway.pose_wire import PoseRejected, WirePose
+from mhg_geometry.rotations import FloatArray
 
 FRAME_KEY = "mocap/frame"
 FRAME_ENCODING = "application/octet-stream;mpc-hil-gateway/frame-v1"
@@ -35,6 +35,11 @@ _BODY = np.dtype(
         ("q", "<f8", (4,)),
     ]
 )
+_FLAGS_AT = NAME_BYTES  # the byte after the name, then quality and the reserved u16
+_FLAGS_TO_RESERVED = slice(_FLAGS_AT, _FLAGS_AT + 4)
+_RESERVED_BITS = np.array([0xFE, 0x00, 0xFF, 0xFF], dtype=np.uint8)
+"""Per record, the bits that must be 0: flags above bit 0, none of quality, all of the reserved u16
+(reading bytes is several times cheaper than structured-field reductions)."""
 _MAX_BODIES = 4096
 _FRAME_LABELS = {"ned": 0, "z_up": 1, "y_up": 2}
 _NAMED_POSE = "motion_capture_tracking_interfaces/msg/NamedPose"
@@ -112,7 +117,8 @@ def decode_native_frame(data: bytes) -> WireFrame:
     if count > _MAX_BODIES or len(data) != _HEADER.size + count * _BODY.itemsize:
         raise PoseRejected("malformed", f"frame of {count} bodies is {len(data)} bytes")
     records = np.frombuffer(data, dtype=_BODY, offset=_HEADER.size)
-    if np.any(records["flags"] & 0xFE) or np.any(records["reserved"]):
+    raw = np.frombuffer(data, dtype=np.uint8, offset=_HEADER.size).reshape(count, _BODY.itemsize)
+    if (raw[:, _FLAGS_TO_RESERVED] & _RESERVED_BITS).any():  # flags, quality, reserved u16 in one pass
         raise PoseRejected("malformed", "frame sets reserved bits in a body record")
     try:
         names = _distinct(tuple(raw.decode() for raw in records["name"].tolist()))
@@ -126,7 +132,7 @@ def decode_native_frame(data: bytes) -> WireFrame:
         names,
         records["p"],
         records["q"],
-        (records["flags"] & 0x01).astype(np.bool_),
+        raw[:, _FLAGS_AT] == 1,
         records["quality"],
     )
 

@@ -4,9 +4,10 @@ A pose arrives in its mocap system's convention (the frame id on the wire, docs/
   * ``ned`` (0): already NED/FRD;
   * ``z_up`` (1, Vicon, Qualisys): x forward, y left, z up, body forward-left-up;
   * ``y_up`` (2, OptiTrack): x forward, y up, z right, body forward-up-right.
-C maps NED (and FRD) vectors into the mocap axes; positions go through Cᵀ, rotations through
-Cᵀ R C. The lab's "forward" need not be north and its origin need not be the flight origin, so
-a ``MocapAlignment`` adds a yaw about down and an origin offset, applied after the axes.
+The axes conversion is mhg_geometry.frames' (a signed permutation of components, no matrices).
+The lab's "forward" need not be north and its origin need not be the flight origin, so a
+``MocapAlignment`` adds a yaw about down and an origin offset, applied after the axes; its
+rotation and quaternion are computed once, not per pose.
 """
 
 from __future__ import annotations
@@ -16,15 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray, quaternion_from_rotation, rotation_from_quaternion
+from mhg_geometry.frames import frame_from_ned, ned_from_frame
+from mhg_geometry.rotations import FloatArray, quaternion_multiply
 
 FRAME_IDS = {"ned": 0, "z_up": 1, "y_up": 2}
-
-_NED_TO_FRAME: dict[int, FloatArray] = {
-    0: np.eye(3),
-    1: np.diag([1.0, -1.0, -1.0]),
-    2: np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
-}
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -33,30 +29,40 @@ class MocapAlignment:
 
     yaw_offset_deg: float = 0.0
     origin_ned_m: FloatArray = field(default_factory=lambda: np.zeros(3))
+    _rotation: FloatArray = field(init=False, repr=False)
+    _quaternion: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        half = math.radians(self.yaw_offset_deg) / 2
+        c, s = math.cos(2 * half), math.sin(2 * half)
+        object.__setattr__(self, "_rotation", np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+        object.__setattr__(self, "_quaternion", np.array([math.cos(half), 0.0, 0.0, math.sin(half)]))
 
     def rotation(self) -> FloatArray:
         """The yaw rotation (mocap-aligned NED -> flight NED)."""
-        c, s = math.cos(math.radians(self.yaw_offset_deg)), math.sin(math.radians(self.yaw_offset_deg))
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return self._rotation
+
+    def quaternion(self) -> FloatArray:
+        """The same yaw as a unit quaternion [w, x, y, z]."""
+        return self._quaternion
 
 
 def to_ned(
     position_m: FloatArray, q_wxyz: FloatArray, frame_id: int, alignment: MocapAlignment | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """A mocap pose as (position_ned_m, q_wxyz_frd_to_ned). Raises KeyError for an unknown frame id."""
-    c = _NED_TO_FRAME[frame_id]
-    align = alignment or MocapAlignment()
-    yaw = align.rotation()
-    rotation = yaw @ c.T @ rotation_from_quaternion(q_wxyz) @ c
-    return yaw @ (c.T @ position_m) + align.origin_ned_m, quaternion_from_rotation(rotation)
+    position, q = ned_from_frame(position_m, q_wxyz, frame_id)
+    if alignment is None or alignment.yaw_offset_deg == 0.0:
+        return position + (0.0 if alignment is None else alignment.origin_ned_m), q
+    q = quaternion_multiply(alignment.quaternion(), q)
+    return alignment.rotation() @ position + alignment.origin_ned_m, q if q[0] >= 0 else -q
 
 
 def from_ned(
     position_ned_m: FloatArray, q_wxyz_frd_to_ned: FloatArray, frame_id: int, alignment: MocapAlignment | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """The inverse of ``to_ned`` (for tests and tools)."""
-    c = _NED_TO_FRAME[frame_id]
     align = alignment or MocapAlignment()
-    yaw = align.rotation()
-    rotation = c @ yaw.T @ rotation_from_quaternion(q_wxyz_frd_to_ned) @ c.T
-    return c @ (yaw.T @ (position_ned_m - align.origin_ned_m)), quaternion_from_rotation(rotation)
+    inverse = align.quaternion() * np.array([1.0, -1.0, -1.0, -1.0])
+    q = quaternion_multiply(inverse, np.asarray(q_wxyz_frd_to_ned, dtype=np.float64))
+    return frame_from_ned(align.rotation().T @ (position_ned_m - align.origin_ned_m), q, frame_id)

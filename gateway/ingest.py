@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray
 from gateway.frames import MocapAlignment, to_ned
 from gateway.pose_wire import PoseRejected, WirePose, decode
+from mhg_geometry.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)

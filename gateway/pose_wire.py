@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from gateway.control.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
 NATIVE_ENCODING = "application/octet-stream;mpc-hil-gateway/pose-v1"

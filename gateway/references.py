@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray
 from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, ReferenceWindow
+from mhg_geometry.rotations import FloatArray
 
 __all__ = [
     "Circle",

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mocap.frames import FloatArray, WorldFrame
+from mhg_geometry.rotations import FloatArray
+from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 
 

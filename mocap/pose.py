@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mocap.frames import FloatArray, WorldFrame
+from mhg_geometry.rotations import FloatArray
+from mocap.frames import WorldFrame
 
 QUATERNION_NORM_TOLERANCE = 1e-3
 """A driver quaternion whose norm is further than this from 1 is refused, not renormalised."""

@@ -32,8 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mhg_geometry.frames import frame_from_ned
+from mhg_geometry.rotations import quaternion_from_rotation_vector, quaternion_multiply
 from mocap.frame import MocapFrame
-from mocap.frames import FloatArray, WorldFrame, ned_to_frame_matrix
+from mocap.frames import WorldFrame
 from mocap.wire import TruthSample
 
 
@@ -88,29 +90,6 @@ samples ahead of another's (they arrive as separate messages)."""
 _NEVER = np.iinfo(np.int64).min // 2
 
 
-def quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton products of (n, 4) quaternions [w, x, y, z], row by row."""
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=1,
-    )
-
-
-def small_rotations(rotation_vectors: FloatArray) -> FloatArray:
-    """Unit quaternions (n, 4) of rotation vectors (n, 3)."""
-    angles = np.linalg.norm(rotation_vectors, axis=1)
-    half = 0.5 * angles
-    scale = np.where(angles > 1e-12, np.sin(half) / np.where(angles > 1e-12, angles, 1.0), 0.5)
-    return np.column_stack([np.cos(half), rotation_vectors * scale[:, None]])
-
-
 class SimulatedMocap:
     """The simulated system for a set of bodies (see the module docstring)."""
 
@@ -126,8 +105,6 @@ class SimulatedMocap:
         self._q = np.tile([1.0, 0.0, 0.0, 0.0], (n, HISTORY, 1))
         self._occluded_until_ns = np.full(n, _NEVER, dtype=np.int64)
         self._next_capture_ns: int | None = None
-        c = ned_to_frame_matrix(params.frame)
-        self._c_t = c.T  # row vectors: v_frame = v_ned @ C^T (the same C turns a quaternion's vector part)
         self._pending: list[tuple[float, int, MocapFrame]] = []
         self._order = 0
         self._last_release_s = -math.inf
@@ -207,9 +184,11 @@ class SimulatedMocap:
             lengths = rng.exponential(p.occlusion_mean_duration_s, int(starts.sum())) * 1e9
             self._occluded_until_ns[take[starts]] = capture_ns + np.round(lengths).astype(np.int64)
         occluded = capture_ns < self._occluded_until_ns[take]
-        position_f = position @ self._c_t + rng.normal(0.0, p.position_noise_std_m, (n, 3))
-        q_f = np.column_stack([q[:, 0], q[:, 1:] @ self._c_t])
-        q_f = quat_mul(q_f, small_rotations(rng.normal(0.0, p.orientation_noise_std_rad, (n, 3))))
+        position_f, q_f = frame_from_ned(position, q, int(p.frame))
+        position_f += rng.normal(0.0, p.position_noise_std_m, (n, 3))
+        q_f = quaternion_multiply(
+            q_f, quaternion_from_rotation_vector(rng.normal(0.0, p.orientation_noise_std_rad, (n, 3)))
+        )
         jumps = rng.random(n) < p.outlier_probability
         if jumps.any():
             direction = rng.normal(size=(int(jumps.sum()), 3))

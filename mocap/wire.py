@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from mhg_geometry.rotations import FloatArray
 from mocap.errors import PoseDecodeError
-from mocap.frames import FloatArray, WorldFrame
+from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 
 NATIVE_VERSION = 1

@@ -22,8 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.model import GRAVITY_M_S2, SPIN, FloatArray, VehicleModel
-from vehicle_sim.physics import E3, quat_to_rotation
+from vehicle_sim.physics import E3
 
 RATE_GAIN_PER_S = np.array([30.0, 30.0, 12.0])
 """K = I diag(RATE_GAIN): the high-gain rate loop's bandwidth per axis (1/s)."""
@@ -132,7 +133,7 @@ def acceleration_to_rates(
     y_body /= np.linalg.norm(y_body)
     x_body = np.cross(y_body, z_body)
     r_d = np.column_stack((x_body, y_body, z_body))
-    r = quat_to_rotation(q_wxyz[None])[0]
+    r = rotation_from_unit_quaternion(q_wxyz)
     error = r_d.T @ r - r.T @ r_d
     rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
     thrust_along_body = max(0.0, float(-force @ r[:, 2]))

@@ -18,28 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mhg_geometry.rotations import rotation_from_unit_quaternion, yaw_from_quaternion
 from vehicle_sim.model import GRAVITY_M_S2, SPIN, BoolArray, FloatArray, VehicleModel
 
 E3 = np.array([0.0, 0.0, 1.0])
-
-
-def quat_to_rotation(q: FloatArray) -> FloatArray:
-    """Rotation matrices (B, 3, 3) of quaternions (B, 4) [w, x, y, z]."""
-    w, x, y, z = q.T
-    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-    flat = np.stack(
-        (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy), 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-         2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)),
-        axis=1,
-    )  # fmt: skip
-    return flat.reshape(-1, 3, 3)
-
-
-def yaw_of(q: FloatArray) -> FloatArray:
-    """ZYX yaw (B,) of quaternions (B, 4)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    yaw: FloatArray = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return yaw
 
 
 @dataclass(slots=True)
@@ -122,7 +104,7 @@ class Environment:
 def derivative(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment) -> FloatArray:
     """dx/dt (B, 17) of packed states under held rotor speed commands (B, 4)."""
     v, q, w, speed = x[:, 3:6], x[:, 6:10], x[:, 10:13], x[:, 13:17]
-    r = quat_to_rotation(q)
+    r = rotation_from_unit_quaternion(q)
     rotor_thrust = params.c_t0[:, None] * speed + params.c_t[:, None] * speed * speed
     thrust = rotor_thrust.sum(axis=1)
     v_body = ((v - env.wind_ned_m_s)[:, None, :] @ r)[:, 0, :]
@@ -183,7 +165,7 @@ def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) ->
     thrust = (params.c_t0[:, None] * speed + params.c_t[:, None] * speed * speed).sum(axis=1)
     resting = touching & (thrust <= params.mass * GRAVITY_M_S2)
     if np.any(resting):
-        yaw = yaw_of(x[resting, 6:10])
+        yaw = yaw_from_quaternion(x[resting, 6:10])
         x[resting, 3:6] = 0.0
         x[resting, 6:10] = np.column_stack((np.cos(yaw / 2), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2)))
         x[resting, 10:13] = 0.0

@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from mhg_common.mavlink_frames import split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
+from mhg_geometry.rotations import euler_from_quaternion, rotation_from_unit_quaternion, yaw_from_quaternion
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray
 from vehicle_sim.modes import FALLBACK_CHAIN, Mode, mode_from_numbers
 
@@ -774,7 +775,7 @@ class Px4Endpoint:
         if not self.armed:
             return Demand("off")
         mode, view = self.effective, self.view
-        yaw = _yaw(view.q_wxyz)
+        yaw = float(yaw_from_quaternion(view.q_wxyz))
         anchor = self.mode_anchor if self.mode_anchor is not None else view.position_ned_m
         land_speed = self.params["MPC_LAND_SPEED"]
         if mode is Mode.OFFBOARD:
@@ -920,7 +921,7 @@ class Px4Endpoint:
         }
 
     def _attitude(self, codec: mav.MAVLink, now: float) -> Any:
-        roll, pitch, yaw = _euler(self.view.q_wxyz)
+        roll, pitch, yaw = (float(a) for a in euler_from_quaternion(self.view.q_wxyz))
         w = self.view.rates_frd_rad_s
         return codec.attitude_encode(self._boot_ms(now), roll, pitch, yaw, w[0], w[1], w[2])
 
@@ -948,7 +949,7 @@ class Px4Endpoint:
         p, v = self.view.position_ned_m, self.view.velocity_ned_m_s
         lat = HOME_LAT_DEG + math.degrees(p[0] / EARTH_RADIUS_M)
         lon = HOME_LON_DEG + math.degrees(p[1] / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
-        heading = int(math.degrees(_yaw(self.view.q_wxyz)) % 360 * 100)
+        heading = int(math.degrees(float(yaw_from_quaternion(self.view.q_wxyz))) % 360 * 100)
         altitude_mm = int((HOME_ALT_M - p[2]) * 1000)
         relative_mm = int((self.home_ned_m[2] - p[2]) * 1000)
         velocity_cm_s = [int(c * 100) for c in v]
@@ -968,7 +969,7 @@ class Px4Endpoint:
         if not self.position_estimate:
             return None
         p, q, w = self.view.position_ned_m, self.view.q_wxyz, self.view.rates_frd_rad_s
-        r = _rotation(q)
+        r = rotation_from_unit_quaternion(q)
         v_body = r.T @ self.view.velocity_ned_m_s
         nan21 = [math.nan] + [0.0] * 20
         return codec.odometry_encode(
@@ -1030,27 +1031,3 @@ class Px4Endpoint:
         return codec.autopilot_version_encode(
             caps, version, version, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011, self.sysid, [0] * 18
         )
-
-
-def _rotation(q: FloatArray) -> FloatArray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _euler(q: FloatArray) -> tuple[float, float, float]:
-    r = _rotation(q)
-    return (
-        math.atan2(r[2, 1], r[2, 2]),
-        -math.asin(max(-1.0, min(1.0, r[2, 0]))),
-        math.atan2(r[1, 0], r[0, 0]),
-    )
-
-
-def _yaw(q: FloatArray) -> float:
-    return _euler(q)[2]

@@ -19,10 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.flight_control import PositionGains, RateLoop, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
-from vehicle_sim.physics import E3, Environment, FleetParams, FleetState, apply_ground, quat_to_rotation, rk4_step
+from vehicle_sim.physics import E3, Environment, FleetParams, FleetState, apply_ground, rk4_step
 from vehicle_sim.px4 import Address, Demand, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
@@ -225,7 +226,7 @@ class Simulation:
 
     def _publish_views(self, now: float) -> None:
         x = self._x
-        r = quat_to_rotation(x[:, 6:10])
+        r = rotation_from_unit_quaternion(x[:, 6:10])
         for i, v in enumerate(self.vehicles):
             accel_world = (x[i, 3:6] - v.last_velocity) / (self.dt * RATE_LOOP_DIVIDER)
             v.last_velocity = x[i, 3:6].copy()
@@ -257,7 +258,7 @@ class Simulation:
         model = self.vehicles[i].spec.model
         p, vel, q = self._x[i, 0:3], self._x[i, 3:6], self._x[i, 6:10]
         if demand.kind == "attitude":
-            r, r_d = quat_to_rotation(q[None])[0], quat_to_rotation(demand.q_wxyz[None])[0]
+            r, r_d = rotation_from_unit_quaternion(q), rotation_from_unit_quaternion(demand.q_wxyz)
             error = r_d.T @ r - r.T @ r_d
             rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
             rates[2] += demand.rates_frd_rad_s[2]

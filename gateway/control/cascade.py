@@ -31,17 +31,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import (
+from gateway.control.setpoints import FleetEstimate, FleetSetpoints, check_fleet_inputs, selection
+from gateway.control.sigma import SigmaParams, force_state
+from gateway.control.trajectory import Reference
+from gateway.control.vehicle import VehicleParams
+from mhg_geometry.rotations import (
     BoolArray,
     FloatArray,
     quaternion_vectors,
     rotation_from_quaternion,
     skew,
 )
-from gateway.control.setpoints import FleetEstimate, FleetSetpoints, check_fleet_inputs, selection
-from gateway.control.sigma import SigmaParams, force_state
-from gateway.control.trajectory import Reference
-from gateway.control.vehicle import VehicleParams
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,6 @@ from typing import Protocol
 import numpy as np
 
 from gateway.control.cascade import CascadeGains, FleetCascade
-from gateway.control.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
 from gateway.control.setpoints import (
     Estimate,
     FleetEstimate,
@@ -42,6 +41,7 @@ from gateway.control.trajectory import Reference
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
 from gateway.control.yaw import YawLoop, body_yaw_rate
+from mhg_geometry.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
 
 
 class FleetController:

@@ -17,7 +17,7 @@ from enum import Enum
 import numpy as np
 import scipy.linalg
 
-from gateway.control.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray
 
 STATE_DIM = 9
 INPUT_DIM = 3

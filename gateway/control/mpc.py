@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gateway.control.model import DiscreteModel
-from gateway.control.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import BoolArray, FloatArray
 from gateway.control.sigma import SigmaBatch
+from mhg_geometry.rotations import BoolArray, FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)

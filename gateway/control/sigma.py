@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import BoolArray, FloatArray, rotation_exp
+from mhg_geometry.rotations import BoolArray, FloatArray, rotation_exp
 
 E3 = np.array([0.0, 0.0, 1.0])
 

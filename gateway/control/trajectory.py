@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from gateway.control.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)

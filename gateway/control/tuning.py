@@ -24,8 +24,8 @@ import numpy as np
 from gateway.control.errors import TuningRejected
 from gateway.control.model import DiscreteModel, Discretisation, continuous_model, discretise
 from gateway.control.mpc import MpcLaw, build_mpc
-from gateway.control.rotations import FloatArray
 from gateway.control.vehicle import VehicleParams
+from mhg_geometry.rotations import FloatArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)

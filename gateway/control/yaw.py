@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gateway.control.rotations import BoolArray, FloatArray, wrap_angle
+from mhg_geometry.rotations import BoolArray, FloatArray, wrap_angle
 
 MIN_COS_ROLL = 0.2
 """Below this |cos(roll)| the kinematic conversion is ill-conditioned; the yaw rate is used as is."""

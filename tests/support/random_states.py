@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.control.rotations import rotation_exp, rotation_from_euler
+from mhg_geometry.rotations import rotation_exp, rotation_from_euler
 from tests.support.plant import Array
 
 

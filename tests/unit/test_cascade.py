@@ -10,10 +10,10 @@ import pytest
 from gateway.config import shipped_vehicle
 from gateway.control.cascade import CascadeGains, FleetCascade
 from gateway.control.controller import Controller
-from gateway.control.rotations import quaternion_from_rotation, rotation_from_euler
 from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_euler
 from tests.support.closed_loop import fly
 from tests.support.plant import PlantParams, PlantState, ReferencePlant
 

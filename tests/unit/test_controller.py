@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from gateway.control.controller import Controller
-from gateway.control.rotations import quaternion_from_rotation, rotation_exp, rotation_from_euler
 from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
 from gateway.control.vehicle import ThrustCurve, VehicleParams
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_exp, rotation_from_euler
 
 G = 9.80665
 VEHICLE = VehicleParams("test", 0.8, 0.02, ThrustCurve(3.0 * 0.8 * G, 0.6))

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.control.rotations import (
+from mhg_geometry.rotations import (
     euler_from_rotation,
     quaternion_from_rotation,
     quaternion_vectors,

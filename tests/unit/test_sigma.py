@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gateway.control.rotations import rotation_from_euler
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
+from mhg_geometry.rotations import rotation_from_euler
 from tests.support.plant import Array
 from tests.support.random_states import FlightState, random_states
 

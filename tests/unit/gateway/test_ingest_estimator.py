@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.control.rotations import quaternion_from_rotation, rotation_from_euler, rotation_from_quaternion
 from gateway.estimator import EstimatorSettings, PoseEstimator, held_segments
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_euler, rotation_from_quaternion
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
 

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mocap.frames import WorldFrame, pose_from_ned, pose_to_ned, quat_from_matrix, quat_to_matrix
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_quaternion
+from mocap.frames import WorldFrame, pose_from_ned, pose_to_ned
 
 unit_quaternions = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
 positions = st.lists(st.floats(-100, 100), min_size=3, max_size=3)
@@ -20,7 +21,7 @@ def test_round_trip_through_every_frame(frame: WorldFrame, p: list[float], q: li
     p_f, q_f = pose_from_ned(np.array(p), q_unit, frame)
     p_back, q_back = pose_to_ned(p_f, q_f, frame)
     np.testing.assert_allclose(p_back, p, atol=1e-9)
-    np.testing.assert_allclose(quat_to_matrix(q_back), quat_to_matrix(q_unit), atol=1e-9)
+    np.testing.assert_allclose(rotation_from_quaternion(q_back), rotation_from_quaternion(q_unit), atol=1e-9)
 
 
 def test_z_up_axes() -> None:
@@ -39,7 +40,7 @@ def test_a_yaw_left_in_z_up_is_a_negative_yaw_in_ned() -> None:
     """+90 degrees about Z-up's z (counter-clockwise seen from above) turns the nose west: NED yaw -90."""
     c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
     _, q_ned = pose_to_ned(np.zeros(3), np.array([c, 0.0, 0.0, s]), WorldFrame.Z_UP)
-    nose = quat_to_matrix(q_ned) @ np.array([1.0, 0.0, 0.0])
+    nose = rotation_from_quaternion(q_ned) @ np.array([1.0, 0.0, 0.0])
     np.testing.assert_allclose(nose, [0.0, -1.0, 0.0], atol=1e-12)
 
 
@@ -54,4 +55,4 @@ def test_labels_parse_both_ways() -> None:
         assert WorldFrame.from_label(frame.label) is frame
     with pytest.raises(ValueError, match="known"):
         WorldFrame.from_label("x_up")
-    np.testing.assert_allclose(quat_from_matrix(np.eye(3)), [1, 0, 0, 0])
+    np.testing.assert_allclose(quaternion_from_rotation(np.eye(3)), [1, 0, 0, 0])

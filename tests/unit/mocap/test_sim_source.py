@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from mocap.frames import WorldFrame, pose_from_ned, quat_to_matrix
+from mhg_geometry.rotations import rotation_from_quaternion
+from mocap.frames import WorldFrame, pose_from_ned
 from mocap.pose import PoseSample
 from mocap.sim_source import SimSourceParams, SimulatedMocap
 from tests.support.truth import circle_truth
@@ -61,7 +62,7 @@ def test_clean_source_publishes_every_frame_at_the_rate_without_error(rate: floa
     for _, s in out:
         p, q = _truth_in_frame(s)
         np.testing.assert_allclose(s.position_m, p, atol=1e-6)
-        np.testing.assert_allclose(quat_to_matrix(s.q_wxyz), quat_to_matrix(q), atol=1e-6)
+        np.testing.assert_allclose(rotation_from_quaternion(s.q_wxyz), rotation_from_quaternion(q), atol=1e-6)
 
 
 def test_position_and_orientation_noise_match_their_standard_deviations() -> None:
@@ -73,7 +74,7 @@ def test_position_and_orientation_noise_match_their_standard_deviations() -> Non
     for _, s in out:
         p, q = _truth_in_frame(s)
         errors.append(s.position_m - p)
-        relative = quat_to_matrix(q).T @ quat_to_matrix(s.q_wxyz)
+        relative = rotation_from_quaternion(q).T @ rotation_from_quaternion(s.q_wxyz)
         angles.append(math.acos(max(-1.0, min(1.0, (np.trace(relative) - 1) / 2))))
     errors_a = np.array(errors)
     n = len(errors_a)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gateway.config import PARAM_UNITS as GATEWAY_PARAM_UNITS
+from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.model import GRAVITY_M_S2, PARAM_UNITS, SPIN, VehicleModel, preset
 from vehicle_sim.physics import (
     Environment,
@@ -15,7 +16,6 @@ from vehicle_sim.physics import (
     FleetState,
     apply_ground,
     derivative,
-    quat_to_rotation,
     rk4_step,
 )
 
@@ -85,7 +85,7 @@ def test_motors_off_conserve_energy_and_angular_momentum() -> None:
         v, w = s[0, 3:6], s[0, 10:13]
         energy = -model.mass_kg * G * s[0, 2] + 0.5 * model.mass_kg * float(v @ v)
         rotational = 0.5 * float(w @ (inertia * w))
-        momentum_world = quat_to_rotation(s[:, 6:10])[0] @ (inertia * w)
+        momentum_world = rotation_from_unit_quaternion(s[:, 6:10])[0] @ (inertia * w)
         return energy, rotational, momentum_world
 
     before = invariants(x)
@@ -154,7 +154,7 @@ def test_ground_holds_a_resting_vehicle_without_sinking_or_bouncing() -> None:
         heights.append(x[0, 2])
     assert max(heights) <= 0.0
     assert heights[-1] == 0.0 and np.all(x[0, 3:6] == 0.0)
-    np.testing.assert_allclose(quat_to_rotation(x[:, 6:10])[0][:, 2], [0.0, 0.0, 1.0], atol=1e-12)  # level
+    np.testing.assert_allclose(rotation_from_unit_quaternion(x[:, 6:10])[0][:, 2], [0.0, 0.0, 1.0], atol=1e-12)  # level
     assert all(h <= heights[i + 1] + 1e-15 or h == 0.0 for i, h in enumerate(heights[:-1]))  # no bounce up
 
 

@@ -1,12 +1,16 @@
-"""Rotation helpers for the control core: quaternions [w, x, y, z] body->NED, FRD body axes.
+"""Rotations: quaternions [w, x, y, z] body->world, rotation matrices, ZYX Euler angles.
 
-Every function but quaternion_from_rotation broadcasts over leading axes (quaternion_vectors
-takes one batch axis), so one vehicle and a
-batch of vehicles go through the same code.
+Conventions: a rotation matrix ``r_body_to_ned`` takes a body (FRD) vector to the world (NED)
+frame; quaternions are Hamilton, scalar first, body->world; Euler angles are the aerospace ZYX
+convention PX4 uses. The gateway's control core, mocap and vehicle_sim all use this module, so
+no process re-derives quaternion algebra on its own.
 
-One module owns these conversions so that every other control module speaks rotation
-matrices (``r_body_to_ned``: a vector in FRD times R gives the vector in NED) and never
-re-derives Euler angles or quaternion algebra on its own.
+Batches: every function but ``quaternion_from_rotation`` and ``rotation_from_euler`` broadcasts
+over leading axes (``quaternion_vectors`` takes one batch axis), so one vehicle and a fleet go
+through the same code. Numpy's per-call overhead dominates on a single quaternion (tens of µs
+for the generic path), so the functions a pose pays for once per sample —
+``rotation_from_quaternion``, ``yaw_from_quaternion``, ``quaternion_multiply`` — take a
+plain-float path for shape (4,).
 """
 
 from __future__ import annotations
@@ -20,13 +24,36 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
+def _unit(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not (math.isfinite(norm) and norm > 0.0):
+        raise ValueError(f"quaternion {[w, x, y, z]} has no direction (norm {norm})")
+    return w / norm, x / norm, y / norm, z / norm
+
+
 def rotation_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> FloatArray:
     """Rotation matrices (..., 3, 3) of quaternions (..., 4) [w, x, y, z]; each is normalised here."""
     q = np.asarray(q_wxyz_body_to_ned, dtype=np.float64)
+    if q.shape == (4,):
+        w, x, y, z = _unit(*q.tolist())
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
     if not np.all(np.isfinite(norm)) or np.any(norm == 0.0):
         raise ValueError(f"quaternion {q!r} has no direction (norm {norm.ravel()})")
-    w, x, y, z = np.moveaxis(q / norm, -1, 0)
+    return rotation_from_unit_quaternion(q / norm)
+
+
+def rotation_from_unit_quaternion(q_wxyz: FloatArray) -> FloatArray:
+    """``rotation_from_quaternion`` without the normalisation and its checks, for inner loops
+    that keep their quaternions unit themselves (vehicle_sim's RK4 stages)."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    w, x, y, z = np.moveaxis(q, -1, 0)
     r = np.empty((*q.shape[:-1], 3, 3))
     r[..., 0, 0], r[..., 0, 1], r[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     r[..., 1, 0], r[..., 1, 1], r[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
@@ -116,3 +143,55 @@ def rotation_exp(rotation_vector: FloatArray) -> FloatArray:
     b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
     rotation: FloatArray = np.eye(3) + a * k + b * (k @ k)
     return rotation
+
+
+def quaternion_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton products a ⊗ b of quaternions (..., 4), broadcast: the rotation b, then a."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape == b.shape == (4,):
+        (aw, ax, ay, az), (bw, bx, by, bz) = a.tolist(), b.tolist()
+        return np.array(
+            [
+                aw * bw - ax * bx - ay * by - az * bz,
+                aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx,
+                aw * bz + ax * by - ay * bx + az * bw,
+            ]
+        )
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quaternion_from_rotation_vector(rotation_vector: FloatArray) -> FloatArray:
+    """Unit quaternions (..., 4) of rotations about phi (..., 3) by |phi| radians."""
+    phi = np.asarray(rotation_vector, dtype=np.float64)
+    angle = np.linalg.norm(phi, axis=-1, keepdims=True)
+    small = angle < 1e-12
+    scale = np.where(small, 0.5, np.sin(0.5 * angle) / np.where(small, 1.0, angle))
+    return np.concatenate([np.cos(0.5 * angle), phi * scale], axis=-1)
+
+
+def yaw_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> FloatArray:
+    """ZYX yaw (...) of quaternions (..., 4), without building the matrix (plain floats for shape (4,))."""
+    q = np.asarray(q_wxyz_body_to_ned, dtype=np.float64)
+    if q.shape == (4,):
+        w, x, y, z = q.tolist()
+        return np.asarray(math.atan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z))
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    yaw: FloatArray = np.arctan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z)
+    return yaw
+
+
+def euler_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(roll, pitch, yaw) in radians of quaternions (..., 4), ZYX: ``euler_from_rotation`` of their matrices."""
+    return euler_from_rotation(rotation_from_quaternion(q_wxyz_body_to_ned))
