@@ -68,8 +68,10 @@ bench: $(STAMP)
 	$(PY) bench/tracking.py > runs/bench/tracking.jsonl
 	$(PY) bench/latency.py > runs/bench/latency.jsonl
 	$(PY) bench/scale.py > runs/bench/scale.jsonl
+	$(PY) bench/pose_path.py > runs/bench/pose_path.jsonl
 	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
-	    runs/bench/tracking.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl > docs/performance.md
+	    runs/bench/tracking.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl \
+	    runs/bench/pose_path.jsonl > docs/performance.md
 	$(PY) bench/faults.py --lockstep > runs/bench/faults.jsonl
 	$(PY) bench/render_reliability.py runs/bench/faults.jsonl > docs/reliability.md
 

@@ -12,38 +12,21 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import platform
 import sys
-import time
 from collections.abc import Callable
 
 import numpy as np
 
 from gateway.config import shipped_vehicle
 from gateway.control.controller import Controller, FleetController
-from mhg_geometry.rotations import FloatArray
 from gateway.control.setpoints import Estimate, FleetEstimate
 from gateway.control.trajectory import FigureEight
 from gateway.control.tuning import default_tuning
+from mhg_geometry.rotations import FloatArray
+from stack.bench_output import emitter, time_us
 
-
-def _time_us(call: Callable[[], object], repeats: int, per: int) -> FloatArray:
-    """Per-call times in microseconds divided by ``per`` (vehicles), after a warm-up."""
-    for _ in range(max(3, repeats // 20)):
-        call()
-    samples = np.empty(repeats)
-    for i in range(repeats):
-        start = time.perf_counter_ns()
-        call()
-        samples[i] = (time.perf_counter_ns() - start) / 1e3 / per
-    return samples
-
-
-def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
-    record = {"bench": "control_tick", "case": case, "metric": metric, "value": round(value, 3), "unit": unit}
-    record.update(context)
-    print(json.dumps(record), flush=True)
+_emit = emitter("control_tick")
 
 
 def _tick_function(count: int, rng: np.random.Generator) -> tuple[Callable[[], object], FloatArray]:
@@ -84,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         tick, gain = _tick_function(count, rng)
         z = rng.normal(size=(gain.shape[1], count))
         repeats = args.repeats if count == 1 else max(20, args.repeats // 10)
-        updates = _time_us(tick, repeats, count)
-        base = _time_us(functools.partial(np.matmul, gain, z), repeats, count)
+        updates = time_us(tick, repeats, count)
+        base = time_us(functools.partial(np.matmul, gain, z), repeats, count)
         case = f"n={count}"
         _emit(case, "update_us_median", float(np.median(updates)), "us", repeats=repeats, **context)
         _emit(case, "update_us_p99", float(np.percentile(updates, 99)), "us", repeats=repeats, **context)

@@ -18,7 +18,6 @@ Run: python bench/latency.py [--fleet N] [--window S]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -27,13 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.bench_output import emitter
 from stack.fleet import hover_and_measure
 
-
-def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
-    record = {"bench": "latency", "case": case, "metric": metric, "value": round(value, 3), "unit": unit}
-    record.update(context)
-    print(json.dumps(record), flush=True)
+_emit = emitter("latency")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ COMMANDS = {
     "tracking": "python bench/tracking.py",
     "latency": "python bench/latency.py",
     "scale": "python bench/scale.py",
+    "pose_path": "python bench/pose_path.py",
 }
 
 NOTES = {

@@ -17,7 +17,6 @@ Run: python bench/scale.py [--max N] [--window S]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -25,16 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from stack.bench_output import emitter
 from stack.fleet import hover_and_measure
+
+_emit = emitter("scale")
 
 RATE_HZ = 16.0
 P99_BUDGET_MS = 5.0
-
-
-def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
-    record = {"bench": "scale", "case": case, "metric": metric, "value": round(value, 3), "unit": unit}
-    record.update(context)
-    print(json.dumps(record), flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,6 @@ Run: python bench/sim_speed.py [--seconds S]
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 import time
@@ -18,22 +17,17 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from stack.bench_output import emitter
 from vehicle_sim.model import preset
 from vehicle_sim.physics import Environment, FleetParams, FleetState, rk4_step
 from vehicle_sim.sim import OFFBOARD_LINK, SimSettings, Simulation, VehicleSpec
+
+_emit = emitter("sim_speed")
 
 
 class _Sink:
     def write(self, data: bytes) -> None:
         del data
-
-
-def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
-    print(
-        json.dumps(
-            {"bench": "sim_speed", "case": case, "metric": metric, "value": round(value, 3), "unit": unit, **context}
-        )
-    )
 
 
 def _flying_sim(count: int) -> tuple[Simulation, list[mav.MAVLink]]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import functools
 import json
 import os
 import platform
@@ -39,17 +40,15 @@ from gateway.io.daemon import run
 from gateway.io.flight_log import read_flight_log
 from gateway.io.logs import setup_logging
 from gateway.latency import LatencyHistogram
+from stack.bench_output import emitter
 from stack.demo import PLAIN, on_free_ports
 from stack.launch import started, zenoh_client
+
+_emit = functools.partial(emitter("soak"), "hover+figure8")
 
 LAP = json.dumps({"command": "trajectory", "name": "figure8", "laps": 1, "speed": 1.0})
 SAMPLE_S = 10.0
 WARM_UP_S = 60.0
-
-
-def _emit(metric: str, value: float, unit: str, **context: object) -> None:
-    record = {"bench": "soak", "case": "hover+figure8", "metric": metric, "value": round(value, 3), "unit": unit}
-    print(json.dumps({**record, **context}), flush=True)
 
 
 def _rss_mb() -> float:

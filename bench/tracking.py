@@ -23,7 +23,6 @@ Run: python bench/tracking.py [--no-real] [--laps N]
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from dataclasses import replace
@@ -35,12 +34,15 @@ from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.supervisor import State
+from stack.bench_output import emitter
 from stack.demo import PLAIN, DemoStack, fly_mission
 from stack.in_memory import StackInMemory, stack
 from vehicle_sim.config import load_link_profiles
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+_emit = emitter("tracking", digits=6)
 
 ROOT = Path(__file__).resolve().parent.parent
 MASS_ERROR = 1.1
@@ -56,12 +58,6 @@ def profiles() -> dict[str, tuple[LinkProfile, LinkProfile]]:
         LOSSY: (replace(up, loss=0.2, latency_s=0.03), down),
         "bursty": load_link_profiles("bursty", ROOT),
     }
-
-
-def _emit(case: str, metric: str, value: float, unit: str, **context: object) -> None:
-    record = {"bench": "tracking", "case": case, "metric": metric, "value": round(value, 6), "unit": unit}
-    record.update(context)
-    print(json.dumps(record), flush=True)
 
 
 def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mission_laps: int = 2) -> StackInMemory:

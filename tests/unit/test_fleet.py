@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bench import render_performance
 from gateway.control.controller import Controller, FleetController
 from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.sigma import SigmaSingular
@@ -94,3 +95,21 @@ def test_sim_speed_bench_prints_json_lines() -> None:
     assert seen == {(c, m) for c in ("n=1", "n=10") for m in ("realtime_factor", "baseline_steps_per_s")}
     assert all(r["bench"] == "sim_speed" and r["value"] > 0 for r in records)
     assert all(r["vehicles_armed"] == int(r["case"][2:]) for r in records if r["metric"] == "realtime_factor")
+
+
+def test_pose_path_bench_prints_json_lines_the_renderer_takes() -> None:
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "pose_path.py"), "--repeats", "20"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    records = [json.loads(line) for line in out.splitlines()]
+    seen = {(r["case"], r["metric"]) for r in records}
+    for case in ("n=1", "n=10", "n=100"):
+        for metric in ("decode_us_per_body", "baseline_us_per_body_decode", "ratio_frame_over_per_body"):
+            assert (case, metric) in seen
+    assert {("one pose", m) for m in ("to_ned_us", "yaw_us", "ingest_us", "ratio_yaw_over_generic")} <= seen
+    assert all(r["bench"] == "pose_path" and r["value"] > 0 for r in records)
+    assert "## pose_path" in render_performance.render(records)
