@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench import render_performance
 from gateway.control.controller import Controller, FleetController
 from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.sigma import SigmaSingular
@@ -97,7 +96,7 @@ def test_sim_speed_bench_prints_json_lines() -> None:
     assert all(r["vehicles_armed"] == int(r["case"][2:]) for r in records if r["metric"] == "realtime_factor")
 
 
-def test_pose_path_bench_prints_json_lines_the_renderer_takes() -> None:
+def test_pose_path_bench_prints_json_lines_the_renderer_takes(tmp_path: Path) -> None:
     out = subprocess.run(
         [sys.executable, str(ROOT / "bench" / "pose_path.py"), "--repeats", "20"],
         check=True,
@@ -112,4 +111,12 @@ def test_pose_path_bench_prints_json_lines_the_renderer_takes() -> None:
             assert (case, metric) in seen
     assert {("one pose", m) for m in ("to_ned_us", "yaw_us", "ingest_us", "ratio_yaw_over_generic")} <= seen
     assert all(r["bench"] == "pose_path" and r["value"] > 0 for r in records)
-    assert "## pose_path" in render_performance.render(records)
+    (tmp_path / "pose_path.jsonl").write_text(out)
+    page = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "render_performance.py"), str(tmp_path / "pose_path.jsonl")],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout
+    assert "## pose_path" in page and "| n=100 |" in page
