@@ -192,7 +192,7 @@ class GatewayCore:
     def _take(self, result: Measurement | PoseRejected, now: float) -> None:
         if isinstance(result, Measurement):
             verdict = self.estimator.update(result)
-            if verdict.outcome in ("accepted", "initialised", "reset"):
+            if verdict.outcome.taken:
                 self._last_pose = result
                 self._learn_yaw_offset(result)
         if now >= self._next_tick_s - 0.25 * self._period:

@@ -22,6 +22,7 @@ import math
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -81,11 +82,25 @@ class EstimatorSettings:
     initial_velocity_std_m_s: float = 1.0
 
 
+class Outcome(StrEnum):
+    """What the filter did with a measurement (the value is its counter's name)."""
+
+    INITIALISED = "initialised"
+    ACCEPTED = "accepted"
+    OUTLIER = "outlier"
+    RESET = "reset"
+
+    @property
+    def taken(self) -> bool:
+        """The measurement is now the filter's newest pose (everything but an outlier)."""
+        return self is not Outcome.OUTLIER
+
+
 @dataclass(frozen=True, slots=True)
 class Verdict:
-    """What the filter did with a measurement: 'accepted', 'outlier', 'reset' or 'initialised'."""
+    """What the filter did with a measurement, and how far it was from the prediction."""
 
-    outcome: str
+    outcome: Outcome
     innovation_m: float
 
 
@@ -138,12 +153,12 @@ class PoseEstimator:
         s = self.settings
         if self._x is None:
             self._start(m)
-            self.counters["initialised"] += 1
-            return Verdict("initialised", 0.0)
+            self.counters[Outcome.INITIALISED] += 1
+            return Verdict(Outcome.INITIALISED, 0.0)
         dt = m.capture_s - self._t
         if dt <= 0:
             self.counters["out_of_order"] += 1
-            return Verdict("outlier", 0.0)
+            return Verdict(Outcome.OUTLIER, 0.0)
         f = np.array([[1.0, dt], [0.0, 1.0]])
         q = s.accel_noise_m_s2**2 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
         x_pred = f @ self._x
@@ -155,18 +170,18 @@ class PoseEstimator:
             self._outliers_in_a_row += 1
             if self._outliers_in_a_row >= s.reset_after:
                 self._start(m)
-                self.counters["reset"] += 1
-                return Verdict("reset", distance)
-            self.counters["outlier"] += 1
-            return Verdict("outlier", distance)
+                self.counters[Outcome.RESET] += 1
+                return Verdict(Outcome.RESET, distance)
+            self.counters[Outcome.OUTLIER] += 1
+            return Verdict(Outcome.OUTLIER, distance)
         gain = p_pred[:, 0] / variance  # (2,)
         self._x = x_pred + np.outer(gain, innovation)
         self._p = p_pred - np.outer(gain, p_pred[0, :])
         self._t = m.capture_s
         self._q = m.q_wxyz_frd_to_ned
         self._outliers_in_a_row = 0
-        self.counters["accepted"] += 1
-        return Verdict("accepted", distance)
+        self.counters[Outcome.ACCEPTED] += 1
+        return Verdict(Outcome.ACCEPTED, distance)
 
     def predict(self, t: float) -> Estimate | None:
         """The state extrapolated to time ``t`` (constant velocity), or None before the first pose."""
