@@ -20,6 +20,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from mocap.errors import PoseDecodeError
 from mocap.frame import MocapFrame
 from mocap.frames import WorldFrame
+from mocap.wire import labelled_frame, ros_time
 
 FRAME_KEY = "mocap/frame"
 FRAME_VERSION = 1
@@ -135,9 +136,7 @@ def encode_named_pose_array(frame: MocapFrame, frame_id: str | None = None) -> b
     type has no validity, frame number or quality); header.stamp is the capture time and
     frame_id defaults to the frame's label. ValueError for a capture time outside ROS Time."""
     t = _TYPESTORE.types
-    sec, nanosec = divmod(frame.capture_time_ns, 1_000_000_000)
-    if not -(2**31) <= sec < 2**31:
-        raise ValueError(f"capture time {frame.capture_time_ns} ns is outside ROS Time's int32 seconds")
+    sec, nanosec = ros_time(frame.capture_time_ns)
     poses = [
         t[NAMED_POSE](
             name=name,
@@ -170,10 +169,7 @@ def decode_named_pose_array(data: bytes, number: int, default_frame: WorldFrame)
         msg: Any = _TYPESTORE.deserialize_cdr(data, NAMED_POSE_ARRAY)
     except Exception as err:  # rosbags raises several types for malformed CDR; all mean bad input
         raise PoseDecodeError(f"CDR frame does not parse as {NAMED_POSE_ARRAY}: {err!r}") from None
-    try:
-        world = WorldFrame.from_label(msg.header.frame_id)
-    except ValueError:
-        world = default_frame
+    world = labelled_frame(msg.header.frame_id, default_frame)
     names = tuple(str(p.name) for p in msg.poses)
     if "" in names or len(set(names)) != len(names):
         raise PoseDecodeError(f"NamedPoseArray names must be non-empty and distinct: {list(names)}")

@@ -181,6 +181,24 @@ def decode_json(body: str, data: bytes) -> PoseSample:
 # -- ROS 2 CDR ------------------------------------------------------------------------------
 
 
+def ros_time(capture_time_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a ROS header stamp; ValueError outside ROS Time's int32 seconds (before
+    1901 or after 2038 on a Unix clock), instead of a struct error from the serialiser."""
+    sec, nanosec = divmod(capture_time_ns, 1_000_000_000)
+    if not -(2**31) <= sec < 2**31:
+        raise ValueError(f"capture time {capture_time_ns} ns is outside ROS Time's int32 seconds")
+    return sec, nanosec
+
+
+def labelled_frame(frame_id: str, default: WorldFrame) -> WorldFrame:
+    """The frame a ROS header's frame_id names when it is a known label, else ``default`` (a ROS
+    driver's ``world``, say)."""
+    try:
+        return WorldFrame.from_label(frame_id)
+    except ValueError:
+        return default
+
+
 def encode_cdr(sample: PoseSample, frame_id: str | None = None) -> bytes:
     """PoseStamped in CDR (with its 4-byte encapsulation header), as rosbags serialises it.
 
@@ -190,9 +208,7 @@ def encode_cdr(sample: PoseSample, frame_id: str | None = None) -> bytes:
     raises ValueError instead of a struct error from the serialiser.
     """
     t = _TYPESTORE.types
-    sec, nanosec = divmod(sample.capture_time_ns, 1_000_000_000)
-    if not -(2**31) <= sec < 2**31:
-        raise ValueError(f"capture time {sample.capture_time_ns} ns is outside ROS Time's int32 seconds")
+    sec, nanosec = ros_time(sample.capture_time_ns)
     msg = t[POSE_STAMPED](
         header=t["std_msgs/msg/Header"](
             stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
@@ -218,10 +234,7 @@ def decode_cdr(body: str, data: bytes, seq: int, default_frame: WorldFrame) -> P
         msg: Any = _TYPESTORE.deserialize_cdr(data, POSE_STAMPED)
     except Exception as err:  # rosbags raises several types for malformed CDR; all mean bad input
         raise PoseDecodeError(f"CDR pose for {body!r} does not parse as {POSE_STAMPED}: {err!r}") from None
-    try:
-        frame = WorldFrame.from_label(msg.header.frame_id)
-    except ValueError:
-        frame = default_frame
+    frame = labelled_frame(msg.header.frame_id, default_frame)
     p, q = msg.pose.position, msg.pose.orientation
     return PoseSample(
         body=body,
