@@ -50,7 +50,8 @@ class MocapAlignment:
 def to_ned(
     position_m: FloatArray, q_wxyz: FloatArray, frame_id: int, alignment: MocapAlignment | None = None
 ) -> tuple[FloatArray, FloatArray]:
-    """A mocap pose as (position_ned_m, q_wxyz_frd_to_ned). Raises KeyError for an unknown frame id."""
+    """A mocap pose as (position_ned_m, q_wxyz_frd_to_ned, w >= 0); ``q_wxyz`` must be unit (the
+    ingest normalises it after its norm check). Raises KeyError for an unknown frame id."""
     position, q = ned_from_frame(position_m, q_wxyz, frame_id)
     if alignment is None or alignment.yaw_offset_deg == 0.0:
         return position + (0.0 if alignment is None else alignment.origin_ned_m), q
