@@ -28,7 +28,7 @@ from gateway.control.vehicle import ThrustCurve, VehicleParams
 from gateway.core import GatewaySettings
 from gateway.frame_wire import FRAME_KEY
 from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
-from gateway.frames import MocapAlignment
+from gateway.frames import FRAME_IDS, MocapAlignment
 from gateway.ingest import IngestSettings
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
@@ -431,10 +431,9 @@ def _vehicle(
     where_key = where("signing_key_file", "mavlink")
     signing_key = _signing_key(file, where_key, Path(file).parent / key_file) if key_file else None
     unsigned_allowed = _message_ids(file, ml, "unsigned_allowed", ["RADIO_STATUS"])
-    frames = {"ned": 0, "z_up": 1, "y_up": 2}
     default_frame = _typed(file, m, "mocap", "default_frame", str, "z_up")
-    if default_frame not in frames:
-        raise ConfigError(file, "mocap.default_frame", f"must be one of {', '.join(frames)}, got {default_frame!r}")
+    if default_frame not in FRAME_IDS:
+        raise ConfigError(file, "mocap.default_frame", f"must be one of {', '.join(FRAME_IDS)}, got {default_frame!r}")
     laps = _typed(file, mi, "mission", "laps", int, 2)
     altitude = _typed(file, mi, "mission", "altitude_m", float, 0.4)
     if not (1 <= laps <= 20 and 0.2 <= altitude <= 3.0):
@@ -459,7 +458,7 @@ def _vehicle(
             ingest=IngestSettings(
                 shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
                 stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
-                default_frame_id=frames[default_frame],
+                default_frame_id=FRAME_IDS[default_frame],
             ),
             alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), origin),
             link_latency_s=_link_latency(file, ml),

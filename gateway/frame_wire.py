@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from gateway.frames import FRAME_IDS
 from gateway.pose_wire import PoseRejected, WirePose
 from mhg_geometry.rotations import FloatArray
 
@@ -41,7 +42,6 @@ _RESERVED_BITS = np.array([0xFE, 0x00, 0xFF, 0xFF], dtype=np.uint8)
 """Per record, the bits that must be 0: flags above bit 0, none of quality, all of the reserved u16
 (reading bytes is several times cheaper than structured-field reductions)."""
 _MAX_BODIES = 4096
-_FRAME_LABELS = {"ned": 0, "z_up": 1, "y_up": 2}
 _NAMED_POSE = "motion_capture_tracking_interfaces/msg/NamedPose"
 _NAMED_POSE_ARRAY = "motion_capture_tracking_interfaces/msg/NamedPoseArray"
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -163,7 +163,7 @@ def decode_named_pose_array(data: bytes, number: int, default_frame_id: int) -> 
     return WireFrame(
         number,
         int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
-        _FRAME_LABELS.get(msg.header.frame_id, default_frame_id),
+        FRAME_IDS.get(msg.header.frame_id, default_frame_id),
         False,
         names,
         values[:, :3],

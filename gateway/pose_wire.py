@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from gateway.frames import FRAME_IDS
 from mhg_geometry.rotations import FloatArray
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
@@ -22,7 +23,6 @@ NATIVE_ENCODING = "application/octet-stream;mpc-hil-gateway/pose-v1"
 JSON_ENCODING = "application/json;mpc-hil-gateway/pose-v1"
 _POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-_FRAME_LABELS = {"ned": 0, "z_up": 1, "y_up": 2}
 
 
 class PoseRejected(ValueError):
@@ -72,7 +72,7 @@ def decode_json(data: bytes) -> WirePose:
             raise ValueError("p needs 3 numbers and q 4")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (*position, *q)):
             raise ValueError("p and q must be numbers (not booleans or strings)")
-        frame = _FRAME_LABELS[doc["frame"]]
+        frame = FRAME_IDS[doc["frame"]]
         seq, t_ns = doc["seq"], doc["t_ns"]
         if not (isinstance(seq, int) and isinstance(t_ns, int)) or isinstance(seq, bool) or isinstance(t_ns, bool):
             raise ValueError("seq and t_ns must be integers")
@@ -92,7 +92,7 @@ def decode_cdr(data: bytes, seq: int, default_frame_id: int) -> WirePose:
     except Exception as err:  # rosbags raises several types for malformed CDR; all mean bad input
         raise PoseRejected("malformed", f"CDR PoseStamped: {err!r}") from None
     p, q = msg.pose.position, msg.pose.orientation
-    frame = _FRAME_LABELS.get(msg.header.frame_id, default_frame_id)
+    frame = FRAME_IDS.get(msg.header.frame_id, default_frame_id)
     t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     return WirePose(seq, t_ns, np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z]), frame, True, False, 255)
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from mhg_geometry.frames import NED_TO_FRAME, frame_from_ned, ned_from_frame
+from mhg_geometry.frames import frame_from_ned, ned_from_frame
 from mhg_geometry.rotations import FloatArray
 
 
@@ -38,11 +38,6 @@ class WorldFrame(IntEnum):
             return cls[label.upper()]
         except KeyError:
             raise ValueError(f"unknown frame {label!r}; known: {[f.label for f in cls]}") from None
-
-
-def ned_to_frame_matrix(frame: WorldFrame) -> FloatArray:
-    """The rotation C with v_frame = C @ v_ned (also FRD -> the frame's body axes)."""
-    return NED_TO_FRAME[int(frame)].copy()
 
 
 def pose_from_ned(
