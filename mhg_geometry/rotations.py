@@ -49,15 +49,39 @@ def rotation_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> FloatArray:
     return rotation_from_unit_quaternion(q / norm)
 
 
+def _bilinear_rotation() -> FloatArray:
+    """M (16, 9) with vec(R) = vec(q qᵀ) M: every entry of R is a quadratic form of q."""
+    m = np.zeros((4, 4, 3, 3))
+    w, x, y, z = range(4)
+    entries = {
+        (0, 0): ((1, w, w), (1, x, x), (-1, y, y), (-1, z, z)),
+        (0, 1): ((2, x, y), (-2, w, z)),
+        (0, 2): ((2, x, z), (2, w, y)),
+        (1, 0): ((2, x, y), (2, w, z)),
+        (1, 1): ((1, w, w), (-1, x, x), (1, y, y), (-1, z, z)),
+        (1, 2): ((2, y, z), (-2, w, x)),
+        (2, 0): ((2, x, z), (-2, w, y)),
+        (2, 1): ((2, y, z), (2, w, x)),
+        (2, 2): ((1, w, w), (-1, x, x), (-1, y, y), (1, z, z)),
+    }
+    for (a, b), terms in entries.items():
+        for c, i, j in terms:
+            m[i, j, a, b] += c
+    return m.reshape(16, 9)
+
+
+_ROTATION_OF_QQ = _bilinear_rotation()
+
+
 def rotation_from_unit_quaternion(q_wxyz: FloatArray) -> FloatArray:
     """``rotation_from_quaternion`` without the normalisation and its checks, for inner loops
-    that keep their quaternions unit themselves (vehicle_sim's RK4 stages)."""
+    that keep their quaternions unit themselves (vehicle_sim's RK4 stages). One outer product and
+    one matrix product (the homogeneous form w² + x² - y² - z² ... of each entry), so a batch
+    costs three numpy calls whatever its size."""
     q = np.asarray(q_wxyz, dtype=np.float64)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    r = np.empty((*q.shape[:-1], 3, 3))
-    r[..., 0, 0], r[..., 0, 1], r[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-    r[..., 1, 0], r[..., 1, 1], r[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-    r[..., 2, 0], r[..., 2, 1], r[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    lead = q.shape[:-1]
+    outer = (q[..., :, None] * q[..., None, :]).reshape(*lead, 16)
+    r: FloatArray = (outer @ _ROTATION_OF_QQ).reshape(*lead, 3, 3)
     return r
 
 

@@ -27,6 +27,9 @@ from vehicle_sim.sim import SimSettings, VehicleSpec
 
 CONFIG_ROOT = PRESETS_DIR.parent
 LINKS_DIR = CONFIG_ROOT / "links"
+MAX_VEHICLES = 254
+"""Vehicle i has MAVLink system id i + 1, and one MAVLink network has 254 of them (0 is broadcast,
+255 by convention a ground station): the most one process can simulate with distinct ids."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,8 +133,8 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
         },
     )
     count = _get(file, sim, "sim", "vehicles", int, 1)
-    if not 1 <= count <= 50:
-        raise SimConfigError(file, "sim.vehicles", f"must be 1..50, got {count}")
+    if not 1 <= count <= MAX_VEHICLES:
+        raise SimConfigError(file, "sim.vehicles", f"must be 1..{MAX_VEHICLES}, got {count}")
     preset_name = _get(file, sim, "sim", "preset", str, "iris")
     preset_path = PRESETS_DIR / f"{preset_name}.toml"
     if not preset_path.exists():

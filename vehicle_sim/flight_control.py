@@ -1,6 +1,6 @@
 """The simulated autopilot's onboard control: the rate loop of eq. 11-12 and a small position loop.
 
-Rate loop (200 Hz), per vehicle:
+Rate loop (200 Hz), for every vehicle at once:
   tau_d = I W_d' + W_d x I W - G_a(W_d),  tau = tau_d - K (W - W_d)      (eq. 11, 12)
 with W_d the commanded rates and W_d' estimated from the incoming setpoint stream (the slope of
 the last two setpoints; W_d then ramps along it for one setpoint interval, a first-order hold,
@@ -18,84 +18,102 @@ the commanded yaw give the attitude, and an attitude P loop gives the rates for 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.model import GRAVITY_M_S2, SPIN, FloatArray, VehicleModel
-from vehicle_sim.physics import E3
+from vehicle_sim.physics import E3, cross
 
 RATE_GAIN_PER_S = np.array([30.0, 30.0, 12.0])
 """K = I diag(RATE_GAIN): the high-gain rate loop's bandwidth per axis (1/s)."""
 
 
-@dataclass(slots=True)
-class RateCommand:
-    """What the rate loop tracks for one vehicle: body rates (rad/s, FRD) and normalised thrust."""
+class FleetRateLoop:
+    """Eq. 11-12 for B vehicles as arrays, with the feedforward estimated from each setpoint stream.
 
-    rates_frd_rad_s: FloatArray
-    thrust_norm: float
-    rate_accel_frd_rad_s2: FloatArray
-    time_s: float
-    hold_s: float
-    interval_s: float = 0.0
+    A vehicle's command changes at its stream's rate (``set_rates``, one row); the loop itself
+    runs for every vehicle at once (``rotor_commands``), so its cost per vehicle falls with B.
+    A vehicle without a command (``clear``, or none yet) gets its rotors stopped.
+    """
 
-
-class RateLoop:
-    """Eq. 11-12 for one vehicle, with the feedforward estimated from the setpoint stream."""
-
-    def __init__(self, model: VehicleModel, feedforward: bool = False) -> None:
-        self._model = model
+    def __init__(self, models: Sequence[VehicleModel], feedforward: bool = False) -> None:
+        count = len(models)
         self._feedforward = feedforward
-        self._inverse_mixer = np.linalg.inv(model.mixer())
-        self._max_rotor_thrust = model.max_rotor_thrust_n
-        self._command: RateCommand | None = None
+        self._inverse_mixer = np.linalg.inv(np.array([m.mixer() for m in models]))  # (B, 4, 4)
+        self._max_rotor_thrust = np.array([m.max_rotor_thrust_n for m in models])
+        self._curve_f = np.array([m.thrust_model_factor for m in models])
+        self._inertia = np.array([m.inertia_kg_m2 for m in models])
+        self._rotor_inertia = np.array([m.rotor_inertia_kg_m2 for m in models])
+        self._coeff = np.array([m.thrust_coeff for m in models])
+        self._coeff_linear = np.array([m.thrust_coeff_linear for m in models])
+        self._active = np.zeros(count, dtype=bool)
+        self._rates = np.zeros((count, 3))
+        self._thrust_n = np.zeros(count)
+        self._accel = np.zeros((count, 3))
+        self._time_s = np.zeros(count)
+        self._hold_s = np.zeros(count)
+        self._interval_s = np.zeros(count)
 
-    def set_rates(self, rates_frd_rad_s: FloatArray, thrust_norm: float, now: float, from_stream: bool = True) -> None:
-        """A new rate setpoint. From an external stream its slope against the previous one estimates
-        W_d'; internal commands (``from_stream=False``, set every tick) carry no feedforward."""
-        previous = self._command
+    def set_rates(
+        self, vehicle: int, rates_frd_rad_s: FloatArray, thrust_norm: float, now: float, from_stream: bool = True
+    ) -> None:
+        """A new rate setpoint for one vehicle. From an external stream its slope against the
+        previous one estimates W_d'; internal commands (``from_stream=False``, set every tick)
+        carry no feedforward."""
+        i = vehicle
+        had = bool(self._active[i])
         accel = np.zeros(3)
         hold = 0.0
-        if previous is not None and self._feedforward and from_stream:
-            dt = now - previous.time_s
+        dt = now - self._time_s[i]
+        if had and self._feedforward and from_stream:
             # Only a regular stream tells a slope: after a gap (a lost setpoint) there is none.
-            regular = previous.interval_s == 0.0 or dt <= 1.5 * previous.interval_s
+            regular = self._interval_s[i] == 0.0 or dt <= 1.5 * self._interval_s[i]
             if 0.0 < dt <= 0.5 and regular:
-                accel = np.clip((rates_frd_rad_s - previous.rates_frd_rad_s) / dt, -100.0, 100.0)
+                accel = np.clip((rates_frd_rad_s - self._rates[i]) / dt, -100.0, 100.0)
                 hold = dt
-        interval = now - previous.time_s if previous is not None and from_stream else 0.0
-        self._command = RateCommand(
-            np.asarray(rates_frd_rad_s, dtype=float), float(thrust_norm), accel, now, hold, interval
-        )
+        self._interval_s[i] = dt if had and from_stream else 0.0
+        self._active[i] = True
+        self._rates[i] = rates_frd_rad_s
+        self._thrust_n[i] = self.collective_thrust_n(i, thrust_norm)
+        self._accel[i] = accel
+        self._time_s[i] = now
+        self._hold_s[i] = hold
 
-    def clear(self) -> None:
-        """Forget the setpoint stream (disarm, mode change)."""
-        self._command = None
+    def clear(self, vehicle: int) -> None:
+        """Forget one vehicle's setpoint stream (disarm, mode change)."""
+        self._active[vehicle] = False
 
-    def collective_thrust_n(self, thrust_norm: float) -> float:
+    def collective_thrust_n(self, vehicle: int, thrust_norm: float) -> float:
         """The airframe's thrust curve: normalised command to collective newtons."""
         s = min(1.0, max(0.0, thrust_norm))
-        f = self._model.thrust_model_factor
-        return 4.0 * self._max_rotor_thrust * ((1.0 - f) * s + f * s * s)
+        f = float(self._curve_f[vehicle])
+        return float(4.0 * self._max_rotor_thrust[vehicle] * ((1.0 - f) * s + f * s * s))
 
     def rotor_commands(self, rates_frd_rad_s: FloatArray, rotor_speed_rad_s: FloatArray, now: float) -> FloatArray:
-        """Rotor speed commands (4,) for the present body rates and rotor speeds."""
-        c = self._command
-        if c is None:
-            return np.zeros(4)
-        m = self._model
-        ramp = min(max(0.0, now - c.time_s), c.hold_s)
-        rates_d = c.rates_frd_rad_s + c.rate_accel_frd_rad_s2 * ramp
-        accel_d = c.rate_accel_frd_rad_s2 if now - c.time_s <= c.hold_s else np.zeros(3)
-        inertia = m.inertia_kg_m2
-        momentum = m.rotor_inertia_kg_m2 * float(rotor_speed_rad_s @ SPIN)
-        gyro_d = -momentum * np.cross(rates_d, E3)
-        tau_d = inertia * accel_d + np.cross(rates_d, inertia * rates_frd_rad_s) - gyro_d
-        tau = tau_d - inertia * RATE_GAIN_PER_S * (rates_frd_rad_s - rates_d)
-        thrusts = self._inverse_mixer @ np.concatenate(([self.collective_thrust_n(c.thrust_norm)], tau))
-        return m.rotor_speed_for(np.clip(thrusts, 0.0, self._max_rotor_thrust))
+        """Rotor speed commands (B, 4) for the present body rates (B, 3) and rotor speeds (B, 4)."""
+        since = now - self._time_s
+        ramp = np.clip(since, 0.0, self._hold_s)
+        rates_d = self._rates + self._accel * ramp[:, None]
+        accel_d = np.where((since <= self._hold_s)[:, None], self._accel, 0.0)
+        inertia = self._inertia
+        momentum = self._rotor_inertia * (rotor_speed_rad_s @ SPIN)
+        # tau_d = I W_d' + W_d x I W - G_a(W_d), with G_a(W) = -h (W x e3) = -h (W_y, -W_x, 0)
+        gyro_d = -momentum[:, None] * np.column_stack((rates_d[:, 1], -rates_d[:, 0], np.zeros(len(rates_d))))
+        tau = (
+            inertia * accel_d
+            + cross(rates_d, inertia * rates_frd_rad_s)
+            - gyro_d
+            - inertia * RATE_GAIN_PER_S * (rates_frd_rad_s - rates_d)
+        )
+        wrench = np.column_stack((self._thrust_n, tau))
+        thrusts = np.einsum("bij,bj->bi", self._inverse_mixer, wrench)
+        thrusts = np.clip(thrusts, 0.0, self._max_rotor_thrust[:, None])
+        a, b = self._coeff[:, None], self._coeff_linear[:, None]
+        speed = 2.0 * thrusts / (b + np.sqrt(b * b + 4.0 * a * thrusts) + 1e-300)  # eq. 9 inverted
+        return np.where(self._active[:, None], speed, 0.0)
 
 
 @dataclass(frozen=True, slots=True)

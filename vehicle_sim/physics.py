@@ -22,6 +22,10 @@ from mhg_geometry.rotations import rotation_from_unit_quaternion, yaw_from_quate
 from vehicle_sim.model import GRAVITY_M_S2, SPIN, BoolArray, FloatArray, VehicleModel
 
 E3 = np.array([0.0, 0.0, 1.0])
+CONTACT_TOLERANCE = 1e-9
+"""Numerical slack of the ground contact, in metres below the ground and as a fraction of the
+weight: a vehicle held exactly on the ground (PX4's Hold entered after touchdown) has its height
+and its thrust-minus-weight at rounding level, and must rest, not flicker between states."""
 
 
 @dataclass(slots=True)
@@ -101,53 +105,87 @@ class Environment:
     external_force_n: FloatArray
 
 
+def _bilinear(entries: dict[int, tuple[tuple[float, int, int], ...]], left: int, right: int) -> FloatArray:
+    """N (left * right, len(entries)) with out_k = sum c a_i b_j over entries[k] = vec(a bᵀ) N."""
+    n = np.zeros((left, right, len(entries)))
+    for k, terms in entries.items():
+        for c, i, j in terms:
+            n[i, j, k] += c
+    return n.reshape(left * right, len(entries))
+
+
+_CROSS = _bilinear({0: ((1, 1, 2), (-1, 2, 1)), 1: ((1, 2, 0), (-1, 0, 2)), 2: ((1, 0, 1), (-1, 1, 0))}, 3, 3)
+"""a x b = vec(a bᵀ) _CROSS."""
+_QUATERNION_RATE = _bilinear(
+    {
+        0: ((-0.5, 1, 0), (-0.5, 2, 1), (-0.5, 3, 2)),
+        1: ((0.5, 0, 0), (0.5, 2, 2), (-0.5, 3, 1)),
+        2: ((0.5, 0, 1), (-0.5, 1, 2), (0.5, 3, 0)),
+        3: ((0.5, 0, 2), (0.5, 1, 1), (-0.5, 2, 0)),
+    },
+    4,
+    3,
+)
+"""q' = 0.5 q (x) [0, w] = vec(q wᵀ) _QUATERNION_RATE."""
+_W_CROSS_E3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+"""w x e3 = w @ _W_CROSS_E3 = (w_y, -w_x, 0)."""
+
+
 def derivative(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment) -> FloatArray:
     """dx/dt (B, 17) of packed states under held rotor speed commands (B, 4)."""
+    return _derivative(x, np.clip(rotor_cmd, 0.0, params.speed_max[:, None]), params, env)
+
+
+def _derivative(x: FloatArray, cmd: FloatArray, params: FleetParams, env: Environment) -> FloatArray:
+    """``derivative`` with the rotor commands already clipped to [0, w_max]. Written for few numpy
+    calls (the bilinear maps above), since at small B their overhead is the cost."""
+    count = len(x)
     v, q, w, speed = x[:, 3:6], x[:, 6:10], x[:, 10:13], x[:, 13:17]
     r = rotation_from_unit_quaternion(q)
-    rotor_thrust = params.c_t0[:, None] * speed + params.c_t[:, None] * speed * speed
-    thrust = rotor_thrust.sum(axis=1)
+    rotor_thrust = speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)
+    wrench = (params.mixer @ rotor_thrust[:, :, None])[:, :, 0]  # [T, tau_x, tau_y, tau_z]
+    thrust = wrench[:, 0:1]
     v_body = ((v - env.wind_ned_m_s)[:, None, :] @ r)[:, 0, :]
-    force_body = -thrust[:, None] * (params.drag_k @ v_body[:, :, None])[:, :, 0]
-    force_body[:, 2] -= thrust
-    accel = (r @ force_body[:, :, None])[:, :, 0] + env.external_force_n
+    force_body = (params.drag_k @ v_body[:, :, None])[:, :, 0]
+    force_body[:, 2] += 1.0
+    force_body *= -thrust
+    accel = (r @ force_body[:, :, None])[:, :, 0]
+    accel += env.external_force_n
     accel /= params.mass[:, None]
     accel[:, 2] += GRAVITY_M_S2
-    qw, qx, qy, qz = q.T
-    p, r_, s = w.T
-    q_dot = 0.5 * np.stack(
-        (-(qx * p + qy * r_ + qz * s), qw * p + qy * s - qz * r_, qw * r_ - qx * s + qz * p, qw * s + qx * r_ - qy * p),
-        axis=1,
-    )  # q (x) [0, w]
-    torque = (params.mixer[:, 1:4, :] @ rotor_thrust[:, :, None])[:, :, 0]
+    q_dot = (q[:, :, None] * w[:, None, :]).reshape(count, 12) @ _QUATERNION_RATE
     momentum = params.rotor_inertia * (speed @ SPIN)
-    gyro = -momentum[:, None] * np.column_stack((w[:, 1], -w[:, 0], np.zeros(len(w))))  # -h (w x e3)
-    w_dot = (torque + gyro - cross(w, params.inertia * w)) / params.inertia
-    cmd = np.clip(rotor_cmd, 0.0, params.speed_max[:, None])
+    inertial = (w[:, :, None] * (params.inertia * w)[:, None, :]).reshape(count, 9) @ _CROSS  # w x I w
+    w_dot = wrench[:, 1:4] - momentum[:, None] * (w @ _W_CROSS_E3) - inertial  # G_a = -h (w x e3)
+    w_dot /= params.inertia
     speed_dot = (cmd - speed) / params.motor_tau[:, None]
     return np.concatenate((v, accel, q_dot, w_dot, speed_dot), axis=1)
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Row-wise cross products of (B, 3) arrays (numpy's cross is slow for small arrays)."""
-    return np.column_stack(
-        (
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        )
-    )
+    return (a[:, :, None] * b[:, None, :]).reshape(len(a), 9) @ _CROSS
 
 
 def rk4_step(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment, dt: float) -> FloatArray:
     """One classical Runge-Kutta step of ``dt`` with the quaternion renormalised after it."""
-    k1 = derivative(x, rotor_cmd, params, env)
-    k2 = derivative(x + 0.5 * dt * k1, rotor_cmd, params, env)
-    k3 = derivative(x + 0.5 * dt * k2, rotor_cmd, params, env)
-    k4 = derivative(x + dt * k3, rotor_cmd, params, env)
+    cmd = np.clip(rotor_cmd, 0.0, params.speed_max[:, None])
+    k1 = _derivative(x, cmd, params, env)
+    k2 = _derivative(x + 0.5 * dt * k1, cmd, params, env)
+    k3 = _derivative(x + 0.5 * dt * k2, cmd, params, env)
+    k4 = _derivative(x + dt * k3, cmd, params, env)
     out = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     out[:, 6:10] /= np.linalg.norm(out[:, 6:10], axis=1, keepdims=True)
     return out
+
+
+def supported(x: FloatArray, params: FleetParams) -> BoolArray:
+    """(B,) whether the rotors' thrust is at most the weight (up to CONTACT_TOLERANCE): on the
+    ground, such a vehicle rests."""
+    speed = x[:, 13:17]
+    thrust = (speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)).sum(axis=1)
+    held: BoolArray = thrust <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
+    return held
 
 
 def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) -> BoolArray:
@@ -156,14 +194,12 @@ def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) ->
     Below the ground: put back on it and stop the downward motion. Resting on it (thrust along
     -z below weight): no motion at all, level, yaw kept.
     """
-    touching = x[:, 2] >= ground_z_m
+    touching = x[:, 2] >= ground_z_m - CONTACT_TOLERANCE
     if not np.any(touching):
         return touching
     x[touching, 2] = ground_z_m
     x[touching, 5] = np.minimum(x[touching, 5], 0.0)
-    speed = x[:, 13:17]
-    thrust = (params.c_t0[:, None] * speed + params.c_t[:, None] * speed * speed).sum(axis=1)
-    resting = touching & (thrust <= params.mass * GRAVITY_M_S2)
+    resting = touching & supported(x, params)
     if np.any(resting):
         yaw = yaw_from_quaternion(x[resting, 6:10])
         x[resting, 3:6] = 0.0

@@ -176,7 +176,10 @@ class Px4Endpoint:
         signing_key: bytes | None = None,
         params: dict[str, float] | None = None,
         wall_clock_10us: Callable[[], int] | None = None,
+        on_output: Callable[[], None] | None = None,
     ) -> None:
+        """``on_output`` is called whenever a frame is queued for ``datagrams_to_send``, so the
+        caller can schedule the send without polling every endpoint."""
         if not 1 <= sysid <= 254:
             raise ValueError(f"sysid must be 1..254, got {sysid}")
         self.sysid = sysid
@@ -189,6 +192,7 @@ class Px4Endpoint:
         self.links = [self._make_link(name, onboard, remote, i) for i, (name, onboard, remote) in enumerate(links)]
         self.counters: Counter[str] = Counter()
         self._out: list[_Outgoing] = []
+        self._on_output = on_output
         self._signing: SigningState | None = None
         self._wall_clock_10us = wall_clock_10us
         if signing_key is not None:
@@ -252,6 +256,8 @@ class Px4Endpoint:
         data = bytes(message.pack(link.codec))
         link.codec.seq = (link.codec.seq + 1) % 256
         self._out.append(_Outgoing(link_index, data, link.partner or link.default_remote))
+        if self._on_output is not None:
+            self._on_output()
 
     def _broadcast(self, message_factory: Callable[[mav.MAVLink], Any]) -> None:
         for i, link in enumerate(self.links):

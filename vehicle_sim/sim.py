@@ -8,10 +8,17 @@ real-time asyncio shell (io/runner.py) and on a virtual clock in tests, where a 
 Per vehicle, the offboard link (the gateway's) passes through an uplink and a downlink
 LinkEmulator; the GCS link does not. Random draws (gusts, links) come from one seeded generator
 per purpose, so a seed reproduces a run.
+
+The fleet is arrays: physics, the rate loop, landed detection and the estimator's view are
+computed for every vehicle at once; only the PX4 endpoints (protocol and commander) are per
+vehicle. Their timers and the links' deliveries are kept in a heap keyed by the vehicle, so a
+wake-up touches the vehicles that have something due, not all N.
 """
 
 from __future__ import annotations
 
+import functools
+import heapq
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -20,10 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
-from vehicle_sim.flight_control import PositionGains, RateLoop, acceleration_to_rates
+from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
-from vehicle_sim.physics import E3, Environment, FleetParams, FleetState, apply_ground, rk4_step
+from vehicle_sim.physics import Environment, FleetParams, FleetState, apply_ground, rk4_step, supported
 from vehicle_sim.px4 import Address, Demand, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
@@ -84,14 +91,9 @@ class Truth:
 class _Vehicle:
     spec: VehicleSpec
     endpoint: Px4Endpoint
-    rate_loop: RateLoop
     uplink: LinkEmulator[tuple[bytes, Address]]
     downlink: LinkEmulator[tuple[bytes, Address]]
-    rotor_cmd: FloatArray
     last_seq: int = -1
-    touching_since_s: float | None = 0.0
-    landed: bool = True
-    last_velocity: FloatArray = field(default_factory=lambda: np.zeros(3))
 
 
 class Simulation:
@@ -111,12 +113,23 @@ class Simulation:
         self.time_s = now
         self._t0 = now
         self._step = 0
-        seeds = np.random.SeedSequence(settings.seed).spawn(2 * len(vehicles) + 1)
+        count = len(vehicles)
+        seeds = np.random.SeedSequence(settings.seed).spawn(2 * count + 1)
         self._gust_rng = np.random.default_rng(seeds[0])
         self.params = FleetParams.of([v.model for v in vehicles])
         starts = np.array([v.start_ned_m for v in vehicles], dtype=float)
         self._x = FleetState.at_rest(starts).pack()
-        self._gust = np.zeros((len(vehicles), 3))
+        self._gust = np.zeros((count, 3))
+        self._rate_loop = FleetRateLoop([v.model for v in vehicles], feedforward=settings.rate_feedforward)
+        self._rotor_cmd = np.zeros((count, 4))
+        self._touching_since_s = np.full(count, -math.inf)  # standing on the ground from the start
+        self._landed = np.ones(count, dtype=bool)
+        self._last_velocity = np.zeros((count, 3))
+        # The scheduler: (due, vehicle) entries, the newest due per vehicle (older entries are
+        # skipped when popped), and the vehicles whose endpoint queued output since the last send.
+        self._heap: list[tuple[float, int]] = []
+        self._scheduled = np.full(count, math.inf)
+        self._dirty: set[int] = set()
         self.vehicles: list[_Vehicle] = []
         for i, spec in enumerate(vehicles):
             links: list[tuple[str, bool, Address]] = [("offboard", True, spec.offboard_remote)]
@@ -130,17 +143,17 @@ class Simulation:
                 signing_key=settings.signing_key,
                 params={**self._airframe_params(spec.model), **settings.params},
                 wall_clock_10us=signing_clock_10us,
+                on_output=functools.partial(self._dirty.add, i),
             )
             self.vehicles.append(
                 _Vehicle(
                     spec,
                     endpoint,
-                    RateLoop(spec.model, feedforward=settings.rate_feedforward),
                     LinkEmulator(settings.uplink, np.random.default_rng(seeds[2 * i + 1]), now),
                     LinkEmulator(settings.downlink, np.random.default_rng(seeds[2 * i + 2]), now),
-                    np.zeros(4),
                 )
             )
+            self._reschedule(i)
         self.counters: Counter[str] = Counter()
         self._publish_views(now)
 
@@ -160,11 +173,21 @@ class Simulation:
             v.uplink.send((data, addr), now)
         else:
             v.endpoint.receive_datagram(link, data, addr, now)
+        self._reschedule(vehicle)
 
     def datagrams_to_send(self, now: float) -> list[tuple[int, int, bytes, Address]]:
-        """(vehicle, link, data, destination) ready to leave now."""
+        """(vehicle, link, data, destination) ready to leave now, from the vehicles with anything due."""
+        due = self._dirty
+        self._dirty = set()
+        heap = self._heap
+        while heap and heap[0][0] <= now:
+            t, i = heapq.heappop(heap)
+            if t == self._scheduled[i]:
+                self._scheduled[i] = math.inf
+                due.add(i)
         out: list[tuple[int, int, bytes, Address]] = []
-        for i, v in enumerate(self.vehicles):
+        for i in sorted(due):
+            v = self.vehicles[i]
             for data, addr in v.uplink.datagrams_to_send(now):
                 v.endpoint.receive_datagram(OFFBOARD_LINK, data, addr, now)
             if now >= v.endpoint.get_timer():
@@ -175,15 +198,30 @@ class Simulation:
                 else:
                     out.append((i, link, data, addr))
             out += [(i, OFFBOARD_LINK, data, addr) for data, addr in v.downlink.datagrams_to_send(now)]
+            self._reschedule(i)
+        self._dirty.clear()  # what the loop above queued has been taken
         return out
 
     def get_timer(self) -> float:
         """The next moment anything is due (physics step, telemetry, a datagram in flight)."""
-        due = [self.time_s + self.dt]
-        for v in self.vehicles:
-            due.append(v.endpoint.get_timer())
-            due += [t for t in (v.uplink.get_timer(), v.downlink.get_timer()) if t is not None]
-        return min(due)
+        heap = self._heap
+        while heap and heap[0][0] != self._scheduled[heap[0][1]]:
+            heapq.heappop(heap)  # superseded entries
+        due = self.time_s + self.dt
+        if self._dirty:
+            return min(due, self.time_s)
+        return min(due, heap[0][0]) if heap else due
+
+    def _reschedule(self, i: int) -> None:
+        """Put vehicle i in the heap at its next due time (its endpoint's timer or a delivery)."""
+        v = self.vehicles[i]
+        due = v.endpoint.get_timer()
+        for t in (v.uplink.get_timer(), v.downlink.get_timer()):
+            if t is not None and t < due:
+                due = t
+        if due != self._scheduled[i]:
+            self._scheduled[i] = due
+            heapq.heappush(self._heap, (due, i))
 
     # -- physics side ---------------------------------------------------------------------------
 
@@ -205,19 +243,12 @@ class Simulation:
             noise = self._gust_rng.normal(size=self._gust.shape)
             self._gust += -self._gust * self.dt / tau + s.gust_std_m_s * math.sqrt(2 * self.dt / tau) * noise
         env = Environment(np.broadcast_to(s.wind_ned_m_s, self._gust.shape) + self._gust, np.zeros_like(self._gust))
-        commands = np.array([v.rotor_cmd for v in self.vehicles])
-        self._x = rk4_step(self._x, commands, self.params, env, self.dt)
+        self._x = rk4_step(self._x, self._rotor_cmd, self.params, env, self.dt)
         touching = apply_ground(self._x, self.params)
         self.counters["physics_steps"] += 1
-        thrust = self._thrust()
-        weight = self.params.mass * GRAVITY_M_S2
-        for i, v in enumerate(self.vehicles):
-            settled = bool(touching[i]) and thrust[i] <= weight[i]
-            if settled:
-                v.touching_since_s = self.time_s if v.touching_since_s is None else v.touching_since_s
-            else:
-                v.touching_since_s = None
-            v.landed = v.touching_since_s is not None and self.time_s - v.touching_since_s >= LANDED_DELAY_S
+        settled = touching & supported(self._x, self.params)
+        self._touching_since_s = np.where(settled, np.minimum(self._touching_since_s, self.time_s), np.inf)
+        self._landed = self.time_s - self._touching_since_s >= LANDED_DELAY_S
 
     def _thrust(self) -> FloatArray:
         speed = self._x[:, 13:17]
@@ -225,34 +256,37 @@ class Simulation:
         return thrust
 
     def _publish_views(self, now: float) -> None:
+        """Hand each endpoint its estimator's view: rows of arrays computed once for the fleet."""
         x = self._x
         r = rotation_from_unit_quaternion(x[:, 6:10])
+        velocity = x[:, 3:6].copy()
+        accel_world = (velocity - self._last_velocity) / (self.dt * RATE_LOOP_DIVIDER)
+        self._last_velocity = velocity
+        accel_world[:, 2] -= GRAVITY_M_S2
+        specific = np.einsum("bji,bj->bi", r, accel_world)  # R^T (a - g e3), body FRD
+        position, q, rates = x[:, 0:3].copy(), x[:, 6:10].copy(), x[:, 10:13].copy()
+        landed = self._landed.tolist()
         for i, v in enumerate(self.vehicles):
-            accel_world = (x[i, 3:6] - v.last_velocity) / (self.dt * RATE_LOOP_DIVIDER)
-            v.last_velocity = x[i, 3:6].copy()
-            specific = r[i].T @ (accel_world - GRAVITY_M_S2 * E3)
-            view = VehicleView(
-                x[i, 0:3].copy(), x[i, 3:6].copy(), x[i, 6:10].copy(), x[i, 10:13].copy(), specific, v.landed
-            )
+            view = VehicleView(position[i], velocity[i], q[i], rates[i], specific[i], landed[i])
             v.endpoint.update_vehicle(view, now)
 
     def _control(self, now: float) -> None:
         gains = PositionGains()
+        loop = self._rate_loop
         for i, v in enumerate(self.vehicles):
             demand = v.endpoint.demand(now)
-            rates_now, speed_now = self._x[i, 10:13], self._x[i, 13:17]
             if demand.kind == "off":
-                v.rate_loop.clear()
+                loop.clear(i)
                 v.last_seq = -1
             elif demand.kind == "rates":
                 if demand.setpoint_seq != v.last_seq:
-                    v.rate_loop.set_rates(demand.rates_frd_rad_s, demand.thrust_norm, now)
+                    loop.set_rates(i, demand.rates_frd_rad_s, demand.thrust_norm, now)
                     v.last_seq = demand.setpoint_seq
             else:
                 rates, thrust = self._internal_rates(i, demand, gains)
-                v.rate_loop.set_rates(rates, thrust, now, from_stream=False)
+                loop.set_rates(i, rates, thrust, now, from_stream=False)
                 v.last_seq = -1
-            v.rotor_cmd = v.rate_loop.rotor_commands(rates_now, speed_now, now)
+        self._rotor_cmd = loop.rotor_commands(self._x[:, 10:13], self._x[:, 13:17], now)
 
     def _internal_rates(self, i: int, demand: Demand, gains: PositionGains) -> tuple[FloatArray, float]:
         model = self.vehicles[i].spec.model
@@ -284,5 +318,5 @@ class Simulation:
             float(self._thrust()[i]),
             x[13:17].copy(),
             self.vehicles[i].endpoint.armed,
-            self.vehicles[i].landed,
+            bool(self._landed[i]),
         )

@@ -34,7 +34,7 @@ def test_instances_take_consecutive_ids_and_ports(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "key", "rule"),
     [
-        ("[sim]\nvehicles = 0\n", "sim.vehicles", "1..50"),
+        ("[sim]\nvehicles = 0\n", "sim.vehicles", "1..254"),
         ('[sim]\npreset = "blimp"\n', "sim.preset", "no preset 'blimp'"),
         ("[sim]\nvehicls = 2\n", "sim.vehicls", "unknown key"),
         ('[link]\nprofile = "fast"\n', "link.profile", "no profile 'fast'"),
