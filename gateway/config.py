@@ -270,6 +270,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "signing_key_file",
             "unsigned_allowed",
             "provisioning_link_trusted",
+            "trim_telemetry",
         },
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
@@ -468,6 +469,7 @@ def _vehicle(
             mission_laps=laps,
             signing_key=signing_key,
             unsigned_allowed=unsigned_allowed,
+            trim_telemetry=_typed(file, ml, "mavlink", "trim_telemetry", bool, True),
         )
         if controller == "mpc":
             design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air

@@ -91,6 +91,8 @@ class GatewaySettings:
     mission_laps: int = 2
     signing_key: bytes | None = None
     unsigned_allowed: frozenset[int] = DEFAULT_UNSIGNED_ALLOWED
+    trim_telemetry: bool = True
+    """Switch off the vehicle's streams the gateway does not read (gateway/mavlink_session.py)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -154,6 +156,7 @@ class GatewayCore:
             wall_clock_10us=wall_clock_10us,
             unsigned_allowed=settings.unsigned_allowed,
             uplink_rate_hz=settings.uplink_rate_hz,
+            trim_telemetry=settings.trim_telemetry,
         )
         self.supervisor = Supervisor(settings.supervisor)
         self.counters: Counter[str] = Counter()

@@ -7,9 +7,21 @@ Theory of operation.
   * Identity: sysid/compid of an onboard computer (default 200/191), never PX4's 1/1 nor QGC's
     255; HEARTBEAT type GCS at 1 Hz (PX4 counts those for its data-link check).
   * The vehicle: the first HEARTBEAT from ``target_sysid`` compid 1 with autopilot PX4 connects
-    (``VehicleConnected``); 3 s without any frame taken from it loses it (``VehicleLost``):
-    MAVSDK's rule, so a lossy link that drops the 1 Hz heartbeats while ~50 other telemetry
-    messages a second still arrive does not lose a healthy vehicle.
+    (``VehicleConnected``); VEHICLE_TIMEOUT_S without any frame taken from it loses it
+    (``VehicleLost``): any frame, as MAVSDK does, so a lossy link that drops the 1 Hz heartbeats
+    while ~50 other telemetry messages a second still arrive does not lose a healthy vehicle.
+  * Decoding: only the messages the session acts on (HANDLED_MESSAGES) go through pymavlink;
+    the vehicle's other frames prove it alive (after the signature check, when signing is on)
+    and are counted (``not_decoded``), but are never unpacked. Their CRC is not checked either:
+    on UDP a corrupt datagram is dropped by the kernel's checksum, and an undecoded frame can
+    change nothing but liveness.
+  * Telemetry trim (``trim_telemetry``, on by default): each stream the vehicle's autopilot sends
+    that the session does not use is switched off with SET_MESSAGE_INTERVAL (511, interval -1),
+    one command at a time (a 511's ACK does not say which message it was for), once per vehicle
+    boot: PX4's onboard link sends ~340 frames/s of which the gateway reads ~56, which at a fleet
+    is most of the gateway's and the vehicle's MAVLink work. Trims wait while the vehicle is
+    armed on a paced uplink, where a command would take a setpoint's slot. Off when the link is
+    shared with other consumers (a MAVLink router), since stream rates are per link.
   * Commands: COMMAND_LONG with NaN in unused params; the ACK must come from the target and echo
     the command. Without one within 0.5 s the command is sent again, 3 retries (MAVSDK's timing);
     IN_PROGRESS extends the wait to 3 s. ``CommandAcked`` / ``CommandFailed`` report the outcome.
@@ -51,9 +63,22 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
-from mhg_common.mavlink_frames import split_frames
+from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 
+HANDLED_MESSAGES = frozenset(
+    {
+        mav.MAVLINK_MSG_ID_HEARTBEAT,
+        mav.MAVLINK_MSG_ID_TIMESYNC,
+        mav.MAVLINK_MSG_ID_COMMAND_ACK,
+        mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+        mav.MAVLINK_MSG_ID_STATUSTEXT,
+    }
+)
+"""The messages the session has a handler for (``_on_<name>``; a test keeps the two equal)."""
+NOT_STREAMS = frozenset({mav.MAVLINK_MSG_ID_COMMAND_LONG, mav.MAVLINK_MSG_ID_COMMAND_INT})
+"""Unused messages that are not streams (the vehicle's own commands): never trimmed."""
 HEARTBEAT_PERIOD_S = 1.0
 TIMESYNC_PERIOD_S = 2.0
 """Every 2 s: one frame in 32 of the paper's 16 Hz radio, enough to follow a link's latency."""
@@ -63,8 +88,10 @@ VEHICLE_TIMEOUT_S = 1.5
 uplink died with the downlink, the vehicle's failsafe already flies it when the gateway lets go;
 and well below the 3 s blackout of the fault matrix, so a stream resumed by a returning link cannot
 pull a vehicle out of its failsafe back into OFFBOARD before the gateway has seen it leave
-(PX4 returns to OFFBOARD when setpoints resume). PX4's normal-link streams send about 36 frames
-a second, so 1.5 s of silence at 60% i.i.d. loss has odds of about 0.6⁵⁴ ≈ 10⁻¹²."""
+(PX4 returns to OFFBOARD when setpoints resume). A trimmed onboard link still sends about 56
+frames a second (ATTITUDE_QUATERNION 50, EXTENDED_SYS_STATE 5, HEARTBEAT 1), so 1.5 s of silence
+at 60% i.i.d. loss has odds of about 0.6⁸⁴ ≈ 10⁻¹⁹; PX4's normal-link streams (~36 frames/s),
+0.6⁵⁴ ≈ 10⁻¹²."""
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 IN_PROGRESS_TIMEOUT_S = 3.0
@@ -191,6 +218,7 @@ class MavlinkSession:
         wall_clock_10us: Callable[[], int] | None = None,
         uplink_rate_hz: float = 0.0,
         unsigned_allowed: Collection[int] = DEFAULT_UNSIGNED_ALLOWED,
+        trim_telemetry: bool = True,
     ) -> None:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
@@ -235,6 +263,9 @@ class MavlinkSession:
         self.attitude_time_s = -math.inf
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
+        self._trim = trim_telemetry
+        self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
+        self._trim_queue: deque[int] = deque()
 
     # -- sans-IO surface ------------------------------------------------------------------------
 
@@ -248,14 +279,17 @@ class MavlinkSession:
         ours = [f for f in frames if f.sysid == self.target_sysid]
         if len(ours) < len(frames):
             self.counters["other_systems"] += len(frames) - len(ours)
-        if not ours:
-            return False
+        wanted = [f for f in ours if f.msgid in HANDLED_MESSAGES]
+        taken = len(wanted) < len(ours) and self._take_undecoded(
+            data, [f for f in ours if f.msgid not in HANDLED_MESSAGES], now
+        )
+        if not wanted:
+            return taken
         try:
-            messages = self._decoder.parse_buffer(b"".join(data[f.start : f.end] for f in ours)) or []
+            messages = self._decoder.parse_buffer(b"".join(data[f.start : f.end] for f in wanted)) or []
         except mav.MAVError:
             self.counters["bad_frames"] += 1
-            return False
-        taken = False
+            return taken
         for message in messages:
             if message.get_type() == "BAD_DATA":
                 self.counters["bad_frames"] += 1
@@ -274,11 +308,49 @@ class MavlinkSession:
                     handler(message, now)
         return taken
 
+    def _take_undecoded(self, data: bytes, frames: list[FrameHeader], now: float) -> bool:
+        """The target's frames the session has no use for: liveness (once signed, with signing
+        on) and the telemetry trim, without decoding them. True if any was taken."""
+        taken = False
+        for f in frames:
+            if self._signing is not None:
+                rejection = self._signing.check(data[f.start : f.end])
+                if rejection is not None and not (
+                    rejection is Rejection.UNSIGNED and f.msgid in self._unsigned_allowed
+                ):
+                    self.counters[f"signing_rejected:{rejection.value}"] += 1
+                    continue
+            taken = True
+            self.counters["not_decoded"] += 1
+            if f.compid == 1 and f.msgid not in NOT_STREAMS:
+                self._note_unused_stream(f.msgid, now)
+        if taken:
+            self.last_heard_s = now
+        return taken
+
+    def _note_unused_stream(self, msgid: int, now: float) -> None:
+        if self._trim and msgid not in self._trim_seen:
+            self._trim_seen.add(msgid)
+            self._trim_queue.append(msgid)
+            self._advance_trim(now)
+
+    def _advance_trim(self, now: float) -> None:
+        """Send the next stream's SET_MESSAGE_INTERVAL -1 if none is in flight (see the module docstring)."""
+        if (
+            not self._trim_queue
+            or not self.connected
+            or mav.MAV_CMD_SET_MESSAGE_INTERVAL in self._pending
+            or (self.armed and self._frame_period_s > 0)
+        ):
+            return
+        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(self._trim_queue.popleft()), -1.0), now)
+
     def _note_boot_ms(self, boot_ms: int) -> None:
         backstep = self._boot_ms_high - boot_ms
         if RESTART_BACKSTEP_MS < backstep < BOOT_MS_WRAP_GUARD:
             self._events.append(VehicleRestarted(self._boot_ms_high, boot_ms))
             self.counters["vehicle_restarts"] += 1
+            self._trim_seen.clear()  # a rebooted autopilot streams its defaults again
             self._boot_ms_high = boot_ms
         elif boot_ms > self._boot_ms_high or backstep >= BOOT_MS_WRAP_GUARD:
             self._boot_ms_high = boot_ms
@@ -363,6 +435,9 @@ class MavlinkSession:
                 del self._pending[command]
                 self._events.append(CommandFailed(command, pending.attempts))
                 self.counters["commands_failed"] += 1
+                if command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    self.counters["stream_trim_unanswered"] += 1
+                    self._advance_trim(now)
             else:
                 self._transmit(pending, now)
         if self.connected and now - self.last_heard_s >= VEHICLE_TIMEOUT_S:
@@ -461,8 +536,11 @@ class MavlinkSession:
             self.armed = armed
             self._events.append(ArmedChanged(armed))
         self.system_status = message.system_status
+        self._advance_trim(now)
 
     def _on_timesync(self, message: Any, now: float) -> None:
+        if message.tc1 == 0 and message.get_srcComponent() == 1:
+            self._note_unused_stream(mav.MAVLINK_MSG_ID_TIMESYNC, now)  # PX4's own requests: a stream we do not use
         sent = self._timesync_sent.pop(message.ts1, None) if message.tc1 != 0 else None
         if sent is not None and now >= sent:
             self._round_trips.append(now - sent)
@@ -478,6 +556,10 @@ class MavlinkSession:
             return
         del self._pending[message.command]
         self._events.append(CommandAcked(message.command, message.result))
+        if message.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            accepted = message.result == mav.MAV_RESULT_ACCEPTED
+            self.counters["streams_trimmed" if accepted else "stream_trim_refused"] += 1
+            self._advance_trim(now)
 
     def _on_extended_sys_state(self, message: Any, now: float) -> None:
         self.landed_state = message.landed_state

@@ -135,6 +135,10 @@ class Demand:
     setpoint_seq: int = 0
 
 
+_OFF = Demand("off")
+"""Motors stopped (one shared instance: a demand is never changed)."""
+
+
 @dataclass(slots=True)
 class Link:
     """One MAVLink link of the vehicle (offboard API or GCS)."""
@@ -779,13 +783,13 @@ class Px4Endpoint:
     def demand(self, now: float) -> Demand:
         """What the onboard controllers must fly now."""
         if not self.armed:
-            return Demand("off")
+            return _OFF
         mode, view = self.effective, self.view
+        if mode is Mode.OFFBOARD:
+            return self.last_setpoint if self.last_setpoint is not None else _OFF
         yaw = float(yaw_from_quaternion(view.q_wxyz))
         anchor = self.mode_anchor if self.mode_anchor is not None else view.position_ned_m
         land_speed = self.params["MPC_LAND_SPEED"]
-        if mode is Mode.OFFBOARD:
-            return self.last_setpoint if self.last_setpoint is not None else Demand("off")
         if mode is Mode.HOLD:
             return Demand("position", target_ned_m=anchor, yaw_rad=yaw)
         if mode is Mode.TAKEOFF:

@@ -20,10 +20,13 @@ from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 
 
-def _stack(loss: float, latency_s: float) -> StackInMemory:
+def _stack(loss: float, latency_s: float, trim_telemetry: bool = True) -> StackInMemory:
     spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
     sim = Simulation([spec], SimSettings(uplink=LinkProfile(loss=loss, latency_s=latency_s), seed=2), 0.0)
-    return stack(GatewaySettings(shipped_vehicle("iris"), default_tuning(), link_latency_s=latency_s), sim)
+    settings = GatewaySettings(
+        shipped_vehicle("iris"), default_tuning(), link_latency_s=latency_s, trim_telemetry=trim_telemetry
+    )
+    return stack(settings, sim)
 
 
 @pytest.mark.slow
@@ -181,8 +184,14 @@ def test_a_delayed_lossy_link_is_measured_and_flown_through() -> None:
     s = stack(GatewaySettings(shipped_vehicle("iris"), default_tuning(), mission_laps=1), sim)
     s.run(2.0)
     s.command("start")
-    while s.t < 100.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
+    starts = 1
+    while s.t < 120.0 and s.gateway.supervisor.state not in (State.LANDED, State.STOPPED):
         s.run(1.0)
+        if s.gateway.supervisor.state is State.CONNECTED and starts < 3:
+            # Arming confirms on 1 Hz heartbeats: at 40% loss both ways it misses the 5 s arming
+            # timeout about one time in ten (10 seeds measured); an operator starts again.
+            s.command("start")
+            starts += 1
     assert s.gateway.supervisor.state is State.LANDED, s.gateway.supervisor.transitions
     assert s.gateway.link_latency_s == pytest.approx(0.05, abs=0.005)
     counters = s.gateway.counters
@@ -204,7 +213,7 @@ def test_an_abandoned_arming_is_taken_back_with_a_disarm() -> None:
     """The vehicle arms, but nothing it says reaches the gateway: the gateway gives up ARMING (the
     vehicle fell silent), and the ARM it sent is taken back, so no vehicle stays armed by an
     attempt given up."""
-    s = _stack(loss=0.0, latency_s=0.02)
+    s = _stack(loss=0.0, latency_s=0.02, trim_telemetry=False)  # the commands counted below are OFFBOARD and ARM
     s.run(2.0)
     vehicle = s.sim.vehicles[0]
     s.command("start")

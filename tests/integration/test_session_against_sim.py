@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import inspect
+from collections import Counter
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from gateway.mavlink_session import (
+    HANDLED_MESSAGES,
     HOLD,
     OFFBOARD,
     VEHICLE_TIMEOUT_S,
@@ -21,6 +25,7 @@ from gateway.mavlink_session import (
     VehicleLost,
     VehicleRestarted,
 )
+from mhg_common.mavlink_frames import split_frames
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
 from vehicle_sim.sim import OFFBOARD_LINK, SimSettings, Simulation, VehicleSpec
@@ -31,10 +36,13 @@ GATEWAY_ADDR = ("127.0.0.1", 14540)
 class Loop:
     """Steps vehicle and session together in 5 ms ticks; the session's setpoint stream is optional."""
 
-    def __init__(self, settings: SimSettings | None = None, uplink_rate_hz: float = 0.0) -> None:
+    def __init__(
+        self, settings: SimSettings | None = None, uplink_rate_hz: float = 0.0, trim_telemetry: bool = True
+    ) -> None:
         spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
         self.sim = Simulation([spec], settings or SimSettings(), 0.0)
-        self.session = MavlinkSession(1, 0.0, uplink_rate_hz=uplink_rate_hz)
+        self.session = MavlinkSession(1, 0.0, uplink_rate_hz=uplink_rate_hz, trim_telemetry=trim_telemetry)
+        self.received: Counter[int] = Counter()  # frames delivered to the gateway, by message id
         self.t = 0.0
         self.thrust: float | None = None
         self.deliver_to_gateway = True
@@ -55,6 +63,7 @@ class Loop:
             for _, link, data, _ in self.sim.datagrams_to_send(self.t):
                 heartbeat = data[0] == 0xFD and data[7:10] == b"\x00\x00\x00"  # MAVLink 2, message id 0
                 if link == OFFBOARD_LINK and self.deliver_to_gateway and not (self.drop_heartbeats and heartbeat):
+                    self.received.update(f.msgid for f in split_frames(data) or [])
                     self.session.receive_datagram(data, self.t)
             while (event := self.session.next_event()) is not None:
                 self.events.append(event)
@@ -188,7 +197,9 @@ def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_g
         counters = loop.sim.vehicles[0].uplink.counters
         if paced:
             assert loop.session.counters["setpoints_displaced"] > 0  # by heartbeats and commands
-            assert loop.session.armed and loop.session.counters["commands_sent"] == 2  # no retry needed
+            c = loop.session.counters
+            trims = c["streams_trimmed"] + c["stream_trim_refused"]
+            assert loop.session.armed and c["commands_sent"] == 2 + trims  # no retry needed
         else:
             assert counters["dropped_rate"] > 10
 
@@ -310,3 +321,58 @@ def test_timesync_round_trips_give_the_one_way_latency() -> None:
     session.receive_datagram(bytes(stray.pack(codec)), 7.0)
     assert session.one_way_latency_s == pytest.approx(0.04)
     assert session.counters["timesync_round_trips"] == 3
+
+
+def _frames_per_s(loop: Loop, seconds: float) -> float:
+    before = sum(loop.received.values())
+    loop.run(seconds)
+    return (sum(loop.received.values()) - before) / seconds
+
+
+def test_the_vehicle_streams_only_what_the_session_reads_once_trimmed() -> None:
+    untrimmed = Loop(trim_telemetry=False)
+    untrimmed.run(1.5)
+    full = _frames_per_s(untrimmed, 2.0)
+    loop = Loop()
+    loop.run(1.5)  # connect, then one SET_MESSAGE_INTERVAL per unused stream, each ACKed
+    trimmed = _frames_per_s(loop, 2.0)
+    assert full > 300 and trimmed < 70, (
+        full,
+        trimmed,
+    )  # PX4's onboard rates vs HEARTBEAT, ATTITUDE_QUATERNION, EXTENDED_SYS_STATE
+    loop.received.clear()
+    loop.run(2.0)
+    assert set(loop.received) <= HANDLED_MESSAGES, sorted(set(loop.received) - HANDLED_MESSAGES)  # the rest is off
+    counters = loop.session.counters
+    assert counters["streams_trimmed"] >= 8 and counters["stream_trim_refused"] == 0
+    assert not untrimmed.session.counters["streams_trimmed"] and untrimmed.session.counters["not_decoded"] > 500
+    assert loop.session.connected and loop.session.q_wxyz is not None  # what it reads still arrives
+
+
+def test_trims_wait_while_armed_on_a_paced_uplink() -> None:
+    loop = Loop(uplink_rate_hz=16.0)
+    loop.sim.vehicles[0].endpoint.armed = True  # a vehicle already flying when the gateway joins
+    loop.run(1.5)
+    assert loop.session.connected and loop.session.armed
+    assert loop.session.counters["streams_trimmed"] == 0  # no command took a setpoint's slot
+    loop.sim.vehicles[0].endpoint.armed = False
+    loop.run(3.0)
+    assert loop.session.counters["streams_trimmed"] >= 8
+
+
+def test_a_restarted_vehicle_is_trimmed_again() -> None:
+    loop = Loop()
+    loop.run(1.5)
+    first = loop.session.counters["streams_trimmed"]
+    loop.sim = Simulation(list(s.spec for s in loop.sim.vehicles), SimSettings(), loop.t)  # rebooted: PX4's defaults
+    loop.run(2.0)
+    assert loop.of(VehicleRestarted) and loop.session.counters["streams_trimmed"] >= 2 * first
+
+
+def test_only_handled_messages_are_decoded() -> None:
+    handlers = {
+        getattr(mav, f"MAVLINK_MSG_ID_{name[len('_on_') :].upper()}")
+        for name, _ in inspect.getmembers(MavlinkSession, inspect.isfunction)
+        if name.startswith("_on_")
+    }
+    assert handlers == HANDLED_MESSAGES

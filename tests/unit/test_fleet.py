@@ -83,7 +83,7 @@ def test_control_tick_bench_prints_json_lines() -> None:
 
 def test_sim_speed_bench_prints_json_lines() -> None:
     out = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "sim_speed.py"), "--seconds", "0.2"],
+        [sys.executable, str(ROOT / "bench" / "sim_speed.py"), "--seconds", "0.2", "--counts", "1", "3"],
         check=True,
         capture_output=True,
         text=True,
@@ -91,9 +91,19 @@ def test_sim_speed_bench_prints_json_lines() -> None:
     ).stdout
     records = [json.loads(line) for line in out.splitlines()]
     seen = {(r["case"], r["metric"]) for r in records}
-    assert seen == {(c, m) for c in ("n=1", "n=10") for m in ("realtime_factor", "baseline_steps_per_s")}
+    cases = {f"n={n}/{t}" for n in (1, 3) for t in ("px4-default", "trimmed")}
+    assert seen == {(c, "realtime_factor") for c in cases} | {
+        ("n=1", "baseline_steps_per_s"),
+        ("n=3", "baseline_steps_per_s"),
+    }
     assert all(r["bench"] == "sim_speed" and r["value"] > 0 for r in records)
-    assert all(r["vehicles_armed"] == int(r["case"][2:]) for r in records if r["metric"] == "realtime_factor")
+    speed = {r["case"]: r for r in records if r["metric"] == "realtime_factor"}
+    assert all(r["vehicles_armed"] == int(r["case"][2:].split("/")[0]) for r in speed.values())
+    for n in (1, 3):  # the trim leaves what the gateway reads: ~56 of PX4's ~340 onboard frames a second
+        assert (
+            speed[f"n={n}/trimmed"]["telemetry_frames_per_vehicle_s"]
+            < 0.3 * speed[f"n={n}/px4-default"]["telemetry_frames_per_vehicle_s"]
+        )
 
 
 def test_pose_path_bench_prints_json_lines_the_renderer_takes(tmp_path: Path) -> None:
