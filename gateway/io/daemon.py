@@ -6,8 +6,10 @@ UDP socket on its own port (PX4 SITL's 14540 + instance) and its own keys below.
 callback threads hand samples to the loop through latest-wins slots (gateway/io/pose_slot.py): one
 per body key (``mocap/<body>/pose``) and one for whole frames (``[mocap] frame_key``, default
 ``mocap/frame``), which are decoded once and fanned out by body (gateway/frame_fanout.py); the cores are stepped
-on the loop's monotonic clock. Datagrams go to the vehicle's address, learnt (and re-learnt) only
-from datagrams the core took from the vehicle. A tick a pose ran is sent at once, and the
+on the loop's monotonic clock, each vehicle on its own loop timer (its core's next deadline), so
+the work per wake-up is that of the vehicles with something due, not a scan of all of them.
+Datagrams go to the vehicle's address, learnt (and re-learnt) only from datagrams the core took
+from the vehicle. A tick a pose ran is sent at once, and the
 pose-to-setpoint latency is measured at the socket into a fixed-size histogram.
 
 Zenoh: status at ``[service] status_hz`` on ``gateway/<vehicle>/status``; JSON commands on
@@ -33,6 +35,7 @@ import contextlib
 import functools
 import json
 import logging
+import math
 import os
 import signal
 import threading
@@ -70,6 +73,8 @@ GROUND_DISARM_WAIT_S = 1.0
 """How long a shutdown waits for a grounded vehicle to report itself disarmed."""
 SUMMARY_PERIOD_S = 5.0
 COMMAND_REPLY_TIMEOUT_S = 2.0
+ROUND_PERIOD_S = 0.05
+"""How often the loop goes over every vehicle (autostart, shutdown progress, exit_when_landed)."""
 
 
 def wall_clock_10us() -> int:
@@ -80,10 +85,12 @@ def wall_clock_10us() -> int:
 class VehiclePort(asyncio.DatagramProtocol):
     """One vehicle's UDP socket: datagrams to its core, the vehicle's address learnt from what the core took."""
 
-    def __init__(self, core: GatewayCore, loop: asyncio.AbstractEventLoop, wake: asyncio.Event) -> None:
-        self.core, self.loop, self.wake = core, loop, wake
+    def __init__(self, core: GatewayCore, loop: asyncio.AbstractEventLoop) -> None:
+        self.core, self.loop = core, loop
         self.vehicle_addr: tuple[str, int] | None = None
         self.transport: asyncio.DatagramTransport | None = None
+        self.on_input: Callable[[], None] | None = None
+        """Called after each datagram (the daemon sends what the core queued and re-arms its timer)."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.DatagramTransport, transport)
@@ -95,7 +102,8 @@ class VehiclePort(asyncio.DatagramProtocol):
         if self.core.receive_datagram(data, self.loop.time()) and sender != self.vehicle_addr:
             log.info("vehicle %s at %s:%d", "moved to" if self.vehicle_addr else "found", *sender)
             self.vehicle_addr = sender
-        self.wake.set()
+        if self.on_input is not None:
+            self.on_input()
 
 
 @dataclass(eq=False)
@@ -113,6 +121,8 @@ class _Flown:
     autostart: Autostart = field(default_factory=Autostart)
     status: Any = None
     token: Any = None
+    timer: asyncio.TimerHandle | None = None
+    timer_due_s: float = math.inf
 
     def flush(self, now: float) -> None:
         """Answer decided commands, stream tick records, send what the core queued (a setpoint's
@@ -134,6 +144,34 @@ class _Flown:
                 self.latency.add(now - self.core.last_sent_capture_s)
                 self.latency_sum_s += now - self.core.last_sent_capture_s
                 self.core.last_sent_capture_s = None
+
+    def step(self, loop: asyncio.AbstractEventLoop) -> None:
+        """After any input to the core: send what it queued, and wake for its next deadline.
+
+        Each vehicle has its own loop timer, so a fleet's wake-ups cost per vehicle that is due,
+        never a scan of all of them. A timer already set earlier than the core's deadline stays:
+        it fires, finds nothing due, and sets the next one."""
+        self.flush(loop.time())
+        due = self.core.get_timer()
+        if self.timer is not None and self.timer_due_s <= due:
+            return
+        if self.timer is not None:
+            self.timer.cancel()
+        self.timer_due_s = due
+        self.timer = loop.call_at(due, self._on_timer, loop)
+
+    def _on_timer(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.timer, self.timer_due_s = None, math.inf
+        now = loop.time()
+        if now >= self.core.get_timer():
+            self.core.handle_timer(now)
+        self.step(loop)
+
+    def stop_timer(self) -> None:
+        """No more wake-ups (the daemon is stopping)."""
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
 
     def summary(self) -> dict[str, Any]:
         """gateway.json: transitions, the latency histogram, every counter."""
@@ -220,7 +258,7 @@ async def _serve(
         core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
         try:
             transport, port = await loop.create_datagram_endpoint(
-                functools.partial(VehiclePort, core, loop, wake),
+                functools.partial(VehiclePort, core, loop),
                 local_addr=(config.bind_host, vehicle.local_port),
             )
         except OSError as err:
@@ -231,6 +269,7 @@ async def _serve(
         where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)
         rotate = int(config.service.log_rotate_mb * 1024 * 1024)
         flown.append(_Flown(vehicle, core, port, transport, FlightLog(where, rotate) if where else None))
+        port.on_input = functools.partial(flown[-1].step, loop)
     metrics = GatewayMetrics()
     if config.service.metrics_port:
         serve(metrics, config.service.metrics_host, config.service.metrics_port)
@@ -276,13 +315,13 @@ async def _fly(
         if superseded:
             v.core.ingest.counters["superseded"] += superseded
         v.core.receive_pose(payload, encoding, loop.time())
-        v.flush(loop.time())  # a tick this pose ran goes out at once, not after the next wake-up
+        v.step(loop)  # a tick this pose ran goes out at once, not after the next wake-up
 
     def handle_row(v: _Flown, row: WirePose, superseded: int) -> None:
         if superseded:
             v.core.ingest.counters["superseded"] += superseded
         v.core.receive_wire_pose(row, loop.time())
-        v.flush(loop.time())
+        v.step(loop)
 
     def on_frame(slot: PoseSlot) -> Callable[[zenoh.Sample], None]:
         def receive(sample: zenoh.Sample) -> None:
@@ -299,7 +338,7 @@ async def _fly(
                 try:
                     name, args = parse_command(body)
                     v.replies[v.core.command(name, args, loop.time())] = done
-                    v.flush(loop.time())  # an estop is taken at once: its kill leaves now
+                    v.step(loop)  # an estop is taken at once: its kill leaves now
                 except ValueError as err:
                     v.core.counters["command_malformed"] += 1
                     done.set_result({"refused": "?", "reason": str(err)})
@@ -332,21 +371,23 @@ async def _fly(
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
-    next_status = next_summary = next_watchdog = loop.time()
+    next_status = next_summary = next_watchdog = next_round = loop.time()
     code = 0
     try:
         while not life.at_once.is_set():
             now = loop.time()
-            for v in flown:
-                if now >= v.core.get_timer():
-                    v.core.handle_timer(now)
-                v.flush(loop.time())
-                if config.autostart and life.shutdown_s is None:
-                    state = v.core.supervisor.state
-                    if (why := v.autostart.observe(state, now)) is not None:
-                        log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": v.config.name})
-                    if v.autostart.due(state, now):
-                        v.autostart.issued(v.core.command("start", None, now))
+            if now >= next_round or wake.is_set():
+                # The rounds over every vehicle: a signal's landing, autostart, what nothing else
+                # sent. Each vehicle's own traffic is handled by its own timer (_Flown.step).
+                for v in flown:
+                    if config.autostart and life.shutdown_s is None:
+                        state = v.core.supervisor.state
+                        if (why := v.autostart.observe(state, now)) is not None:
+                            log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": v.config.name})
+                        if v.autostart.due(state, now):
+                            v.autostart.issued(v.core.command("start", None, now))
+                    v.step(loop)
+                next_round = now + ROUND_PERIOD_S
             if now >= next_status:
                 for v in flown:
                     v.status.put(json.dumps(v.core.status()))
@@ -371,16 +412,15 @@ async def _fly(
                     code = 1 if State.STOPPED in states else 0
                     break
             wake.clear()
-            deadline = min(*(v.core.get_timer() for v in flown), next_status)
+            deadline = min(next_round, next_status)
             if watchdog is not None:
                 deadline = min(deadline, next_watchdog)
-            if life.shutdown_s is not None:
-                deadline = min(deadline, now + 0.05)  # re-check the shutdown's progress often
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(wake.wait(), timeout=max(0.0, deadline - loop.time()))
     finally:
         notify("STOPPING=1")
         for v in flown:
+            v.stop_timer()
             v.flush(loop.time())
             v.status.put(json.dumps(v.core.status()))
             v.token.undeclare()

@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from gateway.config import load_gateway_config
 from gateway.core import GatewayCore
-from gateway.io.daemon import VehiclePort
+from gateway.io.daemon import VehiclePort, _Flown
 from stack.launch import ROOT
 
 
@@ -24,7 +24,7 @@ def test_a_stray_datagram_before_the_vehicle_diverts_nothing() -> None:
     (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
     loop = asyncio.new_event_loop()
     try:
-        port = VehiclePort(GatewayCore(vehicle.settings, loop.time()), loop, asyncio.Event())
+        port = VehiclePort(GatewayCore(vehicle.settings, loop.time()), loop)
         port.datagram_received(b"stray bytes, first", ("127.0.0.1", 40000))
         other = mav.MAVLink(None, srcSystem=9, srcComponent=1)
         port.datagram_received(bytes(other.heartbeat_encode(2, 12, 0, 0, 3).pack(other)), ("127.0.0.1", 40001))
@@ -35,5 +35,39 @@ def test_a_stray_datagram_before_the_vehicle_diverts_nothing() -> None:
         assert port.vehicle_addr == ("127.0.0.1", 14580)
         port.datagram_received(_heartbeat(), ("127.0.0.1", 14999))  # the vehicle itself moved: follow it
         assert port.vehicle_addr == ("127.0.0.1", 14999)
+    finally:
+        loop.close()
+
+
+class _Transport:
+    def __init__(self) -> None:
+        self.sent: list[tuple[bytes, tuple[str, int]]] = []
+
+    def sendto(self, data: bytes, addr: tuple[str, int]) -> None:
+        self.sent.append((data, addr))
+
+
+def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() -> None:
+    """No scan of the fleet: a vehicle's core is run by its own loop timer at its next deadline
+    (here the session's 1 Hz heartbeat), re-armed after every run and after every datagram."""
+    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
+    loop = asyncio.new_event_loop()
+    try:
+        core = GatewayCore(vehicle.settings, loop.time())
+        port = VehiclePort(core, loop)
+        port.vehicle_addr = ("127.0.0.1", 14580)
+        transport = _Transport()
+        flown = _Flown(vehicle, core, port, transport)  # type: ignore[arg-type]
+        port.on_input = lambda: flown.step(loop)
+        flown.step(loop)
+        assert flown.timer is not None and flown.timer_due_s <= core.get_timer()
+        loop.run_until_complete(asyncio.sleep(2.2))
+        heartbeats = [d for d, _ in transport.sent if d[7:10] == b"\x00\x00\x00"]
+        assert len(heartbeats) == 3  # at 0, 1 and 2 s: every one sent by the timer, none missed
+        assert flown.timer is not None and flown.timer.when() <= core.get_timer()
+        port.datagram_received(_heartbeat(), ("127.0.0.1", 14580))
+        assert core.session.connected
+        flown.stop_timer()
+        assert flown.timer is None
     finally:
         loop.close()
