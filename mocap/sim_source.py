@@ -28,12 +28,13 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from mhg_geometry.frames import frame_from_ned
-from mhg_geometry.rotations import quaternion_from_rotation_vector, quaternion_multiply
+from mhg_geometry.rotations import FloatArray, quaternion_from_rotation_vector, quaternion_multiply
 from mocap.frame import MocapFrame
 from mocap.frames import WorldFrame
 from mocap.wire import TruthSample
@@ -112,23 +113,37 @@ class SimulatedMocap:
 
     def receive_truth(self, body: str, truth: TruthSample, now: float) -> None:
         """Take one truth sample of ``body`` arriving at ``now`` (monotonic s)."""
-        row = self._row.get(body)
-        if row is None:
-            self.counters["truth_unknown_body"] += 1
+        self.receive_states((body,), truth.sim_time_ns, truth.position_ned_m[None], truth.q_wxyz_frd_to_ned[None], now)
+
+    def receive_states(
+        self, bodies: Sequence[str], sim_time_ns: int, positions_ned_m: FloatArray, q_wxyz: FloatArray, now: float
+    ) -> None:
+        """Take the true poses (k, 3) and (k, 4) of ``bodies`` at one sim instant (a sim/truth
+        frame), arriving at ``now`` (monotonic s): every body's history moves at once."""
+        rows = [self._row.get(body, -1) for body in bodies]
+        unknown = rows.count(-1)
+        if unknown:
+            self.counters["truth_unknown_body"] += unknown
+        source = np.array([k for k, row in enumerate(rows) if row >= 0], dtype=np.intp)
+        if len(source) == 0:
             return
-        t_ns = truth.sim_time_ns + self.params.clock_offset_ns
-        if t_ns <= self._t_ns[row, -1]:
-            self.counters["truth_not_increasing"] += 1
-            return
+        target = np.array(rows, dtype=np.intp)[source]
+        t_ns = sim_time_ns + self.params.clock_offset_ns
+        fresh = t_ns > self._t_ns[target, -1]
+        if not np.all(fresh):
+            self.counters["truth_not_increasing"] += int(np.count_nonzero(~fresh))
+            source, target = source[fresh], target[fresh]
+            if len(source) == 0:
+                return
         # Truth short of the next instant cannot make that instant ready (nor retire a laggard
         # so that it becomes ready): the common case, skipped cheaply.
         ready_unchanged = self._next_capture_ns is not None and t_ns < self._next_capture_ns
-        self._t_ns[row, :-1] = self._t_ns[row, 1:]
-        self._p[row, :-1] = self._p[row, 1:]
-        self._q[row, :-1] = self._q[row, 1:]
-        self._t_ns[row, -1] = t_ns
-        self._p[row, -1] = truth.position_ned_m
-        self._q[row, -1] = truth.q_wxyz_frd_to_ned
+        self._t_ns[target, :-1] = self._t_ns[target, 1:]
+        self._p[target, :-1] = self._p[target, 1:]
+        self._q[target, :-1] = self._q[target, 1:]
+        self._t_ns[target, -1] = t_ns
+        self._p[target, -1] = positions_ned_m[source]
+        self._q[target, -1] = q_wxyz[source]
         if not ready_unchanged:
             self._capture_due(now)
 

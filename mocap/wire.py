@@ -1,4 +1,4 @@
-"""The wire forms of ``mocap/<body>/pose`` and the decoder of ``sim/<vehicle>/truth`` (docs/wire.md).
+"""The wire forms of ``mocap/<body>/pose`` and of ``sim/truth`` (docs/wire.md).
 
 Three pose forms, all decodable by the gateway:
   * native: 72 bytes little-endian, version byte first (``NATIVE_ENCODING``);
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_typestore
 
 from mhg_geometry.rotations import FloatArray
@@ -259,20 +260,18 @@ def decode_pose(
     raise PoseDecodeError(f"pose for {body!r} has encoding {encoding!r}; expected native, JSON or CDR")
 
 
-# -- sim/<vehicle>/truth --------------------------------------------------------------------
+# -- sim/truth ----------------------------------------------------------------------------
 
+TRUTH_KEY = "sim/truth"
+"""The key vehicle_sim publishes every vehicle's true state on, one message per tick."""
 TRUTH_VERSION = 1
-TRUTH_FORMAT = struct.Struct("<BBHIq3d3d4d3dd4d")
-"""version u8, flags u8 (bit0 armed, bit1 landed), reserved u16, seq u32, sim_time_ns i64,
-position NED 3 f64, velocity NED 3 f64, q body->NED 4 f64, body rates FRD 3 f64, thrust f64,
-motor speeds 4 f64 (rad/s)."""
-TRUTH_SIZE = TRUTH_FORMAT.size
-TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-v1"
-
-
-def truth_key(vehicle: str) -> str:
-    """The key vehicle_sim publishes a vehicle's true state on."""
-    return f"sim/{vehicle}/truth"
+TRUTH_HEADER = struct.Struct("<BBHIq")
+"""version u8, reserved u8, vehicle count u16, seq u32, sim_time_ns i64 (16 bytes)."""
+TRUTH_RECORD = np.dtype([("name", "S20"), ("flags", "u1"), ("reserved", "u1", (3,)), ("state", "<f8", (18,))])
+"""Per vehicle (168 bytes): name (UTF-8, NUL-padded), flags (bit 0 armed, bit 1 landed), reserved,
+then position NED 3, velocity NED 3, q body->NED 4, body rates FRD 3, thrust, motor speeds 4 (f64)."""
+MAX_TRUTH_VEHICLES = 4096
+TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-frame-v1"
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -291,25 +290,73 @@ class TruthSample:
     landed: bool
 
 
-def decode_truth(vehicle: str, data: bytes) -> TruthSample:
-    """Parse the truth payload; raises PoseDecodeError naming what is wrong."""
-    if len(data) != TRUTH_SIZE:
-        raise PoseDecodeError(f"truth for {vehicle!r} is {len(data)} bytes, expected {TRUTH_SIZE}")
-    version, flags, _reserved, seq, t_ns, *v = TRUTH_FORMAT.unpack(data)
+@dataclass(frozen=True, slots=True, eq=False)
+class TruthFrame:
+    """Every vehicle's true state at one sim instant: row i of each array is ``names[i]``."""
+
+    seq: int
+    sim_time_ns: int
+    names: tuple[str, ...]
+    flags: NDArray[np.uint8]
+    state: FloatArray
+    """(n, 18): position 0:3, velocity 3:6, q 6:10, rates 10:13, thrust 13, motor speeds 14:18."""
+
+    def row(self, name: str) -> int | None:
+        """The row of vehicle ``name``, or None if the frame does not hold it."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            return None
+
+    def sample(self, name: str) -> TruthSample | None:
+        """One vehicle's state as a TruthSample, or None if the frame does not hold it."""
+        i = self.row(name)
+        if i is None:
+            return None
+        x, flags = self.state[i], int(self.flags[i])
+        return TruthSample(
+            self.seq, self.sim_time_ns, x[0:3], x[3:6], x[6:10], x[10:13], float(x[13]), x[14:18],
+            bool(flags & 1), bool(flags & 2),
+        )  # fmt: skip
+
+
+def encode_truth_frame(
+    seq: int, sim_time_ns: int, names: list[str], flags: NDArray[np.uint8], state: FloatArray
+) -> bytes:
+    """The sim/truth payload of docs/wire.md (vehicle_sim's encoder, and the tests' stand-in's)."""
+    records = np.zeros(len(names), dtype=TRUTH_RECORD)
+    records["name"] = [name_bytes(n) for n in names]
+    records["flags"] = flags
+    records["state"] = state
+    return TRUTH_HEADER.pack(TRUTH_VERSION, 0, len(names), seq % 2**32, sim_time_ns) + records.tobytes()
+
+
+def name_bytes(name: str) -> bytes:
+    """A vehicle name as its truth record holds it (UTF-8, at most 20 bytes)."""
+    data = name.encode()
+    if len(data) > TRUTH_RECORD["name"].itemsize:
+        raise ValueError(f"vehicle name {name!r} is longer than {TRUTH_RECORD['name'].itemsize} bytes")
+    return data
+
+
+def decode_truth_frame(data: bytes) -> TruthFrame:
+    """Parse the sim/truth payload; raises PoseDecodeError naming what is wrong."""
+    if len(data) < TRUTH_HEADER.size:
+        raise PoseDecodeError(f"truth frame is {len(data)} bytes, shorter than its {TRUTH_HEADER.size}-byte header")
+    version, _reserved, count, seq, t_ns = TRUTH_HEADER.unpack_from(data)
     if version != TRUTH_VERSION:
-        raise PoseDecodeError(f"truth for {vehicle!r} has version {version}, this decoder reads {TRUTH_VERSION}")
-    values = np.array(v, dtype=np.float64)
-    if not np.all(np.isfinite(values)):
-        raise PoseDecodeError(f"truth for {vehicle!r} holds non-finite numbers")
-    return TruthSample(
-        seq=seq,
-        sim_time_ns=t_ns,
-        position_ned_m=values[0:3],
-        velocity_ned_m_s=values[3:6],
-        q_wxyz_frd_to_ned=values[6:10],
-        rates_frd_rad_s=values[10:13],
-        thrust_n=float(values[13]),
-        motor_speeds_rad_s=values[14:18],
-        armed=bool(flags & 1),
-        landed=bool(flags & 2),
-    )
+        raise PoseDecodeError(f"truth frame has version {version}, this decoder reads {TRUTH_VERSION}")
+    expected = TRUTH_HEADER.size + count * TRUTH_RECORD.itemsize
+    if len(data) != expected or count > MAX_TRUTH_VEHICLES:
+        raise PoseDecodeError(f"truth frame of {count} vehicles is {len(data)} bytes, expected {expected}")
+    records = np.frombuffer(data, dtype=TRUTH_RECORD, offset=TRUTH_HEADER.size)
+    state = records["state"].astype(np.float64)
+    finite = np.asarray(np.isfinite(state).all(axis=1))
+    if not np.all(finite):
+        bad = [records["name"][i].decode(errors="replace") for i in np.flatnonzero(~finite)]
+        raise PoseDecodeError(f"truth frame holds non-finite numbers for {bad}")
+    try:
+        names = tuple(n.decode() for n in records["name"])
+    except UnicodeDecodeError as err:
+        raise PoseDecodeError(f"truth frame has a vehicle name that is not UTF-8: {err}") from None
+    return TruthFrame(seq, t_ns, names, records["flags"].copy(), state)

@@ -32,6 +32,7 @@ from gateway.config import CONFIG_DIR, load_gateway_config, zenoh_settings
 from gateway.io.flight_log import read_flight_log
 from gateway.latency import LatencyHistogram
 from mhg_common.zenoh_access import ZenohAccess
+from mocap.wire import TRUTH_KEY
 from stack.certs import make_certs
 from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
 from vehicle_sim.config import load_config as load_sim_config
@@ -216,7 +217,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
             router += ["--config", str(demo.router_config)]
         stack.enter_context(started(router, run_dir / "router.log"))
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0, access=_observer_access(demo)))
-        session.declare_subscriber("sim/vehicle1/truth", truth.on_sample)
+        session.declare_subscriber(TRUTH_KEY, truth.on_sample)
         mocap_stats: dict[str, Any] = {}
         session.declare_subscriber(
             "stats/mocap", lambda sample: mocap_stats.update(json.loads(sample.payload.to_bytes()))

@@ -244,7 +244,11 @@ def _gateway_restart(run: FaultRun) -> None:
     run.kill("gateway")
     time.sleep(1.0)
     run.start_gateway(autostart=False)
-    _take_back(run, "connected")
+    # PX4 holds for COM_FAIL_ACT_T (5 s) after losing offboard (at 1 s), then flies its RC-loss
+    # action, RTL, which climbs at once. The new gateway needs up to ~3.5 s to start on a loaded
+    # host, so the operator waits 1 s, not 3: enough to show it takes nothing over by itself,
+    # and the take-back still finds the vehicle in its hold.
+    _take_back(run, "connected", settle_s=1.0)
 
 
 def _vehicle_restart(run: FaultRun) -> None:

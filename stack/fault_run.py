@@ -43,9 +43,17 @@ from pymavlink.dialects.v20 import common as mav
 from gateway.io.flight_log import read_flight_log
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
-from mocap.wire import NATIVE_ENCODING, decode_truth, encode_native, pose_key
+from mocap.wire import NATIVE_ENCODING, TRUTH_KEY, encode_native, pose_key
 from netfault.client import control as proxy_control
-from stack.launch import TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
+from stack.launch import (
+    TruthRecorder,
+    errors_by_phase,
+    free_tcp_port,
+    free_udp_ports,
+    started,
+    truth_frame,
+    zenoh_client,
+)
 
 VEHICLE = "vehicle1"
 FENCE_MIN_NED_M = np.array([-5.0, -5.0, -3.0])
@@ -139,7 +147,7 @@ class FaultRun:
         self.vehicle_port, self.listen_port, self.gateway_port, self.control_port = free_udp_ports(4)
         self._uplink, self._downlink, self._seed = uplink or {}, downlink or {}, seed
         self._gateway_extra = gateway_extra
-        self.truth = TruthRecorder()
+        self.truth = TruthRecorder(VEHICLE)
         self.states = StateLog(self.now)
         self.fault_at: float | None = None
         self.fault_end: float | None = None
@@ -180,7 +188,7 @@ class FaultRun:
     def __enter__(self) -> FaultRun:
         self.start_router()
         self.session = self._stack.enter_context(zenoh_client(self.endpoint, wait_s=10.0))
-        self.session.declare_subscriber(f"sim/{VEHICLE}/truth", self._on_truth)
+        self.session.declare_subscriber(TRUTH_KEY, self._on_truth)
         self.session.declare_subscriber("sim/clock", self._on_clock)
         self.session.declare_subscriber(f"gateway/{VEHICLE}/status", self.states.on_status)
         self._publisher = self.session.declare_publisher(pose_key(VEHICLE), encoding=NATIVE_ENCODING)
@@ -258,11 +266,10 @@ class FaultRun:
             time.sleep(0.005)
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
-        self.truth.on_sample(sample)
-        data = sample.payload.to_bytes()
-        try:
-            truth = decode_truth(VEHICLE, data)
-        except ValueError:
+        frame = truth_frame(sample)
+        self.truth.on_frame(frame)
+        truth = None if frame is None else frame.sample(VEHICLE)
+        if truth is None:
             return
         with self._truth_lock:
             self._latest_truth = truth

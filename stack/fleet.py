@@ -31,7 +31,8 @@ import zenoh
 
 from gateway.io.flight_log import read_flight_log
 from gateway.latency import LatencyHistogram
-from stack.launch import TruthRecorder, free_tcp_port, started, zenoh_client
+from mocap.wire import TRUTH_KEY
+from stack.launch import TruthRecorder, free_tcp_port, started, truth_subscriber, zenoh_client
 
 SET_ATTITUDE_TARGET = 82
 
@@ -264,9 +265,8 @@ def fleet_stack(
     with contextlib.ExitStack() as stack:
         stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
-        truth = {n: TruthRecorder() for n in names}
-        for n in names:
-            session.declare_subscriber(f"sim/{n}/truth", truth[n].on_sample)
+        truth = {n: TruthRecorder(n) for n in names}
+        session.declare_subscriber(TRUTH_KEY, truth_subscriber(truth.values()))
         made = stack.enter_context(relays([relay_base + i for i in range(count)], gateway_ports)) if relay else []
         gateway = stack.enter_context(
             started(

@@ -8,12 +8,11 @@ import json
 import os
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -22,9 +21,10 @@ import numpy as np
 import zenoh
 
 from mhg_common.zenoh_access import ZenohAccess, zenoh_entries
+from mocap.errors import PoseDecodeError
+from mocap.wire import TruthFrame, decode_truth_frame
 
 ROOT = Path(__file__).resolve().parent.parent
-TRUTH = struct.Struct("<BBHIq3d3d4d3dd4d")  # docs/wire.md: sim/<vehicle>/truth
 
 
 def free_tcp_port() -> int:
@@ -83,10 +83,12 @@ def zenoh_client(endpoint: str, wait_s: float = 0.0, access: ZenohAccess | None 
 
 
 class TruthRecorder:
-    """Ground-truth positions from ``sim/<vehicle>/truth`` by sim time (the host's monotonic clock
-    in real-time mode); subscribe ``on_sample``. Thread-safe: Zenoh calls it from its own threads."""
+    """Ground-truth positions of one vehicle from ``sim/truth`` by sim time (the host's monotonic
+    clock in real-time mode); subscribe ``on_sample``, or hand it frames decoded once for many
+    (``truth_subscriber``). Thread-safe: Zenoh calls it from its own threads."""
 
-    def __init__(self) -> None:
+    def __init__(self, vehicle: str = "vehicle1") -> None:
+        self.vehicle = vehicle
         self.times: list[float] = []
         self.positions: list[tuple[float, float, float]] = []
         self.armed = False
@@ -94,15 +96,19 @@ class TruthRecorder:
         self._lock = threading.Lock()
 
     def on_sample(self, sample: zenoh.Sample) -> None:
-        """Record one truth sample (payloads of another size are not truth and are ignored)."""
-        data = sample.payload.to_bytes()
-        if len(data) != TRUTH.size:
+        """Record this vehicle's row of one sim/truth sample (a payload that is no truth frame is ignored)."""
+        self.on_frame(truth_frame(sample))
+
+    def on_frame(self, frame: TruthFrame | None) -> None:
+        """Record this vehicle's row of a decoded frame (None, or a frame without it: nothing)."""
+        i = None if frame is None else frame.row(self.vehicle)
+        if frame is None or i is None:
             return
-        values = TRUTH.unpack(data)
+        x = frame.state[i]
         with self._lock:
-            self.times.append(values[4] * 1e-9)
-            self.positions.append((values[5], values[6], values[7]))
-            self.armed = bool(values[1] & 1)
+            self.times.append(frame.sim_time_ns * 1e-9)
+            self.positions.append((float(x[0]), float(x[1]), float(x[2])))
+            self.armed = bool(frame.flags[i] & 1)
 
     def dump(self, path: Path) -> None:
         """Write the truth as JSON Lines {"t": s, "p": [x, y, z]} (what gateway.plot reads)."""
@@ -117,6 +123,26 @@ class TruthRecorder:
             if not self.times or i >= len(self.times) or abs(self.times[i] - t) > 0.05:
                 return None
             return np.array(self.positions[i])
+
+
+def truth_frame(sample: zenoh.Sample) -> TruthFrame | None:
+    """The sample decoded as a sim/truth frame, or None if it is not one."""
+    try:
+        return decode_truth_frame(sample.payload.to_bytes())
+    except PoseDecodeError:
+        return None
+
+
+def truth_subscriber(recorders: Iterable[TruthRecorder]) -> Callable[[zenoh.Sample], None]:
+    """A sim/truth callback that decodes each frame once and hands it to every recorder."""
+    chosen = list(recorders)
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        frame = truth_frame(sample)
+        for recorder in chosen:
+            recorder.on_frame(frame)
+
+    return on_sample
 
 
 def errors_by_phase(flight: list[dict[str, Any]], truth: TruthRecorder) -> dict[str, list[float]]:

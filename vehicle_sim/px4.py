@@ -25,6 +25,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -116,16 +117,26 @@ class VehicleView:
     landed: bool
 
 
+class DemandKind(StrEnum):
+    """What sort of thing the onboard controllers must fly."""
+
+    OFF = "off"
+    """Motors stopped."""
+    RATES = "rates"
+    """Body rates + normalised thrust, from setpoint number ``setpoint_seq``."""
+    ATTITUDE = "attitude"
+    """q + thrust + yaw rate."""
+    POSITION = "position"
+    """Hold target_ned_m at yaw_rad."""
+    DESCEND = "descend"
+    """Level, down at descent_m_s, holding target_ned_m's x-y unless it is None."""
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Demand:
-    """What the onboard controllers must fly now.
+    """What the onboard controllers must fly now (see DemandKind for what each field means)."""
 
-    kind: 'off' (motors stopped), 'rates' (body rates + normalised thrust, from setpoint number
-    ``setpoint_seq``), 'attitude' (q + thrust + yaw rate), 'position' (hold target_ned_m at
-    yaw_rad), 'descend' (level, down at descent_m_s, holding target_ned_m's x-y unless it is None).
-    """
-
-    kind: str
+    kind: DemandKind
     rates_frd_rad_s: FloatArray = field(default_factory=lambda: np.zeros(3))
     thrust_norm: float = 0.0
     q_wxyz: FloatArray = field(default_factory=lambda: np.array([1.0, 0, 0, 0]))
@@ -135,7 +146,7 @@ class Demand:
     setpoint_seq: int = 0
 
 
-_OFF = Demand("off")
+_OFF = Demand(DemandKind.OFF)
 """Motors stopped (one shared instance: a demand is never changed)."""
 
 
@@ -467,12 +478,12 @@ class Px4Endpoint:
                 return
             yaw_rate = 0.0 if mask & MASK_YAW_RATE_IGNORE else float(message.body_yaw_rate)
             self.last_setpoint = Demand(
-                "attitude", np.array([0.0, 0.0, yaw_rate]), thrust, q / norm, setpoint_seq=self._setpoint_seq
+                DemandKind.ATTITUDE, np.array([0.0, 0.0, yaw_rate]), thrust, q / norm, setpoint_seq=self._setpoint_seq
             )
         else:
             yaw = 0.0 if mask & MASK_YAW_RATE_IGNORE else float(message.body_yaw_rate)
             rate_vector = np.array([message.body_roll_rate, message.body_pitch_rate, yaw], dtype=float)
-            self.last_setpoint = Demand("rates", rate_vector, thrust, setpoint_seq=self._setpoint_seq)
+            self.last_setpoint = Demand(DemandKind.RATES, rate_vector, thrust, setpoint_seq=self._setpoint_seq)
 
     def _on_set_position_target_local_ned(self, link_index: int, message: Any, now: float) -> None:
         if not self._addressed_to_me(message.target_system, message.target_component):
@@ -791,17 +802,17 @@ class Px4Endpoint:
         anchor = self.mode_anchor if self.mode_anchor is not None else view.position_ned_m
         land_speed = self.params["MPC_LAND_SPEED"]
         if mode is Mode.HOLD:
-            return Demand("position", target_ned_m=anchor, yaw_rad=yaw)
+            return Demand(DemandKind.POSITION, target_ned_m=anchor, yaw_rad=yaw)
         if mode is Mode.TAKEOFF:
             target = np.array([anchor[0], anchor[1], self.home_ned_m[2] - self.params["MIS_TAKEOFF_ALT"]])
-            return Demand("position", target_ned_m=target, yaw_rad=yaw)
+            return Demand(DemandKind.POSITION, target_ned_m=target, yaw_rad=yaw)
         if mode is Mode.LAND:
-            return Demand("descend", target_ned_m=anchor, yaw_rad=yaw, descent_m_s=land_speed)
+            return Demand(DemandKind.DESCEND, target_ned_m=anchor, yaw_rad=yaw, descent_m_s=land_speed)
         if mode is Mode.RTL:
             return self._rtl_demand(yaw, land_speed)
         if mode is Mode.DESCEND:
-            return Demand("descend", target_ned_m=None, yaw_rad=yaw, descent_m_s=land_speed)
-        return Demand("descend", target_ned_m=None, yaw_rad=yaw, descent_m_s=land_speed)
+            return Demand(DemandKind.DESCEND, target_ned_m=None, yaw_rad=yaw, descent_m_s=land_speed)
+        return Demand(DemandKind.DESCEND, target_ned_m=None, yaw_rad=yaw, descent_m_s=land_speed)
 
     def _rtl_demand(self, yaw: float, land_speed: float) -> Demand:
         p, home = self.view.position_ned_m, self.home_ned_m
@@ -811,12 +822,12 @@ class Px4Endpoint:
         if self._rtl_phase == "return" and np.linalg.norm(p[:2] - home[:2]) < 0.5:
             self._rtl_phase = "land"
         if self._rtl_phase == "idle":
-            return Demand("descend", target_ned_m=p.copy(), yaw_rad=yaw, descent_m_s=land_speed)
+            return Demand(DemandKind.DESCEND, target_ned_m=p.copy(), yaw_rad=yaw, descent_m_s=land_speed)
         if self._rtl_phase == "climb":
-            return Demand("position", target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw)
+            return Demand(DemandKind.POSITION, target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw)
         if self._rtl_phase == "return":
-            return Demand("position", target_ned_m=np.array([home[0], home[1], altitude]), yaw_rad=yaw)
-        return Demand("descend", target_ned_m=home, yaw_rad=yaw, descent_m_s=land_speed)
+            return Demand(DemandKind.POSITION, target_ned_m=np.array([home[0], home[1], altitude]), yaw_rad=yaw)
+        return Demand(DemandKind.DESCEND, target_ned_m=home, yaw_rad=yaw, descent_m_s=land_speed)
 
     # -- output ---------------------------------------------------------------------------------
 
@@ -836,7 +847,9 @@ class Px4Endpoint:
                 mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
             )
         elif (
-            self.effective is Mode.OFFBOARD and self.last_setpoint is not None and self.last_setpoint.kind == "attitude"
+            self.effective is Mode.OFFBOARD
+            and self.last_setpoint is not None
+            and self.last_setpoint.kind is DemandKind.ATTITUDE
         ):
             value |= mav.MAV_MODE_FLAG_STABILIZE_ENABLED
         elif self.effective in (Mode.POSCTL, Mode.ALTCTL, Mode.STABILIZED, Mode.MANUAL):
@@ -943,8 +956,8 @@ class Px4Endpoint:
         s = self.last_setpoint
         if s is None:
             return None
-        q = s.q_wxyz if s.kind == "attitude" else np.zeros(4)
-        thrust = s.thrust_norm if s.kind == "attitude" else 0.0
+        q = s.q_wxyz if s.kind is DemandKind.ATTITUDE else np.zeros(4)
+        thrust = s.thrust_norm if s.kind is DemandKind.ATTITUDE else 0.0
         return codec.attitude_target_encode(self._boot_ms(now), 0, list(q), *s.rates_frd_rad_s.tolist(), thrust)
 
     def _local_position(self, codec: mav.MAVLink, now: float) -> Any:

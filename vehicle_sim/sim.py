@@ -25,13 +25,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
 from vehicle_sim.physics import Environment, FleetParams, FleetState, apply_ground, rk4_step, supported
-from vehicle_sim.px4 import Address, Demand, Px4Endpoint, VehicleView
+from vehicle_sim.px4 import Address, Demand, DemandKind, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
 """RK4 at 2.5 ms: 0.2 of the fastest preset's motor time constant (hummingbird, 5 ms), where one
@@ -74,7 +75,7 @@ class SimSettings:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Truth:
-    """The true state of one vehicle at sim_time_s, as published on sim/<vehicle>/truth."""
+    """The true state of one vehicle at sim_time_s, as published in sim/truth."""
 
     sim_time_s: float
     position_ned_m: FloatArray
@@ -275,10 +276,10 @@ class Simulation:
         loop = self._rate_loop
         for i, v in enumerate(self.vehicles):
             demand = v.endpoint.demand(now)
-            if demand.kind == "off":
+            if demand.kind is DemandKind.OFF:
                 loop.clear(i)
                 v.last_seq = -1
-            elif demand.kind == "rates":
+            elif demand.kind is DemandKind.RATES:
                 if demand.setpoint_seq != v.last_seq:
                     loop.set_rates(i, demand.rates_frd_rad_s, demand.thrust_norm, now)
                     v.last_seq = demand.setpoint_seq
@@ -291,13 +292,13 @@ class Simulation:
     def _internal_rates(self, i: int, demand: Demand, gains: PositionGains) -> tuple[FloatArray, float]:
         model = self.vehicles[i].spec.model
         p, vel, q = self._x[i, 0:3], self._x[i, 3:6], self._x[i, 6:10]
-        if demand.kind == "attitude":
+        if demand.kind is DemandKind.ATTITUDE:
             r, r_d = rotation_from_unit_quaternion(q), rotation_from_unit_quaternion(demand.q_wxyz)
             error = r_d.T @ r - r.T @ r_d
             rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
             rates[2] += demand.rates_frd_rad_s[2]
             return rates, demand.thrust_norm
-        if demand.kind == "position" and demand.target_ned_m is not None:
+        if demand.kind is DemandKind.POSITION and demand.target_ned_m is not None:
             accel = gains.kp_per_s2 * (demand.target_ned_m - p) - gains.kd_per_s * vel
         else:  # descend
             accel = -gains.kd_per_s * vel
@@ -305,6 +306,15 @@ class Simulation:
                 accel[:2] += gains.kp_per_s2 * (demand.target_ned_m[:2] - p[:2])
             accel[2] = gains.kd_per_s * (demand.descent_m_s - vel[2])
         return acceleration_to_rates(model, q, accel, demand.yaw_rad, gains)
+
+    def fleet_truth(self) -> tuple[NDArray[np.uint8], FloatArray]:
+        """Every vehicle's truth now, as sim/truth carries it: flags (B,) (bit 0 armed, bit 1
+        landed) and state (B, 18): position, velocity, q, body rates, thrust, rotor speeds."""
+        armed = np.array([v.endpoint.armed for v in self.vehicles], dtype=np.uint8)
+        flags: NDArray[np.uint8] = (armed | (self._landed.astype(np.uint8) << 1)).astype(np.uint8)
+        x = self._x
+        state = np.concatenate((x[:, 0:13], self._thrust()[:, None], x[:, 13:17]), axis=1)
+        return flags, state
 
     def truth(self, i: int) -> Truth:
         """The true state of vehicle i now."""

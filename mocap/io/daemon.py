@@ -41,8 +41,9 @@ from mocap.wire import (
     CDR_ENCODING,
     JSON_ENCODING,
     NATIVE_ENCODING,
+    TRUTH_KEY,
     decode_cdr,
-    decode_truth,
+    decode_truth_frame,
     encode_cdr,
     encode_json,
     encode_native,
@@ -50,7 +51,6 @@ from mocap.wire import (
     rmw_zenoh_key,
     rmw_zenoh_key_any_hash,
     ros2dds_key,
-    truth_key,
 )
 
 log = logging.getLogger("mocap")
@@ -146,20 +146,32 @@ async def _run_sim(
     core = SimulatedMocap(config.sim, [b.name for b in config.bodies], np.random.default_rng(config.seed))
     wake = asyncio.Event()
 
-    def on_truth(body: str, payload: bytes) -> None:
+    vehicles = [body.vehicle for body in config.bodies]
+    bodies = [body.name for body in config.bodies]
+
+    def on_truth(payload: bytes) -> None:
         try:
-            truth = decode_truth(body, payload)
+            frame = decode_truth_frame(payload)
         except PoseDecodeError as err:
             counters["truth_rejected"] += 1
             log.warning("sim source: %s", err)
             return
-        core.receive_truth(body, truth, loop.time())
+        rows = [frame.row(vehicle) for vehicle in vehicles]
+        present = [k for k, row in enumerate(rows) if row is not None]
+        if len(present) < len(rows):
+            counters["truth_vehicle_absent"] += len(rows) - len(present)
+        if present:
+            index = np.array([rows[k] for k in present])
+            state = frame.state[index]
+            core.receive_states(
+                [bodies[k] for k in present], frame.sim_time_ns, state[:, 0:3], state[:, 6:10], loop.time()
+            )
         wake.set()
 
-    subscribers = [
-        session.declare_subscriber(truth_key(body.vehicle), _handing_over(loop, on_truth, body.name))
-        for body in config.bodies
-    ]
+    def on_sample(sample: zenoh.Sample) -> None:
+        loop.call_soon_threadsafe(on_truth, sample.payload.to_bytes())
+
+    subscribers = [session.declare_subscriber(TRUTH_KEY, on_sample)]
     try:
         while not stop.is_set():
             for frame in core.frames_to_send(loop.time()):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import itertools
 import json
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -18,7 +17,8 @@ import pytest
 import zenoh
 from pymavlink import mavutil
 
-from stack.launch import ROOT, free_tcp_port, free_udp_ports, started, zenoh_client
+from mocap.wire import TRUTH_KEY
+from stack.launch import ROOT, free_tcp_port, free_udp_ports, started, truth_frame, zenoh_client
 
 pytestmark = pytest.mark.slow
 OFFBOARD = 6 << 16
@@ -63,7 +63,7 @@ class _Watch:
         self.beats: list[tuple[float, int]] = []
         self._lock = threading.Lock()
         session.declare_subscriber("gateway/vehicle1/status", self._on_status)
-        session.declare_subscriber("sim/vehicle1/truth", self._on_truth)
+        session.declare_subscriber(TRUTH_KEY, self._on_truth)
         self._gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=210, source_component=190)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, daemon=True)
@@ -74,9 +74,12 @@ class _Watch:
             self.status = json.loads(sample.payload.to_bytes())
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
-        values = struct.unpack("<BBHIq3d3d4d3dd4d", sample.payload.to_bytes())
+        frame = truth_frame(sample)
+        truth = None if frame is None else frame.sample("vehicle1")
+        if truth is None:
+            return
         with self._lock:
-            self.thrust.append((time.monotonic(), values[18]))
+            self.thrust.append((time.monotonic(), truth.thrust_n))
 
     def _read(self) -> None:
         self._gcs.mav.heartbeat_send(6, 8, 0, 0, 0)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -14,7 +13,8 @@ from typing import Any
 
 import zenoh
 
-from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
+from mocap.wire import TRUTH_KEY
+from stack.launch import free_tcp_port, free_udp_ports, started, truth_frame, zenoh_client
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class Recorder:
         self.tilts: list[tuple[float, float, bool]] = []
         self._lock = threading.Lock()
         session.declare_subscriber("gateway/vehicle1/status", self._status)
-        session.declare_subscriber("sim/vehicle1/truth", self._truth)
+        session.declare_subscriber(TRUTH_KEY, self._truth)
 
     def _status(self, sample: zenoh.Sample) -> None:
         status = json.loads(sample.payload.to_bytes())
@@ -74,10 +74,13 @@ class Recorder:
                 self.reasons.append(status["reason"])
 
     def _truth(self, sample: zenoh.Sample) -> None:
-        v = struct.unpack("<BBHIq3d3d4d3dd4d", sample.payload.to_bytes())
-        qx, qy = v[12], v[13]
+        frame = truth_frame(sample)
+        truth = None if frame is None else frame.sample("vehicle1")
+        if truth is None:
+            return
+        qx, qy = truth.q_wxyz_frd_to_ned[1], truth.q_wxyz_frd_to_ned[2]
         with self._lock:
-            self.tilts.append((time.monotonic(), 2 * math.asin(min(1.0, math.hypot(qx, qy))), bool(v[1] & 2)))
+            self.tilts.append((time.monotonic(), 2 * math.asin(min(1.0, math.hypot(qx, qy))), truth.landed))
 
     def state(self) -> str:
         """The newest state ('' before the first status)."""

@@ -1,4 +1,4 @@
-"""Truth samples for mocap tests: the sim/<vehicle>/truth layout of docs/wire.md, written out here
+"""Truth samples for mocap tests: the sim/truth layout of docs/wire.md, written out here
 independently of mocap.wire so that the decoder is checked against the document, not itself."""
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import numpy as np
 from mocap.wire import TruthSample
 from tests.support.plant import Array
 
-TRUTH_LAYOUT = struct.Struct("<BBHIq" + "d" * 18)
+TRUTH_HEADER = struct.Struct("<BBHIq")  # version, reserved, count, seq, sim_time_ns
+TRUTH_RECORD = struct.Struct("<20sB3x" + "d" * 18)  # name, flags, reserved, the state
 
 
 def circle_truth(seq: int, t_s: float, radius_m: float = 1.0, omega_rad_s: float = 0.5) -> TruthSample:
@@ -35,17 +36,22 @@ def circle_truth(seq: int, t_s: float, radius_m: float = 1.0, omega_rad_s: float
     )
 
 
-def encode_truth(sample: TruthSample) -> bytes:
-    """The 160-byte truth payload, packed from the layout in docs/wire.md."""
-    flags = (1 if sample.armed else 0) | (2 if sample.landed else 0)
-    values: Array = np.concatenate(
-        (
-            sample.position_ned_m,
-            sample.velocity_ned_m_s,
-            sample.q_wxyz_frd_to_ned,
-            sample.rates_frd_rad_s,
-            [sample.thrust_n],
-            sample.motor_speeds_rad_s,
+def encode_truth(samples: dict[str, TruthSample]) -> bytes:
+    """One sim/truth frame of these vehicles (all at the first one's time and seq), packed from
+    the layout in docs/wire.md."""
+    first = next(iter(samples.values()))
+    records = []
+    for name, sample in samples.items():
+        flags = (1 if sample.armed else 0) | (2 if sample.landed else 0)
+        values: Array = np.concatenate(
+            (
+                sample.position_ned_m,
+                sample.velocity_ned_m_s,
+                sample.q_wxyz_frd_to_ned,
+                sample.rates_frd_rad_s,
+                [sample.thrust_n],
+                sample.motor_speeds_rad_s,
+            )
         )
-    )
-    return TRUTH_LAYOUT.pack(1, flags, 0, sample.seq, sample.sim_time_ns, *values.tolist())
+        records.append(TRUTH_RECORD.pack(name.encode(), flags, *values.tolist()))
+    return TRUTH_HEADER.pack(1, 0, len(samples), first.seq, first.sim_time_ns) + b"".join(records)

@@ -1,4 +1,4 @@
-"""``python -m tests.support.truth_publisher``: stands in for vehicle_sim's sim/<vehicle>/truth.
+"""``python -m tests.support.truth_publisher``: stands in for vehicle_sim's sim/truth (one vehicle).
 
 Publishes the level circle of tests/support/truth.py at a fixed rate, stamped with its own
 monotonic clock (like vehicle_sim's sim time in real-time mode), for --duration seconds.
@@ -27,12 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     session = zenoh_client(args.connect)
-    publisher = session.declare_publisher(f"sim/{args.vehicle}/truth")
+    publisher = session.declare_publisher("sim/truth")
     start = time.monotonic()
     period = 1.0 / args.rate
     k = 0
     while not stop.is_set() and time.monotonic() - start < args.duration:
-        publisher.put(encode_truth(circle_truth(k, k * period)))
+        publisher.put(encode_truth({args.vehicle: circle_truth(k, k * period)}))
         k += 1
         stop.wait(max(0.0, start + k * period - time.monotonic()))
     session.close()

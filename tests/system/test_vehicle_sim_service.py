@@ -36,7 +36,7 @@ def test_vehicle_sim_waits_for_its_router_then_publishes_truth(tmp_path: Path) -
             session = zenoh_client(endpoint, wait_s=10.0)
             try:
                 got = threading.Event()
-                session.declare_subscriber("sim/vehicle1/truth", lambda _: got.set())
+                session.declare_subscriber("sim/truth", lambda _: got.set())
                 assert got.wait(20.0), (tmp_path / "sim.log").read_text()
             finally:
                 session.close()

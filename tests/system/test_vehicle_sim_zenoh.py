@@ -15,7 +15,7 @@ import zenoh
 from pymavlink import mavutil
 
 from mocap.frame_wire import decode_frame
-from mocap.wire import decode_truth
+from mocap.wire import decode_truth_frame
 from stack.launch import free_tcp_port, free_udp_ports, started, zenoh_client
 
 pytestmark = pytest.mark.slow
@@ -63,7 +63,7 @@ connect = ["{endpoint}"]
         time.sleep(1.0)
         session = zenoh_client(endpoint)
         try:
-            session.declare_subscriber("sim/vehicle1/truth", on_truth)
+            session.declare_subscriber("sim/truth", on_truth)
             session.declare_subscriber("mocap/frame", on_pose)  # mocap's default form: whole frames
             with (
                 started(["-m", "vehicle_sim", "--config", str(sim_config)], tmp_path / "sim.log") as sim,
@@ -97,7 +97,10 @@ connect = ["{endpoint}"]
 
     rate = (len(window) - 1) / (window[-1][0] - window[0][0])
     assert rate >= 190.0, f"truth at {rate:.0f} Hz"
-    samples = [decode_truth("vehicle1", payload) for _, payload in window]  # vehicle_sim's bytes, mocap's decoder
+    frames = [decode_truth_frame(payload) for _, payload in window]  # vehicle_sim's bytes, mocap's decoder
+    assert all(f.names == ("vehicle1",) for f in frames)
+    samples = [s for f in frames if (s := f.sample("vehicle1")) is not None]
+    assert len(samples) == len(frames)
     seqs = [s.seq for s in samples]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert all(s.landed and not s.armed for s in samples)

@@ -2,8 +2,8 @@
 
 Composition root. Per vehicle and link a UDP socket bound to the PX4 SITL port; datagrams go
 into the core stamped with the loop's clock. One task steps the core in real time (physics at
-400 Hz, batched per wake-up), sends what it has to send, and publishes ground truth on
-``sim/<vehicle>/truth`` (docs/wire.md); with ``lockstep`` it is instead the run's clock
+400 Hz, batched per wake-up), sends what it has to send, and publishes every vehicle's ground
+truth in one message per tick on ``sim/truth`` (docs/wire.md); with ``lockstep`` it is instead the run's clock
 (mhg_common/lockstep.py) and steps only when every participant has finished the last step. A
 Zenoh queryable ``sim/<vehicle>/link`` reports the link counters and, given a JSON body, changes a live link's profile.
 SIGTERM/SIGINT stop it cleanly; a bad datagram never raises out of the core.
@@ -23,6 +23,7 @@ import time
 from dataclasses import fields
 from typing import Any, cast
 
+import numpy as np
 import zenoh
 
 from mhg_common.lockstep import Clock, SimClockLoop
@@ -31,11 +32,13 @@ from mhg_common.zenoh_access import zenoh_entries
 from vehicle_sim.config import SimProcessConfig, ZenohSettings
 from vehicle_sim.io.metrics import SimMetrics, serve
 from vehicle_sim.link import LinkProfile
-from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation, Truth
+from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation
 
 log = logging.getLogger("vehicle_sim")
-TRUTH_FORMAT = struct.Struct("<BBHIq3d3d4d3dd4d")
-TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-v1"
+TRUTH_KEY = "sim/truth"
+TRUTH_HEADER = struct.Struct("<BBHIq")
+TRUTH_RECORD = np.dtype([("name", "S20"), ("flags", "u1"), ("reserved", "u1", (3,)), ("state", "<f8", (18,))])
+TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-frame-v1"
 MAX_WAKE_S = 0.002
 
 
@@ -44,13 +47,22 @@ def signing_clock_10us() -> int:
     return timestamp_10us(time.time())
 
 
-def encode_truth(seq: int, truth: Truth) -> bytes:
-    """The sim/<vehicle>/truth payload of docs/wire.md."""
-    flags = (1 if truth.armed else 0) | (2 if truth.landed else 0)
-    return TRUTH_FORMAT.pack(
-        1, flags, 0, seq % 2**32, round(truth.sim_time_s * 1e9), *truth.position_ned_m, *truth.velocity_ned_m_s,
-        *truth.q_wxyz, *truth.rates_frd_rad_s, truth.thrust_n, *truth.rotor_speed_rad_s,
-    )  # fmt: skip
+class TruthEncoder:
+    """sim/truth (docs/wire.md): every vehicle's truth in one message per tick, its records
+    allocated once (the names never change)."""
+
+    def __init__(self, names: list[str]) -> None:
+        self._records = np.zeros(len(names), dtype=TRUTH_RECORD)
+        self._records["name"] = [n.encode() for n in names]  # vehicle<N>: at most 13 bytes
+        self._count = len(names)
+
+    def encode(self, seq: int, sim: Simulation) -> bytes:
+        """The frame for the simulation's state now."""
+        flags, state = sim.fleet_truth()
+        self._records["flags"] = flags
+        self._records["state"] = state
+        header = TRUTH_HEADER.pack(1, 0, self._count, seq % 2**32, round(sim.time_s * 1e9))
+        return header + self._records.tobytes()
 
 
 class _Port(asyncio.DatagramProtocol):
@@ -234,7 +246,7 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
     queryables = []
     if session is not None:
         encoding = zenoh.Encoding(TRUTH_ENCODING)
-        publishers = [session.declare_publisher(f"sim/{v.name}/truth", encoding=encoding) for v in config.vehicles]
+        publishers = [session.declare_publisher(TRUTH_KEY, encoding=encoding)]
 
         def on_query(query: zenoh.Query, vehicle: int) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -264,6 +276,7 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
     truth_period = 1.0 / config.zenoh.truth_hz
     next_truth = loop.time()
     seq = 0
+    truth = TruthEncoder([v.name for v in config.vehicles])
     lag = _Lag(config.behind_margin_s)
     next_report = loop.time()
     wake = loop.time()
@@ -291,8 +304,8 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
                 if transport is not None:
                     transport.sendto(data, addr)
             if publishers and now >= next_truth:
-                for i, publisher in enumerate(publishers):
-                    publisher.put(encode_truth(seq, sim.truth(i)))
+                for publisher in publishers:
+                    publisher.put(truth.encode(seq, sim))
                 seq += 1
                 next_truth = max(next_truth + truth_period, now - truth_period)
             if clock is not None:

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mav
 from tests.support.mav_peer import Harness, MavPeer
 from vehicle_sim.model import preset
 from vehicle_sim.modes import Mode
+from vehicle_sim.px4 import DemandKind
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 
 ARM, SET_MODE = mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE
@@ -203,8 +204,8 @@ def test_setpoint_mask_rules() -> None:
     assert endpoint.last_setpoint.thrust_norm == pytest.approx(0.5)
     h.peer.send(h.peer.codec.set_attitude_target_encode(0, 1, 1, 7, [1.0, 0, 0, 0], 0, 0, 0, 0.4), h.t)  # attitude
     h.run(0.1)
-    assert endpoint.last_setpoint.kind == "attitude"
-    assert endpoint.demand(h.t).kind == "off"  # disarmed: nothing is flown, whatever the stream
+    assert endpoint.last_setpoint.kind is DemandKind.ATTITUDE
+    assert endpoint.demand(h.t).kind is DemandKind.OFF  # disarmed: nothing is flown, whatever the stream
 
 
 def test_setpoints_are_flown_only_in_offboard() -> None:
