@@ -280,9 +280,8 @@ class MavlinkSession:
         if len(ours) < len(frames):
             self.counters["other_systems"] += len(frames) - len(ours)
         wanted = [f for f in ours if f.msgid in HANDLED_MESSAGES]
-        taken = len(wanted) < len(ours) and self._take_undecoded(
-            data, [f for f in ours if f.msgid not in HANDLED_MESSAGES], now
-        )
+        unused = [f for f in ours if f.msgid not in HANDLED_MESSAGES]
+        taken = bool(unused) and self._take_undecoded(data, unused, now)
         if not wanted:
             return taken
         try:

@@ -272,6 +272,24 @@ def test_with_signing_an_unsigned_heartbeat_changes_neither_mode_nor_armed() -> 
     assert loop.session.counters["signing_rejected:unsigned"] == 1
 
 
+def test_with_signing_an_undecoded_frame_proves_liveness_only_when_signed() -> None:
+    """Frames the session never decodes (ATTITUDE here) still pass the signature check first."""
+    loop = SignedLoop()
+    loop.run(1.2)
+    assert loop.session.counters["not_decoded"] > 0  # the vehicle's signed streams before the trim
+    assert not [k for k in loop.session.counters if k.startswith("signing_rejected")]
+    heard = loop.session.last_heard_s
+    attitude = mav.MAVLink_attitude_message(1000, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    forged = _vehicle_frame(attitude, bytes(32 * [9]), loop.gateway_wall + 100)
+    unsigned = bytes(attitude.pack(mav.MAVLink(None, srcSystem=1, srcComponent=1)))
+    later = loop.t + 0.5
+    assert loop.session.receive_datagram(forged, later) is False
+    assert loop.session.receive_datagram(unsigned, later) is False
+    assert loop.session.last_heard_s == heard
+    assert loop.session.counters["signing_rejected:bad_signature"] == 1
+    assert loop.session.counters["signing_rejected:unsigned"] == 1
+
+
 def test_with_signing_an_unsigned_radio_status_is_still_taken() -> None:
     loop = SignedLoop()
     codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
