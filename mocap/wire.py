@@ -320,25 +320,6 @@ class TruthFrame:
         )  # fmt: skip
 
 
-def encode_truth_frame(
-    seq: int, sim_time_ns: int, names: list[str], flags: NDArray[np.uint8], state: FloatArray
-) -> bytes:
-    """The sim/truth payload of docs/wire.md (vehicle_sim's encoder, and the tests' stand-in's)."""
-    records = np.zeros(len(names), dtype=TRUTH_RECORD)
-    records["name"] = [name_bytes(n) for n in names]
-    records["flags"] = flags
-    records["state"] = state
-    return TRUTH_HEADER.pack(TRUTH_VERSION, 0, len(names), seq % 2**32, sim_time_ns) + records.tobytes()
-
-
-def name_bytes(name: str) -> bytes:
-    """A vehicle name as its truth record holds it (UTF-8, at most 20 bytes)."""
-    data = name.encode()
-    if len(data) > TRUTH_RECORD["name"].itemsize:
-        raise ValueError(f"vehicle name {name!r} is longer than {TRUTH_RECORD['name'].itemsize} bytes")
-    return data
-
-
 def decode_truth_frame(data: bytes) -> TruthFrame:
     """Parse the sim/truth payload; raises PoseDecodeError naming what is wrong."""
     if len(data) < TRUTH_HEADER.size:

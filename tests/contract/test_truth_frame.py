@@ -8,7 +8,7 @@ import pytest
 
 from mocap.errors import PoseDecodeError
 from mocap.sim_source import SimSourceParams, SimulatedMocap
-from mocap.wire import TRUTH_HEADER, decode_truth_frame, encode_truth_frame
+from mocap.wire import TRUTH_HEADER, decode_truth_frame
 from tests.support.truth import circle_truth, encode_truth
 from vehicle_sim.io.runner import TruthEncoder
 from vehicle_sim.model import preset
@@ -45,11 +45,6 @@ def test_vehicle_sims_frame_is_what_mocap_reads() -> None:
         assert got is not None and got.landed == truth.landed and got.armed == truth.armed
         np.testing.assert_array_equal(got.position_ned_m, truth.position_ned_m)
         np.testing.assert_array_equal(got.motor_speeds_rad_s, truth.rotor_speed_rad_s)
-    # mocap's own encoder (the tests' stand-ins use it) gives the same bytes
-    flags, state = sim.fleet_truth()
-    assert encode_truth_frame(41, round(sim.time_s * 1e9), [s.name for s in specs], flags, state) == TruthEncoder(
-        [s.name for s in specs]
-    ).encode(41, sim)
 
 
 @pytest.mark.parametrize(
