@@ -261,7 +261,7 @@ def _vehicle_restart(run: FaultRun) -> None:
 def _flood(run: FaultRun) -> None:
     run.mark_fault(10.0)
     with run.flood(1000.0) as sent:
-        time.sleep(10.0)
+        run.sleep(10.0)
     run.commands.append({"command": "(flood)", "sent": dict(sent)})
 
 
@@ -356,7 +356,7 @@ CASES: tuple[Case, ...] = (
          wall_only="kills vehicle_sim, the clock"),
     Case("flood", "1000 datagrams/s at both MAVLink ports for 10 s (random, truncated, bad CRC, other systems' "
          "heartbeats and telemetry)", "no state change, figure-8 <= 2 cm", _no_state_change(0.02), _flood,
-         quick=True, wall_only="a flood is a wall-clock rate"),
+         quick=True),
     Case("hostile_inputs", "malformed and hostile poses and commands for 1 s",
          "no state change, every command answered", _hostile_judge, _hostile_inputs),
 )  # fmt: skip

@@ -59,7 +59,13 @@ VEHICLE = "vehicle1"
 FENCE_MIN_NED_M = np.array([-5.0, -5.0, -3.0])
 FENCE_MAX_NED_M = np.array([5.0, 5.0, 0.05])  # the gateway's default fence; the floor with 5 cm of contact
 LOCKSTEP_PARTICIPANTS = ("netfault", "mocap", "gateway")
-LOCKSTEP_STEP_S = 0.005
+LOCKSTEP_STEP_S = 0.01
+"""The fault runs' lockstep step. 10 ms, not vehicle_sim's 5 ms default: half the rounds per sim
+second, so a case runs faster than real time on two cores (47-50 s for the baseline against 74-92
+s at 5 ms, same host and hour), while mocap still captures at 200 Hz (two frames a step, the older
+superseded in the gateway's latest-wins slot). The price is latency: each UDP or Zenoh hop costs
+one step, so the pose-to-vehicle chain is 30 ms instead of 15 (loss_40_50ms's figure-8 RMS 21.6
+instead of 18.1 mm, latency_100ms's 14.7 instead of 9.0; every target still holds)."""
 WALL_BOUND = 20.0
 """How many wall seconds a run-clock second may take before a wait gives up (a stopped clock)."""
 MISSION_REASONS = ("land", "on the ground")
@@ -391,9 +397,12 @@ class FaultRun:
 
     @contextlib.contextmanager
     def flood(self, rate_hz: float, seed: int = 7) -> Iterator[dict[str, int]]:
-        """While inside: ``rate_hz`` hostile datagrams a second at each MAVLink port (the gateway's
-        and the vehicle's), from a stranger's socket: random bytes, truncated frames, bad CRCs and
-        valid frames from other systems. Yields the count sent per kind."""
+        """While inside: ``rate_hz`` hostile datagrams a second of the run's clock at each MAVLink
+        port (the gateway's and the vehicle's), from a stranger's socket: random bytes, truncated
+        frames, bad CRCs and valid frames from other systems. Yields the count sent per kind.
+
+        Paced on ``now()``: in lockstep, a rate per sim second, so a starved host slows the run
+        instead of thinning the flood or letting it starve the stack (which would fake a fault)."""
         stop = threading.Event()
         sent: dict[str, int] = {"random": 0, "truncated": 0, "bad_crc": 0, "other_system": 0}
         frames = _stranger_frames()
@@ -401,7 +410,7 @@ class FaultRun:
 
         def run() -> None:
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                period, t = 0.01, time.monotonic()
+                period, t = 0.01, self.now()
                 per_tick = max(1, round(rate_hz * period))
                 while not stop.is_set():
                     for _ in range(per_tick):
@@ -411,7 +420,8 @@ class FaultRun:
                             s.sendto(data, ("127.0.0.1", port))
                         sent[kind] += 1
                     t += period
-                    stop.wait(max(0.0, t - time.monotonic()))
+                    while not stop.is_set() and self.now() < t:
+                        stop.wait(0.002)
 
         thread = threading.Thread(target=run, name="flood", daemon=True)
         thread.start()
