@@ -39,11 +39,11 @@ asserting its target.
   ground at the origin, with the old flight's reference: they say where it was, not that it flew.
 * **Clock mode.** With `--lockstep` (what `make bench` runs) every case that can runs in
   lockstep sim-clock mode: vehicle_sim is the clock of proxy, mocap and gateway and steps only
-  when each has finished the last 5 ms step (docs/wire.md, `sim/clock`), so a busy host slows the
-  run instead of faking faults; its times are sim seconds. The cases that kill or pause the
-  clock's source (vehicle_sim), its carrier (the router) or a participant, and the flood (a
-  wall-clock rate), run on the wall clock (host monotonic seconds); the mode column says which,
-  and why. `tests/faults/test_lockstep_under_load.py` runs a lossy link and a blackout in
+  when each has finished the last 10 ms step (docs/wire.md, `sim/clock`; each hop costs a step), so
+  a busy host slows the run instead of faking faults; its times are sim seconds. The flood is paced
+  on that clock. The cases that kill or pause the clock's source (vehicle_sim), its carrier (the
+  router) or a participant run on the wall clock (host monotonic seconds); the mode column says
+  which, and why. `tests/faults/test_lockstep_under_load.py` runs a lossy link and a blackout in
   lockstep with a CPU hog on every core and asserts the same targets.
 """
 
