@@ -217,6 +217,9 @@ def _known(file: str, table: object, prefix: str, keys: set[str]) -> Mapping[str
     return table
 
 
+SITL_MAX_PORT_OFFSET = 9
+"""PX4 SITL's offboard link sends instance i to 14540 + min(i, 9) (px4-rc.mavlink): instances 9
+and up share 14549. The gateway's default ports follow, from ``[mavlink] local_port``."""
 FLEET_ENTRY_KEYS = {
     "name",
     "preset",
@@ -292,13 +295,24 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             )
             for i, e in enumerate(fleet)
         )
-    for what in ("name", "body", "local_port"):
+    for what in ("name", "body"):
         seen: dict[object, int] = {}
         for i, vehicle in enumerate(vehicles):
             value = getattr(vehicle, what)
             if value in seen:
                 raise ConfigError(file, f"vehicles[{i}].{what}", f"{value!r} is already vehicles[{seen[value]}]'s")
             seen[value] = i
+    on_port: dict[tuple[int, int], int] = {}
+    for i, vehicle in enumerate(vehicles):
+        pair = (vehicle.local_port, vehicle.settings.target_sysid)
+        if pair in on_port:
+            raise ConfigError(
+                file,
+                f"vehicles[{i}].sysid",
+                f"system {pair[1]} on UDP {pair[0]} is already vehicles[{on_port[pair]}]'s: vehicles sharing "
+                "a port are told apart by system id",
+            )
+        on_port[pair] = i
     frame_key = _typed(file, m, "mocap", "frame_key", str, FRAME_KEY)
     for i, vehicle in enumerate(vehicles):
         if frame_key and not 1 <= len(vehicle.body.encode()) <= FRAME_NAME_BYTES:
@@ -446,7 +460,8 @@ def _vehicle(
     # A fleet entry names its body after itself; the single form keeps [mocap] body (default vehicle1).
     body = _typed(file, v, prefix, "body", str, name) if prefix != "vehicle" else pick("body", m, "mocap", str, name)
     base_port = _typed(file, ml, "mavlink", "local_port", int, 14540)
-    local_port = _typed(file, v, prefix, "local_port", int, base_port + index)  # PX4 SITL: 14540 + instance
+    # Vehicles on one port share its socket, told apart by system id (gateway/io/daemon.py).
+    local_port = _typed(file, v, prefix, "local_port", int, base_port + min(index, SITL_MAX_PORT_OFFSET))
     if not 1 <= local_port <= 65535:
         raise ConfigError(file, f"{prefix}.local_port", f"must be a UDP port 1..65535, got {local_port}")
     try:

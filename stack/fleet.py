@@ -13,6 +13,7 @@ is matched to its pose.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import random
@@ -29,6 +30,7 @@ from typing import Any
 
 import zenoh
 
+from gateway.config import SITL_MAX_PORT_OFFSET
 from gateway.io.flight_log import read_flight_log
 from gateway.latency import LatencyHistogram
 from mocap.wire import TRUTH_KEY
@@ -63,18 +65,31 @@ def _message_id(frame: bytes) -> int | None:
     return None
 
 
+def _system_id(frame: bytes) -> int | None:
+    """The sender's system id of a MAVLink 2 or 1 frame, or None."""
+    if len(frame) >= 10 and frame[0] == 0xFD:
+        return frame[5]
+    if len(frame) >= 6 and frame[0] == 0xFE:
+        return frame[3]
+    return None
+
+
 @dataclass(eq=False)
 class Relay:
-    """Forwards one vehicle's UDP both ways; stamps each setpoint from the gateway on arrival."""
+    """Forwards one vehicle's UDP both ways; stamps each setpoint from the gateway on arrival.
 
+    Its own socket towards the gateway, so the gateway sees each vehicle at its own address even
+    where vehicles share a port (PX4 SITL's instances 9 and up): setpoints come back on the socket
+    of the vehicle they are for."""
+
+    sysid: int
     vehicle_side: socket.socket
     gateway_side: socket.socket
     gateway_addr: tuple[str, int]
     arrivals: list[tuple[int, float]] = field(default_factory=list)  # (time_boot_ms, monotonic s)
     vehicle_addr: tuple[str, int] | None = None
 
-    def on_vehicle(self) -> None:
-        data, addr = self.vehicle_side.recvfrom(65536)
+    def from_vehicle(self, data: bytes, addr: tuple[str, int]) -> None:
         self.vehicle_addr = addr
         self.gateway_side.sendto(data, self.gateway_addr)
 
@@ -88,18 +103,33 @@ class Relay:
 
 
 @contextlib.contextmanager
-def relays(vehicle_ports: list[int], gateway_ports: list[int]) -> Iterator[list[Relay]]:
-    """Relays listening on ``vehicle_ports`` (where each vehicle sends) to the gateway's ports."""
+def relays(links: list[tuple[int, int, int]]) -> Iterator[list[Relay]]:
+    """Relays, one per (system id, port the vehicle sends to, gateway port), in that order; one
+    socket per distinct vehicle-side port, each datagram handed to the relay of its sender's system
+    id (one the relays do not know is dropped: the gateway would drop it too)."""
     selector = selectors.DefaultSelector()
     made: list[Relay] = []
+    listening: dict[int, tuple[socket.socket, dict[int, Relay]]] = {}
     stop = threading.Event()
-    for vehicle_port, gateway_port in zip(vehicle_ports, gateway_ports, strict=True):
-        vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        vehicle_side.bind(("127.0.0.1", vehicle_port))
+
+    def on_vehicle(vehicle_side: socket.socket, by_sysid: dict[int, Relay]) -> None:
+        data, addr = vehicle_side.recvfrom(65536)
+        relay = by_sysid.get(_system_id(data) or -1)
+        if relay is not None:
+            relay.from_vehicle(data, addr)
+
+    for sysid, vehicle_port, gateway_port in links:
+        if vehicle_port not in listening:
+            vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            vehicle_side.bind(("127.0.0.1", vehicle_port))
+            listening[vehicle_port] = (vehicle_side, {})
+            handler = functools.partial(on_vehicle, *listening[vehicle_port])
+            selector.register(vehicle_side, selectors.EVENT_READ, handler)
+        vehicle_side, by_sysid = listening[vehicle_port]
         gateway_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         gateway_side.bind(("127.0.0.1", 0))
-        relay = Relay(vehicle_side, gateway_side, ("127.0.0.1", gateway_port))
-        selector.register(vehicle_side, selectors.EVENT_READ, relay.on_vehicle)
+        relay = Relay(sysid, vehicle_side, gateway_side, ("127.0.0.1", gateway_port))
+        by_sysid[sysid] = relay
         selector.register(gateway_side, selectors.EVENT_READ, relay.on_gateway)
         made.append(relay)
 
@@ -121,8 +151,9 @@ def relays(vehicle_ports: list[int], gateway_ports: list[int]) -> Iterator[list[
         thread.join(timeout=2.0)
         selector.close()
         for relay in made:
-            relay.vehicle_side.close()
             relay.gateway_side.close()
+        for vehicle_side, _ in listening.values():
+            vehicle_side.close()
 
 
 @dataclass(eq=False)
@@ -258,7 +289,9 @@ def fleet_stack(
     vehicle_base = free_udp_range(count)
     gateway_base = free_udp_range(count, low=vehicle_base + count + 1)
     relay_base = free_udp_range(count, low=gateway_base + count + 1) if relay else gateway_base
-    gateway_ports = [gateway_base + i for i in range(count)]
+    # PX4 SITL's port rule on both sides (vehicle_sim sends instance i to base + min(i, 9)): the
+    # gateway's default ports, its vehicles 10 and up on one socket told apart by system id.
+    gateway_ports = [gateway_base + min(i, SITL_MAX_PORT_OFFSET) for i in range(count)]
     (run_dir / "sim.toml").write_text(_sim_config(count, vehicle_base, relay_base, endpoint, spacing_m))
     (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz))
     (run_dir / "gateway.toml").write_text(_gateway_config(names, gateway_ports, endpoint, spacing_m))
@@ -267,7 +300,8 @@ def fleet_stack(
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
         truth = {n: TruthRecorder(n) for n in names}
         session.declare_subscriber(TRUTH_KEY, truth_subscriber(truth.values()))
-        made = stack.enter_context(relays([relay_base + i for i in range(count)], gateway_ports)) if relay else []
+        links = [(i + 1, relay_base + p - gateway_base, p) for i, p in enumerate(gateway_ports)]
+        made = stack.enter_context(relays(links)) if relay else []
         gateway = stack.enter_context(
             started(
                 ["-m", "gateway", "--config", str(run_dir / "gateway.toml"), "--log-dir", str(run_dir / "gateway-log")],

@@ -1,8 +1,9 @@
 """The gateway daemon for one or many vehicles: Zenoh poses in, MAVLink over UDP, status and
 commands on Zenoh, a streamed flight log and a Prometheus endpoint.
 
-Composition root. One Zenoh session serves every vehicle; each vehicle has its own core, its own
-UDP socket on its own port (PX4 SITL's 14540 + instance) and its own keys below. Zenoh's
+Composition root. One Zenoh session serves every vehicle; each vehicle has its own core and its
+own keys below, and its UDP port (by default PX4 SITL's 14540 + min(instance, 9)); vehicles on one
+port share its socket, demultiplexed by system id (``SharedPort``). Zenoh's
 callback threads hand samples to the loop through latest-wins slots (gateway/io/pose_slot.py): one
 per body key (``mocap/<body>/pose``) and one for whole frames (``[mocap] frame_key``, default
 ``mocap/frame``), which are decoded once and fanned out by body (gateway/frame_fanout.py); the cores are stepped
@@ -64,6 +65,7 @@ from gateway.latency import LatencyHistogram
 from gateway.pose_wire import WirePose
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
+from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import timestamp_10us
 
 log = logging.getLogger("gateway")
@@ -104,6 +106,38 @@ class VehiclePort(asyncio.DatagramProtocol):
             self.vehicle_addr = sender
         if self.on_input is not None:
             self.on_input()
+
+
+class SharedPort(asyncio.DatagramProtocol):
+    """One UDP socket for every vehicle configured on its port, demultiplexed by system id.
+
+    PX4 SITL sends instances 9 and up to one port, and a radio or a MAVLink router serves a whole
+    fleet through one: each frame goes to the vehicle whose system id it carries (its frames of one
+    datagram together), so each core sees only its vehicle and learns that vehicle's address.
+    Frames of systems not flown here, and datagrams that are not whole frames, go to the port's
+    first vehicle, whose link counters count them (``other_systems``, ``bad_datagrams``). One
+    vehicle on the port: each datagram is handed over whole, unsplit."""
+
+    def __init__(self, ports: list[tuple[int, VehiclePort]]) -> None:
+        self._first = ports[0][1]
+        self._by_sysid = dict(ports)
+        self._all = [port for _, port in ports]
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        for port in self._all:
+            port.connection_made(transport)
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        frames = split_frames(data) if len(self._all) > 1 else None
+        if frames is None:
+            self._first.datagram_received(data, addr)
+            return
+        routed: dict[VehiclePort, list[FrameHeader]] = {}
+        for frame in frames:
+            routed.setdefault(self._by_sysid.get(frame.sysid, self._first), []).append(frame)
+        for port, mine in routed.items():
+            whole = len(mine) == len(frames)
+            port.datagram_received(data if whole else b"".join(data[f.start : f.end] for f in mine), addr)
 
 
 @dataclass(eq=False)
@@ -253,22 +287,31 @@ async def _serve(
     wake: asyncio.Event,
     flown: list[_Flown],
 ) -> int:
-    """Bind every vehicle's socket, join Zenoh, fly; the sockets and logs closed whatever happens."""
+    """Bind one socket per configured port (shared by the vehicles on it), join Zenoh, fly; the
+    sockets and logs closed whatever happens."""
+    by_port: dict[int, list[tuple[VehicleConfig, VehiclePort]]] = {}
     for vehicle in config.vehicles:
         core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
+        by_port.setdefault(vehicle.local_port, []).append((vehicle, VehiclePort(core, loop)))
+    transports: dict[int, asyncio.DatagramTransport] = {}
+    for number, on_port in by_port.items():
         try:
-            transport, port = await loop.create_datagram_endpoint(
-                functools.partial(VehiclePort, core, loop),
-                local_addr=(config.bind_host, vehicle.local_port),
+            transports[number], _ = await loop.create_datagram_endpoint(
+                functools.partial(SharedPort, [(v.settings.target_sysid, port) for v, port in on_port]),
+                local_addr=(config.bind_host, number),
             )
         except OSError as err:
-            log.error("%s: cannot bind UDP %s:%d: %s", vehicle.name, config.bind_host, vehicle.local_port, err)
-            for v in flown:
-                v.transport.close()
+            names = ", ".join(v.name for v, _ in on_port)
+            log.error("%s: cannot bind UDP %s:%d: %s", names, config.bind_host, number, err)
+            for transport in transports.values():
+                transport.close()
             return 3
+    rotate = int(config.service.log_rotate_mb * 1024 * 1024)
+    for vehicle in config.vehicles:
+        port = next(p for v, p in by_port[vehicle.local_port] if v is vehicle)
         where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)
-        rotate = int(config.service.log_rotate_mb * 1024 * 1024)
-        flown.append(_Flown(vehicle, core, port, transport, FlightLog(where, rotate) if where else None))
+        flight_log = FlightLog(where, rotate) if where else None
+        flown.append(_Flown(vehicle, port.core, port, transports[vehicle.local_port], flight_log))
         port.on_input = functools.partial(flown[-1].step, loop)
     metrics = GatewayMetrics()
     if config.service.metrics_port:

@@ -47,9 +47,9 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ("vehicles = 3\n", "vehicles", "array of tables"),
         ('[[vehicles]]\nname = "a"\n[[vehicles]]\nname = "a"\n', "vehicles[1].name", "already vehicles[0]"),
         (
-            '[[vehicles]]\nname = "a"\nlocal_port = 14541\n[[vehicles]]\nname = "b"\n',
-            "vehicles[1].local_port",
-            "already",
+            '[[vehicles]]\nname = "a"\nlocal_port = 14541\nsysid = 2\n[[vehicles]]\nname = "b"\n',
+            "vehicles[1].sysid",
+            "system 2 on UDP 14541 is already vehicles[0]'s",
         ),
         ('[[vehicles]]\nname = "a"\ncontroller = "lqr"\n', "vehicles[0].controller", "must be one of"),
         ('[[vehicles]]\nname = "a"\nrate_hz = 10.0\n', "vehicles[0].rate_hz", "unknown key"),
@@ -127,6 +127,14 @@ def test_the_fleet_config_gives_each_vehicle_its_instance_port_sysid_and_keys() 
     assert [v.pose_key for v in config.vehicles] == [f"mocap/vehicle{i}/pose" for i in range(1, 5)]
     assert [v.settings.controller for v in config.vehicles] == ["mpc", "mpc", "mpc", "cascade"]
     assert all(v.settings.vehicle.name == "hummingbird" for v in config.vehicles)
+
+
+def test_a_large_fleet_defaults_to_px4_sitl_ports_and_shares_the_last_by_system_id(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text("".join(f'[[vehicles]]\nname = "v{i}"\n' for i in range(12)))
+    vehicles = load_gateway_config(path).vehicles
+    assert [v.local_port for v in vehicles] == [14540 + i for i in range(10)] + [14549, 14549]
+    assert [v.settings.target_sysid for v in vehicles] == list(range(1, 13))
 
 
 def test_a_cascade_vehicle_is_not_refused_for_an_mpc_tuning_it_does_not_fly(tmp_path: Path) -> None:

@@ -1,19 +1,21 @@
-"""The gateway daemon's UDP port learns the vehicle's address only from datagrams the core took."""
+"""The gateway daemon's UDP port learns the vehicle's address only from datagrams the core took;
+vehicles sharing a port are told apart by system id."""
 
 from __future__ import annotations
 
 import asyncio
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mav
 
 from gateway.config import load_gateway_config
 from gateway.core import GatewayCore
-from gateway.io.daemon import VehiclePort, _Flown
+from gateway.io.daemon import SharedPort, VehiclePort, _Flown
 from stack.launch import ROOT
 
 
-def _heartbeat() -> bytes:
-    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+def _heartbeat(sysid: int = 1) -> bytes:
+    codec = mav.MAVLink(None, srcSystem=sysid, srcComponent=1)
     message = codec.heartbeat_encode(
         mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3 << 16, 3
     )
@@ -69,5 +71,32 @@ def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() ->
         assert core.session.connected
         flown.stop_timer()
         assert flown.timer is None
+    finally:
+        loop.close()
+
+
+def test_vehicles_on_one_port_each_get_their_own_frames_and_their_own_address(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text('[[vehicles]]\nname = "a"\nlocal_port = 14549\n[[vehicles]]\nname = "b"\nlocal_port = 14549\n')
+    a_config, b_config = load_gateway_config(path).vehicles
+    loop = asyncio.new_event_loop()
+    try:
+        a = VehiclePort(GatewayCore(a_config.settings, loop.time()), loop)
+        b = VehiclePort(GatewayCore(b_config.settings, loop.time()), loop)
+        shared = SharedPort([(1, a), (2, b)])
+        shared.datagram_received(_heartbeat(2), ("127.0.0.1", 14590))
+        assert (a.vehicle_addr, b.vehicle_addr) == (None, ("127.0.0.1", 14590))
+        shared.datagram_received(_heartbeat(1), ("127.0.0.1", 14580))
+        assert (a.vehicle_addr, b.vehicle_addr) == (("127.0.0.1", 14580), ("127.0.0.1", 14590))
+        assert a.core.session.connected and b.core.session.connected
+        # One datagram with frames of both and of a system flown nowhere here: each its own; the
+        # stranger's frame and a datagram that is no frames are counted on the port's first vehicle.
+        shared.datagram_received(_heartbeat(1) + _heartbeat(2) + _heartbeat(9), ("127.0.0.1", 14580))
+        shared.datagram_received(b"not frames", ("127.0.0.1", 14580))
+        assert a.core.session.counters["other_systems"] == 1 and a.core.session.counters["bad_datagrams"] == 1
+        assert b.core.session.counters["other_systems"] == 0 and b.core.session.counters["bad_datagrams"] == 0
+        # b's frame came from 14580 this time: b is followed there, as behind a MAVLink router,
+        # which sends every vehicle's frames from one address and routes replies by target system.
+        assert a.vehicle_addr == b.vehicle_addr == ("127.0.0.1", 14580)
     finally:
         loop.close()
