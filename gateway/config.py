@@ -274,6 +274,9 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "unsigned_allowed",
             "provisioning_link_trusted",
             "trim_telemetry",
+            "system_id",
+            "component_id",
+            "mav_type",
         },
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
@@ -304,6 +307,12 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             seen[value] = i
     on_port: dict[tuple[int, int], int] = {}
     for i, vehicle in enumerate(vehicles):
+        if vehicle.settings.target_sysid == vehicle.settings.own_sysid:
+            raise ConfigError(
+                file,
+                f"vehicles[{i}].sysid" if fleet is not None else "vehicle.sysid",
+                f"{vehicle.settings.target_sysid} is the gateway's own mavlink.system_id",
+            )
         pair = (vehicle.local_port, vehicle.settings.target_sysid)
         if pair in on_port:
             raise ConfigError(
@@ -365,6 +374,7 @@ def describe(config: GatewayProcessConfig) -> dict[str, Any]:
                 "name": v.name,
                 "sysid": v.settings.target_sysid,
                 "udp": f"{config.bind_host}:{v.local_port}",
+                "gateway_mavlink_id": [v.settings.own_sysid, v.settings.own_compid, v.settings.own_type],
                 "pose_key": v.pose_key,
                 "preset": v.settings.vehicle.name,
                 "controller": v.settings.controller,
@@ -464,13 +474,17 @@ def _vehicle(
     local_port = _typed(file, v, prefix, "local_port", int, base_port + min(index, SITL_MAX_PORT_OFFSET))
     if not 1 <= local_port <= 65535:
         raise ConfigError(file, f"{prefix}.local_port", f"must be a UDP port 1..65535, got {local_port}")
+    own_sysid, own_compid, own_type = _identity(file, ml)
+    sysid = _typed(file, v, prefix, "sysid", int, index + 1)
+    if not 1 <= sysid <= 254:
+        raise ConfigError(file, f"{prefix}.sysid", f"must be a MAVLink system id 1..254, got {sysid}")
     try:
         vehicle = shipped_vehicle(preset_name)
         settings = GatewaySettings(
             vehicle=vehicle,
             tuning=tuning,
             controller=controller,
-            target_sysid=_typed(file, v, prefix, "sysid", int, index + 1),
+            target_sysid=sysid,
             ingest=IngestSettings(
                 shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
                 stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
@@ -485,6 +499,9 @@ def _vehicle(
             signing_key=signing_key,
             unsigned_allowed=unsigned_allowed,
             trim_telemetry=_typed(file, ml, "mavlink", "trim_telemetry", bool, True),
+            own_sysid=own_sysid,
+            own_compid=own_compid,
+            own_type=own_type,
         )
         if controller == "mpc":
             design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
@@ -495,6 +512,26 @@ def _vehicle(
     )
     trusted = _typed(file, ml, "mavlink", "provisioning_link_trusted", bool, False)
     return VehicleConfig(name, body, key, local_port, settings, trusted)
+
+
+MAV_TYPES = {"gcs": mav.MAV_TYPE_GCS, "onboard_controller": mav.MAV_TYPE_ONBOARD_CONTROLLER}
+"""What the gateway's HEARTBEAT may call it: GCS (PX4 counts those for its data-link loss check,
+NAV_DLL_ACT) or an onboard controller (a companion computer's type; then it does not count)."""
+
+
+def _identity(file: str, ml: Mapping[str, object]) -> tuple[int, int, int]:
+    """``[mavlink] system_id`` (1..254, default 200), ``component_id`` (1..255, default 191,
+    MAV_COMP_ID_ONBOARD_COMPUTER) and ``mav_type`` (a MAV_TYPES name, default "gcs")."""
+    sysid = _typed(file, ml, "mavlink", "system_id", int, 200)
+    if not 1 <= sysid <= 254:
+        raise ConfigError(file, "mavlink.system_id", f"must be 1..254 (255 is a ground station's), got {sysid}")
+    compid = _typed(file, ml, "mavlink", "component_id", int, 191)
+    if not 1 <= compid <= 255:
+        raise ConfigError(file, "mavlink.component_id", f"must be 1..255, got {compid}")
+    kind = _typed(file, ml, "mavlink", "mav_type", str, "gcs")
+    if kind not in MAV_TYPES:
+        raise ConfigError(file, "mavlink.mav_type", f"must be one of {', '.join(MAV_TYPES)}, got {kind!r}")
+    return sysid, compid, MAV_TYPES[kind]
 
 
 def _safety(file: str, sa: Mapping[str, object]) -> SafetySettings:

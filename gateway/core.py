@@ -93,6 +93,10 @@ class GatewaySettings:
     unsigned_allowed: frozenset[int] = DEFAULT_UNSIGNED_ALLOWED
     trim_telemetry: bool = True
     """Switch off the vehicle's streams the gateway does not read (gateway/mavlink_session.py)."""
+    own_sysid: int = 200
+    """The gateway's MAVLink identity: system and component id, HEARTBEAT type (MAV_TYPE_GCS = 6)."""
+    own_compid: int = 191
+    own_type: int = 6
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -152,6 +156,9 @@ class GatewayCore:
         self.session = MavlinkSession(
             settings.target_sysid,
             now,
+            own_sysid=settings.own_sysid,
+            own_compid=settings.own_compid,
+            own_type=settings.own_type,
             signing_key=settings.signing_key,
             wall_clock_10us=wall_clock_10us,
             unsigned_allowed=settings.unsigned_allowed,

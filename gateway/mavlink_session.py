@@ -4,8 +4,9 @@ Feed ``receive_datagram(data, now)``, send ``datagrams_to_send()``, wake at ``ge
 call ``handle_timer(now)``, and drain ``next_event()``. Nothing here reads a clock or a socket.
 
 Theory of operation.
-  * Identity: sysid/compid of an onboard computer (default 200/191), never PX4's 1/1 nor QGC's
-    255; HEARTBEAT type GCS at 1 Hz (PX4 counts those for its data-link check).
+  * Identity: sysid/compid of an onboard computer (default 200/191, ``[mavlink] system_id`` /
+    ``component_id``), never the vehicle's nor QGC's 255; HEARTBEAT at 1 Hz of type GCS by default
+    (PX4 counts those for its data-link check) or ONBOARD_CONTROLLER (``[mavlink] mav_type``).
   * The vehicle: the first HEARTBEAT from ``target_sysid`` compid 1 with autopilot PX4 connects
     (``VehicleConnected``); VEHICLE_TIMEOUT_S without any frame taken from it loses it
     (``VehicleLost``): any frame, as MAVSDK does, so a lossy link that drops the 1 Hz heartbeats
@@ -214,6 +215,7 @@ class MavlinkSession:
         now: float,
         own_sysid: int = 200,
         own_compid: int = 191,
+        own_type: int = mav.MAV_TYPE_GCS,
         signing_key: bytes | None = None,
         wall_clock_10us: Callable[[], int] | None = None,
         uplink_rate_hz: float = 0.0,
@@ -223,6 +225,7 @@ class MavlinkSession:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
         self.target_sysid = target_sysid
+        self._own_type = own_type
         self._codec = mav.MAVLink(_Sink(), srcSystem=own_sysid, srcComponent=own_compid)
         self._codec.robust_parsing = True
         # pymavlink verifies signatures only when its codec holds the key, and then unsafely (see
@@ -417,7 +420,7 @@ class MavlinkSession:
         """Heartbeat, command retries and vehicle-silence detection."""
         if now >= self._next_heartbeat_s:
             self._send(
-                self._codec.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE),
+                self._codec.heartbeat_encode(self._own_type, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE),
                 _HEARTBEAT,
             )
             self._next_heartbeat_s = max(self._next_heartbeat_s + HEARTBEAT_PERIOD_S, now)

@@ -55,7 +55,15 @@ def main(argv: list[str] | None = None) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind((config.bind_host, vehicle.local_port))
         start = time.monotonic()
-        core = SigningProvisioner(key, vehicle.settings.target_sysid, start, wall_clock_10us(), timeout_s=args.timeout)
+        core = SigningProvisioner(
+            key,
+            vehicle.settings.target_sysid,
+            start,
+            wall_clock_10us(),
+            timeout_s=args.timeout,
+            own_sysid=vehicle.settings.own_sysid,
+            own_compid=vehicle.settings.own_compid,
+        )
         sender: tuple[str, int] | None = None
         while core.outcome is None:
             wait = max(0.0, min(core.get_timer() - time.monotonic(), 0.2))

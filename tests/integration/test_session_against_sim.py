@@ -129,6 +129,22 @@ def test_a_vehicle_whose_heartbeats_are_lost_but_whose_telemetry_arrives_stays_c
     assert loop.t - loop.session.last_heartbeat_s > 5.0
 
 
+def test_the_gateway_speaks_as_the_identity_it_is_given() -> None:
+    loop = Loop()
+    loop.session = MavlinkSession(
+        1, 0.0, own_sysid=42, own_compid=196, own_type=mav.MAV_TYPE_ONBOARD_CONTROLLER, trim_telemetry=False
+    )
+    first = MavlinkSession(1, 0.0, own_sysid=42, own_compid=196, own_type=mav.MAV_TYPE_ONBOARD_CONTROLLER)
+    first.handle_timer(0.0)
+    sent = mav.MAVLink(None).parse_buffer(b"".join(first.datagrams_to_send(0.0))) or []
+    (beat,) = [m for m in sent if m.get_type() == "HEARTBEAT"]
+    assert beat.type == mav.MAV_TYPE_ONBOARD_CONTROLLER
+    assert (beat.get_srcSystem(), beat.get_srcComponent()) == (42, 196)
+    loop.run(1.5)
+    assert loop.session.connected
+    assert loop.sim.vehicles[0].endpoint.links[OFFBOARD_LINK].seen_senders == {(42, 196)}
+
+
 def test_garbage_and_other_systems_are_counted_not_raised() -> None:
     session = MavlinkSession(1, 0.0)
     session.receive_datagram(b"\xfd\x09\x00garbage", 0.0)

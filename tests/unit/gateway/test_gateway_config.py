@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[3]
 def test_demo_config_loads_with_defaults_that_fly() -> None:
     config = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml")
     (vehicle,) = config.vehicles
+    assert (vehicle.settings.own_sysid, vehicle.settings.own_compid, vehicle.settings.own_type) == (200, 191, 6)
     assert vehicle.pose_key == "mocap/vehicle1/pose" and config.frame_key == "mocap/frame"
     assert vehicle.local_port == 14540
     assert vehicle.settings.tuning.rate_hz == 16.0 and config.autostart
@@ -56,6 +57,11 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ('[mocap]\nbody = "x"\n[[vehicles]]\nname = "a"\n', "mocap.body", "per [[vehicles]] entry"),
         ('[[vehicles]]\nname = "a"\nbody = "twenty-one-bytes-long"\n', "vehicles[0].body", "20-byte body name"),
         ("[mocap]\nframe_key = 7\n", "mocap.frame_key", "must be str"),
+        ("[mavlink]\nsystem_id = 255\n", "mavlink.system_id", "must be 1..254"),
+        ("[mavlink]\ncomponent_id = 0\n", "mavlink.component_id", "must be 1..255"),
+        ('[mavlink]\nmav_type = "quadrotor"\n', "mavlink.mav_type", "must be one of gcs, onboard_controller"),
+        ("[mavlink]\nsystem_id = 1\n", "vehicle.sysid", "the gateway's own mavlink.system_id"),
+        ('[[vehicles]]\nname = "a"\nsysid = 0\n', "vehicles[0].sysid", "1..254"),
         ("laps = ", "-", "not valid TOML"),
     ],
 )
