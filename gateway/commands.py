@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gateway.phases import Phase
 from gateway.references import Mission
 from mhg_geometry.rotations import FloatArray
 
@@ -79,9 +80,9 @@ def checked_arguments(name: str, args: dict[str, Any]) -> dict[str, Any]:
         if not (is_number(speed) and 0.05 <= speed <= 3.0):
             raise ValueError(f"goto speed_m_s must lie in 0.05..3, got {speed!r}")
         return {"position_ned_m": [float(c) for c in p], "speed_m_s": float(speed)}
-    kind = args.get("name", "figure8")
+    kind = args.get("name", Phase.FIGURE8.value)
     laps, speed = args.get("laps", 1), args.get("speed", 1.0)
-    if kind not in ("figure8", "circle"):
+    if kind not in (Phase.FIGURE8, Phase.CIRCLE):
         raise ValueError(f"trajectory name must be figure8 or circle, got {kind!r}")
     if not (isinstance(laps, int) and not isinstance(laps, bool) and 1 <= laps <= 20):
         raise ValueError(f"trajectory laps must be 1..20, got {laps!r}")

@@ -43,6 +43,7 @@ from gateway.mavlink_session import (
     ModeConfirmed,
     VehicleRestarted,
 )
+from gateway.phases import LANDING_PHASES
 from gateway.pose_wire import PoseRejected, WirePose
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
@@ -321,7 +322,7 @@ class GatewayCore:
         last = self._last_pose.position_ned_m if self._last_pose is not None else None
         fence_high = s.safety.geofence_max_ned_m + np.array([0.0, 0.0, GROUND_TOLERANCE_M])
         inside = last is None or bool(np.all(last >= s.safety.geofence_min_ned_m) and np.all(last <= fence_high))
-        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
+        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else None
         return Observation(
             now=now,
             vehicle_connected=self.session.connected,
@@ -386,7 +387,7 @@ class GatewayCore:
         elif decision.state is State.TRACKING and previous is State.HOLD and self._mission is not None:
             self._reference = self._mission
         elif decision.state is State.LANDING and not (
-            self._mission and self._mission.segment_at(mission_now).name in ("land", "touchdown")
+            self._mission and self._mission.segment_at(mission_now).name in LANDING_PHASES
         ):
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)

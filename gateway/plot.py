@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from gateway.io.flight_log import read_flight_log
+from gateway.phases import Phase
 
 
 def _truth(path: Path) -> tuple[list[float], list[list[float]]] | None:
@@ -66,7 +67,7 @@ def render(run_dir: Path, out: Path) -> str:
         ax.set_xlabel("time (s)")
         ax.set_ylabel(name)
         ax.legend(loc="best")
-    eight = [i for i, p in enumerate(phases) if p == "figure8"] or list(range(len(phases)))
+    eight = [i for i, p in enumerate(phases) if p == Phase.FIGURE8] or list(range(len(phases)))
     ax = axes.flat[3]
     ax.plot(m[eight, 1], m[eight, 0], label=label)
     ax.plot(r[eight, 1], r[eight, 0], "--", label="reference")

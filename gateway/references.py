@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, ReferenceWindow
+from gateway.phases import Phase
 from mhg_geometry.rotations import FloatArray
 
 __all__ = [
@@ -154,7 +155,7 @@ class Circle:
 class Segment:
     """One named phase of a mission, valid on [start_s, end_s)."""
 
-    name: str
+    name: Phase
     start_s: float
     end_s: float
     reference: Reference
@@ -230,8 +231,8 @@ def goto_mission(
     end = t0_s + duration
     return Mission(
         (
-            Segment("goto", t0_s, end, move),
-            Segment("hold", end, end + 1e9, Hold(np.asarray(target_ned_m, float), yaw_rad)),
+            Segment(Phase.GOTO, t0_s, end, move),
+            Segment(Phase.HOLD, end, end + 1e9, Hold(np.asarray(target_ned_m, float), yaw_rad)),
         )
     )
 
@@ -244,10 +245,10 @@ def trajectory_mission(
     center = np.asarray(start_ned_m, dtype=float)
     lead = 4.0
     reference: FigureEight | Circle
-    if name == "figure8":
+    if name == Phase.FIGURE8:
         reference = FigureEight(t0_s=t0_s + lead, center_ned_m=center, speed=speed, yaw_rad=yaw_rad)
         period = reference.period_s
-    elif name == "circle":
+    elif name == Phase.CIRCLE:
         omega = 0.5 * speed
         reference = Circle(t0_s + lead, center, 0.5, omega)
         period = 2 * math.pi / omega
@@ -260,16 +261,19 @@ def trajectory_mission(
     return Mission(
         (
             Segment(
-                "lead_in", t0_s, t1, Quintic(t0_s, lead, ReferencePoint(center, yaw_rad=yaw_rad), reference.sample(t1))
+                Phase.LEAD_IN,
+                t0_s,
+                t1,
+                Quintic(t0_s, lead, ReferencePoint(center, yaw_rad=yaw_rad), reference.sample(t1)),
             ),
-            Segment(name, t1, t2, reference),
+            Segment(Phase(name), t1, t2, reference),
             Segment(
-                "lead_out",
+                Phase.LEAD_OUT,
                 t2,
                 t2 + lead,
                 Quintic(t2, lead, reference.sample(t2), ReferencePoint(center, yaw_rad=yaw_rad)),
             ),
-            Segment("hold", t2 + lead, t2 + lead + 1e9, Hold(center, yaw_rad)),
+            Segment(Phase.HOLD, t2 + lead, t2 + lead + 1e9, Hold(center, yaw_rad)),
         )
     )
 
@@ -289,25 +293,25 @@ def paper_mission(
     segments: list[Segment] = []
     t = t0_s
 
-    def add(name: str, duration: float, reference: Reference) -> None:
+    def add(name: Phase, duration: float, reference: Reference) -> None:
         nonlocal t
         segments.append(Segment(name, t, t + duration, reference))
         t += duration
 
-    add("takeoff", 4.0, Quintic.rest_to_rest(t, 4.0, ground, hover, yaw_rad))
-    add("hover", 3.0, Hold(hover, yaw_rad))
-    add("step", 3.0, Quintic.rest_to_rest(t, 3.0, hover, step, yaw_rad))
-    add("hold_step", 2.0, Hold(step, yaw_rad))
+    add(Phase.TAKEOFF, 4.0, Quintic.rest_to_rest(t, 4.0, ground, hover, yaw_rad))
+    add(Phase.HOVER, 3.0, Hold(hover, yaw_rad))
+    add(Phase.STEP, 3.0, Quintic.rest_to_rest(t, 3.0, hover, step, yaw_rad))
+    add(Phase.HOLD_STEP, 2.0, Hold(step, yaw_rad))
     lead_in_end = t + 4.0
     eight = FigureEight(t0_s=lead_in_end, center_ned_m=hover, yaw_rad=yaw_rad)
     entry = eight.sample(lead_in_end)
-    add("lead_in", 4.0, Quintic(t, 4.0, ReferencePoint(step, yaw_rad=yaw_rad), entry))
-    add("figure8", laps * figure.period_s, eight)
+    add(Phase.LEAD_IN, 4.0, Quintic(t, 4.0, ReferencePoint(step, yaw_rad=yaw_rad), entry))
+    add(Phase.FIGURE8, laps * figure.period_s, eight)
     exit_point = eight.sample(t)
-    add("lead_out", 4.0, Quintic(t, 4.0, exit_point, ReferencePoint(hover, yaw_rad=yaw_rad)))
-    add("hover_end", 3.0, Hold(hover, yaw_rad))
+    add(Phase.LEAD_OUT, 4.0, Quintic(t, 4.0, exit_point, ReferencePoint(hover, yaw_rad=yaw_rad)))
+    add(Phase.HOVER_END, 3.0, Hold(hover, yaw_rad))
     above_ground = ground + np.array([0.0, 0.0, -0.03])
-    add("land", 5.0, Quintic.rest_to_rest(t, 5.0, hover, above_ground, yaw_rad))
+    add(Phase.LAND, 5.0, Quintic.rest_to_rest(t, 5.0, hover, above_ground, yaw_rad))
     # Touchdown asks for 30 cm below the ground: thrust winds down, PX4 sees the landing and disarms.
-    add("touchdown", 3.0, Quintic.rest_to_rest(t, 3.0, above_ground, ground + np.array([0.0, 0.0, 0.3]), yaw_rad))
+    add(Phase.TOUCHDOWN, 3.0, Quintic.rest_to_rest(t, 3.0, above_ground, ground + np.array([0.0, 0.0, 0.3]), yaw_rad))
     return Mission(tuple(segments))

@@ -37,6 +37,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
+from gateway.phases import LANDING_PHASES, Phase
+
 
 class State(Enum):
     """Supervisor states."""
@@ -95,7 +97,8 @@ class Observation:
     mocap_age_s: float
     estimate_ok: bool
     inside_geofence: bool
-    mission_phase: str
+    mission_phase: Phase | None
+    """The mission's segment now (None: no mission)."""
     vehicle_restarted: bool = False
     """The session saw the vehicle's boot clock go back since the last tick."""
 
@@ -303,7 +306,7 @@ class Supervisor:
     def _flying(self, o: Observation, commands: list[str]) -> None:
         now = o.now
         if self.state is State.LANDING and (
-            not o.vehicle_armed or (o.vehicle_on_ground and o.mission_phase == "touchdown")
+            not o.vehicle_armed or (o.vehicle_on_ground and o.mission_phase is Phase.TOUCHDOWN)
         ):
             self._go(State.LANDED, now, "on the ground")
         elif not o.vehicle_connected:
@@ -320,7 +323,7 @@ class Supervisor:
             self._go(State.LANDING, now, "geofence" if not o.inside_geofence else "estimate diverged")
         elif "land" in commands:
             self._took("land", State.LANDING, now, "land")
-        elif o.mission_phase in ("land", "touchdown") and self.state is not State.HOLD:
+        elif o.mission_phase in LANDING_PHASES and self.state is not State.HOLD:
             self._go(State.LANDING, now, "land")
         elif "hold" in commands and self.state in (State.TRACKING, State.TAKEOFF):
             self._took("hold", State.HOLD, now, "hold")
@@ -329,5 +332,5 @@ class Supervisor:
         elif "track" in commands and self.state in (State.HOLD, State.TRACKING):
             self._took("track", State.TRACKING, now, "track")
             self.reason = "track"
-        elif self.state is State.TAKEOFF and o.mission_phase not in ("takeoff", ""):
+        elif self.state is State.TAKEOFF and o.mission_phase not in (Phase.TAKEOFF, None):
             self._go(State.TRACKING, now, "airborne")

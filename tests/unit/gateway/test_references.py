@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gateway.control.trajectory import ReferencePoint
+from gateway.phases import Phase
 from gateway.references import Circle, Hold, Mission, Quintic, Segment, paper_mission
 
 
@@ -68,4 +69,4 @@ def test_paper_mission_is_continuous_up_to_acceleration_and_previews_across_phas
 def test_missions_refuse_gaps() -> None:
     hold = Hold(np.zeros(3))
     with pytest.raises(ValueError, match="starts at"):
-        Mission((Segment("a", 0.0, 1.0, hold), Segment("b", 2.0, 3.0, hold)))
+        Mission((Segment(Phase.HOVER, 0.0, 1.0, hold), Segment(Phase.HOLD, 2.0, 3.0, hold)))

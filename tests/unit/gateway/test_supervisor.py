@@ -6,6 +6,7 @@ import dataclasses
 
 import pytest
 
+from gateway.phases import Phase
 from gateway.supervisor import Observation, Output, State, Supervisor, SupervisorSettings, Verdict
 
 GOOD = Observation(
@@ -19,7 +20,7 @@ GOOD = Observation(
     mocap_age_s=0.005,
     estimate_ok=True,
     inside_geofence=True,
-    mission_phase="",
+    mission_phase=None,
 )
 
 
@@ -27,7 +28,7 @@ def _obs(now: float, **changes: object) -> Observation:
     return dataclasses.replace(GOOD, now=now, **changes)  # type: ignore[arg-type]
 
 
-def _flying(phase: str = "takeoff") -> Supervisor:
+def _flying(phase: Phase = Phase.TAKEOFF) -> Supervisor:
     sup = Supervisor()
     sup.step(_obs(0.0))
     sup.command("start")
@@ -49,7 +50,11 @@ def _flying(phase: str = "takeoff") -> Supervisor:
 
 def _airborne(now: float, **changes: object) -> Observation:
     base = dict(
-        vehicle_offboard=True, vehicle_armed=True, vehicle_on_ground=False, mode_confirmed=True, mission_phase="figure8"
+        vehicle_offboard=True,
+        vehicle_armed=True,
+        vehicle_on_ground=False,
+        mode_confirmed=True,
+        mission_phase=Phase.FIGURE8,
     )
     base.update(changes)
     return _obs(now, **base)
@@ -76,7 +81,9 @@ def test_arming_streams_first_then_requests_offboard_then_arms() -> None:
     assert not sup.step(_obs(0.8)).request_offboard  # asked once
     arm = sup.step(_obs(1.0, mode_confirmed=True, vehicle_offboard=True))
     assert arm.request_arm
-    armed = sup.step(_obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase="takeoff"))
+    armed = sup.step(
+        _obs(1.2, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase=Phase.TAKEOFF)
+    )
     assert armed.state is State.TAKEOFF and armed.output is Output.CONTROL
 
 
@@ -108,9 +115,9 @@ def test_takeoff_tracking_hold_resume_land_landed_and_the_paused_mission_clock()
     sup.command("resume")
     assert sup.step(_airborne(5.0)).state is State.TRACKING
     assert sup.mission_time(6.0) == pytest.approx(4.0)
-    assert sup.step(_airborne(7.0, mission_phase="land")).state is State.LANDING
-    assert sup.step(_airborne(8.0, mission_phase="touchdown")).state is State.LANDING
-    landed = sup.step(_airborne(9.0, mission_phase="touchdown", vehicle_on_ground=True))
+    assert sup.step(_airborne(7.0, mission_phase=Phase.LAND)).state is State.LANDING
+    assert sup.step(_airborne(8.0, mission_phase=Phase.TOUCHDOWN)).state is State.LANDING
+    landed = sup.step(_airborne(9.0, mission_phase=Phase.TOUCHDOWN, vehicle_on_ground=True))
     assert landed.state is State.LANDED and landed.output is Output.NOTHING
 
 
@@ -229,7 +236,7 @@ def test_arm_then_takeoff_on_a_second_command() -> None:
     assert armed.state is State.ARMED and armed.output is Output.IDLE
     sup.command("start")
     flying = sup.step(
-        _obs(2.0, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase="takeoff")
+        _obs(2.0, mode_confirmed=True, vehicle_offboard=True, vehicle_armed=True, mission_phase=Phase.TAKEOFF)
     )
     assert flying.state is State.TAKEOFF
     idle = Supervisor()
@@ -264,7 +271,7 @@ def test_every_command_gets_a_true_verdict() -> None:
     sup.command("start")
     (verdict,) = sup.step(_obs(0.2)).verdicts
     assert verdict.accepted and sup.state is State.ARMING
-    flying = _flying("figure8")
+    flying = _flying(Phase.FIGURE8)
     flying.step(_airborne(2.0))
     flying.command("hold")
     (verdict,) = flying.step(_airborne(2.1)).verdicts
@@ -275,7 +282,7 @@ def test_every_command_gets_a_true_verdict() -> None:
 
 
 def test_after_landing_start_flies_again_and_engaging_may_land() -> None:
-    sup = _flying("figure8")
+    sup = _flying(Phase.FIGURE8)
     sup.command("land")
     sup.step(_airborne(2.0))
     sup.step(_airborne(3.0, vehicle_armed=False))
