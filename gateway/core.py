@@ -46,7 +46,7 @@ from gateway.mavlink_session import (
 from gateway.phases import LANDING_PHASES
 from gateway.pose_wire import PoseRejected, WirePose
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
-from gateway.supervisor import IN_AIR, Decision, Observation, Output, State, Supervisor, SupervisorSettings
+from gateway.supervisor import IN_AIR, Command, Decision, Observation, Output, State, Supervisor, SupervisorSettings
 from mhg_geometry.rotations import (
     FloatArray,
     euler_from_quaternion,
@@ -227,14 +227,14 @@ class GatewayCore:
         args = dict(args or {})
         asked = name  # the reply names what the operator sent (takeoff, goto), not the supervisor's word
         if name == "takeoff":
-            name = "start"
+            name = Command.START
         if name in ("goto", "trajectory"):
             self._pending = self._planned(name, checked_arguments(name, args), now)
-            name = "track"
+            name = Command.TRACK
         self.supervisor.command(name)
         self._ticket += 1
         self._tickets.append((self._ticket, asked))
-        if name == "estop":
+        if name == Command.ESTOP:
             self._tick(now)
         return self._ticket
 
@@ -244,7 +244,7 @@ class GatewayCore:
         state = self.supervisor.state
         if state in IN_AIR:
             if state not in (State.LANDING, State.DESCENDING):
-                self.command("land", None, now)
+                self.command(Command.LAND, None, now)
             return True
         self.supervisor.stand_down(now, "shutdown: stood down on the ground")
         if self.session.armed:
@@ -347,10 +347,10 @@ class GatewayCore:
             self._answer(decision)
             self._arm_refused = self._vehicle_restarted = False
             self._on_transition(decision, now)
-            if any(v.command == "track" and v.accepted for v in decision.verdicts) and self._pending is not None:
+            if any(v.command is Command.TRACK and v.accepted for v in decision.verdicts) and self._pending is not None:
                 self._mission = self._reference = self._pending
                 self.counters["command:track"] += 1
-            if any(v.command == "track" for v in decision.verdicts):
+            if any(v.command is Command.TRACK for v in decision.verdicts):
                 self._pending = None
             self._act(decision, now)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:

@@ -35,7 +35,7 @@ own failsafe takes over), fight a vehicle that left OFFBOARD, take control witho
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from enum import Enum
+from enum import Enum, StrEnum
 
 from gateway.phases import LANDING_PHASES, Phase
 
@@ -69,8 +69,21 @@ class Output(Enum):
 FLYING = (State.TAKEOFF, State.TRACKING, State.HOLD, State.LANDING)
 IN_AIR = (*FLYING, State.ENGAGING, State.DESCENDING)
 """A vehicle in one of these states may be in the air: a shutdown lands it before exiting."""
-COMMANDS = ("arm", "start", "hold", "resume", "track", "land", "estop")
-"""'track' follows a new reference (the core builds it for goto and trajectory commands)."""
+
+
+class Command(StrEnum):
+    """What the supervisor is told (the core turns the operator's takeoff into START and goto and
+    trajectory into TRACK: follow the new reference it built)."""
+
+    ARM = "arm"
+    START = "start"
+    HOLD = "hold"
+    RESUME = "resume"
+    TRACK = "track"
+    LAND = "land"
+    ESTOP = "estop"
+
+
 STREAMING = {
     State.ARMING: Output.IDLE,
     State.ENGAGING: Output.CONTROL,
@@ -121,7 +134,7 @@ class SupervisorSettings:
 class Verdict:
     """What became of one operator command."""
 
-    command: str
+    command: Command
     accepted: bool
     reason: str
 
@@ -147,21 +160,22 @@ class Supervisor:
     state: State = State.DISCONNECTED
     entered_s: float = 0.0
     reason: str = ""
-    _commands: list[str] = field(default_factory=list)
+    _commands: list[Command] = field(default_factory=list)
     _offboard_requested: bool = False
     _arm_requested: bool = False
     _arm_only: bool = False
     hold_started_s: float | None = None
     paused_s: float = 0.0
     transitions: list[tuple[float, State, State, str]] = field(default_factory=list)
-    _answers: dict[str, tuple[bool, str]] = field(default_factory=dict)
+    _answers: dict[Command, tuple[bool, str]] = field(default_factory=dict)
 
-    def command(self, name: str) -> None:
-        """Queue an operator command (arm, start, hold, resume, track, land, estop); the next
+    def command(self, name: Command | str) -> None:
+        """Queue a command (a Command or its name; ValueError for anything else); the next
         ``step`` answers it with a Verdict."""
-        if name not in COMMANDS:
-            raise ValueError(f"unknown command {name!r}; known: {', '.join(COMMANDS)}")
-        self._commands.append(name)
+        try:
+            self._commands.append(Command(name))
+        except ValueError:
+            raise ValueError(f"unknown command {name!r}; known: {', '.join(Command)}") from None
 
     def stand_down(self, now: float, why: str) -> bool:
         """Shutting down on the ground: ARMING or ARMED stop (the caller disarms); True if it did."""
@@ -193,11 +207,11 @@ class Supervisor:
     def step(self, o: Observation) -> Decision:
         """Advance the state machine by one tick; every command queued since the last one gets a Verdict."""
         commands, self._commands = self._commands, []
-        if "estop" in commands:
+        if Command.ESTOP in commands:
             self._go(State.STOPPED, o.now, "emergency stop")
             verdicts = tuple(
                 Verdict(c, True, "emergency stop")
-                if c == "estop"
+                if c is Command.ESTOP
                 else Verdict(c, False, "refused: estop in the same tick")
                 for c in commands
             )
@@ -214,46 +228,48 @@ class Supervisor:
         )
         return replace(decision, verdicts=verdicts)
 
-    def _took(self, command: str, state: State, now: float, reason: str) -> None:
+    def _took(self, command: Command, state: State, now: float, reason: str) -> None:
         """``command`` is acted on: go to ``state``."""
         self._go(state, now, reason)
         self._answers[command] = (True, reason)
 
-    def _refused(self, command: str, why: str) -> None:
+    def _refused(self, command: Command, why: str) -> None:
         self.reason = why
         self._answers[command] = (False, why)
 
-    def _advance(self, o: Observation, commands: list[str]) -> Decision:
+    def _advance(self, o: Observation, commands: list[Command]) -> Decision:
         s, now = self.settings, o.now
         if self.state is State.DISCONNECTED:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._go(State.CONNECTED, now, "vehicle and mocap up")
-        elif self.state in (State.CONNECTED, State.LANDED) and "arm" in commands and not o.vehicle_armed:
+        elif self.state in (State.CONNECTED, State.LANDED) and Command.ARM in commands and not o.vehicle_armed:
             if o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok:
                 self._arm_only = True
-                self._took("arm", State.ARMING, now, "arm")
+                self._took(Command.ARM, State.ARMING, now, "arm")
             else:
-                self._refused("arm", "arm refused: no vehicle or no fresh mocap estimate")
+                self._refused(Command.ARM, "arm refused: no vehicle or no fresh mocap estimate")
         elif self.state is State.ARMED:
             if not o.vehicle_armed or not o.vehicle_offboard:
                 self._go(State.CONNECTED, now, "disarmed on the ground")
-            elif "start" in commands:
-                self._took("start", State.TAKEOFF, now, "take-off")
-        elif self.state in (State.CONNECTED, State.STOPPED, State.LANDED) and "start" in commands:
+            elif Command.START in commands:
+                self._took(Command.START, State.TAKEOFF, now, "take-off")
+        elif self.state in (State.CONNECTED, State.STOPPED, State.LANDED) and Command.START in commands:
             if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
-                self._refused("start", "start refused: no vehicle or no fresh mocap estimate")
+                self._refused(Command.START, "start refused: no vehicle or no fresh mocap estimate")
             elif o.vehicle_armed and not o.vehicle_on_ground:
-                self._took("start", State.ENGAGING, now, "start: taking over a flying vehicle")
+                self._took(Command.START, State.ENGAGING, now, "start: taking over a flying vehicle")
             elif not o.vehicle_armed:
-                self._took("start", State.ARMING, now, "start")
+                self._took(Command.START, State.ARMING, now, "start")
             else:
-                self._refused("start", "start refused: the vehicle is armed on the ground under another controller")
+                self._refused(
+                    Command.START, "start refused: the vehicle is armed on the ground under another controller"
+                )
         elif self.state is State.CONNECTED:
             if not o.vehicle_connected:
                 self._go(State.DISCONNECTED, now, "vehicle silent")
         elif self.state is State.ENGAGING:
-            if "land" in commands:
-                self._took("land", State.LANDING, now, "land")
+            if Command.LAND in commands:
+                self._took(Command.LAND, State.LANDING, now, "land")
             elif o.vehicle_offboard and o.mode_confirmed:
                 self._go(State.HOLD, now, "engaged in OFFBOARD")
             elif now - self.entered_s > s.arming_timeout_s or not o.vehicle_armed:
@@ -303,7 +319,7 @@ class Supervisor:
         elif not o.vehicle_offboard:
             self._go(State.STOPPED, o.now, "the vehicle left OFFBOARD while descending: not fought")
 
-    def _flying(self, o: Observation, commands: list[str]) -> None:
+    def _flying(self, o: Observation, commands: list[Command]) -> None:
         now = o.now
         if self.state is State.LANDING and (
             not o.vehicle_armed or (o.vehicle_on_ground and o.mission_phase is Phase.TOUCHDOWN)
@@ -321,16 +337,16 @@ class Supervisor:
             return
         elif not o.inside_geofence or not o.estimate_ok:
             self._go(State.LANDING, now, "geofence" if not o.inside_geofence else "estimate diverged")
-        elif "land" in commands:
-            self._took("land", State.LANDING, now, "land")
+        elif Command.LAND in commands:
+            self._took(Command.LAND, State.LANDING, now, "land")
         elif o.mission_phase in LANDING_PHASES and self.state is not State.HOLD:
             self._go(State.LANDING, now, "land")
-        elif "hold" in commands and self.state in (State.TRACKING, State.TAKEOFF):
-            self._took("hold", State.HOLD, now, "hold")
-        elif "resume" in commands and self.state is State.HOLD:
-            self._took("resume", State.TRACKING, now, "resume")
-        elif "track" in commands and self.state in (State.HOLD, State.TRACKING):
-            self._took("track", State.TRACKING, now, "track")
+        elif Command.HOLD in commands and self.state in (State.TRACKING, State.TAKEOFF):
+            self._took(Command.HOLD, State.HOLD, now, "hold")
+        elif Command.RESUME in commands and self.state is State.HOLD:
+            self._took(Command.RESUME, State.TRACKING, now, "resume")
+        elif Command.TRACK in commands and self.state in (State.HOLD, State.TRACKING):
+            self._took(Command.TRACK, State.TRACKING, now, "track")
             self.reason = "track"
         elif self.state is State.TAKEOFF and o.mission_phase not in (Phase.TAKEOFF, None):
             self._go(State.TRACKING, now, "airborne")

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from gateway.phases import Phase
-from gateway.supervisor import Observation, Output, State, Supervisor, SupervisorSettings, Verdict
+from gateway.supervisor import Command, Observation, Output, State, Supervisor, SupervisorSettings, Verdict
 
 GOOD = Observation(
     now=0.0,
@@ -275,7 +275,7 @@ def test_every_command_gets_a_true_verdict() -> None:
     flying.step(_airborne(2.0))
     flying.command("hold")
     (verdict,) = flying.step(_airborne(2.1)).verdicts
-    assert verdict == Verdict("hold", True, "hold")
+    assert verdict == Verdict(Command.HOLD, True, "hold")
     flying.command("hold")
     (verdict,) = flying.step(_airborne(2.2)).verdicts
     assert not verdict.accepted and "state hold" in verdict.reason
