@@ -26,7 +26,7 @@ asserting its target.
   vehicle_sim's radio emulator, so each checks the other: i.i.d. loss, Gilbert-Elliott bursts,
   delay + jitter, reordering, duplication, blackouts, changed live through a JSON control socket.
   The emulator's live control (`sim/<vehicle>/link`) drives the 16 Hz radio row.
-* **Each case** flies the paper's mission once (take-off, hover, step, one figure-8 lap, land) with
+* **Each case** flies the paper's mission once (take-off, hover, one figure-8 lap, land; no step) with
   an autostarting gateway; link impairments are on from the start, every other fault is injected
   3 s into the figure-8. Take-backs are the operator's `start`, then `land`.
 * **Columns.** *detection*: injection to the gateway's first state change that is not the

@@ -280,7 +280,8 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         },
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
-    mi = _known(file, doc.get("mission", {}), "mission", {"autostart", "altitude_m", "laps", "exit_when_landed"})
+    mission_keys = {"autostart", "altitude_m", "laps", "exit_when_landed", "step_test"}
+    mi = _known(file, doc.get("mission", {}), "mission", mission_keys)
     sa = _known(
         file,
         doc.get("safety", {}),
@@ -496,6 +497,7 @@ def _vehicle(
             safety=fence,
             mission_altitude_m=altitude,
             mission_laps=laps,
+            mission_step_test=_typed(file, mi, "mission", "step_test", bool, True),
             signing_key=signing_key,
             unsigned_allowed=unsigned_allowed,
             trim_telemetry=_typed(file, ml, "mavlink", "trim_telemetry", bool, True),

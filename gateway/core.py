@@ -90,6 +90,8 @@ class GatewaySettings:
     descend_thrust_fraction: float = 0.92
     mission_altitude_m: float = 0.4
     mission_laps: int = 2
+    mission_step_test: bool = True
+    """The paper's 0.3 m step before the figure-8 (``[mission] step_test``)."""
     signing_key: bytes | None = None
     unsigned_allowed: frozenset[int] = DEFAULT_UNSIGNED_ALLOWED
     trim_telemetry: bool = True
@@ -375,7 +377,12 @@ class GatewayCore:
         mission_now = self.supervisor.mission_time(now)
         if decision.state is State.TAKEOFF:
             self._mission = paper_mission(
-                mission_now + 0.5, here, self.settings.mission_altitude_m, self.settings.mission_laps, yaw
+                mission_now + 0.5,
+                here,
+                self.settings.mission_altitude_m,
+                self.settings.mission_laps,
+                yaw,
+                self.settings.mission_step_test,
             )
             self._reference = self._mission
             self.controller.reset(thrust_n=0.0)

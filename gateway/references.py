@@ -279,9 +279,16 @@ def trajectory_mission(
 
 
 def paper_mission(
-    t0_s: float, start_ned_m: FloatArray, altitude_m: float = 0.4, laps: int = 2, yaw_rad: float = 0.0
+    t0_s: float,
+    start_ned_m: FloatArray,
+    altitude_m: float = 0.4,
+    laps: int = 2,
+    yaw_rad: float = 0.0,
+    step_test: bool = True,
 ) -> Mission:
     """The paper's sequence from a vehicle on the ground: take-off, hover, step, figure-8 (twice), hover, land.
+    Without ``step_test`` the 0.3 m step and its hold are left out (5 s less; the lead-in starts
+    from the hover): for runs that are about the figure-8, such as the fault matrix.
 
     The figure-8 is the printed one (0.6 m, pi/10 rad/s) centred above the start; quintic lead-in
     and lead-out segments join it at its own velocity and acceleration, so no phase has a jump.
@@ -300,12 +307,14 @@ def paper_mission(
 
     add(Phase.TAKEOFF, 4.0, Quintic.rest_to_rest(t, 4.0, ground, hover, yaw_rad))
     add(Phase.HOVER, 3.0, Hold(hover, yaw_rad))
-    add(Phase.STEP, 3.0, Quintic.rest_to_rest(t, 3.0, hover, step, yaw_rad))
-    add(Phase.HOLD_STEP, 2.0, Hold(step, yaw_rad))
+    if step_test:
+        add(Phase.STEP, 3.0, Quintic.rest_to_rest(t, 3.0, hover, step, yaw_rad))
+        add(Phase.HOLD_STEP, 2.0, Hold(step, yaw_rad))
+    lead_in_from = step if step_test else hover
     lead_in_end = t + 4.0
     eight = FigureEight(t0_s=lead_in_end, center_ned_m=hover, yaw_rad=yaw_rad)
     entry = eight.sample(lead_in_end)
-    add(Phase.LEAD_IN, 4.0, Quintic(t, 4.0, ReferencePoint(step, yaw_rad=yaw_rad), entry))
+    add(Phase.LEAD_IN, 4.0, Quintic(t, 4.0, ReferencePoint(lead_in_from, yaw_rad=yaw_rad), entry))
     add(Phase.FIGURE8, laps * figure.period_s, eight)
     exit_point = eight.sample(t)
     add(Phase.LEAD_OUT, 4.0, Quintic(t, 4.0, exit_point, ReferencePoint(hover, yaw_rad=yaw_rad)))

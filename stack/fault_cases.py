@@ -1,8 +1,8 @@
 """The fault matrix: every case a lab meets, what it injects, and the target it must meet.
 
 Each ``Case`` runs on a fresh ``FaultRun`` (stack/fault_run.py): the stack with the netfault
-proxy between vehicle and gateway, the paper's mission once. Link impairments through the proxy
-are on from the start (``impairment``, both ways); every other fault is
+proxy between vehicle and gateway, the paper's mission once (one lap, no step). Link impairments
+through the proxy are on from the start (``impairment``, both ways); every other fault is
 injected by ``act`` 3 s into the figure-8. ``judge(figures)`` returns the broken target, or None.
 Targets: issue 12's (figure-8 RMS <= 2 cm at 20% loss + 30 ms and <= 3 cm at 40% + 50 ms; at 60%
 it completes, or lands or stays on the ground with the reason; a 0.5 s blackout and a flood change

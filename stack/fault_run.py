@@ -5,7 +5,8 @@ gateway, the injection tools a case uses, and the figures measured against the s
           \\--truth-->  router  <--poses-- mocap                  (Zenoh, loopback)
 
 ``FaultRun`` starts router, proxy, vehicle_sim (its own radio emulator ideal unless told),
-mocap and an autostarting gateway that flies the paper's mission once (laps = 1) and stays up
+mocap and an autostarting gateway that flies the paper's mission once (laps = 1, without the
+step test: the matrix is about the figure-8) and stays up
 (a STOPPED vehicle may be taken back by command). A case's ``act(run)`` is called 3 s into the
 figure-8 and injects its fault through the methods here (proxy and emulator control, signals,
 restarts, floods, hostile poses and commands). Afterwards ``measure()`` turns the flight logs,
@@ -187,7 +188,7 @@ class FaultRun:
             f'[vehicle]\nname = "{VEHICLE}"\npreset = "iris"\nsysid = 1\n'
             f"[mavlink]\nlocal_port = {self.gateway_port}\n"
             f'[zenoh]\nmode = "client"\nconnect = ["{self.endpoint}"]\n'
-            f"[mission]\nautostart = {str(autostart).lower()}\nexit_when_landed = false\nlaps = 1\n"
+            f"[mission]\nautostart = {str(autostart).lower()}\nexit_when_landed = false\nlaps = 1\nstep_test = false\n"
             f"{self._gateway_extra}\n"
         )
 

@@ -45,10 +45,14 @@ def test_circle_derivatives() -> None:
     _check_derivatives(Circle(1.0, np.array([0.0, 0.0, -1.0]), 0.7, 0.9), np.linspace(0.0, 10.0, 31))
 
 
-def test_paper_mission_is_continuous_up_to_acceleration_and_previews_across_phases() -> None:
-    mission = paper_mission(10.0, np.array([0.0, 0.0, 0.0]))
+@pytest.mark.parametrize("step_test", [True, False])
+def test_paper_mission_is_continuous_up_to_acceleration_and_previews_across_phases(step_test: bool) -> None:
+    mission = paper_mission(10.0, np.array([0.0, 0.0, 0.0]), step_test=step_test)
     names = [s.name for s in mission.segments]
     assert names[:2] == ["takeoff", "hover"] and "figure8" in names and names[-2:] == ["land", "touchdown"]
+    assert (Phase.STEP in names) == step_test == (Phase.HOLD_STEP in names)
+    full = paper_mission(10.0, np.array([0.0, 0.0, 0.0]))
+    assert full.end_s - mission.end_s == pytest.approx(0.0 if step_test else 5.0)
     for a, b in zip(mission.segments, mission.segments[1:], strict=False):
         left, right = a.reference.sample(a.end_s), b.reference.sample(b.start_s)
         np.testing.assert_allclose(left.position_ned_m, right.position_ned_m, atol=1e-9, err_msg=f"{a.name}->{b.name}")
