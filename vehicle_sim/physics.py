@@ -179,12 +179,17 @@ def rk4_step(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Env
     return out
 
 
+def total_thrust(x: FloatArray, params: FleetParams) -> FloatArray:
+    """(B,) the four rotors' thrust (N) at their present speeds: sum of c_t0·ϖ + c_t·ϖ²."""
+    speed = x[:, 13:17]
+    thrust: FloatArray = (speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)).sum(axis=1)
+    return thrust
+
+
 def supported(x: FloatArray, params: FleetParams) -> BoolArray:
     """(B,) whether the rotors' thrust is at most the weight (up to CONTACT_TOLERANCE): on the
     ground, such a vehicle rests."""
-    speed = x[:, 13:17]
-    thrust = (speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)).sum(axis=1)
-    held: BoolArray = thrust <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
+    held: BoolArray = total_thrust(x, params) <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
     return held
 
 

@@ -31,7 +31,15 @@ from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
-from vehicle_sim.physics import Environment, FleetParams, FleetState, apply_ground, rk4_step, supported
+from vehicle_sim.physics import (
+    Environment,
+    FleetParams,
+    FleetState,
+    apply_ground,
+    rk4_step,
+    supported,
+    total_thrust,
+)
 from vehicle_sim.px4 import Address, Demand, DemandKind, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
@@ -251,11 +259,6 @@ class Simulation:
         self._touching_since_s = np.where(settled, np.minimum(self._touching_since_s, self.time_s), np.inf)
         self._landed = self.time_s - self._touching_since_s >= LANDED_DELAY_S
 
-    def _thrust(self) -> FloatArray:
-        speed = self._x[:, 13:17]
-        thrust: FloatArray = (self.params.c_t0[:, None] * speed + self.params.c_t[:, None] * speed * speed).sum(axis=1)
-        return thrust
-
     def _publish_views(self, now: float) -> None:
         """Hand each endpoint its estimator's view: rows of arrays computed once for the fleet."""
         x = self._x
@@ -313,7 +316,7 @@ class Simulation:
         armed = np.array([v.endpoint.armed for v in self.vehicles], dtype=np.uint8)
         flags: NDArray[np.uint8] = (armed | (self._landed.astype(np.uint8) << 1)).astype(np.uint8)
         x = self._x
-        state = np.concatenate((x[:, 0:13], self._thrust()[:, None], x[:, 13:17]), axis=1)
+        state = np.concatenate((x[:, 0:13], total_thrust(self._x, self.params)[:, None], x[:, 13:17]), axis=1)
         return flags, state
 
     def truth(self, i: int) -> Truth:
@@ -325,7 +328,7 @@ class Simulation:
             x[3:6].copy(),
             x[6:10].copy(),
             x[10:13].copy(),
-            float(self._thrust()[i]),
+            float(total_thrust(self._x, self.params)[i]),
             x[13:17].copy(),
             self.vehicles[i].endpoint.armed,
             bool(self._landed[i]),
