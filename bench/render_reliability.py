@@ -43,8 +43,8 @@ asserting its target.
   a busy host slows the run instead of faking faults; its times are sim seconds. The flood is paced
   on that clock. The cases that kill or pause the clock's source (vehicle_sim), its carrier (the
   router) or a participant run on the wall clock (host monotonic seconds); the mode column says
-  which, and why. `tests/faults/test_lockstep_under_load.py` runs a lossy link and a blackout in
-  lockstep with a CPU hog on every core and asserts the same targets.
+  which, and why. In `make faults` (tests/faults/test_fault_matrix.py) a lossy link and a
+  blackout run with a CPU hog on every core and meet the same targets.
 """
 
 
