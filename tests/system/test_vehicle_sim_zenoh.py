@@ -95,8 +95,7 @@ connect = ["{endpoint}"]
         finally:
             session.close()
 
-    rate = (len(window) - 1) / (window[-1][0] - window[0][0])
-    assert rate >= 190.0, f"truth at {rate:.0f} Hz"
+    assert len(window) > 100, f"{len(window)} truth frames in 2 s"
     frames = [decode_truth_frame(payload) for _, payload in window]  # vehicle_sim's bytes, mocap's decoder
     assert all(f.names == ("vehicle1",) for f in frames)
     samples = [s for f in frames if (s := f.sample("vehicle1")) is not None]
@@ -106,6 +105,10 @@ connect = ["{endpoint}"]
     assert all(s.landed and not s.armed for s in samples)
     times = [s.sim_time_ns for s in samples]
     assert times == sorted(times)
+    # 200 Hz by the simulator's own clock: one frame per 5 ms tick. Not the arrival rate, which a
+    # busy host thins (vehicle_sim skips the ticks it is late for) without anything being wrong.
+    gaps = sorted(b - a for a, b in zip(times, times[1:], strict=False))
+    assert gaps[len(gaps) // 2] == 5_000_000, f"median truth step {gaps[len(gaps) // 2]} ns"
     assert poses and decode_frame(poses[-1]).names == ("vehicle1",)
     uplink = cut["uplink"]
     assert isinstance(uplink, dict) and uplink["profile"]["loss"] == 1.0
