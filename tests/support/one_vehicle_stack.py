@@ -38,7 +38,8 @@ def write_configs(
 ) -> StackConfigs:
     """Configs for one vehicle on free ports; extra ``[mavlink]`` lines for each side (e.g. signing),
     extra tables for the gateway (e.g. ``[service]``). The mission is the paper's with one lap of
-    the figure-8 (the shortest whole one)."""
+    the figure-8 and no step test (the shortest whole one; tests/system/test_demo_stack.py flies
+    the full one)."""
     offboard, remote = free_udp_ports(2)
     sim = tmp / "sim.toml"
     sim.write_text(
@@ -50,7 +51,7 @@ def write_configs(
     gateway = tmp / "gateway.toml"
     gateway.write_text(
         f'[mavlink]\nlocal_port = {remote}\n{gateway_mavlink}\n[zenoh]\nconnect = ["{endpoint}"]\n'
-        f"[mission]\nautostart = {str(autostart).lower()}\nlaps = 1\n{gateway_extra}\n"
+        f"[mission]\nautostart = {str(autostart).lower()}\nlaps = 1\nstep_test = false\n{gateway_extra}\n"
     )
     return StackConfigs(sim, mocap, gateway, offboard, remote)
 
