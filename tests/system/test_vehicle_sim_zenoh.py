@@ -5,6 +5,7 @@ Router, vehicle_sim and the simulated mocap source run as separate processes on 
 
 from __future__ import annotations
 
+import itertools
 import json
 import threading
 import time
@@ -107,7 +108,7 @@ connect = ["{endpoint}"]
     assert times == sorted(times)
     # 200 Hz by the simulator's own clock: one frame per 5 ms tick. Not the arrival rate, which a
     # busy host thins (vehicle_sim skips the ticks it is late for) without anything being wrong.
-    gaps = sorted(b - a for a, b in zip(times, times[1:], strict=False))
+    gaps = sorted(b - a for a, b in itertools.pairwise(times))
     assert gaps[len(gaps) // 2] == 5_000_000, f"median truth step {gaps[len(gaps) // 2]} ns"
     assert poses and decode_frame(poses[-1]).names == ("vehicle1",)
     uplink = cut["uplink"]
