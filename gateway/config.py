@@ -30,6 +30,7 @@ from gateway.frame_wire import FRAME_KEY
 from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
 from gateway.frames import FRAME_IDS, MocapAlignment
 from gateway.ingest import IngestSettings
+from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 
@@ -524,10 +525,10 @@ NAV_DLL_ACT) or an onboard controller (a companion computer's type; then it does
 def _identity(file: str, ml: Mapping[str, object]) -> tuple[int, int, int]:
     """``[mavlink] system_id`` (1..254, default 200), ``component_id`` (1..255, default 191,
     MAV_COMP_ID_ONBOARD_COMPUTER) and ``mav_type`` (a MAV_TYPES name, default "gcs")."""
-    sysid = _typed(file, ml, "mavlink", "system_id", int, 200)
+    sysid = _typed(file, ml, "mavlink", "system_id", int, GATEWAY_SYSID)
     if not 1 <= sysid <= 254:
         raise ConfigError(file, "mavlink.system_id", f"must be 1..254 (255 is a ground station's), got {sysid}")
-    compid = _typed(file, ml, "mavlink", "component_id", int, 191)
+    compid = _typed(file, ml, "mavlink", "component_id", int, GATEWAY_COMPID)
     if not 1 <= compid <= 255:
         raise ConfigError(file, "mavlink.component_id", f"must be 1..255, got {compid}")
     kind = _typed(file, ml, "mavlink", "mav_type", str, "gcs")

@@ -35,6 +35,9 @@ from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.mavlink_session import (
     DEFAULT_UNSIGNED_ALLOWED,
+    GATEWAY_COMPID,
+    GATEWAY_SYSID,
+    GATEWAY_TYPE,
     OFFBOARD,
     ArmedChanged,
     CommandAcked,
@@ -96,10 +99,10 @@ class GatewaySettings:
     unsigned_allowed: frozenset[int] = DEFAULT_UNSIGNED_ALLOWED
     trim_telemetry: bool = True
     """Switch off the vehicle's streams the gateway does not read (gateway/mavlink_session.py)."""
-    own_sysid: int = 200
-    """The gateway's MAVLink identity: system and component id, HEARTBEAT type (MAV_TYPE_GCS = 6)."""
-    own_compid: int = 191
-    own_type: int = 6
+    own_sysid: int = GATEWAY_SYSID
+    """The gateway's MAVLink identity: system and component id, HEARTBEAT type."""
+    own_compid: int = GATEWAY_COMPID
+    own_type: int = GATEWAY_TYPE
 
 
 @dataclass(frozen=True, slots=True, eq=False)

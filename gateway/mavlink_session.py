@@ -206,6 +206,13 @@ class _Sink:
         del data
 
 
+GATEWAY_SYSID = 200
+"""The gateway's default MAVLink identity: system 200, component 191 (MAV_COMP_ID_ONBOARD_COMPUTER),
+HEARTBEAT type GCS ([mavlink] system_id, component_id, mav_type change it)."""
+GATEWAY_COMPID = 191
+GATEWAY_TYPE = mav.MAV_TYPE_GCS
+
+
 class MavlinkSession:
     """One vehicle's session (see the module docstring)."""
 
@@ -213,9 +220,9 @@ class MavlinkSession:
         self,
         target_sysid: int,
         now: float,
-        own_sysid: int = 200,
-        own_compid: int = 191,
-        own_type: int = mav.MAV_TYPE_GCS,
+        own_sysid: int = GATEWAY_SYSID,
+        own_compid: int = GATEWAY_COMPID,
+        own_type: int = GATEWAY_TYPE,
         signing_key: bytes | None = None,
         wall_clock_10us: Callable[[], int] | None = None,
         uplink_rate_hz: float = 0.0,

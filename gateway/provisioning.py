@@ -21,6 +21,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID
 from mhg_common.mavlink_signing import SigningState
 
 RESEND_S = 1.0
@@ -59,8 +60,8 @@ class SigningProvisioner:
         target_sysid: int,
         now: float,
         wall_clock_10us: int,
-        own_sysid: int = 200,
-        own_compid: int = 191,
+        own_sysid: int = GATEWAY_SYSID,
+        own_compid: int = GATEWAY_COMPID,
         timeout_s: float = 10.0,
     ) -> None:
         self._key, self._target, self._stamp = key, target_sysid, wall_clock_10us

@@ -62,11 +62,11 @@ FENCE_MAX_NED_M = np.array([5.0, 5.0, 0.05])  # the gateway's default fence; the
 LOCKSTEP_PARTICIPANTS = ("netfault", "mocap", "gateway")
 LOCKSTEP_STEP_S = 0.01
 """The fault runs' lockstep step. 10 ms, not vehicle_sim's 5 ms default: half the rounds per sim
-second, so a case runs faster than real time on two cores (47-50 s for the baseline against 74-92
-s at 5 ms, same host and hour), while mocap still captures at 200 Hz (two frames a step, the older
-superseded in the gateway's latest-wins slot). The price is latency: each UDP or Zenoh hop costs
-one step, so the pose-to-vehicle chain is 30 ms instead of 15 (loss_40_50ms's figure-8 RMS 21.6
-instead of 18.1 mm, latency_100ms's 14.7 instead of 9.0; every target still holds)."""
+second (``python -m bench.faults --lockstep --case baseline`` took 47-50 s against 74-92 s at
+5 ms on a 2-core host, same hour), while mocap still captures at 200 Hz (two frames a step, the
+older superseded in the gateway's latest-wins slot). The price is latency: each UDP or Zenoh hop
+costs one step, so the pose-to-vehicle chain is 30 ms instead of 15; docs/reliability.md has the
+figures at this step (loss_40_50ms's figure-8 RMS 20.6 mm there, 18.1 at 5 ms before it)."""
 WALL_BOUND = 20.0
 """How many wall seconds a run-clock second may take before a wait gives up (a stopped clock)."""
 MISSION_REASONS = ("land", "on the ground")

@@ -33,6 +33,7 @@ import zenoh
 from gateway.config import SITL_MAX_PORT_OFFSET
 from gateway.io.flight_log import read_flight_log
 from gateway.latency import LatencyHistogram
+from mhg_common.mavlink_frames import split_frames
 from mocap.wire import TRUTH_KEY
 from stack.launch import TruthRecorder, free_tcp_port, started, truth_subscriber, zenoh_client
 
@@ -62,15 +63,6 @@ def _message_id(frame: bytes) -> int | None:
     """The message id of a MAVLink 2 frame (magic 0xFD), or None."""
     if len(frame) >= 10 and frame[0] == 0xFD:
         return frame[7] | frame[8] << 8 | frame[9] << 16
-    return None
-
-
-def _system_id(frame: bytes) -> int | None:
-    """The sender's system id of a MAVLink 2 or 1 frame, or None."""
-    if len(frame) >= 10 and frame[0] == 0xFD:
-        return frame[5]
-    if len(frame) >= 6 and frame[0] == 0xFE:
-        return frame[3]
     return None
 
 
@@ -114,7 +106,8 @@ def relays(links: list[tuple[int, int, int]]) -> Iterator[list[Relay]]:
 
     def on_vehicle(vehicle_side: socket.socket, by_sysid: dict[int, Relay]) -> None:
         data, addr = vehicle_side.recvfrom(65536)
-        relay = by_sysid.get(_system_id(data) or -1)
+        frames = split_frames(data)
+        relay = by_sysid.get(frames[0].sysid) if frames else None
         if relay is not None:
             relay.from_vehicle(data, addr)
 

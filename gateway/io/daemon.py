@@ -289,10 +289,10 @@ async def _serve(
 ) -> int:
     """Bind one socket per configured port (shared by the vehicles on it), join Zenoh, fly; the
     sockets and logs closed whatever happens."""
+    ports = [VehiclePort(GatewayCore(v.settings, loop.time(), wall_clock_10us), loop) for v in config.vehicles]
     by_port: dict[int, list[tuple[VehicleConfig, VehiclePort]]] = {}
-    for vehicle in config.vehicles:
-        core = GatewayCore(vehicle.settings, loop.time(), wall_clock_10us)
-        by_port.setdefault(vehicle.local_port, []).append((vehicle, VehiclePort(core, loop)))
+    for vehicle, port in zip(config.vehicles, ports, strict=True):
+        by_port.setdefault(vehicle.local_port, []).append((vehicle, port))
     transports: dict[int, asyncio.DatagramTransport] = {}
     for number, on_port in by_port.items():
         try:
@@ -307,8 +307,7 @@ async def _serve(
                 transport.close()
             return 3
     rotate = int(config.service.log_rotate_mb * 1024 * 1024)
-    for vehicle in config.vehicles:
-        port = next(p for v, p in by_port[vehicle.local_port] if v is vehicle)
+    for vehicle, port in zip(config.vehicles, ports, strict=True):
         where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)
         flight_log = FlightLog(where, rotate) if where else None
         flown.append(_Flown(vehicle, port.core, port, transports[vehicle.local_port], flight_log))
