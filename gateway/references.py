@@ -46,6 +46,9 @@ class Hold:
         return self.sample(0.0).preview(times_s)
 
 
+_POWERS = np.arange(6, dtype=float)
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Quintic:
     """A move from one (p, v, a) to another in ``duration_s``, starting at ``t0_s``: the
@@ -57,6 +60,9 @@ class Quintic:
     start: ReferencePoint
     end: ReferencePoint
     coefficients: FloatArray = field(init=False)
+    """(6, 3): position = sum_k c_k tau^k per axis."""
+    _derivatives: tuple[FloatArray, FloatArray, FloatArray] = field(init=False, repr=False)
+    """The coefficients of velocity (5, 3), acceleration (4, 3) and jerk (3, 3), in tau^0.."""
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
@@ -83,7 +89,13 @@ class Quintic:
                 self.end.acceleration_ned_m_s2,
             )
         )
-        object.__setattr__(self, "coefficients", np.linalg.solve(m, b))  # (6, 3)
+        c = np.linalg.solve(m, b)  # (6, 3)
+        k = np.arange(6, dtype=float)[:, None]
+        d1 = (k * c)[1:]
+        d2 = (k[:-1] * d1)[1:]
+        d3 = (k[:-2] * d2)[1:]
+        object.__setattr__(self, "coefficients", c)
+        object.__setattr__(self, "_derivatives", (d1, d2, d3))
 
     @classmethod
     def rest_to_rest(
@@ -96,25 +108,23 @@ class Quintic:
 
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """Position and derivatives at each time."""
-        tau = np.clip(np.asarray(times_s, dtype=float) - self.t0_s, 0.0, self.duration_s)
-        over = np.maximum(np.asarray(times_s, dtype=float) - self.t0_s - self.duration_s, 0.0)
-        c = self.coefficients
-        powers = np.stack([tau**k for k in range(6)], axis=1)  # (K, 6)
-        d1 = np.stack([k * tau ** max(k - 1, 0) if k >= 1 else np.zeros_like(tau) for k in range(6)], axis=1)
-        d2 = np.stack([k * (k - 1) * tau ** max(k - 2, 0) if k >= 2 else np.zeros_like(tau) for k in range(6)], axis=1)
-        d3 = np.stack(
-            [k * (k - 1) * (k - 2) * tau ** max(k - 3, 0) if k >= 3 else np.zeros_like(tau) for k in range(6)], axis=1
-        )
-        position = powers @ c
-        velocity = d1 @ c
-        accel = d2 @ c
-        jerk = d3 @ c
+        since = np.asarray(times_s, dtype=float) - self.t0_s
+        tau = np.clip(since, 0.0, self.duration_s)
+        over = np.maximum(since - self.duration_s, 0.0)
+        d1, d2, d3 = self._derivatives
+        powers = tau[:, None] ** _POWERS  # (K, 6): tau^0 .. tau^5
+        position = powers @ self.coefficients
+        velocity = powers[:, :5] @ d1
+        accel = powers[:, :4] @ d2
+        jerk = powers[:, :3] @ d3
         moving_on = over > 0  # past the end: carry on at the end velocity, no acceleration
-        position = position + over[:, None] * self.end.velocity_ned_m_s
-        accel[moving_on] = 0.0
-        jerk[moving_on] = 0.0
-        before = np.asarray(times_s, dtype=float) < self.t0_s
-        velocity[before] = self.start.velocity_ned_m_s
+        if moving_on.any():
+            position += over[:, None] * self.end.velocity_ned_m_s
+            accel[moving_on] = 0.0
+            jerk[moving_on] = 0.0
+        before = since < 0.0
+        if before.any():
+            velocity[before] = self.start.velocity_ned_m_s
         k = len(tau)
         return ReferenceWindow(position, velocity, accel, jerk, np.full(k, self.end.yaw_rad), np.zeros(k))
 
@@ -166,6 +176,8 @@ class Mission:
     """Segments end to end; before the first it holds the first's start, after the last the last."""
 
     segments: tuple[Segment, ...]
+    _ends: FloatArray = field(init=False, repr=False)
+    """Each segment's end time, for finding the segment of many times in one search."""
 
     def __post_init__(self) -> None:
         if not self.segments:
@@ -173,6 +185,7 @@ class Mission:
         for a, b in zip(self.segments, self.segments[1:], strict=False):
             if not math.isclose(a.end_s, b.start_s, abs_tol=1e-9):
                 raise ValueError(f"segment {b.name!r} starts at {b.start_s} s, not where {a.name!r} ends ({a.end_s} s)")
+        object.__setattr__(self, "_ends", np.array([segment.end_s for segment in self.segments]))
 
     @property
     def end_s(self) -> float:
@@ -186,7 +199,9 @@ class Mission:
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """Each time from its own segment, so the preview crosses phase changes."""
         times = np.asarray(times_s, dtype=float)
-        owner = np.array([self._index_at(float(t)) for t in times])
+        owner = np.minimum(np.searchsorted(self._ends, times, side="right"), len(self.segments) - 1)
+        if (owner == owner[0]).all():  # the whole window in one segment (most ticks)
+            return self.segments[int(owner[0])].reference.preview(times)
         fields = (
             "position_ned_m",
             "velocity_ned_m_s",
@@ -207,10 +222,7 @@ class Mission:
         return ReferenceWindow(*(out[name] for name in fields))
 
     def _index_at(self, t: float) -> int:
-        for i, segment in enumerate(self.segments):
-            if t < segment.end_s:
-                return i
-        return len(self.segments) - 1
+        return min(int(np.searchsorted(self._ends, t, side="right")), len(self.segments) - 1)
 
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant."""

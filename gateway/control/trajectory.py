@@ -59,17 +59,15 @@ class ReferencePoint:
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """The same point at every requested time."""
         k = len(times_s)
-
-        def rows(vector: FloatArray) -> FloatArray:
-            return np.broadcast_to(np.asarray(vector, dtype=np.float64), (k, 3))
-
+        out = np.empty((4, k, 3))
+        out[0], out[1], out[2], out[3] = (
+            self.position_ned_m,
+            self.velocity_ned_m_s,
+            self.acceleration_ned_m_s2,
+            self.jerk_ned_m_s3,
+        )
         return ReferenceWindow(
-            rows(self.position_ned_m),
-            rows(self.velocity_ned_m_s),
-            rows(self.acceleration_ned_m_s2),
-            rows(self.jerk_ned_m_s3),
-            np.full(k, self.yaw_rad),
-            np.full(k, self.yaw_rate_rad_s),
+            out[0], out[1], out[2], out[3], np.full(k, self.yaw_rad), np.full(k, self.yaw_rate_rad_s)
         )
 
 
