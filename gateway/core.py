@@ -5,6 +5,12 @@ The control tick runs at the tuning's rate; it is aligned to pose arrival (a pos
 tick is nearly due runs it at once), so the setpoint is computed from the freshest pose, and a
 timer runs it anyway if poses stop. The estimate is predicted to the moment the setpoint will
 act: now + link latency + half the hold interval.
+
+The ingest, the estimator and the controller are this vehicle's rows of arrays shared with the
+rest of a fleet (gateway/fleet.py), and a tick comes in two phases, ``begin_tick`` (the
+supervisor's decision and the control law's inputs) and ``finish_tick`` (the setpoint out), so
+the fleet runs one law update for every vehicle due between them. Alone, ``_tick`` runs the two
+around this vehicle's own row.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 from gateway.commands import SafetySettings, check_path, checked_arguments
 from gateway.control.controller import Controller
 from gateway.control.setpoints import Estimate, Setpoint
+from gateway.control.sigma import SigmaSingular
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import Tuning
 from gateway.control.vehicle import VehicleParams
@@ -47,7 +54,7 @@ from gateway.mavlink_session import (
     VehicleRestarted,
 )
 from gateway.phases import LANDING_PHASES
-from gateway.pose_wire import PoseRejected, WirePose
+from gateway.pose_wire import PoseRejected
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Command, Decision, Observation, Output, State, Supervisor, SupervisorSettings
 from mhg_geometry.rotations import (
@@ -71,6 +78,12 @@ RECORD_BUFFER = 1024
 """Tick records kept for the consumer to take (about a minute at 16 Hz); the rest is the consumer's."""
 ATTITUDE_FROM_POSE_S = 0.1
 """How old a pose's attitude may be before the vehicle's own attitude telemetry replaces it."""
+YAW_OFFSET_FRESH_S = 0.05
+"""The yaw offset between mocap and the vehicle's own frame is learnt only from a pose and an
+attitude telemetry both at most this old, so the vehicle has not turned much between them."""
+YAW_OFFSET_TIME_S = 0.5
+"""The time constant of the yaw offset's low-pass: the offset is constant but for the vehicle's
+heading drift, so it may be slow; a tick's sample moves it by 1 - exp(-dt / this)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -150,15 +163,42 @@ class TickRecord:
         }
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class ControlDue:
+    """A tick that needs the control law: the law's inputs for this vehicle (the estimate and
+    reference at mission time ``t_ref``), and what the tick finishes with."""
+
+    decision: Decision
+    now: float
+    latency_s: float
+    estimate: Estimate
+    reference: Reference
+    t_ref: float
+
+
 class GatewayCore:
     """One vehicle (see the module docstring)."""
 
-    def __init__(self, settings: GatewaySettings, now: float, wall_clock_10us: Callable[[], int] | None = None) -> None:
-        """``wall_clock_10us`` stamps signed frames (MAVLink's 10 us since 2015); needed with a key."""
+    def __init__(
+        self,
+        settings: GatewaySettings,
+        now: float,
+        wall_clock_10us: Callable[[], int] | None = None,
+        *,
+        ingest: PoseIngest | None = None,
+        estimator: PoseEstimator | None = None,
+        controller: Controller | None = None,
+    ) -> None:
+        """``wall_clock_10us`` stamps signed frames (MAVLink's 10 us since 2015); needed with a key.
+        ``ingest``, ``estimator`` and ``controller`` are this vehicle's rows of a fleet's
+        (gateway/fleet.py), which a mocap frame and a fleet tick update for many vehicles at once;
+        by default the core has its own."""
         self.settings = settings
-        self.controller = Controller(settings.vehicle, settings.tuning, settings.controller)
-        self.ingest = PoseIngest(settings.ingest, settings.alignment)
-        self.estimator = PoseEstimator(settings.estimator)
+        self.controller = (
+            controller if controller is not None else Controller(settings.vehicle, settings.tuning, settings.controller)
+        )
+        self.ingest = ingest if ingest is not None else PoseIngest(settings.ingest, settings.alignment)
+        self.estimator = estimator if estimator is not None else PoseEstimator(settings.estimator)
         self.session = MavlinkSession(
             settings.target_sysid,
             now,
@@ -177,7 +217,6 @@ class GatewayCore:
         self.last_record: TickRecord | None = None
         self._period = settings.tuning.period_s
         self._next_tick_s = now
-        self._last_pose: Measurement | None = None
         self._mode_confirmed = False
         self._arm_refused = False
         self._vehicle_restarted = False
@@ -191,6 +230,7 @@ class GatewayCore:
         self._tickets: deque[tuple[int, str]] = deque()
         self._replies: deque[tuple[int, dict[str, str]]] = deque()
         self._yaw_offset: float | None = None
+        self._yaw_learnt_s = -math.inf
         self._now = now
         self.last_sent_capture_s: float | None = None
         self._last_rates = np.zeros(3)
@@ -201,17 +241,10 @@ class GatewayCore:
         """A pose sample arrived; a tick that is nearly due runs now, on this fresh pose."""
         self._take(self.ingest.receive(data, encoding, now), now)
 
-    def receive_wire_pose(self, wire: WirePose, now: float) -> None:
-        """This vehicle's body's row of a mocap frame arrived (decoded once for every vehicle)."""
-        self._take(self.ingest.receive_wire(wire, now), now)
-
     def _take(self, result: Measurement | PoseRejected, now: float) -> None:
         if isinstance(result, Measurement):
-            verdict = self.estimator.update(result)
-            if verdict.outcome.taken:
-                self._last_pose = result
-                self._learn_yaw_offset(result)
-        if now >= self._next_tick_s - 0.25 * self._period:
+            self.estimator.update(result)
+        if self.tick_due(now):
             self._tick(now)
 
     def receive_datagram(self, data: bytes, now: float) -> bool:
@@ -322,9 +355,10 @@ class GatewayCore:
 
     def _observation(self, now: float) -> Observation:
         s = self.settings
-        pose_age = now - self._last_pose.capture_s if self._last_pose is not None else float("inf")
+        estimator = self.estimator
+        pose_age = now - estimator.last_capture_s if estimator.initialised else float("inf")
         # The fence is judged on measured positions: an extrapolation through a mocap gap is not evidence.
-        last = self._last_pose.position_ned_m if self._last_pose is not None else None
+        last = estimator.last_measured_ned_m
         fence_high = s.safety.geofence_max_ned_m + np.array([0.0, 0.0, GROUND_TOLERANCE_M])
         inside = last is None or bool(np.all(last >= s.safety.geofence_min_ned_m) and np.all(last <= fence_high))
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else None
@@ -337,16 +371,40 @@ class GatewayCore:
             mode_confirmed=self._mode_confirmed,
             arm_refused=self._arm_refused,
             mocap_age_s=pose_age,
-            estimate_ok=self.estimator.initialised and self.estimator.position_std_m < s.max_position_std_m,
+            estimate_ok=estimator.initialised and estimator.position_std_m < s.max_position_std_m,
             inside_geofence=inside,
             mission_phase=phase,
             vehicle_restarted=self._vehicle_restarted,
         )
 
+    def tick_due(self, now: float) -> bool:
+        """Whether a pose arriving at ``now`` should run the tick (it is nearly due)."""
+        return now >= self._next_tick_s - 0.25 * self._period
+
     def _tick(self, now: float) -> None:
+        """A tick of this vehicle alone: its law's update for its one row."""
+        due = self.begin_tick(now)
+        if due is not None:
+            self.finish_alone(due)
+
+    def finish_alone(self, due: ControlDue) -> None:
+        """Finish a controlling tick through this vehicle's own row of its law."""
+        try:
+            out = self.controller.update(due.estimate, due.reference, due.t_ref)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+            self._fault(due.now, err)
+            return
+        self.finish_tick(due, out)
+
+    def begin_tick(self, now: float) -> ControlDue | None:
+        """The tick up to the control law: the supervisor's decision, its commands and outputs.
+        Returns what the law needs when the decision is to control (the caller runs the law, for
+        this vehicle alone or batched with others, and hands the result to ``finish_tick``);
+        None when the tick is already complete."""
         self._now = now
         self.counters["ticks"] += 1
         self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
+        self._learn_yaw_offset(now)
         try:
             decision = self.supervisor.step(self._observation(now))
             self._answer(decision)
@@ -357,12 +415,24 @@ class GatewayCore:
                 self.counters["command:track"] += 1
             if any(v.command is Command.TRACK for v in decision.verdicts):
                 self._pending = None
-            self._act(decision, now)
+            return self._act(decision, now)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
-            self.counters["internal_faults"] += 1
-            self._repeat = None
-            self.supervisor.fault(now, repr(err))
-            self._state = self.supervisor.state
+            self._fault(now, err)
+            return None
+
+    def finish_tick(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
+        """The rest of a controlling tick once the law gave this vehicle's setpoint: stream it,
+        tell the estimator what acceleration to expect, log the tick."""
+        try:
+            self._control(due, out)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+            self._fault(due.now, err)
+
+    def _fault(self, now: float, err: Exception) -> None:
+        self.counters["internal_faults"] += 1
+        self._repeat = None
+        self.supervisor.fault(now, repr(err))
+        self._state = self.supervisor.state
 
     def _on_transition(self, decision: Decision, now: float) -> None:
         if decision.state is self._state:
@@ -411,7 +481,7 @@ class GatewayCore:
                 self.counters[f"command_refused:{asked}"] += 1
                 self._replies.append((ticket, {"refused": asked, "reason": verdict.reason}))
 
-    def _act(self, decision: Decision, now: float) -> None:
+    def _act(self, decision: Decision, now: float) -> ControlDue | None:
         self._repeat = None  # a repeat belongs to its own tick only: never after a kill, a stop, a fault
         if decision.request_offboard:
             self._mode_confirmed = False  # confirmed anew, by a heartbeat after this request
@@ -434,26 +504,33 @@ class GatewayCore:
             record.update(rates=np.array(rates), thrust=thrust)
         elif decision.output is Output.CONTROL and self._reference is not None:
             estimate = self._predicted_estimate(t_act)
-            t_ref = self.supervisor.mission_time(t_act)
-            out = self.controller.update(estimate, self._reference, t_ref)
-            if not isinstance(out, Setpoint):
-                raise ValueError(f"Σ is singular: {out.reason}")
-            self._last_rates = out.body_rates_frd_rad_s
-            self._note_rates(now + latency, out.body_rates_frd_rad_s)
-            vehicle = self.settings.vehicle
-            drag = vehicle.gravity_m_s2 * self.controller.drag_cbar_s_per_m * estimate.velocity_ned_m_s
-            self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag, now + latency)
-            rates_t = (
-                float(out.body_rates_frd_rad_s[0]),
-                float(out.body_rates_frd_rad_s[1]),
-                float(out.body_rates_frd_rad_s[2]),
-            )
-            self._stream(rates_t, out.thrust_norm, now)
-            reference_now = self._reference.sample(
-                self.supervisor.mission_time(now)
-            ).position_ned_m  # logged at tick time
-            record.update(rates=out.body_rates_frd_rad_s, thrust=out.thrust_norm, reference=reference_now, u=out.u_n_s)
+            return ControlDue(decision, now, latency, estimate, self._reference, self.supervisor.mission_time(t_act))
         self._record(decision, now, record)
+        return None
+
+    def _control(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
+        if not isinstance(out, Setpoint):
+            raise ValueError(f"Σ is singular: {out.reason}")
+        now, latency = due.now, due.latency_s
+        self._last_rates = out.body_rates_frd_rad_s
+        self._note_rates(now + latency, out.body_rates_frd_rad_s)
+        vehicle = self.settings.vehicle
+        drag = vehicle.gravity_m_s2 * self.controller.drag_cbar_s_per_m * due.estimate.velocity_ned_m_s
+        self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag, now + latency)
+        rates_t = (
+            float(out.body_rates_frd_rad_s[0]),
+            float(out.body_rates_frd_rad_s[1]),
+            float(out.body_rates_frd_rad_s[2]),
+        )
+        self._stream(rates_t, out.thrust_norm, now)
+        reference_now = due.reference.sample(self.supervisor.mission_time(now)).position_ned_m  # logged at tick time
+        record = {
+            "rates": out.body_rates_frd_rad_s,
+            "thrust": out.thrust_norm,
+            "reference": reference_now,
+            "u": out.u_n_s,
+        }
+        self._record(due.decision, now, record)
 
     def _stream(self, rates: tuple[float, float, float], thrust: float, now: float) -> None:
         """Send this tick's setpoint, and once more half a period later unless a radio's frame
@@ -497,19 +574,27 @@ class GatewayCore:
             self.counters["attitude_from_telemetry"] += 1
         return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, quaternion_from_rotation(turned))
 
-    def _learn_yaw_offset(self, pose: Measurement) -> None:
-        """Yaw of the mocap frame minus the vehicle's own yaw, while both are fresh (low-passed)."""
+    def _learn_yaw_offset(self, now: float) -> None:
+        """Yaw of the mocap frame minus the vehicle's own yaw, learnt once a tick while both the
+        newest pose and the attitude telemetry are fresh, low-passed over YAW_OFFSET_TIME_S."""
         telemetry = self.session.q_wxyz
-        if telemetry is None or pose.arrival_s - self.session.attitude_time_s > 0.05:
+        estimator = self.estimator
+        if (
+            telemetry is None
+            or not estimator.initialised
+            or now - estimator.last_arrival_s > YAW_OFFSET_FRESH_S
+            or now - self.session.attitude_time_s > YAW_OFFSET_FRESH_S
+        ):
             return
-        mocap_yaw = float(yaw_from_quaternion(pose.q_wxyz_frd_to_ned))
+        mocap_yaw = float(yaw_from_quaternion(estimator.fleet.q_wxyz[estimator.row]))
         vehicle_yaw = float(yaw_from_quaternion(np.array(telemetry)))
         offset = math.atan2(math.sin(mocap_yaw - vehicle_yaw), math.cos(mocap_yaw - vehicle_yaw))
         if self._yaw_offset is None:
             self._yaw_offset = offset
         else:
             error = math.atan2(math.sin(offset - self._yaw_offset), math.cos(offset - self._yaw_offset))
-            self._yaw_offset += 0.05 * error
+            self._yaw_offset += (1.0 - math.exp(-(now - self._yaw_learnt_s) / YAW_OFFSET_TIME_S)) * error
+        self._yaw_learnt_s = now
 
     def _descend_setpoint(self) -> tuple[tuple[float, float, float], float]:
         """Level the vehicle from its own attitude telemetry and sink below hover thrust."""
@@ -522,10 +607,10 @@ class GatewayCore:
 
     def _record(self, decision: Decision, now: float, record: dict[str, Any]) -> None:
         estimate = self.estimator.predict(now)
-        pose = self._last_pose
-        self.last_sent_capture_s = (
-            pose.capture_s if pose is not None and decision.output is not Output.NOTHING else None
-        )
+        seen = self.estimator.initialised
+        capture = self.estimator.last_capture_s if seen else None
+        arrival = self.estimator.last_arrival_s if seen else None
+        self.last_sent_capture_s = capture if decision.output is not Output.NOTHING else None
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
         self.last_record = TickRecord(
             now,
@@ -536,13 +621,13 @@ class GatewayCore:
             record["reference"],
             record["rates"],
             record["thrust"],
-            None if pose is None else pose.capture_s,
-            float("inf") if pose is None else now - pose.capture_s,
+            capture,
+            float("inf") if capture is None else now - capture,
             record["u"],
             sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
             self.session.connected,
             self.session.mode,
-            None if pose is None else pose.arrival_s,
+            arrival,
         )
         if len(self._records) == RECORD_BUFFER:
             self.counters["log_records_dropped"] += 1  # nobody drained them: the oldest goes

@@ -28,7 +28,7 @@ import numpy as np
 
 from gateway.control.setpoints import Estimate
 from gateway.ingest import Measurement
-from mhg_geometry.rotations import FloatArray
+from mhg_geometry.rotations import FloatArray, IntArray
 
 MAX_MODEL_EXTRAPOLATION_S = 0.25
 """Beyond this the prediction coasts at constant velocity: the expected acceleration is the
@@ -90,11 +90,6 @@ class Outcome(StrEnum):
     OUTLIER = "outlier"
     RESET = "reset"
 
-    @property
-    def taken(self) -> bool:
-        """The measurement is now the filter's newest pose (everything but an outlier)."""
-        return self is not Outcome.OUTLIER
-
 
 @dataclass(frozen=True, slots=True)
 class Verdict:
@@ -104,18 +99,149 @@ class Verdict:
     innovation_m: float
 
 
-class PoseEstimator:
-    """The filter for one body (see the module docstring)."""
+OUTCOMES = (Outcome.INITIALISED, Outcome.ACCEPTED, Outcome.OUTLIER, Outcome.RESET)
+"""``FleetEstimator.update``'s outcome codes, by index."""
+_INITIALISED, _ACCEPTED, _OUTLIER, _RESET = range(4)
 
-    def __init__(self, settings: EstimatorSettings | None = None) -> None:
-        self.settings = settings or EstimatorSettings()
-        self.counters: Counter[str] = Counter()
-        self._x: FloatArray | None = None  # (2, 3): position row, velocity row
-        self._p = np.zeros((2, 2))
-        self._t = 0.0
-        self._q = np.array([1.0, 0.0, 0.0, 0.0])
-        self._outliers_in_a_row = 0
-        self._commands: deque[tuple[float, FloatArray]] = deque(maxlen=COMMAND_HISTORY)
+
+class FleetEstimator:
+    """The filter of ``count`` bodies as arrays (see the module docstring); any set of them is
+    updated in one pass: a mocap frame's rows for the whole fleet, or one vehicle's pose."""
+
+    def __init__(self, settings: EstimatorSettings, count: int) -> None:
+        if count < 1:
+            raise ValueError(f"count must be at least 1, got {count}")
+        self.settings = settings
+        self._counters: list[Counter[str]] = [Counter() for _ in range(count)]
+        self._accepted = np.zeros(count, dtype=np.int64)
+        self.initialised = np.zeros(count, dtype=np.bool_)
+        self.position = np.zeros((count, 3))
+        self.velocity = np.zeros((count, 3))
+        self._p00 = np.zeros(count)  # the shared per-axis covariance [[p00, p01], [p01, p11]]
+        self._p01 = np.zeros(count)
+        self._p11 = np.zeros(count)
+        self.capture_s = np.zeros(count)
+        """Capture time of each body's newest taken pose."""
+        self.arrival_s = np.full(count, -np.inf)
+        """Its arrival on the gateway's clock."""
+        self.measured_ned_m = np.zeros((count, 3))
+        """Its position as measured (unfiltered)."""
+        self.q_wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (count, 1))
+        """Its attitude."""
+        self._streak = np.zeros(count, dtype=np.int64)
+        self.commands: list[deque[tuple[float, FloatArray]]] = [deque(maxlen=COMMAND_HISTORY) for _ in range(count)]
+
+    @property
+    def count(self) -> int:
+        """How many bodies this filter tracks."""
+        return len(self._counters)
+
+    def counters(self, row: int) -> Counter[str]:
+        """Body ``row``'s outcomes counted by name (the live Counter)."""
+        counters = self._counters[row]
+        if self._accepted[row]:
+            counters[Outcome.ACCEPTED] = int(self._accepted[row])
+        return counters
+
+    def position_std_m(self, row: int) -> float:
+        """Standard deviation of body ``row``'s position estimate per axis at its last update."""
+        return math.sqrt(float(self._p00[row]))
+
+    def update(
+        self, rows: IntArray, capture_s: FloatArray, position_ned_m: FloatArray, q_wxyz: FloatArray, arrival_s: float
+    ) -> tuple[IntArray, FloatArray]:
+        """Fuse one measurement per row (distinct rows; captures must increase per body, older ones
+        are refused as outliers). Returns each row's outcome code (an index into OUTCOMES) and its
+        distance from the prediction (m)."""
+        s = self.settings
+        count = len(rows)
+        code = np.full(count, _ACCEPTED)
+        distance = np.zeros(count)
+        started = ~self.initialised[rows]
+        dt = capture_s - self.capture_s[rows]
+        disordered = ~started & (dt <= 0)
+        code[disordered] = _OUTLIER
+        live = ~started & ~disordered
+        noise = s.accel_noise_m_s2**2
+        p00, p01, p11 = self._p00[rows], self._p01[rows], self._p11[rows]
+        a = p00 + 2 * p01 * dt + p11 * dt**2 + noise * dt**3 / 3
+        b = p01 + p11 * dt + noise * dt**2 / 2
+        c = p11 + noise * dt
+        predicted = self.position[rows] + self.velocity[rows] * dt[:, None]
+        innovation = position_ned_m - predicted
+        variance = a + s.position_noise_m**2
+        squared = (innovation**2).sum(axis=1)
+        distance = np.where(live, np.sqrt(squared), 0.0)
+        gated = live & (squared / variance > CHI2_3DOF_999) & (distance > s.gate_floor_m)
+        if gated.any():
+            self._streak[rows[gated]] += 1
+            reset = gated & (self._streak[rows] >= s.reset_after)
+            code[gated] = _OUTLIER
+            code[reset] = _RESET
+        fused = live & ~gated
+        take = rows[fused]
+        gain_p, gain_v = a[fused] / variance[fused], b[fused] / variance[fused]
+        self.position[take] = predicted[fused] + gain_p[:, None] * innovation[fused]
+        self.velocity[take] = self.velocity[take] + gain_v[:, None] * innovation[fused]
+        self._p00[take] = a[fused] - gain_p * a[fused]
+        self._p01[take] = b[fused] - gain_p * b[fused]
+        self._p11[take] = c[fused] - gain_v * b[fused]
+        self._accepted[take] += 1
+        fresh = started | (code == _RESET)
+        code[started] = _INITIALISED
+        anew = rows[fresh]
+        self.initialised[anew] = True
+        self.position[anew] = position_ned_m[fresh]
+        self.velocity[anew] = 0.0
+        self._p00[anew] = s.position_noise_m**2
+        self._p01[anew] = 0.0
+        self._p11[anew] = s.initial_velocity_std_m_s**2
+        taken = fused | fresh
+        kept = rows[taken]
+        self.capture_s[kept] = capture_s[taken]
+        self.arrival_s[kept] = arrival_s
+        self.measured_ned_m[kept] = position_ned_m[taken]
+        self.q_wxyz[kept] = q_wxyz[taken]
+        self._streak[kept] = 0
+        if not fused.all():
+            for j in np.flatnonzero(~fused):
+                self._counters[int(rows[j])]["out_of_order" if disordered[j] else OUTCOMES[code[j]]] += 1
+        return code, distance
+
+    def predict(self, row: int, t: float) -> Estimate | None:
+        """Body ``row``'s state extrapolated to time ``t`` on the held accelerations, then at
+        constant velocity; None before its first pose."""
+        if not self.initialised[row]:
+            return None
+        t_pose = float(self.capture_s[row])
+        dt = t - t_pose
+        lead = min(dt, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
+        position, velocity = self.position[row] + self.velocity[row] * dt, self.velocity[row].copy()
+        elapsed = 0.0
+        for duration, accel in held_segments(self.commands[row], t_pose, t_pose + lead):
+            position += accel * duration * (dt - elapsed - 0.5 * duration)  # then coasts to t
+            velocity += accel * duration
+            elapsed += duration
+        return Estimate(position, velocity, self.q_wxyz[row].copy())
+
+
+class PoseEstimator:
+    """The filter for one body: row ``row`` of a ``FleetEstimator`` (its own fleet of one by default)."""
+
+    def __init__(
+        self, settings: EstimatorSettings | None = None, *, fleet: FleetEstimator | None = None, row: int = 0
+    ) -> None:
+        self.fleet = fleet if fleet is not None else FleetEstimator(settings or EstimatorSettings(), 1)
+        if not 0 <= row < self.fleet.count:
+            raise ValueError(f"row {row} outside a fleet of {self.fleet.count}")
+        self.settings = self.fleet.settings
+        self.row = row
+        self._rows = np.array([row])
+
+    @property
+    def counters(self) -> Counter[str]:
+        """Outcomes counted by name."""
+        return self.fleet.counters(self.row)
 
     def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
         """The acceleration the controller expects (its force state / m) from ``effective_s`` on
@@ -123,76 +249,40 @@ class PoseEstimator:
         extrapolation past the newest pose (``predict``), so gaps and the look-ahead follow the
         model; the filter's own update stays a constant-velocity one, free of the control loop."""
         if np.all(np.isfinite(accel_ned_m_s2)):
-            hold_from(self._commands, effective_s, accel_ned_m_s2)
+            hold_from(self.fleet.commands[self.row], effective_s, accel_ned_m_s2)
 
     @property
     def initialised(self) -> bool:
         """Whether any pose has been taken."""
-        return self._x is not None
+        return bool(self.fleet.initialised[self.row])
 
     @property
     def last_capture_s(self) -> float:
         """Capture time of the newest accepted pose."""
-        return self._t
+        return float(self.fleet.capture_s[self.row])
+
+    @property
+    def last_arrival_s(self) -> float:
+        """When the newest accepted pose arrived (-inf before the first)."""
+        return float(self.fleet.arrival_s[self.row])
+
+    @property
+    def last_measured_ned_m(self) -> FloatArray | None:
+        """The newest accepted pose's measured position (None before the first)."""
+        return self.fleet.measured_ned_m[self.row].copy() if self.initialised else None
 
     @property
     def position_std_m(self) -> float:
         """Standard deviation of the position estimate per axis at the last update."""
-        return float(np.sqrt(self._p[0, 0]))
-
-    def _start(self, m: Measurement) -> None:
-        s = self.settings
-        self._x = np.vstack((m.position_ned_m, np.zeros(3)))
-        self._p = np.diag([s.position_noise_m**2, s.initial_velocity_std_m_s**2])
-        self._t = m.capture_s
-        self._q = m.q_wxyz_frd_to_ned
-        self._outliers_in_a_row = 0
+        return self.fleet.position_std_m(self.row)
 
     def update(self, m: Measurement) -> Verdict:
         """Fuse one measurement (captures must increase; older ones are refused as outliers)."""
-        s = self.settings
-        if self._x is None:
-            self._start(m)
-            self.counters[Outcome.INITIALISED] += 1
-            return Verdict(Outcome.INITIALISED, 0.0)
-        dt = m.capture_s - self._t
-        if dt <= 0:
-            self.counters["out_of_order"] += 1
-            return Verdict(Outcome.OUTLIER, 0.0)
-        f = np.array([[1.0, dt], [0.0, 1.0]])
-        q = s.accel_noise_m_s2**2 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-        x_pred = f @ self._x
-        p_pred = f @ self._p @ f.T + q
-        innovation = m.position_ned_m - x_pred[0]
-        variance = p_pred[0, 0] + s.position_noise_m**2
-        distance = float(np.linalg.norm(innovation))
-        if float(innovation @ innovation) / variance > CHI2_3DOF_999 and distance > s.gate_floor_m:
-            self._outliers_in_a_row += 1
-            if self._outliers_in_a_row >= s.reset_after:
-                self._start(m)
-                self.counters[Outcome.RESET] += 1
-                return Verdict(Outcome.RESET, distance)
-            self.counters[Outcome.OUTLIER] += 1
-            return Verdict(Outcome.OUTLIER, distance)
-        gain = p_pred[:, 0] / variance  # (2,)
-        self._x = x_pred + np.outer(gain, innovation)
-        self._p = p_pred - np.outer(gain, p_pred[0, :])
-        self._t = m.capture_s
-        self._q = m.q_wxyz_frd_to_ned
-        self._outliers_in_a_row = 0
-        self.counters[Outcome.ACCEPTED] += 1
-        return Verdict(Outcome.ACCEPTED, distance)
+        code, distance = self.fleet.update(
+            self._rows, np.array([m.capture_s]), m.position_ned_m[None], m.q_wxyz_frd_to_ned[None], m.arrival_s
+        )
+        return Verdict(OUTCOMES[code[0]], float(distance[0]))
 
     def predict(self, t: float) -> Estimate | None:
-        """The state extrapolated to time ``t`` (constant velocity), or None before the first pose."""
-        if self._x is None:
-            return None
-        dt = t - self._t
-        lead = min(dt, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
-        position, velocity = self._x[0] + self._x[1] * dt, self._x[1].copy()
-        elapsed = 0.0
-        for duration, accel in held_segments(self._commands, self._t, self._t + lead):
-            position += accel * duration * (dt - elapsed - 0.5 * duration)  # then coasts to t
-            velocity += accel * duration
-            elapsed += duration
-        return Estimate(position, velocity, self._q.copy())
+        """The state extrapolated to time ``t``, or None before the first pose."""
+        return self.fleet.predict(self.row, t)

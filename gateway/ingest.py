@@ -1,4 +1,4 @@
-"""Pose ingest: one body's samples from the wire to NED measurements on the gateway's clock. Pure.
+"""Pose ingest: every body's samples from the wire to NED measurements on the gateway's clock. Pure.
 
 Every sample is decoded, checked and converted, or rejected with a counted reason:
   ``malformed`` (wrong size, version, encoding, JSON or CDR), ``non_finite``,
@@ -16,19 +16,24 @@ host that restarted its clock), or that far ahead of the learnt offset, is refus
 ``restart_after`` such samples in a row re-anchor the gate (order and offset learnt afresh,
 counted as ``clock_restart``), so a restarted clock is followed, where before every later pose was
 "reordered" for good.
+
+``FleetIngest`` holds the gate of every vehicle as arrays and checks any set of them in one pass:
+a mocap frame's rows for the whole fleet, or one vehicle's single pose. ``PoseIngest`` is one
+vehicle's view of it (a fleet of one when made alone), so both paths run the same checks.
 """
 
 from __future__ import annotations
 
-import math
-from collections import Counter, deque
+from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.frames import MocapAlignment, to_ned
+from gateway.frames import MocapAlignment
 from gateway.pose_wire import PoseRejected, WirePose, decode
-from mhg_geometry.rotations import FloatArray
+from mhg_geometry.frames import NED_TO_FRAME, ned_from_frame
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, quaternion_multiply
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -61,17 +66,233 @@ class IngestSettings:
     restart_after: int = 5
 
 
-class PoseIngest:
-    """The gate for one body (see the module docstring)."""
+@dataclass(frozen=True, slots=True, eq=False)
+class Samples:
+    """Decoded samples for some vehicles of a fleet (``rows``, distinct), still in the mocap frame."""
 
-    def __init__(self, settings: IngestSettings, alignment: MocapAlignment | None = None) -> None:
+    rows: IntArray
+    seq: IntArray
+    capture_time_ns: IntArray
+    position_m: FloatArray  # (k, 3)
+    q_wxyz: FloatArray  # (k, 4)
+    frame_id: IntArray
+    valid: BoolArray
+
+    @staticmethod
+    def of(row: int, wire: WirePose) -> Samples:
+        """One vehicle's one pose."""
+        return Samples(
+            np.array([row]),
+            np.array([wire.seq]),
+            np.array([wire.capture_time_ns], dtype=np.int64),
+            np.asarray(wire.position_m, dtype=np.float64).reshape(1, 3),
+            np.asarray(wire.q_wxyz, dtype=np.float64).reshape(1, 4),
+            np.array([wire.frame_id]),
+            np.array([wire.valid]),
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Accepted:
+    """The samples that passed, converted: vehicle ``rows[j]`` has ``position_ned_m[j]`` etc."""
+
+    rows: IntArray
+    capture_s: FloatArray
+    position_ned_m: FloatArray
+    q_wxyz_frd_to_ned: FloatArray
+
+
+class FleetIngest:
+    """The gate for ``len(alignments)`` vehicles sharing one ``IngestSettings`` (module docstring)."""
+
+    def __init__(self, settings: IngestSettings, alignments: Sequence[MocapAlignment]) -> None:
+        count = len(alignments)
+        if count < 1:
+            raise ValueError("a fleet ingest needs at least one vehicle")
         self.settings = settings
-        self.alignment = alignment or MocapAlignment()
-        self.counters: Counter[str] = Counter()
-        self._last_capture_ns: int | None = None
+        self.alignments = tuple(alignments)
+        self._counters: list[Counter[str]] = [Counter() for _ in range(count)]
+        self._accepted = np.zeros(count, dtype=np.int64)
+        self._last_ns = np.zeros(count, dtype=np.int64)
+        self._has_last = np.zeros(count, dtype=np.bool_)
+        self._jumps = np.zeros(count, dtype=np.int64)
+        window = settings.offset_window
+        self._offsets = np.full((count, 0 if settings.shared_clock else window), np.inf)
+        self._offset_next = np.zeros(count, dtype=np.int64)
+        self._turned = any(a.yaw_offset_deg != 0.0 for a in alignments)
+        self._rotation = np.stack([a.rotation() for a in alignments])
+        self._quaternion = np.stack([a.quaternion() for a in alignments])
+        self._origin = np.stack([np.asarray(a.origin_ned_m, dtype=np.float64) for a in alignments])
+
+    @property
+    def count(self) -> int:
+        """How many vehicles this gate checks."""
+        return len(self._counters)
+
+    def counters(self, row: int) -> Counter[str]:
+        """Vehicle ``row``'s counts by reason (``accepted`` too); the live Counter, so others may add
+        their own reasons (a frame's ``absent_from_frame``, the slot's ``superseded``)."""
+        counters = self._counters[row]
+        if self._accepted[row]:
+            counters["accepted"] = int(self._accepted[row])
+        return counters
+
+    def clock_offset_s(self, row: int) -> float:
+        """The learnt offset gateway clock - mocap clock for vehicle ``row`` (0 for a shared clock)."""
+        floor = float(self._offsets[row].min()) if not self.settings.shared_clock else 0.0
+        return floor if np.isfinite(floor) else 0.0
+
+    def receive(self, samples: Samples, now: float) -> tuple[Accepted, list[tuple[int, PoseRejected]]]:
+        """Check samples arriving at ``now``: the accepted ones converted, and (row, rejection) for
+        the others (each counted)."""
+        s = self.settings
+        rows = samples.rows
+        rejected: list[tuple[int, PoseRejected]] = []
+        alive = np.ones(len(rows), dtype=np.bool_)
+
+        def refuse(mask: BoolArray, reason: str, describe: Callable[[int], str]) -> None:
+            """Reject the live samples in ``mask``; ``describe(j)`` words sample j's fault."""
+            bad = mask & alive
+            if bad.any():
+                for j in np.flatnonzero(bad):
+                    self._counters[int(rows[j])][reason] += 1
+                    rejected.append((int(rows[j]), PoseRejected(reason, describe(int(j)))))
+                alive[bad] = False
+
+        seq, p, q = samples.seq, samples.position_m, samples.q_wxyz
+        finite = np.logical_and(np.isfinite(p).all(axis=1), np.isfinite(q).all(axis=1))
+        refuse(
+            ~finite,
+            "non_finite",
+            lambda j: f"seq {seq[j]} holds NaN or infinity",
+        )
+        # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
+        q_live = np.where(alive[:, None], q, 0.0)
+        small = np.abs(q_live).max(axis=1) <= 2.0
+        norm = np.where(small, np.sqrt((np.where(small[:, None], q_live, 0.0) ** 2).sum(axis=1)), np.inf)
+        refuse(
+            np.abs(norm - 1.0) > s.quaternion_tolerance,
+            "non_unit_quaternion",
+            lambda j: f"seq {seq[j]} quaternion norm {norm[j]:.6f}",
+        )
+        refuse(~samples.valid, "untracked", lambda j: f"seq {seq[j]} is flagged as not tracked")
+
+        capture_ns = samples.capture_time_ns
+        capture_s = capture_ns.astype(np.float64) * 1e-9
+        offset_now = now - capture_s
+        last_ns = self._last_ns[rows]
+        behind_s = (last_ns.astype(np.float64) - capture_ns.astype(np.float64)) * 1e-9  # no int64 wrap
+        jumped_back = alive & self._has_last[rows] & (behind_s > s.clock_jump_s)
+        floor = np.full(len(rows), np.inf)
+        jumped_ahead = np.zeros(len(rows), dtype=np.bool_)
+        if not s.shared_clock:
+            floor = self._offsets[rows].min(axis=1)
+            jumped_ahead = alive & ~jumped_back & np.isfinite(floor) & (offset_now < floor - s.clock_jump_s)
+        jumped = jumped_back | jumped_ahead
+        if jumped.any():
+            self._jumps[rows[jumped]] += 1
+            restart = jumped & (self._jumps[rows] >= s.restart_after)
+            refuse(
+                jumped_back & ~restart,
+                "reordered",
+                lambda j: f"captured {behind_s[j]:.3f} s before the last accepted pose (a clock restart?)",
+            )
+            refuse(
+                jumped_ahead & ~restart,
+                "future",
+                lambda j: (
+                    f"captured {floor[j] - offset_now[j]:.3f} s later than the mocap clock's learnt offset allows"
+                ),
+            )
+            if restart.any():
+                again = rows[restart]
+                self._has_last[again] = False
+                self._jumps[again] = 0
+                self._offsets[again] = np.inf
+                floor[restart] = np.inf
+                for row in again:
+                    self._counters[int(row)]["clock_restart"] += 1
+        refuse(
+            self._has_last[rows] & (capture_ns <= last_ns),
+            "reordered",
+            lambda j: f"seq {seq[j]} captured at {capture_ns[j]} ns, not after {last_ns[j]}",
+        )
+        if s.shared_clock:
+            refuse(
+                capture_s > now + s.future_tolerance_s,
+                "future",
+                lambda j: f"seq {seq[j]} captured {capture_s[j] - now:.4f} s in the future",
+            )
+        else:
+            learning = rows[alive]
+            self._offsets[learning, self._offset_next[learning]] = offset_now[alive]
+            self._offset_next[learning] = (self._offset_next[learning] + 1) % s.offset_window
+            capture_s = capture_s + np.where(alive, np.minimum(floor, offset_now), 0.0)
+        age = now - capture_s
+        refuse(
+            age > s.stale_after_s,
+            "stale",
+            lambda j: f"seq {seq[j]} is {age[j] * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)",
+        )
+        refuse(
+            (samples.frame_id[:, None] != _FRAME_ID_LIST).all(axis=1),
+            "malformed",
+            lambda j: f"seq {seq[j]} has unknown frame id {samples.frame_id[j]}",
+        )
+
+        keep = np.flatnonzero(alive)
+        taken = rows[keep]
+        position, turned = self._to_ned(taken, p[keep], q[keep] / norm[keep, None], samples.frame_id[keep])
+        self._last_ns[taken] = capture_ns[keep]
+        self._has_last[taken] = True
+        self._jumps[taken] = 0
+        self._accepted[taken] += 1
+        return Accepted(taken, capture_s[keep], position, turned), rejected
+
+    def _to_ned(
+        self, rows: IntArray, p: FloatArray, q: FloatArray, frame_ids: IntArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Unit mocap poses as NED/FRD (w >= 0) in the flight frame of each vehicle's alignment."""
+        if len(rows) and (frame_ids == frame_ids[0]).all():
+            position, turned = ned_from_frame(p, q, int(frame_ids[0]))
+        else:
+            position, turned = np.empty_like(p), np.empty_like(q)
+            for frame_id in np.unique(frame_ids):
+                pick = frame_ids == frame_id
+                position[pick], turned[pick] = ned_from_frame(p[pick], q[pick], int(frame_id))
+        if self._turned:
+            position = np.einsum("kij,kj->ki", self._rotation[rows], position)
+            turned = quaternion_multiply(self._quaternion[rows], turned)
+            turned *= np.where(turned[:, :1] < 0, -1.0, 1.0)
+        return position + self._origin[rows], turned
+
+
+_FRAME_ID_LIST = np.array(sorted(NED_TO_FRAME))
+
+
+class PoseIngest:
+    """The gate for one body: row ``row`` of a ``FleetIngest`` (its own fleet of one by default)."""
+
+    def __init__(
+        self,
+        settings: IngestSettings,
+        alignment: MocapAlignment | None = None,
+        *,
+        fleet: FleetIngest | None = None,
+        row: int = 0,
+    ) -> None:
+        self.fleet = fleet if fleet is not None else FleetIngest(settings, [alignment or MocapAlignment()])
+        if not 0 <= row < self.fleet.count:
+            raise ValueError(f"row {row} outside a fleet of {self.fleet.count}")
+        self.settings = self.fleet.settings
+        self.alignment = self.fleet.alignments[row]
+        self.row = row
         self._cdr_seq = 0
-        self._offsets: deque[float] = deque(maxlen=settings.offset_window)
-        self._jumps = 0
+
+    @property
+    def counters(self) -> Counter[str]:
+        """Counts by reason, ``accepted`` included (the fleet's live Counter for this vehicle)."""
+        return self.fleet.counters(self.row)
 
     def receive(self, data: bytes, encoding: str, now: float) -> Measurement | PoseRejected:
         """Decode and check one sample arriving at ``now``; the rejection is returned, and counted."""
@@ -85,68 +306,14 @@ class PoseIngest:
 
     def receive_wire(self, wire: WirePose, now: float) -> Measurement | PoseRejected:
         """Check one already decoded sample (a body's row of a frame) arriving at ``now``."""
-        try:
-            result = self._accept(wire, now)
-        except PoseRejected as rejection:
-            self.counters[rejection.reason] += 1
-            return rejection
-        self.counters["accepted"] += 1
-        return result
-
-    def _accept(self, wire: WirePose, now: float) -> Measurement:
-        s = self.settings
-        if not (np.all(np.isfinite(wire.position_m)) and np.all(np.isfinite(wire.q_wxyz))):
-            raise PoseRejected("non_finite", f"seq {wire.seq} holds NaN or infinity")
-        # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
-        norm = float(np.linalg.norm(wire.q_wxyz)) if float(np.max(np.abs(wire.q_wxyz))) <= 2.0 else math.inf
-        if abs(norm - 1.0) > s.quaternion_tolerance:
-            raise PoseRejected("non_unit_quaternion", f"seq {wire.seq} quaternion norm {norm:.6f}")
-        if not wire.valid:
-            raise PoseRejected("untracked", f"seq {wire.seq} is flagged as not tracked")
-        capture_s = wire.capture_time_ns * 1e-9
-        jump = self._clock_jump(wire.capture_time_ns, now - capture_s)
-        if jump is not None:
-            self._jumps += 1
-            if self._jumps < s.restart_after:
-                raise PoseRejected(*jump)
-            self._last_capture_ns, self._jumps = None, 0
-            self._offsets.clear()
-            self.counters["clock_restart"] += 1
-        if self._last_capture_ns is not None and wire.capture_time_ns <= self._last_capture_ns:
-            raise PoseRejected(
-                "reordered", f"seq {wire.seq} captured at {wire.capture_time_ns} ns, not after {self._last_capture_ns}"
-            )
-        if s.shared_clock:
-            if capture_s > now + s.future_tolerance_s:
-                raise PoseRejected("future", f"seq {wire.seq} captured {capture_s - now:.4f} s in the future")
-        else:
-            self._offsets.append(now - capture_s)
-            capture_s += min(self._offsets)
-        age = now - capture_s
-        if age > s.stale_after_s:
-            raise PoseRejected(
-                "stale", f"seq {wire.seq} is {age * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)"
-            )
-        try:
-            position, q = to_ned(wire.position_m, wire.q_wxyz / norm, wire.frame_id, self.alignment)
-        except KeyError:
-            raise PoseRejected("malformed", f"seq {wire.seq} has unknown frame id {wire.frame_id}") from None
-        self._last_capture_ns = wire.capture_time_ns
-        self._jumps = 0
-        return Measurement(wire.seq, capture_s, now, position, q)
-
-    def _clock_jump(self, capture_ns: int, offset_s: float) -> tuple[str, str] | None:
-        """(reason, detail) when the capture time jumped by more than clock_jump_s, else None."""
-        jump_s = self.settings.clock_jump_s
-        if self._last_capture_ns is not None and (self._last_capture_ns - capture_ns) * 1e-9 > jump_s:
-            behind = (self._last_capture_ns - capture_ns) * 1e-9
-            return "reordered", f"captured {behind:.3f} s before the last accepted pose (a clock restart?)"
-        if not self.settings.shared_clock and self._offsets and offset_s < min(self._offsets) - jump_s:
-            ahead = min(self._offsets) - offset_s
-            return "future", f"captured {ahead:.3f} s later than the mocap clock's learnt offset allows"
-        return None
+        accepted, rejected = self.fleet.receive(Samples.of(self.row, wire), now)
+        if rejected:
+            return rejected[0][1]
+        return Measurement(
+            wire.seq, float(accepted.capture_s[0]), now, accepted.position_ned_m[0], accepted.q_wxyz_frd_to_ned[0]
+        )
 
     @property
     def clock_offset_s(self) -> float:
         """The learnt offset gateway clock - mocap clock (0 for a shared clock)."""
-        return 0.0 if self.settings.shared_clock or not self._offsets else min(self._offsets)
+        return self.fleet.clock_offset_s(self.row)

@@ -38,6 +38,7 @@ from gateway.control.vehicle import VehicleParams
 from mhg_geometry.rotations import (
     BoolArray,
     FloatArray,
+    IntArray,
     quaternion_vectors,
     rotation_from_quaternion,
     skew,
@@ -141,18 +142,30 @@ class FleetCascade:
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
 
-    def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
-        """One tick for every vehicle at ``now`` (s)."""
+    def update(
+        self,
+        estimate: FleetEstimate,
+        references: Sequence[Reference],
+        now: float | FloatArray,
+        rows: IntArray | None = None,
+    ) -> FleetSetpoints:
+        """One tick at ``now`` (s; scalar or per row) for every vehicle, or for those in ``rows``
+        (distinct; the estimates and references in that order)."""
         position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
-        check_fleet_inputs(estimate, len(references), self._count)
+        count = self._count if rows is None else len(rows)
+        picked = rows if rows is not None else slice(None)
+        check_fleet_inputs(estimate, len(references), count)
         g_ = self.gains
         vehicle = self.vehicle
         g, m = vehicle.gravity_m_s2, vehicle.mass_kg
         r = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
-        fresh = np.isfinite(self._last_time_s)
-        dt = np.where(fresh, np.clip(now - self._last_time_s, 1e-3, 4 * g_.period_s), g_.period_s)
+        last_time = self._last_time_s[picked]
+        fresh = np.isfinite(last_time)
+        dt = np.where(fresh, np.clip(now - last_time, 1e-3, 4 * g_.period_s), g_.period_s)
+        integral, velocity_dot = self._integral[picked], self._velocity_dot[picked]
 
-        points = [reference.sample(now) for reference in references]
+        times = np.broadcast_to(np.asarray(now, dtype=np.float64), (count,))
+        points = [reference.sample(float(t)) for reference, t in zip(references, times, strict=True)]
         p_ref = np.array([p.position_ned_m for p in points])
         v_ff = np.array([p.velocity_ned_m_s for p in points])
         a_ff = np.array([p.acceleration_ned_m_s2 for p in points])
@@ -167,22 +180,23 @@ class FleetCascade:
 
         # 2. velocity PID (D on the low-passed derivative of the measured velocity)
         alpha = (dt / (dt + 1.0 / (2 * math.pi * g_.velocity_derivative_cutoff_hz)))[:, None]
-        raw_dot = np.where(fresh[:, None], (velocity - self._last_velocity) / dt[:, None], 0.0)
-        self._velocity_dot = np.where(fresh[:, None], self._velocity_dot + alpha * (raw_dot - self._velocity_dot), 0.0)
-        self._last_velocity = velocity.copy()
+        raw_dot = np.where(fresh[:, None], (velocity - self._last_velocity[picked]) / dt[:, None], 0.0)
+        velocity_dot = np.where(fresh[:, None], velocity_dot + alpha * (raw_dot - velocity_dot), 0.0)
+        self._velocity_dot[picked] = velocity_dot
+        self._last_velocity[picked] = velocity
         error = v_sp - velocity
-        a_sp = a_ff + self._kv * error + self._integral - self._kd * self._velocity_dot
+        a_sp = a_ff + self._kv * error + integral - self._kd * velocity_dot
 
         # 3. acceleration -> thrust axis (tilt limited) and collective thrust
         # The body z axis (FRD, down) opposes the specific force a - g e3; PX4 keeps g for its z part.
-        axis = np.column_stack((-a_sp[:, 0], -a_sp[:, 1], np.full(self._count, g)))
+        axis = np.column_stack((-a_sp[:, 0], -a_sp[:, 1], np.full(count, g)))
         b3 = axis / np.linalg.norm(axis, axis=1, keepdims=True)
         cos_tilt = b3[:, 2]
         too_steep = cos_tilt < math.cos(g_.max_tilt_rad)
         if np.any(too_steep):
             horizontal_dir = b3[:, :2] / np.maximum(np.linalg.norm(b3[:, :2], axis=1, keepdims=True), 1e-12)
             limited = np.column_stack(
-                (math.sin(g_.max_tilt_rad) * horizontal_dir, np.full(self._count, math.cos(g_.max_tilt_rad)))
+                (math.sin(g_.max_tilt_rad) * horizontal_dir, np.full(count, math.cos(g_.max_tilt_rad)))
             )
             b3 = np.where(too_steep[:, None], limited, b3)
             cos_tilt = b3[:, 2]
@@ -193,13 +207,14 @@ class FleetCascade:
         pushing_up = (thrust_unclamped > self._thrust_max_n) & (error[:, 2] < 0)
         pushing_down = (thrust_unclamped < self._thrust_min_n) & (error[:, 2] > 0)
         freeze = np.column_stack((too_steep, too_steep, pushing_up | pushing_down))
-        self._integral = np.where(freeze, self._integral, self._integral + self._ki * error * dt[:, None])
-        self._integral[:, :2] = np.clip(self._integral[:, :2], -0.5 * g, 0.5 * g)
-        self._integral[:, 2] = np.clip(self._integral[:, 2], -g, g)
+        integral = np.where(freeze, integral, integral + self._ki * error * dt[:, None])
+        integral[:, :2] = np.clip(integral[:, :2], -0.5 * g, 0.5 * g)
+        integral[:, 2] = np.clip(integral[:, 2], -g, g)
+        self._integral[picked] = integral
 
         # Attitude setpoint: body z = b3, x from the yaw setpoint (PX4's bodyzToAttitude).
         z_d = b3
-        y_c = np.column_stack((-np.sin(yaw_ref), np.cos(yaw_ref), np.zeros(self._count)))
+        y_c = np.column_stack((-np.sin(yaw_ref), np.cos(yaw_ref), np.zeros(count)))
         x_d = np.cross(y_c, z_d)
         x_d /= np.linalg.norm(x_d, axis=1, keepdims=True)
         y_d = np.cross(z_d, x_d)
@@ -210,10 +225,10 @@ class FleetCascade:
         rates = self._attitude_rates(r, r_d) + r[:, 2, :] * yaw_rate_ref[:, None]
         rates = np.clip(rates, -self._max_rate, self._max_rate)
 
-        force = force_state(r, velocity, self._thrust_n, self._sigma)  # what acts now, as the MPC reports it
-        self._thrust_n = thrust
-        self._last_time_s = np.full(self._count, now)
-        zeros = np.zeros((self._count, 3))
+        force = force_state(r, velocity, self._thrust_n[picked], self._sigma)  # what acts now, as the MPC reports it
+        self._thrust_n[picked] = thrust
+        self._last_time_s[picked] = times
+        zeros = np.zeros((count, 3))
         return FleetSetpoints(
             time_s=now,
             body_rates_frd_rad_s=rates,
@@ -239,7 +254,7 @@ class FleetCascade:
         mix = np.swapaxes(r_red, 1, 2) @ r_d  # a rotation about body z
         yaw_mix = self.gains.yaw_weight * np.arctan2(mix[:, 1, 0], mix[:, 0, 0])
         c, s = np.cos(yaw_mix), np.sin(yaw_mix)
-        rz = np.zeros((self._count, 3, 3))
+        rz = np.zeros((len(r), 3, 3))
         rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
         error = np.swapaxes(r, 1, 2) @ (r_red @ rz)
         rates: FloatArray = 2.0 * quaternion_vectors(error) * self._katt

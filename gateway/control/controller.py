@@ -41,7 +41,7 @@ from gateway.control.trajectory import Reference
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
 from gateway.control.yaw import YawLoop, body_yaw_rate
-from mhg_geometry.rotations import BoolArray, FloatArray, euler_from_rotation, rotation_from_quaternion
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, euler_from_rotation, rotation_from_quaternion
 
 
 class FleetController:
@@ -106,32 +106,43 @@ class FleetController:
         self._bias_n[selected] = 0.0
         self._yaw.reset(selected)
 
-    def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
-        """One control tick for every vehicle at time ``now`` (s). Singular rows are flagged, not raised."""
+    def update(
+        self,
+        estimate: FleetEstimate,
+        references: Sequence[Reference],
+        now: float | FloatArray,
+        rows: IntArray | None = None,
+    ) -> FleetSetpoints:
+        """One control tick at time ``now`` (s; one for all, or one per row) for every vehicle, or
+        for the vehicles ``rows`` (distinct), whose estimates and references come in that order.
+        Singular rows are flagged, not raised."""
         tuning = self._design.tuning
         params = self._sigma
         position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
-        check_fleet_inputs(estimate, len(references), self._count)
+        picked = rows if rows is not None else slice(None)
+        check_fleet_inputs(estimate, len(references), self._count if rows is None else len(rows))
         r = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
         period = tuning.period_s
-        dt = np.where(np.isfinite(self._last_time_s), np.clip(now - self._last_time_s, 0.0, 4 * period), period)
+        last_time = self._last_time_s[picked]
+        dt = np.where(np.isfinite(last_time), np.clip(now - last_time, 0.0, 4 * period), period)
 
-        thrust = self._thrust_n
+        thrust = self._thrust_n[picked]
         x_ref, u_ref, yaw_ref, yaw_rate_ref = self._preview(references, now)
         # Offset-free: a force bias b, integrated from the position error, joins the force state, so
         # an unmodelled force (a mass error, a payload, a weak battery) is cancelled, not tracked off.
         gain = self._design.vehicle.mass_kg * tuning.position_integral_per_s2
-        bias_before = self._bias_n
-        bias = self._bias_n + gain * (position - x_ref[:, 0, :3]) * dt[:, None]
-        self._bias_n = np.clip(bias, -self._bias_limit_n, self._bias_limit_n)
-        force = force_state(r, velocity, thrust, params) + self._bias_n
+        bias_before = self._bias_n[picked]
+        bias = np.clip(
+            bias_before + gain * (position - x_ref[:, 0, :3]) * dt[:, None], -self._bias_limit_n, self._bias_limit_n
+        )
+        force = force_state(r, velocity, thrust, params) + bias
         sequence = self._design.law.solve_batch(np.concatenate((position, velocity, force), axis=1), x_ref, u_ref)
         u, u_dot = sequence[:, 0], (sequence[:, 1] - sequence[:, 0]) / period
 
         sigma = solve_sigma_batch(r, velocity, thrust, force, u, params)
         ok = ~sigma.singular
         roll, pitch, yaw = euler_from_rotation(r)
-        yaw_rate = self._yaw.yaw_rate(yaw, yaw_ref, yaw_rate_ref, np.where(ok, dt, 0.0))
+        yaw_rate = self._yaw.yaw_rate(yaw, yaw_ref, yaw_rate_ref, np.where(ok, dt, 0.0), rows)
         tilt = np.clip(sigma.rates_xy_rad_s, -tuning.max_tilt_rate_rad_s, tuning.max_tilt_rate_rad_s)
         rate_z = np.clip(
             body_yaw_rate(yaw_rate, roll, pitch, tilt[:, 1]), -tuning.max_yaw_rate_rad_s, tuning.max_yaw_rate_rad_s
@@ -145,9 +156,9 @@ class FleetController:
         thrust_next = np.clip(unclamped, self._thrust_min_n, self._thrust_max_n)
         thrust_cmd = np.where(ok, 0.5 * (thrust + thrust_next), 0.0)
         saturated = ok & ((thrust_next != unclamped) | np.any(tilt != sigma.rates_xy_rad_s, axis=1))
-        self._thrust_n = np.where(ok, thrust_next, thrust)
-        self._bias_n = np.where((saturated | ~ok)[:, None], bias_before, self._bias_n)  # anti-windup
-        self._last_time_s = np.where(ok, now, self._last_time_s)
+        self._thrust_n[picked] = np.where(ok, thrust_next, thrust)
+        self._bias_n[picked] = np.where((saturated | ~ok)[:, None], bias_before, bias)  # anti-windup
+        self._last_time_s[picked] = np.where(ok, now, last_time)
         return FleetSetpoints(
             time_s=now,
             body_rates_frd_rad_s=rates,
@@ -162,15 +173,19 @@ class FleetController:
         )
 
     def _preview(
-        self, references: Sequence[Reference], now: float
+        self, references: Sequence[Reference], now: float | FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Stacked x_ref (B, N, 9), u_ref (B, N, 3) and the present yaw and yaw rate (B,)."""
         vehicle = self._design.vehicle
         m = vehicle.mass_kg
         g_c = vehicle.gravity_m_s2 * self._design.drag_cbar_s_per_m
         beta = self._design.tuning.beta_per_s
-        times = self._steps + now
-        windows = [reference.preview(times) for reference in references]
+        if np.ndim(now) == 0:
+            times = self._steps + now
+            windows = [reference.preview(times) for reference in references]
+        else:
+            starts = np.asarray(now, dtype=np.float64)
+            windows = [reference.preview(self._steps + t) for reference, t in zip(references, starts, strict=True)]
         pos = np.stack([w.position_ned_m for w in windows])
         vel = np.stack([w.velocity_ned_m_s for w in windows])
         acc = np.stack([w.acceleration_ned_m_s2 for w in windows])
@@ -208,8 +223,14 @@ class FleetLaw(Protocol):
     def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
         """Engage afresh from ``thrust_n`` (default: hover), for all vehicles or those in ``mask``."""
 
-    def update(self, estimate: FleetEstimate, references: Sequence[Reference], now: float) -> FleetSetpoints:
-        """One tick for every vehicle at ``now`` (s)."""
+    def update(
+        self,
+        estimate: FleetEstimate,
+        references: Sequence[Reference],
+        now: float | FloatArray,
+        rows: IntArray | None = None,
+    ) -> FleetSetpoints:
+        """One tick at ``now`` (s; scalar or per row) for every vehicle, or for those in ``rows``."""
 
 
 def fleet_law(kind: str, vehicle: VehicleParams, tuning: Tuning, count: int) -> FleetLaw:
@@ -225,53 +246,66 @@ def fleet_law(kind: str, vehicle: VehicleParams, tuning: Tuning, count: int) -> 
 
 
 class Controller:
-    """One vehicle: the one-row view of a ``FleetLaw`` (the MPC unless ``kind`` says otherwise)."""
+    """One vehicle: row ``row`` of a ``FleetLaw``; by default its own fleet of one (the MPC unless
+    ``kind`` says otherwise). A fleet's vehicles share one law, so a tick of many is one update."""
 
-    def __init__(self, vehicle: VehicleParams, tuning: Tuning, kind: str = "mpc") -> None:
-        self._fleet = fleet_law(kind, vehicle, tuning, 1)
+    def __init__(
+        self, vehicle: VehicleParams, tuning: Tuning, kind: str = "mpc", *, law: FleetLaw | None = None, row: int = 0
+    ) -> None:
+        self.law = law if law is not None else fleet_law(kind, vehicle, tuning, 1)
+        if not 0 <= row < self.law.count:
+            raise ValueError(f"row {row} outside a law of {self.law.count} vehicles")
+        self.row = row
+        self._rows = np.array([row])
 
     @property
     def design(self) -> ControlDesign:
         """The checked model, gain and check report the MPC flies with (TypeError for the cascade)."""
-        if not isinstance(self._fleet, FleetController):
-            raise TypeError(f"{type(self._fleet).__name__} has no MPC design")
-        return self._fleet.design
+        if not isinstance(self.law, FleetController):
+            raise TypeError(f"{type(self.law).__name__} has no MPC design")
+        return self.law.design
 
     @property
     def period_s(self) -> float:
         """The control period (s)."""
-        return self._fleet.period_s
+        return self.law.period_s
 
     @property
     def drag_cbar_s_per_m(self) -> float:
         """The lumped drag c̄ its force state uses (s/m)."""
-        return self._fleet.drag_cbar_s_per_m
+        return self.law.drag_cbar_s_per_m
 
     @property
     def thrust_state_n(self) -> float:
         """The dynamic-extension integrator T (N)."""
-        return float(self._fleet.thrust_state_n[0])
+        return float(self.law.thrust_state_n[self.row])
 
     def reset(self, thrust_n: float | None = None) -> None:
         """Engage afresh from ``thrust_n`` (default: hover), so control starts without a thrust jump."""
-        self._fleet.reset(thrust_n)
+        mask = np.zeros(self.law.count, dtype=np.bool_)
+        mask[self.row] = True
+        self.law.reset(thrust_n, mask)
 
     def update(self, estimate: Estimate, reference: Reference, now: float) -> Setpoint | SigmaSingular:
         """One control tick at time ``now`` (s). A singular Σ state is returned, not raised."""
         fleet = FleetEstimate(
             estimate.position_ned_m[None], estimate.velocity_ned_m_s[None], estimate.q_wxyz_body_to_ned[None]
         )
-        out = self._fleet.update(fleet, (reference,), now)
-        if out.sigma is not None and out.sigma.singular[0]:
-            return out.sigma.singular_reason(0)
-        return Setpoint(
-            time_s=now,
-            body_rates_frd_rad_s=out.body_rates_frd_rad_s[0],
-            body_rate_accel_frd_rad_s2=out.body_rate_accel_frd_rad_s2[0],
-            thrust_n=float(out.thrust_n[0]),
-            thrust_norm=float(out.thrust_norm[0]),
-            u_n_s=out.u_n_s[0],
-            u_dot_n_s2=out.u_dot_n_s2[0],
-            force_n=out.force_n[0],
-            saturated=bool(out.saturated[0]),
-        )
+        return setpoint_of(self.law.update(fleet, (reference,), now, self._rows), 0)
+
+
+def setpoint_of(out: FleetSetpoints, j: int) -> Setpoint | SigmaSingular:
+    """Row ``j`` of a fleet update as one vehicle's setpoint, or why its Σ was singular."""
+    if out.sigma is not None and out.sigma.singular[j]:
+        return out.sigma.singular_reason(j)
+    return Setpoint(
+        time_s=float(np.broadcast_to(out.time_s, out.thrust_n.shape)[j]),
+        body_rates_frd_rad_s=out.body_rates_frd_rad_s[j],
+        body_rate_accel_frd_rad_s2=out.body_rate_accel_frd_rad_s2[j],
+        thrust_n=float(out.thrust_n[j]),
+        thrust_norm=float(out.thrust_norm[j]),
+        u_n_s=out.u_n_s[j],
+        u_dot_n_s2=out.u_dot_n_s2[j],
+        force_n=out.force_n[j],
+        saturated=bool(out.saturated[j]),
+    )

@@ -55,9 +55,10 @@ class Setpoint:
 class FleetSetpoints:
     """Setpoints of B vehicles, the fields of ``Setpoint`` stacked. For the MPC, rows where
     ``sigma.singular`` is set hold zeros and must not be sent (``sigma.singular_reason(i)`` says
-    why); the cascade has no Σ and leaves ``sigma`` None."""
+    why); the cascade has no Σ and leaves ``sigma`` None. ``time_s`` is the tick's time, one for
+    all rows or one per row."""
 
-    time_s: float
+    time_s: float | FloatArray
     body_rates_frd_rad_s: FloatArray
     body_rate_accel_frd_rad_s2: FloatArray
     thrust_n: FloatArray

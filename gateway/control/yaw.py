@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mhg_geometry.rotations import BoolArray, FloatArray, wrap_angle
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, wrap_angle
 
 MIN_COS_ROLL = 0.2
 """Below this |cos(roll)| the kinematic conversion is ill-conditioned; the yaw rate is used as is."""
@@ -33,13 +33,21 @@ class YawLoop:
             self.integral_rad_s[mask] = 0.0
 
     def yaw_rate(
-        self, yaw_rad: FloatArray, yaw_ref_rad: FloatArray, yaw_rate_ref_rad_s: FloatArray, dt_s: FloatArray
+        self,
+        yaw_rad: FloatArray,
+        yaw_ref_rad: FloatArray,
+        yaw_rate_ref_rad_s: FloatArray,
+        dt_s: FloatArray,
+        rows: IntArray | None = None,
     ) -> FloatArray:
-        """Desired yaw-angle rates psi' (rad/s): feedforward + P + I on the wrapped error."""
+        """Desired yaw-angle rates psi' (rad/s): feedforward + P + I on the wrapped error, for every
+        vehicle or for those in ``rows`` (the inputs in that order)."""
         error = wrap_angle(yaw_ref_rad - yaw_rad)
         limit = self.integral_limit_rad_s
-        self.integral_rad_s = np.clip(self.integral_rad_s + self.ki_per_s2 * error * dt_s, -limit, limit)
-        rate: FloatArray = yaw_rate_ref_rad_s + self.kp_per_s * error + self.integral_rad_s
+        picked = rows if rows is not None else slice(None)
+        integral = np.clip(self.integral_rad_s[picked] + self.ki_per_s2 * error * dt_s, -limit, limit)
+        self.integral_rad_s[picked] = integral
+        rate: FloatArray = yaw_rate_ref_rad_s + self.kp_per_s * error + integral
         return rate
 
 

@@ -6,8 +6,9 @@ own keys below, and its UDP port (by default PX4 SITL's 14540 + min(instance, 9)
 port share its socket, demultiplexed by system id (``SharedPort``). Zenoh's
 callback threads hand samples to the loop through latest-wins slots (gateway/io/pose_slot.py): one
 per body key (``mocap/<body>/pose``) and one for whole frames (``[mocap] frame_key``, default
-``mocap/frame``), which are decoded once and fanned out by body (gateway/frame_fanout.py); the cores are stepped
-on the loop's monotonic clock, each vehicle on its own loop timer (its core's next deadline), so
+``mocap/frame``), which are decoded once, and whose rows are gated and filtered for every vehicle
+in one pass (gateway/frame_fanout.py, gateway/fleet_poses.py); the cores are stepped on the loop's
+monotonic clock, each vehicle on its own loop timer (its core's next deadline), so
 the work per wake-up is that of the vehicles with something due, not a scan of all of them.
 Datagrams go to the vehicle's address, learnt (and re-learnt) only from datagrams the core took
 from the vehicle. A tick a pose ran is sent at once, and the
@@ -53,8 +54,9 @@ from gateway.autostart import Autostart
 from gateway.commands import SafetySettings, parse_command
 from gateway.config import ConfigError, GatewayProcessConfig, VehicleConfig, describe, load_gateway_config
 from gateway.core import GatewayCore
-from gateway.frame_fanout import FrameFanout, FrameSubscriber
-from gateway.frame_wire import bodies_key
+from gateway.fleet import GatewayFleet
+from gateway.frame_fanout import FrameFanout
+from gateway.frame_wire import WireFrame, bodies_key
 from gateway.io.flight_log import FlightLog
 from gateway.io.logs import for_vehicle
 from gateway.io.metrics import GatewayMetrics, serve, snapshot
@@ -62,11 +64,11 @@ from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
-from gateway.pose_wire import WirePose
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import timestamp_10us
+from mhg_geometry.rotations import IntArray
 
 log = logging.getLogger("gateway")
 HANDLED_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
@@ -289,7 +291,8 @@ async def _serve(
 ) -> int:
     """Bind one socket per configured port (shared by the vehicles on it), join Zenoh, fly; the
     sockets and logs closed whatever happens."""
-    ports = [VehiclePort(GatewayCore(v.settings, loop.time(), wall_clock_10us), loop) for v in config.vehicles]
+    fleet = GatewayFleet([v.settings for v in config.vehicles], loop.time(), wall_clock_10us)
+    ports = [VehiclePort(core, loop) for core in fleet.cores]
     by_port: dict[int, list[tuple[VehicleConfig, VehiclePort]]] = {}
     for vehicle, port in zip(config.vehicles, ports, strict=True):
         by_port.setdefault(vehicle.local_port, []).append((vehicle, port))
@@ -320,7 +323,7 @@ async def _serve(
     try:
         if session is None:
             return 0
-        return await _fly(config, session, flown, life, loop, wake, metrics, log_dir)
+        return await _fly(config, session, flown, fleet, life, loop, wake, metrics, log_dir)
     finally:
         for v in flown:
             v.transport.close()
@@ -337,6 +340,7 @@ async def _fly(
     config: GatewayProcessConfig,
     session: zenoh.Session,
     flown: list[_Flown],
+    fleet: GatewayFleet,
     life: _Lifecycle,
     loop: asyncio.AbstractEventLoop,
     wake: asyncio.Event,
@@ -359,11 +363,12 @@ async def _fly(
         v.core.receive_pose(payload, encoding, loop.time())
         v.step(loop)  # a tick this pose ran goes out at once, not after the next wake-up
 
-    def handle_row(v: _Flown, row: WirePose, superseded: int) -> None:
+    def handle_frame(frame: WireFrame, vehicles: IntArray, body_rows: IntArray, superseded: int) -> None:
         if superseded:
-            v.core.ingest.counters["superseded"] += superseded
-        v.core.receive_wire_pose(row, loop.time())
-        v.step(loop)
+            for i in vehicles.tolist():
+                flown[i].core.ingest.counters["superseded"] += superseded
+        for i in fleet.receive_frame(frame, vehicles, body_rows, loop.time()):
+            flown[i].step(loop)  # the tick this frame ran goes out at once; a pose alone changes no deadline
 
     def on_frame(slot: PoseSlot) -> Callable[[zenoh.Sample], None]:
         def receive(sample: zenoh.Sample) -> None:
@@ -405,7 +410,9 @@ async def _fly(
         v.token = session.liveliness().declare_token(f"{prefix}/alive")
     if config.frame_key:
         fanout = FrameFanout(
-            {v.config.body: FrameSubscriber(functools.partial(handle_row, v), v.core.ingest.counters) for v in flown},
+            [v.config.body for v in flown],
+            [v.core.ingest.counters for v in flown],
+            handle_frame,
             flown[0].core.ingest.settings.default_frame_id,
         )
         session.declare_subscriber(config.frame_key, on_frame(PoseSlot(loop, fanout.receive, bodies_key)))

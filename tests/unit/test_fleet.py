@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gateway.control.controller import Controller, FleetController
+from gateway.control.controller import Controller, FleetController, fleet_law
 from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.sigma import SigmaSingular
 from gateway.control.trajectory import FigureEight, ReferencePoint
@@ -41,6 +41,34 @@ def test_fleet_rows_equal_independent_controllers() -> None:
             np.testing.assert_allclose(out.body_rates_frd_rad_s[i], one.body_rates_frd_rad_s, atol=1e-12)
             np.testing.assert_allclose(out.body_rate_accel_frd_rad_s2[i], one.body_rate_accel_frd_rad_s2, atol=1e-9)
             assert out.thrust_norm[i] == pytest.approx(one.thrust_norm, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["mpc", "cascade"])
+def test_a_tick_of_some_rows_at_their_own_times_equals_their_own_controllers(kind: str) -> None:
+    """What the gateway's fleet tick does: the vehicles due, each on its own mission clock, in one update."""
+    rng = np.random.default_rng(2)
+    count = 4
+    refs = [FigureEight(t0_s=0.3 * i, speed=1.0) for i in range(count)]
+    law = fleet_law(kind, VEHICLE, default_tuning(), count)
+    rows = [Controller(VEHICLE, default_tuning(), law=law, row=i) for i in range(count)]
+    singles = [Controller(VEHICLE, default_tuning(), kind) for _ in range(count)]
+    for k in range(8):
+        due = np.array(sorted(rng.choice(count, size=int(rng.integers(1, count + 1)), replace=False)))
+        now = 0.0625 * k + 0.01 * due  # each vehicle's own mission time
+        pos = rng.normal(0, 0.3, (len(due), 3))
+        vel = rng.normal(0, 0.5, (len(due), 3))
+        quat = rng.normal(0, 0.05, (len(due), 4)) + np.array([1.0, 0, 0, 0])
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        out = law.update(FleetEstimate(pos, vel, quat), [refs[i] for i in due], now, due)
+        for j, i in enumerate(due):
+            one = singles[i].update(Estimate(pos[j], vel[j], quat[j]), refs[i], float(now[j]))
+            assert isinstance(one, Setpoint)
+            np.testing.assert_allclose(out.body_rates_frd_rad_s[j], one.body_rates_frd_rad_s, atol=1e-12)
+            assert out.thrust_norm[j] == pytest.approx(one.thrust_norm, abs=1e-12)
+            assert rows[i].thrust_state_n == pytest.approx(singles[i].thrust_state_n, abs=1e-12)
+    rows[1].reset(thrust_n=0.9 * VEHICLE.hover_thrust_n)  # one row's reset leaves the others as they were
+    assert rows[1].thrust_state_n == pytest.approx(0.9 * VEHICLE.hover_thrust_n, abs=1e-12)
+    assert rows[0].thrust_state_n == pytest.approx(singles[0].thrust_state_n, abs=1e-12)
 
 
 def test_one_singular_vehicle_does_not_stop_the_others() -> None:

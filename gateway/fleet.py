@@ -1,0 +1,114 @@
+"""The fleet core: every vehicle's core on shared pose arrays and shared control laws. Pure.
+
+One gateway process flies many vehicles, and a single vehicle is a fleet of one, so this is the
+only core the daemon drives. Per vehicle stay what is per vehicle: the supervisor, the MAVLink
+session, the mission (``GatewayCore``). Batched over vehicles are the pose path and the law:
+  * a mocap frame's rows are gated and filtered for every vehicle in one pass (gateway/fleet_poses.py);
+  * vehicles with the same controller, vehicle model and tuning are rows of one ``FleetLaw``, so
+    the ticks a frame makes due run as one law update per group (``tick_together``), whatever
+    each vehicle's mission clock; a tick nothing batches (a timer's, an estop's) updates its one row.
+Vehicles that take off together stay in phase: their ticks fall due on the same frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import fields
+
+import numpy as np
+
+from gateway.control.controller import Controller, FleetLaw, fleet_law, setpoint_of
+from gateway.control.setpoints import FleetEstimate
+from gateway.core import ControlDue, GatewayCore, GatewaySettings
+from gateway.fleet_poses import FleetPoses, PoseSettings
+from gateway.frame_wire import WireFrame
+from mhg_geometry.rotations import IntArray
+
+
+def _law_key(settings: GatewaySettings) -> tuple[object, ...]:
+    """Vehicles fly rows of one law when this is equal: the controller, the model, every tuning value."""
+    tuning = tuple(
+        (f.name, value.tobytes() if isinstance(value, np.ndarray) else value)
+        for f in fields(settings.tuning)
+        for value in (getattr(settings.tuning, f.name),)
+    )
+    return settings.controller, settings.vehicle, tuning
+
+
+class GatewayFleet:
+    """The cores of ``settings`` (vehicle i is ``cores[i]``) on shared poses and laws."""
+
+    def __init__(
+        self, settings: Sequence[GatewaySettings], now: float, wall_clock_10us: Callable[[], int] | None = None
+    ) -> None:
+        self.poses = FleetPoses([PoseSettings(s.ingest, s.alignment, s.estimator) for s in settings])
+        members: dict[tuple[object, ...], list[int]] = {}
+        for i, s in enumerate(settings):
+            members.setdefault(_law_key(s), []).append(i)
+        controllers: list[Controller | None] = [None] * len(settings)
+        for vehicles in members.values():
+            first = settings[vehicles[0]]
+            law = fleet_law(first.controller, first.vehicle, first.tuning, len(vehicles))
+            for row, i in enumerate(vehicles):
+                controllers[i] = Controller(first.vehicle, first.tuning, first.controller, law=law, row=row)
+        self.laws = len(members)
+        """How many law groups the fleet's ticks batch into."""
+        self.cores = [
+            GatewayCore(
+                s,
+                now,
+                wall_clock_10us,
+                ingest=self.poses.ingest[i],
+                estimator=self.poses.estimator[i],
+                controller=controllers[i],
+            )
+            for i, s in enumerate(settings)
+        ]
+
+    def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
+        """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:
+        gate and filter them all, then run the ticks this made due together. Returns the vehicles
+        that ticked (their setpoints wait to be sent)."""
+        self.poses.receive_frame(frame, vehicles, body_rows, now)
+        due = [i for i in vehicles.tolist() if self.cores[i].tick_due(now)]
+        tick_together([self.cores[i] for i in due], now)
+        return due
+
+
+def tick_together(cores: Sequence[GatewayCore], now: float) -> None:
+    """Tick ``cores`` at ``now``: each decides alone, the controlling ones of a law are updated in
+    one call, each finishes alone. A vehicle whose inputs the batch cannot take (a non-finite
+    estimate), or a batch that fails, is finished row by row, so one vehicle's fault is its own."""
+    groups: dict[int, tuple[FleetLaw, list[tuple[GatewayCore, ControlDue]]]] = {}
+    for core in cores:
+        due = core.begin_tick(now)
+        if due is not None:
+            law = core.controller.law
+            groups.setdefault(id(law), (law, []))[1].append((core, due))
+    for law, members in groups.values():
+        batch = [(c, d) for c, d in members if _finite(d)]
+        for core, due in members:
+            if not _finite(due):
+                core.finish_alone(due)  # refused by the law, and counted as this vehicle's fault
+        if not batch:
+            continue
+        estimate = FleetEstimate(
+            np.stack([d.estimate.position_ned_m for _, d in batch]),
+            np.stack([d.estimate.velocity_ned_m_s for _, d in batch]),
+            np.stack([d.estimate.q_wxyz_body_to_ned for _, d in batch]),
+        )
+        rows = np.array([c.controller.row for c, _ in batch])
+        times = np.array([d.t_ref for _, d in batch])
+        try:
+            out = law.update(estimate, [d.reference for _, d in batch], times, rows)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            for core, due in batch:
+                core.counters["tick_batch_failed"] += 1
+                core.finish_alone(due)  # each row again alone: its own error, if any, is its own fault
+            continue
+        for j, (core, due) in enumerate(batch):
+            core.finish_tick(due, setpoint_of(out, j))
+
+
+def _finite(due: ControlDue) -> bool:
+    return bool(np.isfinite(due.estimate.position_ned_m).all() and np.isfinite(due.estimate.velocity_ned_m_s).all())

@@ -1,0 +1,128 @@
+"""Three vehicles from one fleet core, in memory on a virtual clock: each frame filters all three in
+one pass, their ticks run as one law update, and each vehicle flies (and faults) on its own."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from gateway.config import shipped_vehicle
+from gateway.control.setpoints import FleetEstimate, FleetSetpoints
+from gateway.control.trajectory import Reference
+from gateway.control.tuning import default_tuning
+from gateway.core import GatewaySettings
+from gateway.supervisor import State
+from mhg_geometry.rotations import FloatArray, IntArray
+from stack.in_memory import StackInMemory, stack
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import preset
+from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+SPACING_M = 2.0
+
+
+def _fleet(count: int, controllers: tuple[str, ...] = ("mpc",)) -> StackInMemory:
+    specs = [
+        VehicleSpec(
+            f"vehicle{i + 1}",
+            preset("iris"),
+            np.array([0.0, SPACING_M * i, 0.0]),
+            i + 1,
+            14580 + i,
+            ("127.0.0.1", 14540),
+        )
+        for i in range(count)
+    ]
+    sim = Simulation(specs, SimSettings(uplink=LinkProfile(), seed=2), 0.0)
+    settings = [
+        GatewaySettings(
+            shipped_vehicle("iris"),
+            default_tuning(),
+            controller=controllers[i % len(controllers)],
+            target_sysid=i + 1,
+            link_latency_s=0.0,
+            mission_laps=1,
+            mission_step_test=False,
+        )
+        for i in range(count)
+    ]
+    return stack(settings, sim)
+
+
+class _BatchSpy:
+    """Wraps a law's update to record how many rows each call flew."""
+
+    def __init__(self, s: StackInMemory) -> None:
+        self.sizes: list[int] = []
+        law = s.fleet.cores[0].controller.law
+        update = law.update
+
+        def spy(
+            estimate: FleetEstimate,
+            references: Sequence[Reference],
+            now: float | FloatArray,
+            rows: IntArray | None = None,
+        ) -> FleetSetpoints:
+            self.sizes.append(law.count if rows is None else len(rows))
+            return update(estimate, references, now, rows)
+
+        law.update = spy  # type: ignore[method-assign]
+
+
+@pytest.mark.slow
+def test_three_vehicles_take_off_together_tick_as_one_batch_and_each_goes_to_its_own_point() -> None:
+    s = _fleet(3)
+    assert s.fleet.laws == 1
+    spy = _BatchSpy(s)
+    s.run(2.0)
+    for i in range(3):
+        s.command("takeoff", vehicle=i)
+    s.run(9.0)
+    assert [c.supervisor.state for c in s.fleet.cores] == [State.TRACKING] * 3
+    spy.sizes.clear()
+    targets = [np.array([0.4 * (i + 1), SPACING_M * i, -0.6]) for i in range(3)]
+    for i, target in enumerate(targets):
+        s.command("goto", {"position_ned_m": target.tolist(), "speed_m_s": 0.5}, vehicle=i)
+    s.run(5.0)
+    for i, target in enumerate(targets):
+        assert np.linalg.norm(s.sim.truth(i).position_ned_m - target) < 0.02, f"vehicle {i + 1}"
+    # 5 s at 16 Hz: about 80 ticks per vehicle, nearly all of them one update of all three.
+    assert sum(spy.sizes) == pytest.approx(3 * 80, abs=6)
+    assert spy.sizes.count(3) >= 0.95 * len(spy.sizes)
+    for i in range(3):
+        s.command("land", vehicle=i)
+    s.run(12.0)
+    assert [c.supervisor.state for c in s.fleet.cores] == [State.LANDED] * 3
+
+
+@pytest.mark.slow
+def test_a_vehicle_whose_estimate_breaks_faults_alone_and_the_others_keep_flying() -> None:
+    s = _fleet(3)
+    s.run(2.0)
+    for i in range(3):
+        s.command("takeoff", vehicle=i)
+    s.run(9.0)
+    broken = s.fleet.cores[1]
+    broken.estimator.fleet.velocity[broken.estimator.row] = np.nan  # a filter gone bad, for this one vehicle
+    s.run(0.2)
+    assert broken.counters["internal_faults"] >= 1
+    assert broken.supervisor.state is not State.TRACKING
+    assert [s.fleet.cores[i].supervisor.state for i in (0, 2)] == [State.TRACKING] * 2
+    assert all(s.fleet.cores[i].counters["internal_faults"] == 0 for i in (0, 2))
+
+
+@pytest.mark.slow
+def test_vehicles_on_other_laws_fly_side_by_side() -> None:
+    s = _fleet(2, controllers=("mpc", "cascade"))
+    assert s.fleet.laws == 2
+    s.run(2.0)
+    for i in range(2):
+        s.command("takeoff", vehicle=i)
+    s.run(10.0)
+    for i in range(2):
+        hover = s.fleet.cores[i].estimator.predict(s.t)
+        assert hover is not None
+        assert s.fleet.cores[i].supervisor.state is State.TRACKING
+        assert abs(float(s.sim.truth(i).position_ned_m[2]) + 0.4) < 0.05, f"vehicle {i + 1} hovers at 0.4 m"
