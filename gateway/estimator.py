@@ -115,11 +115,11 @@ class FleetEstimator:
         self._counters: list[Counter[str]] = [Counter() for _ in range(count)]
         self._accepted = np.zeros(count, dtype=np.int64)
         self.initialised = np.zeros(count, dtype=np.bool_)
-        self.position = np.zeros((count, 3))
-        self.velocity = np.zeros((count, 3))
-        self._p00 = np.zeros(count)  # the shared per-axis covariance [[p00, p01], [p01, p11]]
-        self._p01 = np.zeros(count)
-        self._p11 = np.zeros(count)
+        self._state = np.zeros((count, 9))
+        """Per body: position (3), velocity (3), then the per-axis covariance [[p00, p01], [p01, p11]]
+        as p00, p01, p11 — one array, so a frame's update is one gather and one scatter."""
+        self.position = self._state[:, 0:3]
+        self.velocity = self._state[:, 3:6]
         self.capture_s = np.zeros(count)
         """Capture time of each body's newest taken pose."""
         self.arrival_s = np.full(count, -np.inf)
@@ -145,7 +145,7 @@ class FleetEstimator:
 
     def position_std_m(self, row: int) -> float:
         """Standard deviation of body ``row``'s position estimate per axis at its last update."""
-        return math.sqrt(float(self._p00[row]))
+        return math.sqrt(float(self._state[row, 6]))
 
     def update(
         self, rows: IntArray, capture_s: FloatArray, position_ned_m: FloatArray, q_wxyz: FloatArray, arrival_s: float
@@ -154,59 +154,64 @@ class FleetEstimator:
         are refused as outliers). Returns each row's outcome code (an index into OUTCOMES) and its
         distance from the prediction (m)."""
         s = self.settings
-        count = len(rows)
-        code = np.full(count, _ACCEPTED)
-        distance = np.zeros(count)
-        started = ~self.initialised[rows]
+        state = self._state[rows]
         dt = capture_s - self.capture_s[rows]
-        disordered = ~started & (dt <= 0)
-        code[disordered] = _OUTLIER
-        live = ~started & ~disordered
+        started = ~self.initialised[rows]
+        live = ~started & (dt > 0)
         noise = s.accel_noise_m_s2**2
-        p00, p01, p11 = self._p00[rows], self._p01[rows], self._p11[rows]
-        a = p00 + 2 * p01 * dt + p11 * dt**2 + noise * dt**3 / 3
-        b = p01 + p11 * dt + noise * dt**2 / 2
+        p00, p01, p11 = state[:, 6], state[:, 7], state[:, 8]
+        a = p00 + dt * (2 * p01 + dt * (p11 + noise * dt / 3))  # F P F' + Q, per axis
+        b = p01 + dt * (p11 + noise * dt / 2)
         c = p11 + noise * dt
-        predicted = self.position[rows] + self.velocity[rows] * dt[:, None]
+        predicted = state[:, 0:3] + state[:, 3:6] * dt[:, None]
         innovation = position_ned_m - predicted
-        variance = a + s.position_noise_m**2
-        squared = (innovation**2).sum(axis=1)
+        variance = np.where(live, a + s.position_noise_m**2, 1.0)
+        squared = np.einsum("ij,ij->i", innovation, innovation)
+        gated = live & (squared > CHI2_3DOF_999 * variance) & (squared > s.gate_floor_m**2)
+        gain_p, gain_v = a / variance, b / variance
+        after = np.empty_like(state)
+        after[:, 0:3] = predicted + gain_p[:, None] * innovation
+        after[:, 3:6] = state[:, 3:6] + gain_v[:, None] * innovation
+        after[:, 6] = a - gain_p * a
+        after[:, 7] = b - gain_p * b
+        after[:, 8] = c - gain_v * b
         distance = np.where(live, np.sqrt(squared), 0.0)
-        gated = live & (squared / variance > CHI2_3DOF_999) & (distance > s.gate_floor_m)
+        fused = live & ~gated
+        if fused.all():  # every row fused: the common case, in a handful of scatters
+            self._state[rows] = after
+            self._take(rows, capture_s, position_ned_m, q_wxyz, arrival_s)
+            self._accepted[rows] += 1
+            return np.full(len(rows), _ACCEPTED), distance
+        code = np.where(started, _INITIALISED, np.where(live, _ACCEPTED, _OUTLIER))  # not live: out of order
         if gated.any():
             self._streak[rows[gated]] += 1
-            reset = gated & (self._streak[rows] >= s.reset_after)
-            code[gated] = _OUTLIER
-            code[reset] = _RESET
-        fused = live & ~gated
-        take = rows[fused]
-        gain_p, gain_v = a[fused] / variance[fused], b[fused] / variance[fused]
-        self.position[take] = predicted[fused] + gain_p[:, None] * innovation[fused]
-        self.velocity[take] = self.velocity[take] + gain_v[:, None] * innovation[fused]
-        self._p00[take] = a[fused] - gain_p * a[fused]
-        self._p01[take] = b[fused] - gain_p * b[fused]
-        self._p11[take] = c[fused] - gain_v * b[fused]
-        self._accepted[take] += 1
+            code[gated] = np.where(self._streak[rows[gated]] >= s.reset_after, _RESET, _OUTLIER)
         fresh = started | (code == _RESET)
-        code[started] = _INITIALISED
-        anew = rows[fresh]
-        self.initialised[anew] = True
-        self.position[anew] = position_ned_m[fresh]
-        self.velocity[anew] = 0.0
-        self._p00[anew] = s.position_noise_m**2
-        self._p01[anew] = 0.0
-        self._p11[anew] = s.initial_velocity_std_m_s**2
+        if fresh.any():  # (re)started at the measurement
+            after[fresh, 0:3] = position_ned_m[fresh]
+            after[fresh, 3:6] = 0.0
+            after[fresh, 6:9] = (s.position_noise_m**2, 0.0, s.initial_velocity_std_m_s**2)
+            self.initialised[rows[fresh]] = True
         taken = fused | fresh
         kept = rows[taken]
-        self.capture_s[kept] = capture_s[taken]
-        self.arrival_s[kept] = arrival_s
-        self.measured_ned_m[kept] = position_ned_m[taken]
-        self.q_wxyz[kept] = q_wxyz[taken]
-        self._streak[kept] = 0
-        if not fused.all():
-            for j in np.flatnonzero(~fused):
-                self._counters[int(rows[j])]["out_of_order" if disordered[j] else OUTCOMES[code[j]]] += 1
+        self._state[kept] = after[taken]
+        self._take(kept, capture_s[taken], position_ned_m[taken], q_wxyz[taken], arrival_s)
+        self._accepted[rows[fused]] += 1
+        for j in np.flatnonzero(~fused):
+            self._counters[int(rows[j])][
+                "out_of_order" if code[j] == _OUTLIER and not live[j] else OUTCOMES[code[j]]
+            ] += 1
         return code, distance
+
+    def _take(
+        self, rows: IntArray, capture_s: FloatArray, position_ned_m: FloatArray, q_wxyz: FloatArray, arrival_s: float
+    ) -> None:
+        """These rows' measurements are now their newest poses."""
+        self.capture_s[rows] = capture_s
+        self.arrival_s[rows] = arrival_s
+        self.measured_ned_m[rows] = position_ned_m
+        self.q_wxyz[rows] = q_wxyz
+        self._streak[rows] = 0
 
     def predict(self, row: int, t: float) -> Estimate | None:
         """Body ``row``'s state extrapolated to time ``t`` on the held accelerations, then at

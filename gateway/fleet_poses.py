@@ -71,11 +71,11 @@ class FleetPoses:
                 continue
             samples = Samples(
                 rows,
-                np.full(k, frame.number),
-                np.full(k, frame.capture_time_ns, dtype=np.int64),
+                frame.number,
+                frame.capture_time_ns,
+                frame.frame_id,
                 frame.positions_m[body],
                 frame.q_wxyz[body],
-                np.full(k, frame.frame_id),
                 frame.valid[body],
             )
             accepted, _ = group.ingest.receive(samples, now)

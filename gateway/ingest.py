@@ -68,26 +68,27 @@ class IngestSettings:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Samples:
-    """Decoded samples for some vehicles of a fleet (``rows``, distinct), still in the mocap frame."""
+    """One capture's samples for some vehicles of a fleet (``rows``, distinct), still in the mocap
+    frame: a frame's rows, or one body's pose. A capture has one sequence number, time and frame."""
 
     rows: IntArray
-    seq: IntArray
-    capture_time_ns: IntArray
+    seq: int
+    capture_time_ns: int
+    frame_id: int
     position_m: FloatArray  # (k, 3)
     q_wxyz: FloatArray  # (k, 4)
-    frame_id: IntArray
-    valid: BoolArray
+    valid: BoolArray  # (k,)
 
     @staticmethod
     def of(row: int, wire: WirePose) -> Samples:
         """One vehicle's one pose."""
         return Samples(
             np.array([row]),
-            np.array([wire.seq]),
-            np.array([wire.capture_time_ns], dtype=np.int64),
+            wire.seq,
+            wire.capture_time_ns,
+            wire.frame_id,
             np.asarray(wire.position_m, dtype=np.float64).reshape(1, 3),
             np.asarray(wire.q_wxyz, dtype=np.float64).reshape(1, 4),
-            np.array([wire.frame_id]),
             np.array([wire.valid]),
         )
 
@@ -147,10 +148,12 @@ class FleetIngest:
         the others (each counted)."""
         s = self.settings
         rows = samples.rows
+        count = len(rows)
+        seq = samples.seq
         rejected: list[tuple[int, PoseRejected]] = []
-        alive = np.ones(len(rows), dtype=np.bool_)
+        alive = np.ones(count, dtype=np.bool_)
 
-        def refuse(mask: BoolArray, reason: str, describe: Callable[[int], str]) -> None:
+        def refuse(mask: BoolArray | bool, reason: str, describe: Callable[[int], str]) -> None:
             """Reject the live samples in ``mask``; ``describe(j)`` words sample j's fault."""
             bad = mask & alive
             if bad.any():
@@ -159,37 +162,37 @@ class FleetIngest:
                     rejected.append((int(rows[j]), PoseRejected(reason, describe(int(j)))))
                 alive[bad] = False
 
-        seq, p, q = samples.seq, samples.position_m, samples.q_wxyz
+        p, q = samples.position_m, samples.q_wxyz
+        # The checks that need no state, for the whole batch at once; each reason is refused in
+        # turn only when some sample fails one (a clean frame skips them all).
         finite = np.logical_and(np.isfinite(p).all(axis=1), np.isfinite(q).all(axis=1))
-        refuse(
-            ~finite,
-            "non_finite",
-            lambda j: f"seq {seq[j]} holds NaN or infinity",
-        )
+        q_live = q if finite.all() else np.where(finite[:, None], q, 0.0)
         # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
-        q_live = np.where(alive[:, None], q, 0.0)
         small = np.abs(q_live).max(axis=1) <= 2.0
-        norm = np.where(small, np.sqrt((np.where(small[:, None], q_live, 0.0) ** 2).sum(axis=1)), np.inf)
-        refuse(
-            np.abs(norm - 1.0) > s.quaternion_tolerance,
-            "non_unit_quaternion",
-            lambda j: f"seq {seq[j]} quaternion norm {norm[j]:.6f}",
-        )
-        refuse(~samples.valid, "untracked", lambda j: f"seq {seq[j]} is flagged as not tracked")
+        if small.all():
+            norm = np.sqrt(np.einsum("ij,ij->i", q_live, q_live))
+        else:
+            q_small = np.where(small[:, None], q_live, 0.0)
+            norm = np.where(small, np.sqrt(np.einsum("ij,ij->i", q_small, q_small)), np.inf)
+        unit = np.abs(norm - 1.0) <= s.quaternion_tolerance
+        if not (finite & unit & samples.valid).all():
+            refuse(~finite, "non_finite", lambda j: f"seq {seq} holds NaN or infinity")
+            refuse(~unit, "non_unit_quaternion", lambda j: f"seq {seq} quaternion norm {norm[j]:.6f}")
+            refuse(~samples.valid, "untracked", lambda j: f"seq {seq} is flagged as not tracked")
 
         capture_ns = samples.capture_time_ns
-        capture_s = capture_ns.astype(np.float64) * 1e-9
+        capture_s = capture_ns * 1e-9
         offset_now = now - capture_s
-        last_ns = self._last_ns[rows]
-        behind_s = (last_ns.astype(np.float64) - capture_ns.astype(np.float64)) * 1e-9  # no int64 wrap
-        jumped_back = alive & self._has_last[rows] & (behind_s > s.clock_jump_s)
-        floor = np.full(len(rows), np.inf)
-        jumped_ahead = np.zeros(len(rows), dtype=np.bool_)
+        last_ns, has_last = self._last_ns[rows], self._has_last[rows]
+        behind_s = (last_ns - float(capture_ns)) * 1e-9  # in floats: a hostile time cannot wrap int64
+        jumped_back = alive & has_last & (behind_s > s.clock_jump_s)
+        floor = np.full(count, np.inf)
+        jumped_ahead: BoolArray | bool = False
         if not s.shared_clock:
             floor = self._offsets[rows].min(axis=1)
             jumped_ahead = alive & ~jumped_back & np.isfinite(floor) & (offset_now < floor - s.clock_jump_s)
         jumped = jumped_back | jumped_ahead
-        if jumped.any():
+        if np.any(jumped):
             self._jumps[rows[jumped]] += 1
             restart = jumped & (self._jumps[rows] >= s.restart_after)
             refuse(
@@ -200,74 +203,63 @@ class FleetIngest:
             refuse(
                 jumped_ahead & ~restart,
                 "future",
-                lambda j: (
-                    f"captured {floor[j] - offset_now[j]:.3f} s later than the mocap clock's learnt offset allows"
-                ),
+                lambda j: f"captured {floor[j] - offset_now:.3f} s later than the learnt clock offset allows",
             )
             if restart.any():
                 again = rows[restart]
-                self._has_last[again] = False
+                self._has_last[again] = has_last[restart] = False
                 self._jumps[again] = 0
                 self._offsets[again] = np.inf
                 floor[restart] = np.inf
                 for row in again:
                     self._counters[int(row)]["clock_restart"] += 1
         refuse(
-            self._has_last[rows] & (capture_ns <= last_ns),
+            has_last & (capture_ns <= last_ns),
             "reordered",
-            lambda j: f"seq {seq[j]} captured at {capture_ns[j]} ns, not after {last_ns[j]}",
+            lambda j: f"seq {seq} captured at {capture_ns} ns, not after {last_ns[j]}",
         )
         if s.shared_clock:
-            refuse(
-                capture_s > now + s.future_tolerance_s,
-                "future",
-                lambda j: f"seq {seq[j]} captured {capture_s[j] - now:.4f} s in the future",
-            )
+            if capture_s > now + s.future_tolerance_s:
+                refuse(True, "future", lambda j: f"seq {seq} captured {capture_s - now:.4f} s in the future")
+            captured = np.full(count, capture_s)
         else:
             learning = rows[alive]
-            self._offsets[learning, self._offset_next[learning]] = offset_now[alive]
+            self._offsets[learning, self._offset_next[learning]] = offset_now
             self._offset_next[learning] = (self._offset_next[learning] + 1) % s.offset_window
-            capture_s = capture_s + np.where(alive, np.minimum(floor, offset_now), 0.0)
-        age = now - capture_s
+            captured = capture_s + np.minimum(floor, offset_now)
+        age = now - captured
         refuse(
             age > s.stale_after_s,
             "stale",
-            lambda j: f"seq {seq[j]} is {age[j] * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)",
+            lambda j: f"seq {seq} is {age[j] * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)",
         )
-        refuse(
-            (samples.frame_id[:, None] != _FRAME_ID_LIST).all(axis=1),
-            "malformed",
-            lambda j: f"seq {seq[j]} has unknown frame id {samples.frame_id[j]}",
-        )
+        if samples.frame_id not in NED_TO_FRAME:
+            refuse(True, "malformed", lambda j: f"seq {seq} has unknown frame id {samples.frame_id}")
 
-        keep = np.flatnonzero(alive)
-        taken = rows[keep]
-        position, turned = self._to_ned(taken, p[keep], q[keep] / norm[keep, None], samples.frame_id[keep])
-        self._last_ns[taken] = capture_ns[keep]
+        if alive.all():
+            taken, accepted_p, accepted_q, accepted_s = rows, p, q / norm[:, None], captured
+        elif not alive.any():
+            nothing = rows[:0]
+            return Accepted(nothing, captured[:0], p[:0], q[:0]), rejected
+        else:
+            keep = np.flatnonzero(alive)
+            taken, accepted_p, accepted_q = rows[keep], p[keep], q[keep] / norm[keep, None]
+            accepted_s = captured[keep]
+        position, turned = self._to_ned(taken, accepted_p, accepted_q, samples.frame_id)
+        self._last_ns[taken] = capture_ns
         self._has_last[taken] = True
         self._jumps[taken] = 0
         self._accepted[taken] += 1
-        return Accepted(taken, capture_s[keep], position, turned), rejected
+        return Accepted(taken, accepted_s, position, turned), rejected
 
-    def _to_ned(
-        self, rows: IntArray, p: FloatArray, q: FloatArray, frame_ids: IntArray
-    ) -> tuple[FloatArray, FloatArray]:
+    def _to_ned(self, rows: IntArray, p: FloatArray, q: FloatArray, frame_id: int) -> tuple[FloatArray, FloatArray]:
         """Unit mocap poses as NED/FRD (w >= 0) in the flight frame of each vehicle's alignment."""
-        if len(rows) and (frame_ids == frame_ids[0]).all():
-            position, turned = ned_from_frame(p, q, int(frame_ids[0]))
-        else:
-            position, turned = np.empty_like(p), np.empty_like(q)
-            for frame_id in np.unique(frame_ids):
-                pick = frame_ids == frame_id
-                position[pick], turned[pick] = ned_from_frame(p[pick], q[pick], int(frame_id))
+        position, turned = ned_from_frame(p, q, frame_id)
         if self._turned:
             position = np.einsum("kij,kj->ki", self._rotation[rows], position)
             turned = quaternion_multiply(self._quaternion[rows], turned)
             turned *= np.where(turned[:, :1] < 0, -1.0, 1.0)
         return position + self._origin[rows], turned
-
-
-_FRAME_ID_LIST = np.array(sorted(NED_TO_FRAME))
 
 
 class PoseIngest:

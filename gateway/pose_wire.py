@@ -76,6 +76,8 @@ def decode_json(data: bytes) -> WirePose:
         seq, t_ns = doc["seq"], doc["t_ns"]
         if not (isinstance(seq, int) and isinstance(t_ns, int)) or isinstance(seq, bool) or isinstance(t_ns, bool):
             raise ValueError("seq and t_ns must be integers")
+        if not (0 <= seq < 2**32 and -(2**63) <= t_ns < 2**63):
+            raise ValueError(f"seq {seq} or t_ns {t_ns} outside the native form's u32 / i64")
         valid, host = doc.get("valid", True), doc.get("host_stamped", False)
         quality = doc.get("quality", 255)
         if not (isinstance(valid, bool) and isinstance(host, bool) and isinstance(quality, int)):

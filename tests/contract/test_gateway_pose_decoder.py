@@ -54,6 +54,15 @@ def test_any_bytes_decode_or_are_rejected_as_malformed(data: bytes, encoding: st
         (b"[" * 5000 + b"]" * 5000, "RecursionError"),
         (b'{"v": 1, "p": [true, 0, 0], "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 1}', "not booleans"),
         (b'{"v": 1, "p": "abc", "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 1}', "3 numbers"),
+        (b'{"v": 1, "p": [0, 0, 0], "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 1e400}', "integers"),
+        (
+            b'{"v": 1, "p": [0, 0, 0], "q": [1, 0, 0, 0], "frame": "ned", "seq": 1, "t_ns": 10000000000000000000000}',
+            "outside the native form",
+        ),
+        (
+            b'{"v": 1, "p": [0, 0, 0], "q": [1, 0, 0, 0], "frame": "ned", "seq": -1, "t_ns": 1}',
+            "outside the native form",
+        ),
     ],
 )
 def test_hostile_json_poses_are_rejected_as_malformed(body: bytes, why: str) -> None:
