@@ -60,9 +60,8 @@ from gateway.supervisor import IN_AIR, Command, Decision, Observation, Output, S
 from mhg_geometry.rotations import (
     FloatArray,
     euler_from_quaternion,
-    quaternion_from_rotation,
-    rotation_exp,
-    rotation_from_quaternion,
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
     yaw_from_quaternion,
 )
 
@@ -561,18 +560,19 @@ class GatewayCore:
         telemetry = self.session.q_wxyz
         telemetry_fresh = telemetry is not None and self._now - self.session.attitude_time_s < ATTITUDE_FROM_POSE_S
         if self._now - t_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
-            turned = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
+            q = estimate.q_wxyz_body_to_ned
             horizon = min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S)
             for duration, rates in held_segments(self._rate_history, t_pose, horizon):
-                turned = turned @ rotation_exp(rates * duration)
+                q = quaternion_multiply(q, quaternion_from_rotation_vector(rates * duration))  # turned in body axes
         else:
             assert telemetry is not None
-            c, s = math.cos(self._yaw_offset), math.sin(self._yaw_offset)
-            align = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            vehicle = align @ rotation_from_quaternion(np.array(telemetry))
-            turned = vehicle @ rotation_exp(self._last_rates * (t_act - self.session.attitude_time_s))
+            half = 0.5 * self._yaw_offset
+            align = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])  # about down
+            turn = quaternion_from_rotation_vector(self._last_rates * (t_act - self.session.attitude_time_s))
+            q = quaternion_multiply(quaternion_multiply(align, np.array(telemetry)), turn)
             self.counters["attitude_from_telemetry"] += 1
-        return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, quaternion_from_rotation(turned))
+        q = q / math.sqrt(float(q @ q))
+        return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, q if q[0] >= 0 else -q)
 
     def _learn_yaw_offset(self, now: float) -> None:
         """Yaw of the mocap frame minus the vehicle's own yaw, learnt once a tick while both the

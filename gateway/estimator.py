@@ -18,6 +18,7 @@ interval), the quantity the controller should see.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import Counter, deque
 from collections.abc import Sequence
@@ -49,15 +50,17 @@ def hold_from(history: deque[tuple[float, FloatArray]], effective_s: float, valu
     history.append((max(effective_s, last), np.array(value, dtype=float)))
 
 
+def _effective(entry: tuple[float, FloatArray]) -> float:
+    return entry[0]
+
+
 def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: float) -> list[tuple[float, FloatArray]]:
     """(duration, value) pieces covering [t0, t1] when each value of ``history`` ((effective time,
     value), in time order) holds from its effective time until the next one's. Before the first
     effective time the first value holds (nothing older is known); empty if t1 <= t0 or no history."""
     if t1 <= t0 or not history:
         return []
-    i = 0
-    while i + 1 < len(history) and history[i + 1][0] <= t0:
-        i += 1
+    i = max(bisect.bisect_right(history, t0, key=_effective) - 1, 0)  # the last to take effect by t0
     pieces: list[tuple[float, FloatArray]] = []
     t = t0
     while t < t1:

@@ -129,8 +129,17 @@ class Quintic:
         return ReferenceWindow(position, velocity, accel, jerk, np.full(k, self.end.yaw_rad), np.zeros(k))
 
     def sample(self, t: float) -> ReferencePoint:
-        """The reference at one instant."""
-        return self.preview(np.array([t])).point()
+        """The reference at one instant (as ``preview`` would give it, without the window)."""
+        since = t - self.t0_s
+        tau = min(max(since, 0.0), self.duration_s)
+        d1, d2, d3 = self._derivatives
+        powers = tau**_POWERS
+        position = powers @ self.coefficients
+        velocity = self.start.velocity_ned_m_s.copy() if since < 0.0 else powers[:5] @ d1
+        if since > self.duration_s:  # carrying on at the end velocity
+            position += (since - self.duration_s) * self.end.velocity_ned_m_s
+            return ReferencePoint(position, velocity, np.zeros(3), np.zeros(3), self.end.yaw_rad, 0.0)
+        return ReferencePoint(position, velocity, powers[:4] @ d2, powers[:3] @ d3, self.end.yaw_rad, 0.0)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -198,8 +198,14 @@ def quaternion_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def quaternion_from_rotation_vector(rotation_vector: FloatArray) -> FloatArray:
-    """Unit quaternions (..., 4) of rotations about phi (..., 3) by |phi| radians."""
+    """Unit quaternions (..., 4) of rotations about phi (..., 3) by |phi| radians (plain floats for
+    shape (3,))."""
     phi = np.asarray(rotation_vector, dtype=np.float64)
+    if phi.shape == (3,):
+        x, y, z = phi.tolist()
+        half = 0.5 * math.sqrt(x * x + y * y + z * z)
+        factor = 0.5 if half < 5e-13 else math.sin(half) / (2.0 * half)
+        return np.array([math.cos(half), x * factor, y * factor, z * factor])
     angle = np.linalg.norm(phi, axis=-1, keepdims=True)
     small = angle < 1e-12
     scale = np.where(small, 0.5, np.sin(0.5 * angle) / np.where(small, 1.0, angle))

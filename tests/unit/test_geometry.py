@@ -53,6 +53,8 @@ def test_rotation_vectors_are_scipys_including_zero() -> None:
     q = quaternion_from_rotation_vector(phi)
     np.testing.assert_allclose(rotation_from_quaternion(q), Rotation.from_rotvec(phi).as_matrix(), atol=1e-12)
     np.testing.assert_array_equal(q[0], [1.0, 0.0, 0.0, 0.0])
+    for one, row in zip(phi[:5], q[:5], strict=True):  # the plain-float path for one vector agrees
+        np.testing.assert_allclose(quaternion_from_rotation_vector(one), row, atol=1e-15)
 
 
 def test_yaw_and_euler_angles_are_scipys_zyx() -> None:

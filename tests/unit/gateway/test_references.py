@@ -31,6 +31,10 @@ def test_quintic_derivatives_and_boundary_conditions() -> None:
     np.testing.assert_allclose(q.sample(2.0).velocity_ned_m_s, start.velocity_ned_m_s, atol=1e-12)
     np.testing.assert_allclose(q.sample(5.0).position_ned_m, end.position_ned_m, atol=1e-12)
     np.testing.assert_allclose(q.sample(6.0).position_ned_m, end.position_ned_m + end.velocity_ned_m_s, atol=1e-12)
+    for t in (1.0, 2.0, 3.7, 5.0, 6.0):  # sample is its own path: it must be the preview's instant
+        one, window = q.sample(t), q.preview(np.array([t])).point()
+        for name in ("position_ned_m", "velocity_ned_m_s", "acceleration_ned_m_s2", "jerk_ned_m_s3"):
+            np.testing.assert_allclose(getattr(one, name), getattr(window, name), atol=1e-12, err_msg=f"{name} at {t}")
 
 
 def test_minimum_jerk_is_at_rest_at_both_ends() -> None:
