@@ -9,11 +9,19 @@ sees a change of phase coming.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, ReferenceWindow
+from gateway.control.trajectory import (
+    FigureEight,
+    Reference,
+    ReferenceBatch,
+    ReferencePoint,
+    ReferenceWindow,
+    constant_rows,
+)
 from gateway.phases import Phase
 from mhg_geometry.rotations import FloatArray
 
@@ -44,6 +52,14 @@ class Hold:
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """The hold point at every time."""
         return self.sample(0.0).preview(times_s)
+
+    @classmethod
+    def preview_rows(cls, holds: Sequence[Hold], times_s: FloatArray) -> ReferenceBatch:
+        """Many hold points, each at its own row of ``times_s`` (k, N)."""
+        position = np.array([h.position_ned_m for h in holds], dtype=np.float64)
+        zeros = np.zeros_like(position)
+        yaw = np.array([h.yaw_rad for h in holds], dtype=np.float64)
+        return constant_rows(position, zeros, zeros, zeros, yaw, times_s.shape[1])
 
 
 _POWERS = np.arange(6, dtype=float)
@@ -128,6 +144,34 @@ class Quintic:
         k = len(tau)
         return ReferenceWindow(position, velocity, accel, jerk, np.full(k, self.end.yaw_rad), np.zeros(k))
 
+    @classmethod
+    def preview_rows(cls, moves: Sequence[Quintic], times_s: FloatArray) -> ReferenceBatch:
+        """Many quintics, each at its own row of ``times_s`` (k, N): ``preview`` with each one's
+        coefficients stacked."""
+        k, steps = times_s.shape
+        since = times_s - np.array([m.t0_s for m in moves])[:, None]
+        duration = np.array([m.duration_s for m in moves])[:, None]
+        tau = np.clip(since, 0.0, duration)
+        over = np.maximum(since - duration, 0.0)
+        powers = tau[..., None] ** _POWERS  # (k, N, 6)
+        position = np.einsum("kni,kid->knd", powers, np.array([m.coefficients for m in moves]))
+        velocity = np.einsum("kni,kid->knd", powers[..., :5], np.array([m._derivatives[0] for m in moves]))
+        accel = np.einsum("kni,kid->knd", powers[..., :4], np.array([m._derivatives[1] for m in moves]))
+        jerk = np.einsum("kni,kid->knd", powers[..., :3], np.array([m._derivatives[2] for m in moves]))
+        moving_on = over > 0
+        if moving_on.any():
+            position += over[..., None] * np.array([m.end.velocity_ned_m_s for m in moves])[:, None, :]
+            accel[moving_on] = 0.0
+            jerk[moving_on] = 0.0
+        before = since < 0.0
+        if before.any():
+            start_velocity = np.broadcast_to(
+                np.array([m.start.velocity_ned_m_s for m in moves], dtype=np.float64)[:, None, :], (k, steps, 3)
+            )
+            velocity[before] = start_velocity[before]
+        yaw = np.repeat(np.array([m.end.yaw_rad for m in moves], dtype=np.float64)[:, None], steps, axis=1)
+        return ReferenceBatch(position, velocity, accel, jerk, yaw, np.zeros((k, steps)))
+
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant (as ``preview`` would give it, without the window)."""
         since = t - self.t0_s
@@ -204,6 +248,12 @@ class Mission:
     def segment_at(self, t: float) -> Segment:
         """The segment active at ``t`` (the first before the start, the last after the end)."""
         return self.segments[self._index_at(t)]
+
+    def covering(self, times_s: FloatArray) -> Reference:
+        """The segment's reference when every one of ``times_s`` lies in that one segment (a fleet
+        previews it with its kind), else the mission itself."""
+        owner = np.minimum(np.searchsorted(self._ends, times_s, side="right"), len(self.segments) - 1)
+        return self.segments[int(owner[0])].reference if (owner == owner[0]).all() else self
 
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """Each time from its own segment, so the preview crosses phase changes."""

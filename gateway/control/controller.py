@@ -37,7 +37,7 @@ from gateway.control.sigma import (
     rate_derivative_along_prediction,
     solve_sigma_batch,
 )
-from gateway.control.trajectory import Reference
+from gateway.control.trajectory import Reference, preview_many
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
 from gateway.control.yaw import YawLoop, body_yaw_rate
@@ -180,21 +180,13 @@ class FleetController:
         m = vehicle.mass_kg
         g_c = vehicle.gravity_m_s2 * self._design.drag_cbar_s_per_m
         beta = self._design.tuning.beta_per_s
-        if np.ndim(now) == 0:
-            times = self._steps + now
-            windows = [reference.preview(times) for reference in references]
-        else:
-            starts = np.asarray(now, dtype=np.float64)
-            windows = [reference.preview(self._steps + t) for reference, t in zip(references, starts, strict=True)]
-        pos = np.stack([w.position_ned_m for w in windows])
-        vel = np.stack([w.velocity_ned_m_s for w in windows])
-        acc = np.stack([w.acceleration_ned_m_s2 for w in windows])
-        jerk = np.stack([w.jerk_ned_m_s3 for w in windows])
+        starts = np.broadcast_to(np.asarray(now, dtype=np.float64), (len(references),))
+        window = preview_many(references, starts[:, None] + self._steps)
+        vel, acc = window.velocity_ned_m_s, window.acceleration_ned_m_s2
         force_d = m * (acc + g_c * vel)
-        u_ref = m * (jerk + g_c * acc) + beta * force_d
-        yaw = np.array([w.yaw_rad[0] for w in windows])
-        yaw_rate = np.array([w.yaw_rate_rad_s[0] for w in windows])
-        return np.concatenate((pos, vel, force_d), axis=2), u_ref, yaw, yaw_rate
+        u_ref = m * (window.jerk_ned_m_s3 + g_c * acc) + beta * force_d
+        x_ref = np.concatenate((window.position_ned_m, vel, force_d), axis=2)
+        return x_ref, u_ref, window.yaw_rad[:, 0].copy(), window.yaw_rate_rad_s[:, 0].copy()
 
 
 CONTROLLER_KINDS = ("mpc", "cascade")

@@ -1,8 +1,11 @@
 """References with analytic derivatives up to jerk, sampled at absolute times.
 
 The MPC previews the reference over its whole horizon, so a reference answers ``preview(times)``
-with every derivative at once (vectorised: one call per vehicle per tick), and ``sample(t)`` for
-one instant. A single ``ReferencePoint`` is a reference that never changes. The full trajectory
+with every derivative at once, and ``sample(t)`` for one instant. A fleet previews every vehicle's
+reference at once (``preview_many``): references of one kind that offer ``preview_rows`` (a
+classmethod over many of them, each at its own row of times) are evaluated together, and a
+reference made of pieces (a mission) may name the one piece that covers a window (``covering``).
+A single ``ReferencePoint`` is a reference that never changes. The full trajectory
 library (min-jerk goto, circle, missions) belongs to the gateway; the paper's figure-8 lives here
 because the control core's own tests fly it.
 """
@@ -10,8 +13,9 @@ because the control core's own tests fly it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -71,6 +75,75 @@ class ReferencePoint:
         )
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class ReferenceBatch:
+    """B references at N instants each: NED position/velocity/acceleration/jerk (B, N, 3), yaw and
+    yaw rate (B, N)."""
+
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    acceleration_ned_m_s2: FloatArray
+    jerk_ned_m_s3: FloatArray
+    yaw_rad: FloatArray
+    yaw_rate_rad_s: FloatArray
+
+    @staticmethod
+    def empty(count: int, steps: int) -> ReferenceBatch:
+        """Uninitialised arrays to fill row by row."""
+        return ReferenceBatch(
+            np.empty((count, steps, 3)),
+            np.empty((count, steps, 3)),
+            np.empty((count, steps, 3)),
+            np.empty((count, steps, 3)),
+            np.empty((count, steps)),
+            np.empty((count, steps)),
+        )
+
+    def fill(self, rows: Any, part: ReferenceBatch | ReferenceWindow) -> None:
+        """Write ``part`` (a batch of len(rows), or one window) into ``rows``."""
+        self.position_ned_m[rows] = part.position_ned_m
+        self.velocity_ned_m_s[rows] = part.velocity_ned_m_s
+        self.acceleration_ned_m_s2[rows] = part.acceleration_ned_m_s2
+        self.jerk_ned_m_s3[rows] = part.jerk_ned_m_s3
+        self.yaw_rad[rows] = part.yaw_rad
+        self.yaw_rate_rad_s[rows] = part.yaw_rate_rad_s
+
+
+def constant_rows(
+    position: FloatArray, velocity: FloatArray, acceleration: FloatArray, jerk: FloatArray, yaw: FloatArray, steps: int
+) -> ReferenceBatch:
+    """Fixed points (k, 3) / yaws (k,) held over ``steps`` instants, zero yaw rate."""
+    k = len(position)
+    out = np.empty((4, k, steps, 3))
+    out[0], out[1], out[2], out[3] = (
+        position[:, None, :],
+        velocity[:, None, :],
+        acceleration[:, None, :],
+        jerk[:, None, :],
+    )
+    return ReferenceBatch(out[0], out[1], out[2], out[3], np.repeat(yaw[:, None], steps, axis=1), np.zeros((k, steps)))
+
+
+def preview_many(references: Sequence[Reference], times_s: FloatArray) -> ReferenceBatch:
+    """Reference ``i`` at the times ``times_s[i]`` (B, N), for every i: equal to each reference's
+    own ``preview``, with the references of one kind that offer ``preview_rows`` done together."""
+    count, steps = times_s.shape
+    out = ReferenceBatch.empty(count, steps)
+    kinds: dict[type, list[int]] = {}
+    leaves: list[Any] = []
+    for i, reference in enumerate(references):
+        covering = getattr(reference, "covering", None)
+        leaf = covering(times_s[i]) if covering is not None else reference
+        leaves.append(leaf)
+        if hasattr(type(leaf), "preview_rows"):
+            kinds.setdefault(type(leaf), []).append(i)
+        else:
+            out.fill(i, leaf.preview(times_s[i]))
+    for kind, rows in kinds.items():
+        out.fill(rows, kind.preview_rows([leaves[i] for i in rows], times_s[rows]))  # type: ignore[attr-defined]
+    return out
+
+
 class Reference(Protocol):
     """Anything the controller can preview; times are absolute seconds on the caller's clock."""
 
@@ -118,6 +191,25 @@ class FigureEight:
         out[3, :, 0], out[3, :, 1] = a * w**3 * s1, -8 * a * w**3 * c2
         out[0] += self.center_ned_m
         return ReferenceWindow(out[0], out[1], out[2], out[3], np.full(tau.size, self.yaw_rad), np.zeros(tau.size))
+
+    @classmethod
+    def preview_rows(cls, eights: Sequence[FigureEight], times_s: FloatArray) -> ReferenceBatch:
+        """Many figure-8s, each at its own row of ``times_s`` (k, N): ``preview``'s formulas with
+        each one's parameters as a column."""
+        k, steps = times_s.shape
+        w = np.array([e.omega_rad_s * e.speed for e in eights])[:, None]
+        a = np.array([e.amplitude_m for e in eights])[:, None]
+        tau = times_s - np.array([e.t0_s for e in eights])[:, None]
+        c1, s1 = np.cos(w * tau), np.sin(w * tau)
+        c2, s2 = np.cos(2 * w * tau), np.sin(2 * w * tau)
+        out = np.zeros((4, k, steps, 3))
+        out[0, :, :, 0], out[0, :, :, 1] = a * c1, a * s2
+        out[1, :, :, 0], out[1, :, :, 1] = -a * w * s1, 2 * a * w * c2
+        out[2, :, :, 0], out[2, :, :, 1] = -a * w * w * c1, -4 * a * w * w * s2
+        out[3, :, :, 0], out[3, :, :, 1] = a * w**3 * s1, -8 * a * w**3 * c2
+        out[0] += np.array([e.center_ned_m for e in eights], dtype=np.float64)[:, None, :]
+        yaw = np.repeat(np.array([e.yaw_rad for e in eights])[:, None], steps, axis=1)
+        return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:
         """The figure-8 at one instant."""

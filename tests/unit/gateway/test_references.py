@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gateway.control.trajectory import ReferencePoint
+from gateway.control.trajectory import FigureEight, Reference, ReferencePoint, preview_many
 from gateway.phases import Phase
-from gateway.references import Circle, Hold, Mission, Quintic, Segment, paper_mission
+from gateway.references import Circle, Hold, Mission, Quintic, Segment, goto_mission, paper_mission
 
 
 def _check_derivatives(reference: object, times: np.ndarray, h: float = 1e-4) -> None:
@@ -78,3 +78,45 @@ def test_missions_refuse_gaps() -> None:
     hold = Hold(np.zeros(3))
     with pytest.raises(ValueError, match="starts at"):
         Mission((Segment(Phase.HOVER, 0.0, 1.0, hold), Segment(Phase.HOLD, 2.0, 3.0, hold)))
+
+
+def test_a_fleets_preview_is_each_references_own_kind_by_kind() -> None:
+    """preview_many batches the kinds that offer preview_rows (and a mission's covering segment);
+    every row must equal that reference's own preview, across segment boundaries too."""
+    rng = np.random.default_rng(5)
+    mission = paper_mission(0.0, np.array([0.5, -0.2, 0.0]), laps=1)
+    references: list[Reference] = []
+    starts: list[float] = []
+    for i in range(40):
+        kind = i % 7
+        if kind == 0:
+            references.append(mission)
+            starts.append(float(rng.choice([1.0, 3.8, 6.9, 12.0, 40.0, 60.0, 200.0])))  # 3.8, 6.9: boundaries
+        elif kind == 1:
+            references.append(Hold(rng.normal(size=3), float(rng.normal())))
+            starts.append(float(rng.uniform(0, 10)))
+        elif kind == 2:
+            start = ReferencePoint(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), yaw_rad=0.2)
+            end = ReferencePoint(rng.normal(size=3), rng.normal(size=3), yaw_rad=-0.4)
+            references.append(Quintic(2.0, 3.0, start, end))
+            starts.append(float(rng.choice([0.0, 1.8, 3.0, 4.7, 8.0])))  # before, across, inside, after
+        elif kind == 3:
+            references.append(FigureEight(t0_s=float(rng.uniform(0, 5)), speed=float(rng.uniform(0.5, 4)), yaw_rad=0.3))
+            starts.append(float(rng.uniform(0, 30)))
+        elif kind == 4:
+            references.append(Circle(1.0, rng.normal(size=3), 0.7, 0.9))  # no batched form: row by row
+            starts.append(float(rng.uniform(0, 10)))
+        elif kind == 5:
+            references.append(ReferencePoint(rng.normal(size=3), rng.normal(size=3), yaw_rad=1.0, yaw_rate_rad_s=0.1))
+            starts.append(0.0)
+        else:
+            references.append(goto_mission(1.0, np.zeros(3), np.array([1.0, 0.0, -1.0]), 0.5, 0.0))
+            starts.append(float(rng.uniform(0, 6)))
+    times = np.array(starts)[:, None] + np.arange(12) * 0.0625
+    batch = preview_many(references, times)
+    for i, reference in enumerate(references):
+        own = reference.preview(times[i])
+        for name in ("position_ned_m", "velocity_ned_m_s", "acceleration_ned_m_s2", "jerk_ned_m_s3"):
+            np.testing.assert_allclose(getattr(batch, name)[i], getattr(own, name), atol=1e-12, err_msg=f"{i} {name}")
+        np.testing.assert_allclose(batch.yaw_rad[i], own.yaw_rad, atol=1e-15)
+        np.testing.assert_allclose(batch.yaw_rate_rad_s[i], own.yaw_rate_rad_s, atol=1e-15)
