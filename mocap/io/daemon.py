@@ -172,17 +172,26 @@ async def _run_sim(
         loop.call_soon_threadsafe(on_truth, sample.payload.to_bytes())
 
     subscribers = [session.declare_subscriber(TRUTH_KEY, on_sample)]
+    # One wake-up per truth sample and per frame due (some 400 a second): each waits on the one
+    # event, set by the truth, by a timer at the next frame's deadline, or by the stop; not on
+    # two fresh tasks per wait, which cost more than the capture itself.
+    stopping = asyncio.ensure_future(stop.wait())
+    stopping.add_done_callback(lambda _: wake.set())
     try:
         while not stop.is_set():
             for frame in core.frames_to_send(loop.time()):
                 publisher.publish(frame)
             due = core.get_timer()
             wake.clear()
-            timeout = None if due is None else max(0.0, due - loop.time())
-            await _wait_any(wake, stop, timeout)
-            counters.update(core.counters)
-            core.counters.clear()
+            timer = None if due is None else loop.call_at(due, wake.set)
+            await wake.wait()
+            if timer is not None:
+                timer.cancel()
+            if core.counters:
+                counters.update(core.counters)
+                core.counters.clear()
     finally:
+        stopping.cancel()
         for subscriber in subscribers:
             subscriber.undeclare()
 
