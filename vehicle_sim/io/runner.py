@@ -280,6 +280,11 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
     lag = _Lag(config.behind_margin_s)
     next_report = loop.time()
     wake = loop.time()
+    # At least one wake-up per physics step (400 a second): each waits on one event, set by a timer
+    # at the next deadline or by the stop, not on a fresh task per wait (asyncio.wait_for).
+    woken = asyncio.Event()
+    stopping = asyncio.ensure_future(stop.wait())
+    stopping.add_done_callback(lambda _: woken.set())
     try:
         if lockstep is not None:
             if session is None or not isinstance(loop, SimClockLoop):
@@ -313,9 +318,12 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
                 continue
             wake = min(sim.get_timer(), now + MAX_WAKE_S, next_truth if publishers else now + MAX_WAKE_S)
             wake = max(wake, loop.time())
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), timeout=max(0.0, wake - loop.time()))
+            woken.clear()
+            timer = loop.call_at(wake, woken.set)
+            await woken.wait()
+            timer.cancel()
     finally:
+        stopping.cancel()
         if clock is not None:
             clock.close()
         for queryable in queryables:
