@@ -334,6 +334,7 @@ class GatewayCore:
             self.session.send_rates(rates, thrust, now)
             self.counters["setpoints_repeated"] += 1
         if now >= self._next_tick_s + 0.25 * self._period:
+            self.counters["ticks_on_timer"] += 1  # no pose ran it in time: poses stopped, or the loop is behind
             self._tick(now)
 
     # -- the tick -------------------------------------------------------------------------------

@@ -7,7 +7,9 @@ session, the mission (``GatewayCore``). Batched over vehicles are the pose path 
   * vehicles with the same controller, vehicle model and tuning are rows of one ``FleetLaw``, so
     the ticks a frame makes due run as one law update per group (``tick_together``), whatever
     each vehicle's mission clock; a tick nothing batches (a timer's, an estop's) updates its one row.
-Vehicles that take off together stay in phase: their ticks fall due on the same frames.
+Cores made together (the daemon's) tick in phase: their ticks fall due on the same frames, so a
+fleet at 16 Hz runs one law update per group every 62.5 ms; a tick no pose ran in time is run by
+the core's timer alone (``ticks_on_timer``).
 """
 
 from __future__ import annotations

@@ -82,6 +82,7 @@ def test_three_vehicles_take_off_together_tick_as_one_batch_and_each_goes_to_its
     s.run(9.0)
     assert [c.supervisor.state for c in s.fleet.cores] == [State.TRACKING] * 3
     spy.sizes.clear()
+    on_timer = [c.counters["ticks_on_timer"] for c in s.fleet.cores]
     targets = [np.array([0.4 * (i + 1), SPACING_M * i, -0.6]) for i in range(3)]
     for i, target in enumerate(targets):
         s.command("goto", {"position_ned_m": target.tolist(), "speed_m_s": 0.5}, vehicle=i)
@@ -91,6 +92,7 @@ def test_three_vehicles_take_off_together_tick_as_one_batch_and_each_goes_to_its
     # 5 s at 16 Hz: about 80 ticks per vehicle, nearly all of them one update of all three.
     assert sum(spy.sizes) == pytest.approx(3 * 80, abs=6)
     assert spy.sizes.count(3) >= 0.95 * len(spy.sizes)
+    assert [c.counters["ticks_on_timer"] for c in s.fleet.cores] == on_timer  # every tick ran on a frame
     for i in range(3):
         s.command("land", vehicle=i)
     s.run(12.0)

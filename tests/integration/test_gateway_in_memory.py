@@ -61,6 +61,7 @@ def test_mocap_cut_mid_flight_ends_in_a_level_descent() -> None:
         tilts.append(2 * np.arcsin(min(1.0, float(np.linalg.norm(q[1:3])))))  # angle of the thrust axis from vertical
     states = [to for _, _, to, _ in s.gateway.supervisor.transitions]
     assert State.DESCENDING in states and s.gateway.supervisor.state is State.LANDED
+    assert s.gateway.counters["ticks_on_timer"] > 5 * 16  # no poses: the core's timer ran the ticks
     assert max(tilts) < 0.3, f"tilted {max(tilts):.2f} rad on the way down"  # level, never a flip
     assert s.sim.truth(0).landed
 
