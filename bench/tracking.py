@@ -122,7 +122,7 @@ def fly_paper_mission_real(directory: Path) -> float:
         .replace("laps = 2", "laps = 1")
     )
     demo = DemoStack(sim, gateway, PLAIN.mocap, PLAIN.endpoint)
-    summary = fly_mission(directory / "run", demo, timeout_s=150.0)
+    summary = fly_mission(directory / "run", demo, timeout_s=150.0, progress_to=sys.stderr)  # stdout: JSON Lines
     if not summary.get("mission_completed"):
         raise RuntimeError(f"the real-process mission failed: {summary.get('transitions')}")
     return float(summary["phases"]["figure8"]["rms_m"])

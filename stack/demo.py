@@ -23,7 +23,7 @@ import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import zenoh
@@ -58,8 +58,9 @@ class Progress:
 
     PERIOD_S = 5.0
 
-    def __init__(self, truth: TruthRecorder) -> None:
+    def __init__(self, truth: TruthRecorder, out: TextIO) -> None:
         self.truth = truth
+        self.out = out
         self._latest: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._shown: tuple[str, str] = ("", "")
@@ -81,14 +82,14 @@ class Progress:
         state, phase = str(status.get("state", "")), str(tick.get("phase", ""))
         if (state, phase) != self._shown:
             why = f" ({status['reason']})" if state != self._shown[0] and status.get("reason") else ""
-            print(f"demo: {state}{' / ' + phase if phase else ''}{why}", flush=True)
+            print(f"demo: {state}{' / ' + phase if phase else ''}{why}", file=self.out, flush=True)
             self._shown = (state, phase)
             self._next_s = now + self.PERIOD_S
         elif now >= self._next_s:
             self._next_s = now + self.PERIOD_S
             error = self._error_mm(tick)
             sent = (status.get("link") or {}).get("setpoints_sent", 0)
-            print(f"demo:   {phase or state}: error {error}, {sent} setpoints sent", flush=True)
+            print(f"demo:   {phase or state}: error {error}, {sent} setpoints sent", file=self.out, flush=True)
 
     def _error_mm(self, tick: dict[str, Any]) -> str:
         reference, t = tick.get("reference"), tick.get("t")
@@ -204,9 +205,13 @@ def _observer_access(demo: DemoStack) -> ZenohAccess | None:
     return zenoh_settings(str(demo.observer), table).access
 
 
-def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0) -> dict[str, Any]:
+def fly_mission(
+    run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0, progress_to: TextIO | None = None
+) -> dict[str, Any]:
     """Start router, vehicle_sim, mocap and the gateway; wait for the gateway to exit (it flies
-    its autostarted mission), stop everything by PID; return the summary written to run_dir."""
+    its autostarted mission), stop everything by PID; return the summary written to run_dir.
+    Progress lines go to ``progress_to`` (default stdout; a bench printing JSON Lines passes stderr)."""
+    out = sys.stdout if progress_to is None else progress_to
     endpoint = demo.endpoint
     run_dir.mkdir(parents=True, exist_ok=True)
     truth = TruthRecorder()
@@ -231,7 +236,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
                 stop_timeout_s=15.0,
             )
         )
-        progress = Progress(truth)
+        progress = Progress(truth, out)
         session.declare_subscriber("gateway/vehicle1/status", progress.on_status)
         deadline = time.monotonic() + timeout_s
         while gateway.poll() is None and time.monotonic() < deadline:
@@ -239,7 +244,7 @@ def fly_mission(run_dir: Path, demo: DemoStack = PLAIN, timeout_s: float = 170.0
             progress.report(time.monotonic())
         code = gateway.poll()
         if code is None:
-            print(f"demo: the mission did not finish within {timeout_s:.0f} s")
+            print(f"demo: the mission did not finish within {timeout_s:.0f} s", file=out)
             code = -1
         link = _query(session, "sim/vehicle1/link")
         flight = read_flight_log(run_dir)
