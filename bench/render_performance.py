@@ -41,7 +41,9 @@ NOTES = {
         "timestamp and includes the simulated mocap's fixed 4-5 ms latency, so it cannot meet 5 ms "
         "whatever the gateway does; it is reported beside it. vehicle_sim and the mocap source run in "
         "other processes on the same 2 cores, so they compete with the gateway; the sweep doubles N "
-        "and stops at the first N that fails."
+        "while every vehicle's setpoint rate holds (min_rate_hz counts the half-period repeats too) and "
+        "stops at the first N whose rates fail or that does not take off; max_vehicles is the largest N "
+        "that passed both budgets."
     ),
 }
 

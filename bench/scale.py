@@ -4,7 +4,9 @@ For N = 1, 2, 4, 8, ... one gateway process flies N hovering vehicles (vehicle_s
 source in their own processes, mocap at 200 Hz, link emulation off; stack/fleet.py). N passes if
 every vehicle still receives its setpoints at >= 95% of the 16 Hz control rate and the p99
 pose-to-setpoint latency inside the gateway (pose arrival to setpoint arrival at the relay) is
-<= 5 ms; the sweep stops at the first N that fails. The end-to-end p99 (from the capture
+<= 5 ms. The sweep goes on while the rates hold (a latency miss alone does not stop it, so the
+figures of larger fleets are printed too) and stops at the first N whose rates fail;
+max_vehicles is the largest N that passed both. The end-to-end p99 (from the capture
 timestamp, so including the simulated mocap latency and vehicle_sim's own lag on a loaded machine)
 is printed beside it.
 
@@ -53,16 +55,18 @@ def main(argv: list[str] | None = None) -> int:
         end_to_end = float(np.percentile(np.array(m.latencies_s) * 1e3, 99))
         min_rate = min(m.rates_hz.values())
         cpu = m.gateway_cpu_s * 1e3 / (count * m.window_s)
-        passed = min_rate >= 0.95 * RATE_HZ and inside <= P99_BUDGET_MS
+        rates_hold = min_rate >= 0.95 * RATE_HZ
+        passed = rates_hold and inside <= P99_BUDGET_MS
         case = f"n={count}"
         _emit(case, "min_rate_hz", min_rate, "Hz", **context)
         _emit(case, "in_gateway_ms_p99", inside, "ms", **context)
         _emit(case, "latency_ms_p99", end_to_end, "ms", **context)
         _emit(case, "cpu_ms_per_vehicle_second", cpu, "ms", **context)
         _emit(case, "passed", float(passed), "bool", **context)
-        if not passed:
+        if passed:
+            best, best_cpu = count, cpu
+        if not rates_hold:
             break
-        best, best_cpu = count, cpu
         count *= 2
     _emit("sweep", "max_vehicles", float(best), "vehicles", note="largest N tried that passed", **context)
     _emit("sweep", "cpu_ms_per_vehicle_second", best_cpu, "ms", note="at max_vehicles", **context)
