@@ -1,0 +1,116 @@
+"""Benchmark where the CPU of a hovering fleet goes: each process of the stack, on this machine.
+
+For each N of ``--vehicles`` (default 1 and 16), the fleet stack (stack/fleet.py: router,
+vehicle_sim, mocap at 200 Hz and one gateway process, the harness's latency relays in this
+process) takes N vehicles off and hovers; over ``--window`` seconds each process's CPU time is
+read from /proc (every thread: Zenoh's own and Python's), so the figure is what that process
+costs, not what a sampling profiler attributes. Beside it, in the same run, the time of a fixed
+pure-Python loop (10^6 additions), because this shared host's speed swings by 2x within minutes:
+compare figures of two runs through that baseline.
+
+Prints JSON Lines (DESIGN.md section 7):
+  cpu_pct_of_core          case n=<N>/<process> (router, vehicle_sim, mocap, gateway, harness)
+  cpu_pct_of_core          case n=<N>/stack, the sum (200 is both cores full)
+  cpu_ms_per_vehicle_second  case n=<N>/<process>, for the gateway, vehicle_sim and mocap
+  baseline_ms_python_loop  case host
+Run: python bench/stack_cpu.py [--vehicles 1 16] [--window S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from stack.bench_output import emitter
+from stack.fleet import fleet_stack
+
+_emit = emitter("stack_cpu")
+
+PROCESSES = {"stack.router": "router", "vehicle_sim": "vehicle_sim", "mocap": "mocap", "gateway": "gateway"}
+"""The ``-m`` module of each child process, and the name its records carry."""
+
+
+def _cpu_s(pid: int) -> float:
+    """utime + stime of a process, all its threads (Linux /proc), in seconds."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children() -> dict[str, int]:
+    """The stack's processes started by this one: name -> pid (from each child's command line)."""
+    found: dict[str, int] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+        except (FileNotFoundError, ProcessLookupError):
+            continue  # gone between the listing and the read
+        if parent != os.getpid() or b"-m" not in argv:
+            continue
+        module = argv[argv.index(b"-m") + 1].decode()
+        if module in PROCESSES:
+            found[PROCESSES[module]] = int(entry.name)
+    return found
+
+
+def _python_loop_ms() -> float:
+    """The host's speed now: 10^6 pure-Python additions, best of three (ms)."""
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        total = 0
+        for i in range(1_000_000):
+            total += i
+        best = min(best, time.perf_counter() - start)
+    return best * 1e3
+
+
+def measure(count: int, window_s: float) -> dict[str, float]:
+    """Percent of a core per process over ``window_s`` of hover with ``count`` vehicles."""
+    with tempfile.TemporaryDirectory() as directory, fleet_stack(Path(directory), count, relay=True) as fleet:
+        if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
+            raise RuntimeError(f"{count} vehicles: not all connected (see {directory})")
+        for name in fleet.names:
+            fleet.command(name, {"command": "start"})
+        if not fleet.wait_for_state(fleet.names, {"tracking"}, 30.0 + count):
+            raise RuntimeError(f"{count} vehicles: not all took off")
+        time.sleep(2.0)
+        pids = {**_children(), "harness": os.getpid()}
+        start_cpu = {name: _cpu_s(pid) for name, pid in pids.items()}
+        start = time.monotonic()
+        time.sleep(window_s)
+        elapsed = time.monotonic() - start
+        return {name: (_cpu_s(pid) - start_cpu[name]) / elapsed * 100.0 for name, pid in pids.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure each N and print its records."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--vehicles", type=int, nargs="+", default=[1, 16], help="fleet sizes")
+    parser.add_argument("--window", type=float, default=10.0, help="seconds of hover measured")
+    args = parser.parse_args(argv)
+    context = {"mocap_hz": 200.0, "rate_hz": 16.0, "cpus": os.cpu_count(), "window_s": args.window}
+    _emit("host", "baseline_ms_python_loop", _python_loop_ms(), "ms", **context)
+    for count in args.vehicles:
+        try:
+            shares = measure(count, args.window)
+        except RuntimeError as err:
+            print(f"stack_cpu: n={count}: {err}", file=sys.stderr)
+            continue
+        for name, pct in shares.items():
+            _emit(f"n={count}/{name}", "cpu_pct_of_core", pct, "%", **context)
+            if name in ("gateway", "vehicle_sim", "mocap"):
+                _emit(f"n={count}/{name}", "cpu_ms_per_vehicle_second", pct * 10.0 / count, "ms", **context)
+        _emit(f"n={count}/stack", "cpu_pct_of_core", sum(shares.values()), "%", **context)
+    _emit("host", "baseline_ms_python_loop", _python_loop_ms(), "ms", when="after", **context)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
