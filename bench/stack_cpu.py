@@ -26,37 +26,9 @@ import time
 from pathlib import Path
 
 from stack.bench_output import emitter
-from stack.fleet import fleet_stack
+from stack.fleet import cpu_seconds, hovering
 
 _emit = emitter("stack_cpu")
-
-PROCESSES = {"stack.router": "router", "vehicle_sim": "vehicle_sim", "mocap": "mocap", "gateway": "gateway"}
-"""The ``-m`` module of each child process, and the name its records carry."""
-
-
-def _cpu_s(pid: int) -> float:
-    """utime + stime of a process, all its threads (Linux /proc), in seconds."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _children() -> dict[str, int]:
-    """The stack's processes started by this one: name -> pid (from each child's command line)."""
-    found: dict[str, int] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            argv = (entry / "cmdline").read_bytes().split(b"\0")
-        except (FileNotFoundError, ProcessLookupError):
-            continue  # gone between the listing and the read
-        if parent != os.getpid() or b"-m" not in argv:
-            continue
-        module = argv[argv.index(b"-m") + 1].decode()
-        if module in PROCESSES:
-            found[PROCESSES[module]] = int(entry.name)
-    return found
 
 
 def _python_loop_ms() -> float:
@@ -73,20 +45,13 @@ def _python_loop_ms() -> float:
 
 def measure(count: int, window_s: float) -> dict[str, float]:
     """Percent of a core per process over ``window_s`` of hover with ``count`` vehicles."""
-    with tempfile.TemporaryDirectory() as directory, fleet_stack(Path(directory), count, relay=True) as fleet:
-        if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
-            raise RuntimeError(f"{count} vehicles: not all connected (see {directory})")
-        for name in fleet.names:
-            fleet.command(name, {"command": "start"})
-        if not fleet.wait_for_state(fleet.names, {"tracking"}, 30.0 + count):
-            raise RuntimeError(f"{count} vehicles: not all took off")
-        time.sleep(2.0)
-        pids = {**_children(), "harness": os.getpid()}
-        start_cpu = {name: _cpu_s(pid) for name, pid in pids.items()}
+    with tempfile.TemporaryDirectory() as directory, hovering(Path(directory), count) as fleet:
+        pids = {**fleet.pids, "harness": os.getpid()}
+        start_cpu = {name: cpu_seconds(pid) for name, pid in pids.items()}
         start = time.monotonic()
         time.sleep(window_s)
         elapsed = time.monotonic() - start
-        return {name: (_cpu_s(pid) - start_cpu[name]) / elapsed * 100.0 for name, pid in pids.items()}
+        return {name: (cpu_seconds(pid) - start_cpu[name]) / elapsed * 100.0 for name, pid in pids.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

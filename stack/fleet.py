@@ -159,7 +159,8 @@ class FleetStack:
     truth: dict[str, TruthRecorder]
     relays: list[Relay]
     run_dir: Path
-    gateway_pid: int
+    pids: dict[str, int]
+    """Each process of the stack by name: router, gateway, vehicle_sim, mocap."""
     latest: dict[str, dict[str, Any]] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -289,7 +290,7 @@ def fleet_stack(
     (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz))
     (run_dir / "gateway.toml").write_text(_gateway_config(names, gateway_ports, endpoint, spacing_m))
     with contextlib.ExitStack() as stack:
-        stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
+        router = stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
         truth = {n: TruthRecorder(n) for n in names}
         session.declare_subscriber(TRUTH_KEY, truth_subscriber(truth.values()))
@@ -302,9 +303,14 @@ def fleet_stack(
                 stop_timeout_s=25.0,
             )
         )
-        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(run_dir / "sim.toml")], run_dir / "sim.log"))
-        stack.enter_context(started(["-m", "mocap", "--config", str(run_dir / "mocap.toml")], run_dir / "mocap.log"))
-        fleet = FleetStack(names, session, truth, made, run_dir, gateway.pid)
+        sim = stack.enter_context(
+            started(["-m", "vehicle_sim", "--config", str(run_dir / "sim.toml")], run_dir / "sim.log")
+        )
+        mocap = stack.enter_context(
+            started(["-m", "mocap", "--config", str(run_dir / "mocap.toml")], run_dir / "mocap.log")
+        )
+        pids = {"router": router.pid, "gateway": gateway.pid, "vehicle_sim": sim.pid, "mocap": mocap.pid}
+        fleet = FleetStack(names, session, truth, made, run_dir, pids)
         for n in names:
             session.declare_subscriber(f"gateway/{n}/status", fleet.on_status(n))
         try:
@@ -343,16 +349,16 @@ class FleetMeasurement:
     in_gateway_s: list[float]
 
 
-def _cpu_seconds(pid: int) -> float:
-    """utime + stime of a process from /proc (Linux), in seconds."""
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process, all its threads, from /proc (Linux), in seconds."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def hover_and_measure(
-    run_dir: Path, count: int, window_s: float = 10.0, mocap_rate_hz: float = 200.0
-) -> FleetMeasurement:
-    """Take off ``count`` vehicles from one gateway, hover, and measure for ``window_s``."""
+@contextlib.contextmanager
+def hovering(run_dir: Path, count: int, mocap_rate_hz: float = 200.0) -> Iterator[FleetStack]:
+    """The fleet stack with relays, ``count`` vehicles taken off and hovering for 2 s; RuntimeError
+    if they do not all connect or take off."""
     with fleet_stack(run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0) as fleet:
         if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all connected (see {run_dir})")
@@ -361,9 +367,18 @@ def hover_and_measure(
         if not fleet.wait_for_state(fleet.names, {"tracking"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all took off (see {run_dir})")
         time.sleep(2.0)
-        start, cpu_start = time.monotonic(), _cpu_seconds(fleet.gateway_pid)
+        yield fleet
+
+
+def hover_and_measure(
+    run_dir: Path, count: int, window_s: float = 10.0, mocap_rate_hz: float = 200.0
+) -> FleetMeasurement:
+    """Take off ``count`` vehicles from one gateway, hover, and measure for ``window_s``."""
+    with hovering(run_dir, count, mocap_rate_hz) as fleet:
+        gateway = fleet.pids["gateway"]
+        start, cpu_start = time.monotonic(), cpu_seconds(gateway)
         time.sleep(window_s)
-        end, cpu_end = time.monotonic(), _cpu_seconds(fleet.gateway_pid)
+        end, cpu_end = time.monotonic(), cpu_seconds(gateway)
         arrivals = [list(relay.arrivals) for relay in fleet.relays]
     logs = gateway_logs(run_dir, fleet.names)
     latencies: list[float] = []

@@ -20,17 +20,12 @@ from pathlib import Path
 import pytest
 
 from stack.fault_cases import CASES, Case, as_record, run_case
+from stack.fleet import cpu_seconds
 
 pytestmark = pytest.mark.slow
 UNDER_LOAD = ("loss_20_30ms", "blackout_0_5s")
 """A lossy, delayed link and a blackout: the cases whose verdicts a starved stack used to fake."""
 HOG = "while True: pass"
-
-
-def _cpu_seconds(pid: int) -> float:
-    """utime + stime of a process (Linux /proc), in seconds."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 @pytest.fixture
@@ -56,7 +51,7 @@ def test_case_meets_its_target(case: Case, tmp_path: Path, cpu_hogs: list[subpro
     record = as_record(case, figures, broken)
     load = f" (every core hogged for {wall_s:.0f} s)" if cpu_hogs else ""
     assert broken is None, f"{case.name}{load}: {broken}\n{json.dumps(record, indent=1)}"
-    hogged = [_cpu_seconds(h.pid) for h in cpu_hogs]
+    hogged = [cpu_seconds(h.pid) for h in cpu_hogs]
     assert all(cpu > 0.3 * wall_s for cpu in hogged), f"the hogs did not load the host: {hogged} of {wall_s:.0f} s"
 
 
