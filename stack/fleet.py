@@ -40,8 +40,24 @@ from stack.launch import TruthRecorder, free_tcp_port, started, truth_subscriber
 SET_ATTITUDE_TARGET = 82
 
 
-def free_udp_range(count: int, low: int = 20000, high: int = 60000) -> int:
-    """The first of ``count`` consecutive UDP ports free on 127.0.0.1 right now."""
+def ephemeral_port_floor(default: int = 32768) -> int:
+    """The lowest port the kernel hands out to sockets bound to port 0 (Linux's
+    ip_local_port_range; ``default``, Linux's own default, elsewhere)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return default
+
+
+def free_udp_range(count: int, low: int = 10000, high: int | None = None) -> int:
+    """The first of ``count`` consecutive UDP ports free on 127.0.0.1 right now.
+
+    Chosen below the kernel's ephemeral range (``high`` defaults to its floor): a port there is
+    free when checked but may be handed to any socket bound to port 0 (a relay's, Zenoh's) before
+    the process meant to bind it does, and then that vehicle never connects."""
+    high = ephemeral_port_floor() if high is None else high
+    if high - low <= count:
+        raise RuntimeError(f"no room for {count} consecutive UDP ports in {low}..{high}")
     start = random.randrange(low, high - count)
     for base in [*range(start, high - count, count), *range(low, start, count)]:
         sockets: list[socket.socket] = []
@@ -280,9 +296,10 @@ def fleet_stack(
     run_dir.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     names = [f"vehicle{i + 1}" for i in range(count)]
-    vehicle_base = free_udp_range(count)
-    gateway_base = free_udp_range(count, low=vehicle_base + count + 1)
-    relay_base = free_udp_range(count, low=gateway_base + count + 1) if relay else gateway_base
+    # One block: the vehicles' ports, the gateway's, and the relays' (when relaying).
+    vehicle_base = free_udp_range(count * (3 if relay else 2))
+    gateway_base = vehicle_base + count
+    relay_base = gateway_base + count if relay else gateway_base
     # PX4 SITL's port rule on both sides (vehicle_sim sends instance i to base + min(i, 9)): the
     # gateway's default ports, its vehicles 10 and up on one socket told apart by system id.
     gateway_ports = [gateway_base + min(i, SITL_MAX_PORT_OFFSET) for i in range(count)]

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
-from vehicle_sim.model import GRAVITY_M_S2, SPIN, FloatArray, VehicleModel
-from vehicle_sim.physics import E3, cross
+from vehicle_sim import physics_kernels as kernels
+from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
+from vehicle_sim.physics import E3
 
 RATE_GAIN_PER_S = np.array([30.0, 30.0, 12.0])
 """K = I diag(RATE_GAIN): the high-gain rate loop's bandwidth per axis (1/s)."""
@@ -94,26 +95,27 @@ class FleetRateLoop:
 
     def rotor_commands(self, rates_frd_rad_s: FloatArray, rotor_speed_rad_s: FloatArray, now: float) -> FloatArray:
         """Rotor speed commands (B, 4) for the present body rates (B, 3) and rotor speeds (B, 4)."""
-        since = now - self._time_s
-        ramp = np.clip(since, 0.0, self._hold_s)
-        rates_d = self._rates + self._accel * ramp[:, None]
-        accel_d = np.where((since <= self._hold_s)[:, None], self._accel, 0.0)
-        inertia = self._inertia
-        momentum = self._rotor_inertia * (rotor_speed_rad_s @ SPIN)
-        # tau_d = I W_d' + W_d x I W - G_a(W_d), with G_a(W) = -h (W x e3) = -h (W_y, -W_x, 0)
-        gyro_d = -momentum[:, None] * np.column_stack((rates_d[:, 1], -rates_d[:, 0], np.zeros(len(rates_d))))
-        tau = (
-            inertia * accel_d
-            + cross(rates_d, inertia * rates_frd_rad_s)
-            - gyro_d
-            - inertia * RATE_GAIN_PER_S * (rates_frd_rad_s - rates_d)
+        out = np.empty((len(self._active), 4))
+        kernels.rate_loop_rows(
+            np.ascontiguousarray(rates_frd_rad_s, dtype=np.float64),
+            np.ascontiguousarray(rotor_speed_rad_s, dtype=np.float64),
+            now,
+            self._active,
+            self._rates,
+            self._accel,
+            self._time_s,
+            self._hold_s,
+            self._thrust_n,
+            self._inertia,
+            self._rotor_inertia,
+            RATE_GAIN_PER_S,
+            self._inverse_mixer,
+            self._max_rotor_thrust,
+            self._coeff,
+            self._coeff_linear,
+            out,
         )
-        wrench = np.column_stack((self._thrust_n, tau))
-        thrusts = np.einsum("bij,bj->bi", self._inverse_mixer, wrench)
-        thrusts = np.clip(thrusts, 0.0, self._max_rotor_thrust[:, None])
-        a, b = self._coeff[:, None], self._coeff_linear[:, None]
-        speed = 2.0 * thrusts / (b + np.sqrt(b * b + 4.0 * a * thrusts) + 1e-300)  # eq. 9 inverted
-        return np.where(self._active[:, None], speed, 0.0)
+        return out
 
 
 @dataclass(frozen=True, slots=True)

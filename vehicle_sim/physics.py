@@ -9,7 +9,9 @@ with the rotor commands clipped to [0, w_max]. The ground (z = 0, NED) is a cons
 after each step: the vehicle never sinks below it or bounces off it, and while it rests there
 (thrust below weight) it stays level and still.
 
-Pure and vectorised over a leading vehicle axis; time is the caller's (``step`` takes dt).
+Pure and vectorised over a leading vehicle axis; time is the caller's (``step`` takes dt). The
+arithmetic itself is compiled, one loop over vehicles (vehicle_sim.physics_kernels); this module
+holds the state, the constants and the calls.
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mhg_geometry.rotations import rotation_from_unit_quaternion, yaw_from_quaternion
-from vehicle_sim.model import GRAVITY_M_S2, SPIN, BoolArray, FloatArray, VehicleModel
+from vehicle_sim import physics_kernels as kernels
+from vehicle_sim.model import GRAVITY_M_S2, BoolArray, FloatArray, VehicleModel
 
 E3 = np.array([0.0, 0.0, 1.0])
 CONTACT_TOLERANCE = 1e-9
@@ -105,78 +107,70 @@ class Environment:
     external_force_n: FloatArray
 
 
-def _bilinear(entries: dict[int, tuple[tuple[float, int, int], ...]], left: int, right: int) -> FloatArray:
-    """N (left * right, len(entries)) with out_k = sum c a_i b_j over entries[k] = vec(a bᵀ) N."""
-    n = np.zeros((left, right, len(entries)))
-    for k, terms in entries.items():
-        for c, i, j in terms:
-            n[i, j, k] += c
-    return n.reshape(left * right, len(entries))
+def _params_args(params: FleetParams) -> tuple[FloatArray, ...]:
+    return (
+        params.mass,
+        params.inertia,
+        params.c_t,
+        params.c_t0,
+        params.drag_k,
+        params.mixer,
+        params.rotor_inertia,
+        params.motor_tau,
+    )
 
 
-_CROSS = _bilinear({0: ((1, 1, 2), (-1, 2, 1)), 1: ((1, 2, 0), (-1, 0, 2)), 2: ((1, 0, 1), (-1, 1, 0))}, 3, 3)
-"""a x b = vec(a bᵀ) _CROSS."""
-_QUATERNION_RATE = _bilinear(
-    {
-        0: ((-0.5, 1, 0), (-0.5, 2, 1), (-0.5, 3, 2)),
-        1: ((0.5, 0, 0), (0.5, 2, 2), (-0.5, 3, 1)),
-        2: ((0.5, 0, 1), (-0.5, 1, 2), (0.5, 3, 0)),
-        3: ((0.5, 0, 2), (0.5, 1, 1), (-0.5, 2, 0)),
-    },
-    4,
-    3,
-)
-"""q' = 0.5 q (x) [0, w] = vec(q wᵀ) _QUATERNION_RATE."""
-_W_CROSS_E3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-"""w x e3 = w @ _W_CROSS_E3 = (w_y, -w_x, 0)."""
+def _env_args(env: Environment, count: int) -> tuple[FloatArray, FloatArray]:
+    return _rows(env.wind_ned_m_s, count), _rows(env.external_force_n, count)
+
+
+def _rows(a: FloatArray, count: int) -> FloatArray:
+    """``a`` as a C-contiguous float64 (count, 3) array: itself when it already is one."""
+    if a.shape == (count, 3) and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, (count, 3)), dtype=np.float64)
 
 
 def derivative(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment) -> FloatArray:
     """dx/dt (B, 17) of packed states under held rotor speed commands (B, 4)."""
-    return _derivative(x, np.clip(rotor_cmd, 0.0, params.speed_max[:, None]), params, env)
-
-
-def _derivative(x: FloatArray, cmd: FloatArray, params: FleetParams, env: Environment) -> FloatArray:
-    """``derivative`` with the rotor commands already clipped to [0, w_max]. Written for few numpy
-    calls (the bilinear maps above), since at small B their overhead is the cost."""
-    count = len(x)
-    v, q, w, speed = x[:, 3:6], x[:, 6:10], x[:, 10:13], x[:, 13:17]
-    r = rotation_from_unit_quaternion(q)
-    rotor_thrust = speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)
-    wrench = (params.mixer @ rotor_thrust[:, :, None])[:, :, 0]  # [T, tau_x, tau_y, tau_z]
-    thrust = wrench[:, 0:1]
-    v_body = ((v - env.wind_ned_m_s)[:, None, :] @ r)[:, 0, :]
-    force_body = (params.drag_k @ v_body[:, :, None])[:, :, 0]
-    force_body[:, 2] += 1.0
-    force_body *= -thrust
-    accel = (r @ force_body[:, :, None])[:, :, 0]
-    accel += env.external_force_n
-    accel /= params.mass[:, None]
-    accel[:, 2] += GRAVITY_M_S2
-    q_dot = (q[:, :, None] * w[:, None, :]).reshape(count, 12) @ _QUATERNION_RATE
-    momentum = params.rotor_inertia * (speed @ SPIN)
-    inertial = (w[:, :, None] * (params.inertia * w)[:, None, :]).reshape(count, 9) @ _CROSS  # w x I w
-    w_dot = wrench[:, 1:4] - momentum[:, None] * (w @ _W_CROSS_E3) - inertial  # G_a = -h (w x e3)
-    w_dot /= params.inertia
-    speed_dot = (cmd - speed) / params.motor_tau[:, None]
-    return np.concatenate((v, accel, q_dot, w_dot, speed_dot), axis=1)
-
-
-def cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross products of (B, 3) arrays (numpy's cross is slow for small arrays)."""
-    return (a[:, :, None] * b[:, None, :]).reshape(len(a), 9) @ _CROSS
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    cmd = np.ascontiguousarray(np.clip(rotor_cmd, 0.0, params.speed_max[:, None]), dtype=np.float64)
+    out = np.empty_like(x)
+    for i in range(len(x)):
+        kernels.derivative_row(x[i], cmd[i], i, *_params_args(params), *_env_args(env, len(x)), out[i])
+    return out
 
 
 def rk4_step(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment, dt: float) -> FloatArray:
-    """One classical Runge-Kutta step of ``dt`` with the quaternion renormalised after it."""
-    cmd = np.clip(rotor_cmd, 0.0, params.speed_max[:, None])
-    k1 = _derivative(x, cmd, params, env)
-    k2 = _derivative(x + 0.5 * dt * k1, cmd, params, env)
-    k3 = _derivative(x + 0.5 * dt * k2, cmd, params, env)
-    k4 = _derivative(x + dt * k3, cmd, params, env)
-    out = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    out[:, 6:10] /= np.linalg.norm(out[:, 6:10], axis=1, keepdims=True)
+    """One classical Runge-Kutta step of ``dt`` with the quaternion renormalised after it (a new array)."""
+    out = np.array(x, dtype=np.float64)
+    cmd = np.ascontiguousarray(rotor_cmd, dtype=np.float64)
+    kernels.rk4_rows(out, cmd, params.speed_max, *_params_args(params), *_env_args(env, len(out)), dt)
     return out
+
+
+def step(
+    x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Environment, dt: float, ground_z_m: float = 0.0
+) -> tuple[BoolArray, BoolArray]:
+    """One physics step of every vehicle in place: ``rk4_step`` then ``apply_ground``, in one
+    compiled pass (what vehicle_sim runs 400 times a simulated second). Returns which vehicles
+    touch the ground and which of those rest on it (thrust at most the weight), each (B,)."""
+    cmd = np.ascontiguousarray(rotor_cmd, dtype=np.float64)
+    touching = np.empty(len(x), dtype=np.bool_)
+    resting = np.empty(len(x), dtype=np.bool_)
+    kernels.step_rows(
+        x,
+        cmd,
+        params.speed_max,
+        *_params_args(params),
+        *_env_args(env, len(x)),
+        dt,
+        ground_z_m,
+        CONTACT_TOLERANCE,
+        touching,
+        resting,
+    )
+    return touching, resting
 
 
 def total_thrust(x: FloatArray, params: FleetParams) -> FloatArray:
@@ -199,15 +193,7 @@ def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) ->
     Below the ground: put back on it and stop the downward motion. Resting on it (thrust along
     -z below weight): no motion at all, level, yaw kept.
     """
-    touching = x[:, 2] >= ground_z_m - CONTACT_TOLERANCE
-    if not np.any(touching):
-        return touching
-    x[touching, 2] = ground_z_m
-    x[touching, 5] = np.minimum(x[touching, 5], 0.0)
-    resting = touching & supported(x, params)
-    if np.any(resting):
-        yaw = yaw_from_quaternion(x[resting, 6:10])
-        x[resting, 3:6] = 0.0
-        x[resting, 6:10] = np.column_stack((np.cos(yaw / 2), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2)))
-        x[resting, 10:13] = 0.0
+    touching = np.empty(len(x), dtype=np.bool_)
+    resting = np.empty(len(x), dtype=np.bool_)
+    kernels.ground_rows(x, params.mass, params.c_t, params.c_t0, ground_z_m, CONTACT_TOLERANCE, touching, resting)
     return touching

@@ -35,11 +35,9 @@ from vehicle_sim.physics import (
     Environment,
     FleetParams,
     FleetState,
-    apply_ground,
-    rk4_step,
-    supported,
     total_thrust,
 )
+from vehicle_sim.physics import step as physics_step
 from vehicle_sim.px4 import Address, Demand, DemandKind, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
@@ -129,6 +127,7 @@ class Simulation:
         starts = np.array([v.start_ned_m for v in vehicles], dtype=float)
         self._x = FleetState.at_rest(starts).pack()
         self._gust = np.zeros((count, 3))
+        self._env = Environment(np.tile(settings.wind_ned_m_s, (count, 1)).astype(np.float64), np.zeros((count, 3)))
         self._rate_loop = FleetRateLoop([v.model for v in vehicles], feedforward=settings.rate_feedforward)
         self._rotor_cmd = np.zeros((count, 4))
         self._touching_since_s = np.full(count, -math.inf)  # standing on the ground from the start
@@ -251,11 +250,9 @@ class Simulation:
             tau = s.gust_time_constant_s
             noise = self._gust_rng.normal(size=self._gust.shape)
             self._gust += -self._gust * self.dt / tau + s.gust_std_m_s * math.sqrt(2 * self.dt / tau) * noise
-        env = Environment(np.broadcast_to(s.wind_ned_m_s, self._gust.shape) + self._gust, np.zeros_like(self._gust))
-        self._x = rk4_step(self._x, self._rotor_cmd, self.params, env, self.dt)
-        touching = apply_ground(self._x, self.params)
+            np.add(s.wind_ned_m_s, self._gust, out=self._env.wind_ned_m_s)
+        _, settled = physics_step(self._x, self._rotor_cmd, self.params, self._env, self.dt)
         self.counters["physics_steps"] += 1
-        settled = touching & supported(self._x, self.params)
         self._touching_since_s = np.where(settled, np.minimum(self._touching_since_s, self.time_s), np.inf)
         self._landed = self.time_s - self._touching_since_s >= LANDED_DELAY_S
 
