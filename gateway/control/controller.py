@@ -16,11 +16,13 @@ for the whole period. Nothing here reads a clock: ``now`` is monotonic seconds f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
 
+from gateway.control import law_kernel
 from gateway.control.cascade import CascadeGains, FleetCascade
 from gateway.control.setpoints import (
     Estimate,
@@ -30,18 +32,12 @@ from gateway.control.setpoints import (
     check_fleet_inputs,
     selection,
 )
-from gateway.control.sigma import (
-    SigmaParams,
-    SigmaSingular,
-    force_state,
-    rate_derivative_along_prediction,
-    solve_sigma_batch,
-)
+from gateway.control.sigma import SigmaBatch, SigmaSingular
 from gateway.control.trajectory import Reference, preview_many
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
-from gateway.control.yaw import YawLoop, body_yaw_rate
-from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, euler_from_rotation, rotation_from_quaternion
+from gateway.control.yaw import YawLoop
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
 
 class FleetController:
@@ -52,9 +48,6 @@ class FleetController:
             raise ValueError(f"count must be at least 1, got {count}")
         self._design: ControlDesign = design(vehicle, tuning)
         self._count = count
-        self._sigma = SigmaParams(
-            vehicle.mass_kg, self._design.drag_cbar_s_per_m, tuning.beta_per_s, vehicle.gravity_m_s2
-        )
         curve = vehicle.thrust_curve
         self._thrust_min_n = curve.thrust_n(tuning.thrust_norm_min)
         self._thrust_max_n = curve.thrust_n(tuning.thrust_norm_max)
@@ -64,6 +57,19 @@ class FleetController:
         self._bias_n = np.zeros((count, 3))
         self._bias_limit_n = tuning.position_integral_limit * vehicle.hover_thrust_n
         self._last_time_s = np.full(count, -np.inf)
+        k = np.empty(law_kernel.CONSTANTS)
+        k[law_kernel.PERIOD], k[law_kernel.MASS] = tuning.period_s, vehicle.mass_kg
+        k[law_kernel.DRAG], k[law_kernel.BETA] = self._design.drag_cbar_s_per_m, tuning.beta_per_s
+        k[law_kernel.GRAVITY] = vehicle.gravity_m_s2
+        k[law_kernel.THRUST_MIN], k[law_kernel.THRUST_MAX] = self._thrust_min_n, self._thrust_max_n
+        k[law_kernel.BIAS_LIMIT] = self._bias_limit_n
+        k[law_kernel.BIAS_GAIN] = vehicle.mass_kg * tuning.position_integral_per_s2
+        k[law_kernel.MAX_TILT_RATE], k[law_kernel.MAX_YAW_RATE] = tuning.max_tilt_rate_rad_s, tuning.max_yaw_rate_rad_s
+        k[law_kernel.YAW_KP], k[law_kernel.YAW_KI] = tuning.yaw_kp_per_s, tuning.yaw_ki_per_s2
+        k[law_kernel.YAW_LIMIT] = tuning.yaw_integral_limit_rad_s
+        k[law_kernel.SIGMA_STEP] = tuning.sigma_derivative_step_s
+        k[law_kernel.MAX_THRUST], k[law_kernel.CURVE_FACTOR] = curve.max_thrust_n, curve.model_factor
+        self._constants = k
 
     @property
     def design(self) -> ControlDesign:
@@ -115,78 +121,67 @@ class FleetController:
     ) -> FleetSetpoints:
         """One control tick at time ``now`` (s; one for all, or one per row) for every vehicle, or
         for the vehicles ``rows`` (distinct), whose estimates and references come in that order.
-        Singular rows are flagged, not raised."""
-        tuning = self._design.tuning
-        params = self._sigma
-        position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
-        picked = rows if rows is not None else slice(None)
-        check_fleet_inputs(estimate, len(references), self._count if rows is None else len(rows))
-        r = rotation_from_quaternion(estimate.q_wxyz_body_to_ned)
-        period = tuning.period_s
-        last_time = self._last_time_s[picked]
-        dt = np.where(np.isfinite(last_time), np.clip(now - last_time, 0.0, 4 * period), period)
-
-        thrust = self._thrust_n[picked]
-        x_ref, u_ref, yaw_ref, yaw_rate_ref = self._preview(references, now)
-        # Offset-free: a force bias b, integrated from the position error, joins the force state, so
-        # an unmodelled force (a mass error, a payload, a weak battery) is cancelled, not tracked off.
-        gain = self._design.vehicle.mass_kg * tuning.position_integral_per_s2
-        bias_before = self._bias_n[picked]
-        bias = np.clip(
-            bias_before + gain * (position - x_ref[:, 0, :3]) * dt[:, None], -self._bias_limit_n, self._bias_limit_n
+        Singular rows are flagged, not raised. The arithmetic after the preview is one compiled
+        loop over the rows (gateway.control.law_kernel), steps 1-4 of this module's docstring."""
+        count = self._count if rows is None else len(rows)
+        check_fleet_inputs(estimate, len(references), count)
+        q = np.ascontiguousarray(estimate.q_wxyz_body_to_ned, dtype=np.float64)
+        norms = np.einsum("ij,ij->i", q, q)
+        if not (norms.min() > 0.0 and math.isfinite(norms.sum())):
+            raise ValueError(f"quaternion {q!r} has no direction (squared norms {norms})")
+        picked = np.arange(count, dtype=np.int64) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+        times = np.empty(count)
+        times[:] = now
+        window = preview_many(references, times[:, None] + self._steps)
+        rates, rate_accel = np.empty((count, 3)), np.empty((count, 3))
+        u, u_dot, force = np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3))
+        thrust_cmd, thrust_norm, saturated = np.empty(count), np.empty(count), np.empty(count, dtype=np.bool_)
+        thrust_rate, rates_xy = np.empty(count), np.empty((count, 2))
+        singular, drag_factor = np.empty(count, dtype=np.bool_), np.empty(count)
+        thrust_before = self._thrust_n[picked]
+        law_kernel.mpc_rows(
+            picked,
+            np.ascontiguousarray(estimate.position_ned_m, dtype=np.float64),
+            np.ascontiguousarray(estimate.velocity_ned_m_s, dtype=np.float64),
+            q,
+            times,
+            np.ascontiguousarray(window.position_ned_m),
+            np.ascontiguousarray(window.velocity_ned_m_s),
+            np.ascontiguousarray(window.acceleration_ned_m_s2),
+            np.ascontiguousarray(window.jerk_ned_m_s3),
+            np.ascontiguousarray(window.yaw_rad),
+            np.ascontiguousarray(window.yaw_rate_rad_s),
+            self._thrust_n,
+            self._bias_n,
+            self._last_time_s,
+            self._yaw.integral_rad_s,
+            self._design.law.gain,
+            self._constants,
+            rates,
+            rate_accel,
+            u,
+            u_dot,
+            force,
+            thrust_cmd,
+            thrust_norm,
+            saturated,
+            thrust_rate,
+            rates_xy,
+            singular,
+            drag_factor,
         )
-        force = force_state(r, velocity, thrust, params) + bias
-        sequence = self._design.law.solve_batch(np.concatenate((position, velocity, force), axis=1), x_ref, u_ref)
-        u, u_dot = sequence[:, 0], (sequence[:, 1] - sequence[:, 0]) / period
-
-        sigma = solve_sigma_batch(r, velocity, thrust, force, u, params)
-        ok = ~sigma.singular
-        roll, pitch, yaw = euler_from_rotation(r)
-        yaw_rate = self._yaw.yaw_rate(yaw, yaw_ref, yaw_rate_ref, np.where(ok, dt, 0.0), rows)
-        tilt = np.clip(sigma.rates_xy_rad_s, -tuning.max_tilt_rate_rad_s, tuning.max_tilt_rate_rad_s)
-        rate_z = np.clip(
-            body_yaw_rate(yaw_rate, roll, pitch, tilt[:, 1]), -tuning.max_yaw_rate_rad_s, tuning.max_yaw_rate_rad_s
-        )
-        rates = np.where(ok[:, None], np.column_stack((tilt, rate_z)), 0.0)
-        rate_accel = rate_derivative_along_prediction(
-            r, velocity, thrust, rates, sigma.thrust_rate_n_s, u, u_dot, params, tuning.sigma_derivative_step_s
-        )
-
-        unclamped = thrust + sigma.thrust_rate_n_s * period
-        thrust_next = np.clip(unclamped, self._thrust_min_n, self._thrust_max_n)
-        thrust_cmd = np.where(ok, 0.5 * (thrust + thrust_next), 0.0)
-        saturated = ok & ((thrust_next != unclamped) | np.any(tilt != sigma.rates_xy_rad_s, axis=1))
-        self._thrust_n[picked] = np.where(ok, thrust_next, thrust)
-        self._bias_n[picked] = np.where((saturated | ~ok)[:, None], bias_before, bias)  # anti-windup
-        self._last_time_s[picked] = np.where(ok, now, last_time)
         return FleetSetpoints(
             time_s=now,
             body_rates_frd_rad_s=rates,
-            body_rate_accel_frd_rad_s2=np.where(ok[:, None], rate_accel, 0.0),
+            body_rate_accel_frd_rad_s2=rate_accel,
             thrust_n=thrust_cmd,
-            thrust_norm=np.where(ok, self._design.vehicle.thrust_curve.normalise_many(thrust_cmd), 0.0),
+            thrust_norm=thrust_norm,
             u_n_s=u,
             u_dot_n_s2=u_dot,
             force_n=force,
             saturated=saturated,
-            sigma=sigma,
+            sigma=SigmaBatch(thrust_rate, rates_xy, singular, thrust_before, drag_factor),
         )
-
-    def _preview(
-        self, references: Sequence[Reference], now: float | FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Stacked x_ref (B, N, 9), u_ref (B, N, 3) and the present yaw and yaw rate (B,)."""
-        vehicle = self._design.vehicle
-        m = vehicle.mass_kg
-        g_c = vehicle.gravity_m_s2 * self._design.drag_cbar_s_per_m
-        beta = self._design.tuning.beta_per_s
-        starts = np.broadcast_to(np.asarray(now, dtype=np.float64), (len(references),))
-        window = preview_many(references, starts[:, None] + self._steps)
-        vel, acc = window.velocity_ned_m_s, window.acceleration_ned_m_s2
-        force_d = m * (acc + g_c * vel)
-        u_ref = m * (window.jerk_ned_m_s3 + g_c * acc) + beta * force_d
-        x_ref = np.concatenate((window.position_ned_m, vel, force_d), axis=2)
-        return x_ref, u_ref, window.yaw_rad[:, 0].copy(), window.yaw_rate_rad_s[:, 0].copy()
 
 
 CONTROLLER_KINDS = ("mpc", "cascade")
@@ -291,7 +286,7 @@ def setpoint_of(out: FleetSetpoints, j: int) -> Setpoint | SigmaSingular:
     if out.sigma is not None and out.sigma.singular[j]:
         return out.sigma.singular_reason(j)
     return Setpoint(
-        time_s=float(np.broadcast_to(out.time_s, out.thrust_n.shape)[j]),
+        time_s=float(out.time_s) if np.ndim(out.time_s) == 0 else float(out.time_s[j]),  # type: ignore[index]
         body_rates_frd_rad_s=out.body_rates_frd_rad_s[j],
         body_rate_accel_frd_rad_s2=out.body_rate_accel_frd_rad_s2[j],
         thrust_n=float(out.thrust_n[j]),

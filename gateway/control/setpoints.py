@@ -6,6 +6,7 @@ gateway, the tests and the benchmarks handle either the same way.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,7 +79,11 @@ def check_fleet_inputs(estimate: FleetEstimate, references: int, count: int) -> 
             f"expected {count} vehicles, got positions {position.shape}, velocities {velocity.shape}, "
             f"{references} references"
         )
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
+    # A sum is finite only if every term is (NaN and inf propagate); only when it is not are the
+    # elements looked at, so an overflowing sum of finite values is not refused.
+    if not math.isfinite(float(position.sum()) + float(velocity.sum())) and not (
+        np.isfinite(position).all() and np.isfinite(velocity).all()
+    ):
         raise ValueError(f"estimate is not finite: position {position}, velocity {velocity}")
 
 

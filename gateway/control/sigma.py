@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mhg_geometry.rotations import BoolArray, FloatArray, rotation_exp
+from mhg_geometry.rotations import BoolArray, FloatArray
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -147,37 +147,3 @@ def solve_sigma(
     return SigmaSolution(
         float(batch.thrust_rate_n_s[0]), float(batch.rates_xy_rad_s[0, 0]), float(batch.rates_xy_rad_s[0, 1])
     )
-
-
-def rate_derivative_along_prediction(
-    r_body_to_ned: FloatArray,
-    velocity_ned_m_s: FloatArray,
-    thrust_n: FloatArray,
-    body_rates_frd_rad_s: FloatArray,
-    thrust_rate_n_s: FloatArray,
-    u_n_s: FloatArray,
-    u_dot_n_s2: FloatArray,
-    params: SigmaParams,
-    step_s: float,
-) -> FloatArray:
-    """Ω̇_d (B, 3) for the rate loop's feedforward, z = 0: an equivalent of eq. 30.
-
-    Σ is evaluated a small ``step_s`` ahead of and behind the present along the predicted motion
-    of eq. 15 (R' = R Ω_x, v' from eq. 18, T' = W) with the MPC input moving as u + u' t, and
-    differenced centrally. A vehicle for which either side is singular gets no feedforward (zeros).
-    """
-    mg_c = params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m
-    accel = (force_state(r_body_to_ned, velocity_ned_m_s, thrust_n, params) - mg_c * velocity_ned_m_s) / params.mass_kg
-    # Both sides in one batch of 2B: rows [0, B) step ahead, rows [B, 2B) step behind.
-    count = len(thrust_n)
-    h = np.repeat([step_s, -step_s], count)
-    twice = np.concatenate
-    r_h = twice((r_body_to_ned, r_body_to_ned)) @ rotation_exp(twice((body_rates_frd_rad_s,) * 2) * h[:, None])
-    v_h = twice((velocity_ned_m_s, velocity_ned_m_s)) + twice((accel, accel)) * h[:, None]
-    t_h = twice((thrust_n, thrust_n)) + twice((thrust_rate_n_s, thrust_rate_n_s)) * h
-    u_h = twice((u_n_s, u_n_s)) + twice((u_dot_n_s2, u_dot_n_s2)) * h[:, None]
-    sides = solve_sigma_batch(r_h, v_h, t_h, force_state(r_h, v_h, t_h, params), u_h, params)
-    rate_accel = np.zeros_like(body_rates_frd_rad_s)
-    rate_accel[:, :2] = (sides.rates_xy_rad_s[:count] - sides.rates_xy_rad_s[count:]) / (2.0 * step_s)
-    rate_accel[sides.singular[:count] | sides.singular[count:]] = 0.0
-    return rate_accel

@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from gateway.control import law_kernel
 from mhg_geometry.rotations import FloatArray
 
 
@@ -128,9 +129,9 @@ def preview_many(references: Sequence[Reference], times_s: FloatArray) -> Refere
     """Reference ``i`` at the times ``times_s[i]`` (B, N), for every i: equal to each reference's
     own ``preview``, with the references of one kind that offer ``preview_rows`` done together."""
     count, steps = times_s.shape
-    out = ReferenceBatch.empty(count, steps)
     kinds: dict[type, list[int]] = {}
     leaves: list[Any] = []
+    alone: list[int] = []
     for i, reference in enumerate(references):
         covering = getattr(reference, "covering", None)
         leaf = covering(times_s[i]) if covering is not None else reference
@@ -138,7 +139,14 @@ def preview_many(references: Sequence[Reference], times_s: FloatArray) -> Refere
         if hasattr(type(leaf), "preview_rows"):
             kinds.setdefault(type(leaf), []).append(i)
         else:
-            out.fill(i, leaf.preview(times_s[i]))
+            alone.append(i)
+    if not alone and len(kinds) == 1:  # one kind for every row, in order: its batch is the answer
+        ((kind, _),) = kinds.items()
+        batch: ReferenceBatch = kind.preview_rows(leaves, times_s)  # type: ignore[attr-defined]
+        return batch
+    out = ReferenceBatch.empty(count, steps)
+    for i in alone:
+        out.fill(i, leaves[i].preview(times_s[i]))
     for kind, rows in kinds.items():
         out.fill(rows, kind.preview_rows([leaves[i] for i in rows], times_s[rows]))  # type: ignore[attr-defined]
     return out
@@ -195,20 +203,21 @@ class FigureEight:
     @classmethod
     def preview_rows(cls, eights: Sequence[FigureEight], times_s: FloatArray) -> ReferenceBatch:
         """Many figure-8s, each at its own row of ``times_s`` (k, N): ``preview``'s formulas with
-        each one's parameters as a column."""
+        each one's parameters as a column, compiled (gateway.control.law_kernel.figure_eight_rows)."""
         k, steps = times_s.shape
-        w = np.array([e.omega_rad_s * e.speed for e in eights])[:, None]
-        a = np.array([e.amplitude_m for e in eights])[:, None]
-        tau = times_s - np.array([e.t0_s for e in eights])[:, None]
-        c1, s1 = np.cos(w * tau), np.sin(w * tau)
-        c2, s2 = np.cos(2 * w * tau), np.sin(2 * w * tau)
-        out = np.zeros((4, k, steps, 3))
-        out[0, :, :, 0], out[0, :, :, 1] = a * c1, a * s2
-        out[1, :, :, 0], out[1, :, :, 1] = -a * w * s1, 2 * a * w * c2
-        out[2, :, :, 0], out[2, :, :, 1] = -a * w * w * c1, -4 * a * w * w * s2
-        out[3, :, :, 0], out[3, :, :, 1] = a * w**3 * s1, -8 * a * w**3 * c2
-        out[0] += np.array([e.center_ned_m for e in eights], dtype=np.float64)[:, None, :]
-        yaw = np.repeat(np.array([e.yaw_rad for e in eights])[:, None], steps, axis=1)
+        out = np.empty((4, k, steps, 3))
+        law_kernel.figure_eight_rows(
+            np.array([e.omega_rad_s * e.speed for e in eights]),
+            np.array([e.amplitude_m for e in eights], dtype=np.float64),
+            np.array([e.t0_s for e in eights], dtype=np.float64),
+            np.array([e.center_ned_m for e in eights], dtype=np.float64),
+            np.ascontiguousarray(times_s, dtype=np.float64),
+            out[0],
+            out[1],
+            out[2],
+            out[3],
+        )
+        yaw = np.repeat(np.array([e.yaw_rad for e in eights], dtype=np.float64)[:, None], steps, axis=1)
         return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:
