@@ -175,6 +175,13 @@ class ControlDue:
     t_ref: float
 
 
+def _fence_bounds(safety: SafetySettings) -> tuple[list[float], list[float]]:
+    """The fence's corners as floats, the floor lowered by GROUND_TOLERANCE_M (a vehicle standing
+    on the ground, its pose a little below z = 0, is inside)."""
+    high = safety.geofence_max_ned_m + np.array([0.0, 0.0, GROUND_TOLERANCE_M])
+    return [float(v) for v in safety.geofence_min_ned_m], [float(v) for v in high]
+
+
 class GatewayCore:
     """One vehicle (see the module docstring)."""
 
@@ -193,6 +200,7 @@ class GatewayCore:
         (gateway/fleet.py), which a mocap frame and a fleet tick update for many vehicles at once;
         by default the core has its own."""
         self.settings = settings
+        self._fence = _fence_bounds(settings.safety)
         self.controller = (
             controller if controller is not None else Controller(settings.vehicle, settings.tuning, settings.controller)
         )
@@ -291,6 +299,7 @@ class GatewayCore:
     def set_safety(self, safety: SafetySettings) -> None:
         """A new fence and command margins (SIGHUP; the caller checks that it only tightens)."""
         self.settings = replace(self.settings, safety=safety)
+        self._fence = _fence_bounds(safety)
 
     def next_reply(self) -> tuple[int, dict[str, str]] | None:
         """(ticket, reply) for the oldest answered command: {"accepted": name, "detail": why} or
@@ -359,8 +368,8 @@ class GatewayCore:
         pose_age = now - estimator.last_capture_s if estimator.initialised else float("inf")
         # The fence is judged on measured positions: an extrapolation through a mocap gap is not evidence.
         last = estimator.last_measured_ned_m
-        fence_high = s.safety.geofence_max_ned_m + np.array([0.0, 0.0, GROUND_TOLERANCE_M])
-        inside = last is None or bool(np.all(last >= s.safety.geofence_min_ned_m) and np.all(last <= fence_high))
+        low, high = self._fence
+        inside = last is None or all(lo <= x <= hi for lo, x, hi in zip(low, last.tolist(), high, strict=True))
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else None
         return Observation(
             now=now,

@@ -88,17 +88,19 @@ def tick_together(cores: Sequence[GatewayCore], now: float) -> None:
             law = core.controller.law
             groups.setdefault(id(law), (law, []))[1].append((core, due))
     for law, members in groups.values():
-        batch = [(c, d) for c, d in members if _finite(d)]
-        for core, due in members:
-            if not _finite(due):
-                core.finish_alone(due)  # refused by the law, and counted as this vehicle's fault
+        position = np.array([d.estimate.position_ned_m for _, d in members])
+        velocity = np.array([d.estimate.velocity_ned_m_s for _, d in members])
+        finite = np.isfinite(position).all(axis=1) & np.isfinite(velocity).all(axis=1)
+        batch = members
+        if not finite.all():
+            batch = [m for m, ok in zip(members, finite.tolist(), strict=True) if ok]
+            for (core, due), ok in zip(members, finite.tolist(), strict=True):
+                if not ok:
+                    core.finish_alone(due)  # refused by the law, and counted as this vehicle's fault
+            position, velocity = position[finite], velocity[finite]
         if not batch:
             continue
-        estimate = FleetEstimate(
-            np.stack([d.estimate.position_ned_m for _, d in batch]),
-            np.stack([d.estimate.velocity_ned_m_s for _, d in batch]),
-            np.stack([d.estimate.q_wxyz_body_to_ned for _, d in batch]),
-        )
+        estimate = FleetEstimate(position, velocity, np.array([d.estimate.q_wxyz_body_to_ned for _, d in batch]))
         rows = np.array([c.controller.row for c, _ in batch])
         times = np.array([d.t_ref for _, d in batch])
         try:
@@ -110,7 +112,3 @@ def tick_together(cores: Sequence[GatewayCore], now: float) -> None:
             continue
         for j, (core, due) in enumerate(batch):
             core.finish_tick(due, setpoint_of(out, j))
-
-
-def _finite(due: ControlDue) -> bool:
-    return bool(np.isfinite(due.estimate.position_ned_m).all() and np.isfinite(due.estimate.velocity_ned_m_s).all())

@@ -8,6 +8,7 @@ sees a change of phase coming.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -231,6 +232,8 @@ class Mission:
     segments: tuple[Segment, ...]
     _ends: FloatArray = field(init=False, repr=False)
     """Each segment's end time, for finding the segment of many times in one search."""
+    _end_list: list[float] = field(init=False, repr=False)
+    """The same as floats, for one time (a bisection costs less than a numpy call)."""
 
     def __post_init__(self) -> None:
         if not self.segments:
@@ -238,7 +241,8 @@ class Mission:
         for a, b in zip(self.segments, self.segments[1:], strict=False):
             if not math.isclose(a.end_s, b.start_s, abs_tol=1e-9):
                 raise ValueError(f"segment {b.name!r} starts at {b.start_s} s, not where {a.name!r} ends ({a.end_s} s)")
-        object.__setattr__(self, "_ends", np.array([segment.end_s for segment in self.segments]))
+        object.__setattr__(self, "_end_list", [segment.end_s for segment in self.segments])
+        object.__setattr__(self, "_ends", np.array(self._end_list))
 
     @property
     def end_s(self) -> float:
@@ -281,7 +285,7 @@ class Mission:
         return ReferenceWindow(*(out[name] for name in fields))
 
     def _index_at(self, t: float) -> int:
-        return min(int(np.searchsorted(self._ends, t, side="right")), len(self.segments) - 1)
+        return min(bisect.bisect_right(self._end_list, t), len(self.segments) - 1)
 
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant."""

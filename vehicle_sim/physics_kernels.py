@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from mhg_common.jit import numba
 from vehicle_sim.model import GRAVITY_M_S2, SPIN
 
 _S0, _S1, _S2, _S3 = (float(s) for s in SPIN)

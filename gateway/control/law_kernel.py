@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from gateway.control.sigma import MIN_DRAG_FACTOR, MIN_THRUST_N
 from gateway.control.yaw import MIN_COS_ROLL
+from mhg_common.jit import numba
 
-# Positions in the constants vector ``k`` the kernel takes (``constants`` builds it).
+# Positions in the constants vector ``k`` the kernel takes (FleetController builds it once).
 PERIOD, MASS, DRAG, BETA, GRAVITY, THRUST_MIN, THRUST_MAX, BIAS_LIMIT, BIAS_GAIN = range(9)
 MAX_TILT_RATE, MAX_YAW_RATE, YAW_KP, YAW_KI, YAW_LIMIT, SIGMA_STEP, MAX_THRUST, CURVE_FACTOR = range(9, 17)
 CONSTANTS = 17

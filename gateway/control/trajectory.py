@@ -221,5 +221,19 @@ class FigureEight:
         return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:
-        """The figure-8 at one instant."""
-        return self.preview(np.array([t])).point()
+        """The figure-8 at one instant (``preview``'s formulas on floats: one instant is logged
+        every tick, and numpy's per-call overhead would be most of its cost)."""
+        w = self.omega_rad_s * self.speed
+        a = self.amplitude_m
+        tau = t - self.t0_s
+        c1, s1 = math.cos(w * tau), math.sin(w * tau)
+        c2, s2 = math.cos(2 * w * tau), math.sin(2 * w * tau)
+        cx, cy, cz = self.center_ned_m.tolist()
+        return ReferencePoint(
+            np.array([a * c1 + cx, a * s2 + cy, cz]),
+            np.array([-a * w * s1, 2 * a * w * c2, 0.0]),
+            np.array([-a * w * w * c1, -4 * a * w * w * s2, 0.0]),
+            np.array([a * w**3 * s1, -8 * a * w**3 * c2, 0.0]),
+            self.yaw_rad,
+            0.0,
+        )

@@ -120,3 +120,12 @@ def test_a_fleets_preview_is_each_references_own_kind_by_kind() -> None:
             np.testing.assert_allclose(getattr(batch, name)[i], getattr(own, name), atol=1e-12, err_msg=f"{i} {name}")
         np.testing.assert_allclose(batch.yaw_rad[i], own.yaw_rad, atol=1e-15)
         np.testing.assert_allclose(batch.yaw_rate_rad_s[i], own.yaw_rate_rad_s, atol=1e-15)
+
+
+def test_figure_eight_sample_is_the_preview_instant() -> None:
+    eight = FigureEight(t0_s=1.3, speed=4.0, center_ned_m=np.array([0.5, -2.0, -1.0]), yaw_rad=0.4)
+    for t in (0.0, 1.3, 2.71, 9.9, 40.0):  # sample is its own path (floats): it must be the preview's instant
+        one, window = eight.sample(t), eight.preview(np.array([t])).point()
+        for name in ("position_ned_m", "velocity_ned_m_s", "acceleration_ned_m_s2", "jerk_ned_m_s3"):
+            np.testing.assert_allclose(getattr(one, name), getattr(window, name), atol=1e-12, err_msg=f"{name} at {t}")
+        assert (one.yaw_rad, one.yaw_rate_rad_s) == (window.yaw_rad, window.yaw_rate_rad_s)
