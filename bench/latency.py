@@ -12,6 +12,9 @@ Prints JSON Lines (DESIGN.md section 7):
   at_gateway_socket_ms_p50                          the same, measured in the gateway (baseline)
   in_gateway_ms_p50, in_gateway_ms_p99              from the pose's arrival at the gateway to the
                                                     setpoint's arrival: the gateway's own share
+  setpoints_from_stale_pose                         setpoints the timer ran while a body was
+                                                    occluded (left out of the figures above: they
+                                                    fly an ever older pose)
 Run: python bench/latency.py [--fleet N] [--window S]
 """
 
@@ -59,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         inside = np.array(m.in_gateway_s) * 1e3
         _emit(case, "in_gateway_ms_p50", float(np.percentile(inside, 50)), "ms", **extra)
         _emit(case, "in_gateway_ms_p99", float(np.percentile(inside, 99)), "ms", **extra)
+        _emit(case, "setpoints_from_stale_pose", float(m.from_stale_pose), "setpoints", **extra)
     return 0
 
 

@@ -8,10 +8,12 @@ pose-to-setpoint latency inside the gateway (pose arrival to setpoint arrival at
 figures of larger fleets are printed too) and stops at the first N whose rates fail;
 max_vehicles is the largest N that passed both. The end-to-end p99 (from the capture
 timestamp, so including the simulated mocap latency and vehicle_sim's own lag on a loaded machine)
-is printed beside it.
+is printed beside it. Latencies are of setpoints a pose triggered; those the timer ran while a
+body was occluded fly an ever older pose and are counted apart (stack/fleet.FleetMeasurement).
 
 Prints JSON Lines (DESIGN.md section 7):
-  min_rate_hz, in_gateway_ms_p99, latency_ms_p99, cpu_ms_per_vehicle_second, passed   case n=<N>
+  min_rate_hz, in_gateway_ms_p99, latency_ms_p99, cpu_ms_per_vehicle_second, passed,
+  setpoints_from_stale_pose                                                            case n=<N>
   max_vehicles, cpu_ms_per_vehicle_second                                                case sweep
 Run: python bench/scale.py [--max N] [--window S]
 """
@@ -62,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         _emit(case, "in_gateway_ms_p99", inside, "ms", **context)
         _emit(case, "latency_ms_p99", end_to_end, "ms", **context)
         _emit(case, "cpu_ms_per_vehicle_second", cpu, "ms", **context)
+        _emit(case, "setpoints_from_stale_pose", float(m.from_stale_pose), "setpoints", **context)
         _emit(case, "passed", float(passed), "bool", **context)
         if passed:
             best, best_cpu = count, cpu

@@ -355,7 +355,12 @@ class FleetMeasurement:
     """What one timed hover of a fleet showed: latencies at the receiving sockets (s), setpoints
     received per vehicle per second, the gateway process's CPU time over the window (s), the
     latency as the gateway measured it at its own socket, and the part spent inside the gateway
-    (from the pose's arrival to the setpoint reaching the relay)."""
+    (from the pose's arrival to the setpoint reaching the relay).
+
+    Latencies are those of setpoints a pose triggered. A tick the timer ran because no pose came
+    in time (the simulated mocap occludes a body now and then, 0.05/s for 0.1 s on average) flies
+    the newest pose it has, which is older with every such tick: its "latency" measures the
+    occlusion, not the gateway. Those setpoints are counted in ``from_stale_pose`` instead."""
 
     count: int
     window_s: float
@@ -364,6 +369,13 @@ class FleetMeasurement:
     gateway_cpu_s: float
     at_gateway_socket: LatencyHistogram
     in_gateway_s: list[float]
+    from_stale_pose: int
+
+
+POSE_TRIGGERED_S = 0.010
+"""A tick a pose triggered starts within about a millisecond of that pose's arrival; one the timer
+ran starts half a control period or more after the newest pose (no pose came in that window), so
+10 ms tells them apart at any rate up to 50 Hz."""
 
 
 def cpu_seconds(pid: int) -> float:
@@ -400,21 +412,25 @@ def hover_and_measure(
     logs = gateway_logs(run_dir, fleet.names)
     latencies: list[float] = []
     inside: list[float] = []
+    stale = 0
     at_socket = LatencyHistogram()
     rates: dict[str, float] = {}
     for name, received in zip(fleet.names, arrivals, strict=True):
         rows, report = logs[name]
         boot = float(report["session_boot_s"])
-        capture = {
-            int((r["t"] - boot) * 1000): (r["pose_capture"], r["pose_arrival"])
+        ticks = {
+            int((r["t"] - boot) * 1000): (r["pose_capture"], r["pose_arrival"], r["t"] - r["pose_arrival"])
             for r in rows
             if r["rates"] is not None and r["pose_capture"] is not None
         }
         window = [(ms, t) for ms, t in received if start <= t < end]
         rates[name] = len(window) / (end - start)
-        latencies += [t - capture[ms][0] for ms, t in window if ms in capture]
-        inside += [t - capture[ms][1] for ms, t in window if ms in capture]
+        matched = [(ticks[ms], t) for ms, t in window if ms in ticks]
+        fresh = [(tick, t) for tick, t in matched if tick[2] <= POSE_TRIGGERED_S]
+        stale += len(matched) - len(fresh)
+        latencies += [t - tick[0] for tick, t in fresh]
+        inside += [t - tick[1] for tick, t in fresh]
         at_socket.counts += LatencyHistogram.from_json(report["latency"]).counts
         at_socket.count += int(report["latency"]["count"])
         at_socket.max_s = max(at_socket.max_s, float(report["latency"]["max_s"]))
-    return FleetMeasurement(count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside)
+    return FleetMeasurement(count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside, stale)
