@@ -33,7 +33,9 @@ NOTES = {
         "is DESIGN.md's pose-to-setpoint latency at the receiving socket: from the capture timestamp, so "
         "it includes the simulated mocap's own 4-5 ms latency and vehicle_sim's lag in publishing truth "
         "on a loaded 2-core machine. in_gateway_ms_* is the gateway's own share (pose arrival to setpoint "
-        "arrival); at_gateway_socket_ms_p50 is the gateway's own measurement right after sendto."
+        "arrival); at_gateway_socket_ms_p50 is the gateway's own measurement right after sendto (every "
+        "setpoint). The others count setpoints a pose triggered only (setpoints_from_stale_pose: those "
+        "the timer ran through an occlusion)."
     ),
     "scale": (
         "Departure from the issue's wording, on purpose: the 5 ms p99 budget is applied to the gateway's "
@@ -42,8 +44,10 @@ NOTES = {
         "whatever the gateway does; it is reported beside it. vehicle_sim and the mocap source run in "
         "other processes on the same 2 cores, so they compete with the gateway; the sweep doubles N "
         "while every vehicle's setpoint rate holds (min_rate_hz counts the half-period repeats too) and "
-        "stops at the first N whose rates fail or that does not take off; max_vehicles is the largest N "
-        "that passed both budgets."
+        "stops at the first N whose rates fail, that does not take off, or past --max (32); max_vehicles "
+        "is the largest N that passed both budgets. Latencies are of setpoints a pose triggered: those "
+        "the timer ran while a body was occluded (the simulated mocap's 0.05/s, 0.1 s occlusions) fly "
+        "an ever older pose and are counted in setpoints_from_stale_pose instead."
     ),
 }
 

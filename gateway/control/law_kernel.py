@@ -1,4 +1,5 @@
-"""The MPC tick's arithmetic after the reference preview, compiled: one loop over the vehicles due.
+"""The MPC tick's arithmetic after the reference preview, compiled: one loop over the vehicles due
+(``mpc_rows``); beside it the figure-8's preview window (``figure_eight_rows``).
 
 Why compiled: a tick is a few hundred small numpy operations (Σ three times, the force state,
 the rotation exponential, the yaw loop, the clamps), each costing a microsecond or more of numpy's
