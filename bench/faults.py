@@ -24,10 +24,12 @@ import time
 from pathlib import Path
 
 from stack.fault_cases import CASES, as_record, case_named, run_case
+from stack.launch import unwind_on_sigterm
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the cases asked for; exit 0 even if some fail (the records say which)."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="the representative subset (< 5 min)")
     parser.add_argument("--case", action="append", default=[], help="run only these cases (repeatable)")

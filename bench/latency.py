@@ -31,12 +31,14 @@ import numpy as np
 
 from stack.bench_output import emitter
 from stack.fleet import hover_and_measure
+from stack.launch import unwind_on_sigterm
 
 _emit = emitter("latency")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Measure n=1 and n=N and print their records."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--fleet", type=int, default=4, help="vehicles in the second case")
     parser.add_argument("--window", type=float, default=10.0, help="seconds of hover measured per case")

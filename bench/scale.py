@@ -30,6 +30,7 @@ import numpy as np
 
 from stack.bench_output import emitter
 from stack.fleet import hover_and_measure
+from stack.launch import unwind_on_sigterm
 
 _emit = emitter("scale")
 
@@ -39,6 +40,7 @@ P99_BUDGET_MS = 5.0
 
 def main(argv: list[str] | None = None) -> int:
     """Sweep N until the budget breaks; print a record per figure."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--max", type=int, default=32, help="largest N tried")
     parser.add_argument("--window", type=float, default=8.0, help="seconds of hover measured per N")

@@ -42,7 +42,7 @@ from gateway.io.logs import setup_logging
 from gateway.latency import LatencyHistogram
 from stack.bench_output import emitter
 from stack.demo import PLAIN, on_free_ports
-from stack.launch import started, zenoh_client
+from stack.launch import started, unwind_on_sigterm, zenoh_client
 
 _emit = functools.partial(emitter("soak"), "hover+figure8")
 
@@ -114,6 +114,7 @@ async def _soak(run_dir: Path, minutes: float) -> tuple[list[tuple[float, float,
 
 def main(argv: list[str] | None = None) -> int:
     """Run the soak and print its records."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="how long to fly loops (default 10)")
     args = parser.parse_args(argv)

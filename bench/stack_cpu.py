@@ -27,6 +27,7 @@ from pathlib import Path
 
 from stack.bench_output import emitter
 from stack.fleet import cpu_seconds, hovering
+from stack.launch import unwind_on_sigterm
 
 _emit = emitter("stack_cpu")
 
@@ -56,6 +57,7 @@ def measure(count: int, window_s: float) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     """Measure each N and print its records."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--vehicles", type=int, nargs="+", default=[1, 16], help="fleet sizes")
     parser.add_argument("--window", type=float, default=10.0, help="seconds of hover measured")

@@ -37,6 +37,7 @@ from gateway.supervisor import State
 from stack.bench_output import emitter
 from stack.demo import PLAIN, DemoStack, fly_mission
 from stack.in_memory import StackInMemory, stack
+from stack.launch import unwind_on_sigterm
 from vehicle_sim.config import load_link_profiles
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
@@ -130,6 +131,7 @@ def fly_paper_mission_real(directory: Path) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     """Run every case and print its records."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--no-real", action="store_true", help="skip the real-process check")
     parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per case")

@@ -34,7 +34,16 @@ from gateway.latency import LatencyHistogram
 from mhg_common.zenoh_access import ZenohAccess
 from mocap.wire import TRUTH_KEY
 from stack.certs import make_certs
-from stack.launch import ROOT, TruthRecorder, errors_by_phase, free_tcp_port, free_udp_ports, started, zenoh_client
+from stack.launch import (
+    ROOT,
+    TruthRecorder,
+    errors_by_phase,
+    free_tcp_port,
+    free_udp_ports,
+    started,
+    unwind_on_sigterm,
+    zenoh_client,
+)
 from vehicle_sim.config import load_config as load_sim_config
 
 SIM_CONFIG = CONFIG_DIR / "sim" / "demo.toml"
@@ -278,6 +287,7 @@ def fly_mission(
 
 def main(argv: list[str] | None = None) -> int:
     """Run the stack once; exit 0 only if the mission completed."""
+    unwind_on_sigterm()
     parser = argparse.ArgumentParser(prog="python -m stack.demo", description=__doc__)
     parser.add_argument("--runs", type=Path, default=Path("runs"))
     parser.add_argument("--timeout", type=float, default=170.0, help="seconds before the mission counts as failed")

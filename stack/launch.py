@@ -34,6 +34,20 @@ def free_tcp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def unwind_on_sigterm() -> None:
+    """Make SIGTERM end this program as an exception does (SystemExit 143), so every ``started``
+    process and every stack is stopped by its PID on the way out. Python's default for SIGTERM
+    ends the process at once, leaving the router, vehicle_sim, mocap and gateway it started
+    running (seen: a benchmark stopped with ``kill`` orphaned a whole fault case). Call it first
+    in the ``main`` of anything that starts processes."""
+
+    def unwind(signum: int, frame: object) -> None:
+        del frame
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, unwind)
+
+
 @contextmanager
 def started(args: list[str], log_path: Path, stop_timeout_s: float = 10.0) -> Iterator[subprocess.Popen[bytes]]:
     """Run ``python <args>`` from the repo root with output to log_path; SIGTERM it (then SIGKILL) on exit."""
