@@ -232,8 +232,12 @@ FLEET_ENTRY_KEYS = {
     "yaw_offset_deg",
     "origin_ned_m",
     "signing_key_file",
+    "geofence_min_ned_m",
+    "geofence_max_ned_m",
 }
-"""What one ``[[vehicles]]`` entry may set; everything else is shared by the whole fleet."""
+"""What one ``[[vehicles]]`` entry may set; everything else is shared by the whole fleet. A
+vehicle's own fence corners replace the ``[safety]`` ones for it (each vehicle of a fleet kept to
+its own slot); the margins stay shared."""
 
 
 def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProcessConfig:
@@ -495,7 +499,7 @@ def _vehicle(
             alignment=MocapAlignment(pick("yaw_offset_deg", m, "mocap", float, 0.0), origin),
             link_latency_s=_link_latency(file, ml),
             uplink_rate_hz=uplink_rate,
-            safety=fence,
+            safety=_own_fence(file, prefix, v, fence),
             mission_altitude_m=altitude,
             mission_laps=laps,
             mission_step_test=_typed(file, mi, "mission", "step_test", bool, True),
@@ -557,6 +561,20 @@ def _safety(file: str, sa: Mapping[str, object]) -> SafetySettings:
             raise ConfigError(file, f"safety.{name}", f"must lie in {lo:g}..{hi:g}, got {value}")
         margins[name] = value
     return SafetySettings(low, high, **margins)
+
+
+def _own_fence(file: str, prefix: str, v: Mapping[str, object], fence: SafetySettings) -> SafetySettings:
+    """The shared fence, or this vehicle's own corners where its table gives them (checked as
+    [safety]'s are: below each other, the floor no lower than the ground)."""
+    if "geofence_min_ned_m" not in v and "geofence_max_ned_m" not in v:
+        return fence
+    low = _vector(file, v, prefix, "geofence_min_ned_m", fence.geofence_min_ned_m.tolist())
+    high = _vector(file, v, prefix, "geofence_max_ned_m", fence.geofence_max_ned_m.tolist())
+    if not np.all(low < high):
+        raise ConfigError(file, prefix, f"geofence_min_ned_m {low} must lie below geofence_max_ned_m {high}")
+    if high[2] > 0.0:
+        raise ConfigError(file, f"{prefix}.geofence_max_ned_m", f"z {high[2]} lies below the ground (NED z = 0)")
+    return replace(fence, geofence_min_ned_m=low, geofence_max_ned_m=high)
 
 
 def _vector(file: str, table: Mapping[str, object], prefix: str, name: str, default: list[float]) -> np.ndarray:

@@ -157,6 +157,37 @@ def test_the_geofence_is_read_from_the_safety_table(tmp_path: Path) -> None:
     assert list(fence.geofence_min_ned_m) == [-1, -2, -3] and list(fence.geofence_max_ned_m) == [1, 20, 0]
 
 
+def test_a_fleet_vehicle_may_have_its_own_fence_and_keeps_the_shared_margins(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text(
+        "[safety]\ngeofence_min_ned_m = [-5, -5, -3]\ngeofence_max_ned_m = [5, 5, 0]\nmin_height_m = 0.4\n"
+        '[[vehicles]]\nname = "a"\n'
+        '[[vehicles]]\nname = "b"\ngeofence_min_ned_m = [1, 1, -2]\ngeofence_max_ned_m = [3, 3, 0]\n'
+    )
+    a, b = (v.settings.safety for v in load_gateway_config(path).vehicles)
+    assert list(a.geofence_min_ned_m) == [-5, -5, -3] and list(a.geofence_max_ned_m) == [5, 5, 0]
+    assert list(b.geofence_min_ned_m) == [1, 1, -2] and list(b.geofence_max_ned_m) == [3, 3, 0]
+    assert a.min_height_m == b.min_height_m == 0.4
+
+
+@pytest.mark.parametrize(
+    ("entry", "key", "rule"),
+    [
+        ("geofence_min_ned_m = [1, 1, -2]\ngeofence_max_ned_m = [0, 3, 0]\n", "vehicles[0]", "must lie below"),
+        ("geofence_max_ned_m = [3, 3, 0.5]\n", "vehicles[0].geofence_max_ned_m", "below the ground"),
+        ('geofence_min_ned_m = [1, "x", -2]\n', "vehicles[0].geofence_min_ned_m", ""),
+    ],
+)
+def test_a_fleet_vehicles_own_fence_is_checked_as_the_shared_one(
+    tmp_path: Path, entry: str, key: str, rule: str
+) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text(f'[[vehicles]]\nname = "a"\n{entry}')
+    with pytest.raises(ConfigError) as err:
+        load_gateway_config(path)
+    assert key in str(err.value) and rule in str(err.value)
+
+
 def test_per_body_keys_alone_allow_a_long_body_name(tmp_path: Path) -> None:
     path = tmp_path / "gateway.toml"
     path.write_text('[mocap]\nframe_key = ""\nbody = "a-body-name-longer-than-twenty-bytes"\n')
