@@ -17,6 +17,7 @@ COMMANDS = {
     "latency": "python bench/latency.py",
     "scale": "python bench/scale.py",
     "pose_path": "python bench/pose_path.py",
+    "fleet_figure8": "python bench/fleet_figure8.py",
 }
 
 NOTES = {
@@ -48,6 +49,15 @@ NOTES = {
         "is the largest N that passed both budgets. Latencies are of setpoints a pose triggered: those "
         "the timer ran while a body was occluded (the simulated mocap's 0.05/s, 0.1 s occlusions) fly "
         "an ever older pose and are counted in setpoints_from_stale_pose instead."
+    ),
+    "fleet_figure8": (
+        "One gateway process flies a grid of hummingbirds 2 m apart through the real processes on "
+        "loopback (mocap 200 Hz, 16 Hz control, link emulation off), each with its own fence (the cell "
+        "around its slot) flying the paper's figure-8 above its slot at its own phase (starts spread "
+        "over one period). Error is |truth - reference| at each tick of the figure-8; one row per "
+        "vehicle, then the fleet. The issue asks for 100 vehicles (10 x 10); the grid flown here is what "
+        "one gateway process keeps at rate on this 2-core machine today (see scale above).\n\n"
+        "![The fleet's true paths and the per-vehicle RMS](fleet_figure8.png)"
     ),
 }
 

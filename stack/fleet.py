@@ -221,12 +221,13 @@ class FleetStack:
         return False
 
 
-def _sim_config(count: int, offboard_port: int, remote_port: int, endpoint: str, spacing_m: float) -> str:
+def _sim_config(count: int, offboard_port: int, remote_port: int, endpoint: str, spacing_m: float, columns: int) -> str:
     return f"""[sim]
 vehicles = {count}
 preset = "hummingbird"
 seed = 3
 spacing_m = {spacing_m}
+columns = {columns}
 
 [link]
 profile = "ideal"
@@ -261,13 +262,21 @@ frame = "z_up"
 """
 
 
-def _gateway_config(names: list[str], ports: list[int], endpoint: str, spacing_m: float) -> str:
-    vehicles = "".join(
-        f'[[vehicles]]\nname = "{n}"\npreset = "hummingbird"\nlocal_port = {p}\n\n'
-        for n, p in zip(names, ports, strict=True)
-    )
-    reach = spacing_m * len(names) + 5.0
-    return f"""{vehicles}[control]
+def _gateway_config(
+    names: list[str], ports: list[int], endpoint: str, spacing_m: float, columns: int, slot_fences: bool, mission: str
+) -> str:
+    entries = []
+    for i, (n, p) in enumerate(zip(names, ports, strict=True)):
+        entry = f'[[vehicles]]\nname = "{n}"\npreset = "hummingbird"\nlocal_port = {p}\n'
+        if slot_fences:  # the cell of its slot (vehicle_sim's layout): half the spacing each way, 3 m up
+            north, east = spacing_m * (i // columns), spacing_m * (i % columns)
+            half = 0.5 * spacing_m
+            entry += f"geofence_min_ned_m = [{north - half}, {east - half}, -3.0]\n"
+            entry += f"geofence_max_ned_m = [{north + half}, {east + half}, 0.0]\n"
+        entries.append(entry + "\n")
+    vehicles = "".join(entries)
+    reach = spacing_m * max(columns, -(-len(names) // columns)) + 5.0
+    return f"""{vehicles}{mission}[control]
 tuning = "default"
 rate_hz = 16.0
 
@@ -279,7 +288,7 @@ link_latency_s = 0.0
 
 [safety]
 geofence_min_ned_m = [-5.0, -5.0, -3.0]
-geofence_max_ned_m = [5.0, {reach}, 0.0]
+geofence_max_ned_m = [{reach}, {reach}, 0.0]
 
 [zenoh]
 mode = "client"
@@ -289,10 +298,20 @@ connect = ["{endpoint}"]
 
 @contextlib.contextmanager
 def fleet_stack(
-    run_dir: Path, count: int, relay: bool = False, mocap_rate_hz: float = 200.0, spacing_m: float = 1.0
+    run_dir: Path,
+    count: int,
+    relay: bool = False,
+    mocap_rate_hz: float = 200.0,
+    spacing_m: float = 1.0,
+    columns: int | None = None,
+    slot_fences: bool = False,
+    mission: str = "",
 ) -> Iterator[FleetStack]:
     """Start the fleet stack; on exit, SIGTERM the gateway (it lands everything) and stop all by PID.
-    The gateway's logs land in run_dir/gateway-log (per vehicle when count > 1)."""
+    The gateway's logs land in run_dir/gateway-log (per vehicle when count > 1). Vehicles stand
+    ``spacing_m`` apart in rows of ``columns`` (default: one row); with ``slot_fences`` each has
+    its own fence, the cell around its slot; ``mission`` is a gateway.toml [mission] table."""
+    columns = count if columns is None else columns
     run_dir.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     names = [f"vehicle{i + 1}" for i in range(count)]
@@ -303,9 +322,11 @@ def fleet_stack(
     # PX4 SITL's port rule on both sides (vehicle_sim sends instance i to base + min(i, 9)): the
     # gateway's default ports, its vehicles 10 and up on one socket told apart by system id.
     gateway_ports = [gateway_base + min(i, SITL_MAX_PORT_OFFSET) for i in range(count)]
-    (run_dir / "sim.toml").write_text(_sim_config(count, vehicle_base, relay_base, endpoint, spacing_m))
+    (run_dir / "sim.toml").write_text(_sim_config(count, vehicle_base, relay_base, endpoint, spacing_m, columns))
     (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz))
-    (run_dir / "gateway.toml").write_text(_gateway_config(names, gateway_ports, endpoint, spacing_m))
+    (run_dir / "gateway.toml").write_text(
+        _gateway_config(names, gateway_ports, endpoint, spacing_m, columns, slot_fences, mission)
+    )
     with contextlib.ExitStack() as stack:
         router = stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))

@@ -129,6 +129,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
             "rate_feedforward",
             "realtime",
             "spacing_m",
+            "columns",
             "behind_margin_s",
         },
     )
@@ -143,6 +144,9 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
         known = sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
         raise SimConfigError(file, "sim.preset", f"no preset {preset_name!r}; shipped: {', '.join(known)}")
     spacing = _get(file, sim, "sim", "spacing_m", float, 2.0)
+    columns = _get(file, sim, "sim", "columns", int, count)
+    if not 1 <= columns <= count:
+        raise SimConfigError(file, "sim.columns", f"must be 1..{count} (the vehicles), got {columns}")
 
     dist = doc.get("disturbance", {})
     _check_keys(
@@ -190,7 +194,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
             VehicleSpec(
                 name=f"vehicle{i + 1}",
                 model=model,
-                start_ned_m=np.array([0.0, spacing * i, 0.0]),
+                start_ned_m=np.array([spacing * (i // columns), spacing * (i % columns), 0.0]),
                 sysid=i + 1,
                 offboard_local_port=offboard_port + i,
                 offboard_remote=("127.0.0.1", remote_port + i if i <= 9 else remote_port + 9),

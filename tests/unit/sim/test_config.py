@@ -31,10 +31,20 @@ def test_instances_take_consecutive_ids_and_ports(tmp_path: Path) -> None:
     assert (up.rate_limit_hz, up.loss, up.latency_s) == (16.0, 0.1, 0.02)  # the profile, with overrides
 
 
+def test_vehicles_stand_in_rows_of_columns(tmp_path: Path) -> None:
+    path = tmp_path / "sim.toml"
+    path.write_text("[sim]\nvehicles = 5\nspacing_m = 2.0\ncolumns = 2\n")
+    starts = [v.start_ned_m.tolist() for v in load_config(path).vehicles]
+    assert starts == [[0, 0, 0], [0, 2, 0], [2, 0, 0], [2, 2, 0], [4, 0, 0]]
+    path.write_text("[sim]\nvehicles = 3\nspacing_m = 1.5\n")  # by default one row, along east
+    assert [v.start_ned_m.tolist() for v in load_config(path).vehicles] == [[0, 0, 0], [0, 1.5, 0], [0, 3, 0]]
+
+
 @pytest.mark.parametrize(
     ("text", "key", "rule"),
     [
         ("[sim]\nvehicles = 0\n", "sim.vehicles", "1..254"),
+        ("[sim]\nvehicles = 3\ncolumns = 4\n", "sim.columns", "must be 1..3"),
         ('[sim]\npreset = "blimp"\n', "sim.preset", "no preset 'blimp'"),
         ("[sim]\nvehicls = 2\n", "sim.vehicls", "unknown key"),
         ('[link]\nprofile = "fast"\n', "link.profile", "no profile 'fast'"),
