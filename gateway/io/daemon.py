@@ -165,7 +165,12 @@ class _Flown:
         latency is measured as it leaves the socket)."""
         while (reply := self.core.next_reply()) is not None:
             if (why := self.autostart.replied(reply[0], reply[1], now)) is not None:
-                log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": self.config.name})
+                log.warning(
+                    "autostart: %s; trying again in %.0f s",
+                    why,
+                    self.autostart.delay_s,
+                    extra={"vehicle": self.config.name},
+                )
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
@@ -432,7 +437,12 @@ async def _fly(
                     if config.autostart and life.shutdown_s is None:
                         state = v.core.supervisor.state
                         if (why := v.autostart.observe(state, now)) is not None:
-                            log.warning("autostart: %s; trying again in 1 s", why, extra={"vehicle": v.config.name})
+                            log.warning(
+                                "autostart: %s; trying again in %.0f s",
+                                why,
+                                v.autostart.delay_s,
+                                extra={"vehicle": v.config.name},
+                            )
                         if v.autostart.due(state, now):
                             v.autostart.issued(v.core.command("start", None, now))
                     v.step(loop)

@@ -28,6 +28,24 @@ def test_an_arming_that_falls_back_is_retried_up_to_the_limit() -> None:
     assert not auto.due(State.CONNECTED, 100.0) and auto.done
 
 
+def test_the_waits_double_so_the_attempts_outlast_px4s_preflight_disarm() -> None:
+    """Five attempts, 1, 2, 4 and 8 s apart: more than COM_DISARM_PRFLT (10 s) from first to last,
+    so a vehicle left armed on the ground by a late ARM is disarmed before the attempts run out."""
+    auto = Autostart()
+    now, starts = 0.0, []
+    while auto.due(State.CONNECTED, now) or not auto.done:
+        if auto.due(State.CONNECTED, now):
+            starts.append(now)
+            auto.issued(len(starts))
+            reason = "start refused: the vehicle is armed on the ground under another controller"
+            assert auto.replied(len(starts), {"refused": "start", "reason": reason}, now) == reason
+            assert auto.delay_s == 2.0 ** (len(starts) - 1)
+        now = round(now + 0.5, 6)
+        assert now < 60.0
+    assert starts == [0.0, 1.0, 3.0, 7.0, 15.0]
+    assert starts[-1] - starts[0] > 10.0
+
+
 def test_once_airborne_it_never_starts_again() -> None:
     auto = Autostart()
     auto.due(State.CONNECTED, 0.0)
