@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vehicle_sim import physics_kernels as kernels
-from vehicle_sim.model import GRAVITY_M_S2, BoolArray, FloatArray, VehicleModel
+from vehicle_sim.model import BoolArray, FloatArray, VehicleModel
 
 E3 = np.array([0.0, 0.0, 1.0])
 CONTACT_TOLERANCE = 1e-9
@@ -178,13 +178,6 @@ def total_thrust(x: FloatArray, params: FleetParams) -> FloatArray:
     speed = x[:, 13:17]
     thrust: FloatArray = (speed * (params.c_t0[:, None] + params.c_t[:, None] * speed)).sum(axis=1)
     return thrust
-
-
-def supported(x: FloatArray, params: FleetParams) -> BoolArray:
-    """(B,) whether the rotors' thrust is at most the weight (up to CONTACT_TOLERANCE): on the
-    ground, such a vehicle rests."""
-    held: BoolArray = total_thrust(x, params) <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
-    return held
 
 
 def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) -> BoolArray:

@@ -2,8 +2,9 @@
 
 The PI acts on the wrapped yaw error, so a reference of +179° seen from -179° turns 2°, not 358°.
 Its output is a yaw-angle rate, converted to the body rate Ω_z through the ZYX kinematics
-psi' = (sin(phi) Ω_y + cos(phi) Ω_z) / cos(theta), so tilting does not disturb the yaw.
-Both work on arrays of vehicles.
+psi' = (sin(phi) Ω_y + cos(phi) Ω_z) / cos(theta), so tilting does not disturb the yaw; the
+MPC's compiled tick (gateway/control/law_kernel.py) does that conversion, the yaw rate used as is
+below MIN_COS_ROLL. The loop works on arrays of vehicles.
 """
 
 from __future__ import annotations
@@ -49,15 +50,3 @@ class YawLoop:
         self.integral_rad_s[picked] = integral
         rate: FloatArray = yaw_rate_ref_rad_s + self.kp_per_s * error + integral
         return rate
-
-
-def body_yaw_rate(
-    yaw_rate_rad_s: FloatArray, roll_rad: FloatArray, pitch_rad: FloatArray, rate_y_rad_s: FloatArray
-) -> FloatArray:
-    """Ω_z that produces the yaw-angle rate psi' given roll, pitch and Ω_y (ZYX kinematics)."""
-    cos_roll = np.cos(roll_rad)
-    well_posed = np.abs(cos_roll) >= MIN_COS_ROLL
-    safe = np.where(well_posed, cos_roll, 1.0)
-    exact = (yaw_rate_rad_s * np.cos(pitch_rad) - np.sin(roll_rad) * rate_y_rad_s) / safe
-    result: FloatArray = np.where(well_posed, exact, yaw_rate_rad_s)
-    return result

@@ -13,7 +13,7 @@ from gateway.control.controller import FleetController
 from gateway.control.setpoints import FleetEstimate, FleetSetpoints, check_fleet_inputs
 from gateway.control.sigma import SigmaParams, force_state, solve_sigma_batch
 from gateway.control.trajectory import Reference, preview_many
-from gateway.control.yaw import body_yaw_rate
+from gateway.control.yaw import MIN_COS_ROLL
 from mhg_geometry.rotations import FloatArray, IntArray, euler_from_rotation, rotation_exp, rotation_from_quaternion
 
 
@@ -134,3 +134,15 @@ def update(
         saturated=saturated,
         sigma=sigma,
     )
+
+
+def body_yaw_rate(
+    yaw_rate_rad_s: FloatArray, roll_rad: FloatArray, pitch_rad: FloatArray, rate_y_rad_s: FloatArray
+) -> FloatArray:
+    """Ω_z that produces the yaw-angle rate psi' given roll, pitch and Ω_y (ZYX kinematics)."""
+    cos_roll = np.cos(roll_rad)
+    well_posed = np.abs(cos_roll) >= MIN_COS_ROLL
+    safe = np.where(well_posed, cos_roll, 1.0)
+    exact = (yaw_rate_rad_s * np.cos(pitch_rad) - np.sin(roll_rad) * rate_y_rad_s) / safe
+    result: FloatArray = np.where(well_posed, exact, yaw_rate_rad_s)
+    return result

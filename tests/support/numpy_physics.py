@@ -9,7 +9,7 @@ import numpy as np
 from mhg_geometry.rotations import BoolArray, FloatArray, rotation_from_unit_quaternion, yaw_from_quaternion
 from vehicle_sim.flight_control import RATE_GAIN_PER_S, FleetRateLoop
 from vehicle_sim.model import GRAVITY_M_S2, SPIN
-from vehicle_sim.physics import CONTACT_TOLERANCE, Environment, FleetParams, supported
+from vehicle_sim.physics import CONTACT_TOLERANCE, Environment, FleetParams, total_thrust
 
 __all__ = ["apply_ground", "derivative", "rk4_step", "rotor_commands", "supported"]
 
@@ -87,6 +87,13 @@ def rk4_step(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Env
     out: FloatArray = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     out[:, 6:10] /= np.linalg.norm(out[:, 6:10], axis=1, keepdims=True)
     return out
+
+
+def supported(x: FloatArray, params: FleetParams) -> BoolArray:
+    """(B,) whether the rotors' thrust is at most the weight (up to CONTACT_TOLERANCE): on the
+    ground, such a vehicle rests."""
+    held: BoolArray = total_thrust(x, params) <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
+    return held
 
 
 def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) -> BoolArray:
