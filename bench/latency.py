@@ -10,8 +10,9 @@ the sockets and the relay add.
 Prints JSON Lines (DESIGN.md section 7):
   latency_ms_p50, latency_ms_p99, latency_ms_max   cases n=1 and n=<N>
   at_gateway_socket_ms_p50                          the same, measured in the gateway (baseline)
-  in_gateway_ms_p50, in_gateway_ms_p99              from the pose's arrival at the gateway to the
-                                                    setpoint's arrival: the gateway's own share
+  in_gateway_ms_p50, in_gateway_ms_p99              from the pose's arrival at the gateway to its
+                                                    setpoint leaving the gateway's socket (both
+                                                    stamped by the gateway): its own share
   setpoints_from_stale_pose                         setpoints the timer ran while a body was
                                                     occluded (left out of the figures above: they
                                                     fly an ever older pose)

@@ -33,9 +33,10 @@ NOTES = {
         "Real processes on loopback, link emulation off, mocap at 200 Hz, hovering vehicles. latency_ms_* "
         "is DESIGN.md's pose-to-setpoint latency at the receiving socket: from the capture timestamp, so "
         "it includes the simulated mocap's own 4-5 ms latency and vehicle_sim's lag in publishing truth "
-        "on a loaded 2-core machine. in_gateway_ms_* is the gateway's own share (pose arrival to setpoint "
-        "arrival); at_gateway_socket_ms_p50 is the gateway's own measurement right after sendto (every "
-        "setpoint). The others count setpoints a pose triggered only (setpoints_from_stale_pose: those "
+        "on a loaded 2-core machine. in_gateway_ms_* is the gateway's own share (pose arrival to the "
+        "setpoint leaving its socket, both stamped by the gateway); at_gateway_socket_ms_p50 is the "
+        "gateway's own measurement from the capture time to right after sendto (every setpoint). The "
+        "others count setpoints a pose triggered only (setpoints_from_stale_pose: those "
         "the timer ran through an occlusion)."
     ),
     "scale": (
@@ -44,7 +45,8 @@ NOTES = {
         "timestamp and includes the simulated mocap's fixed 4-5 ms latency, so it cannot meet 5 ms "
         "whatever the gateway does; it is reported beside it. vehicle_sim and the mocap source run in "
         "other processes on the same 2 cores, so they compete with the gateway; the sweep doubles N "
-        "while every vehicle's setpoint rate holds (min_rate_hz counts the half-period repeats too) and "
+        "while every vehicle's ticks send their setpoints at >= 15.9 Hz (min_rate_hz, the minimum over "
+        "vehicles, half-period repeats not counted) and "
         "stops at the first N whose rates fail, that does not take off, or past --max (32); max_vehicles "
         "is the largest N that passed both budgets. Latencies are of setpoints a pose triggered: those "
         "the timer ran while a body was occluded (the simulated mocap's 0.05/s, 0.1 s occlusions) fly "

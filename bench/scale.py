@@ -2,8 +2,9 @@
 
 For N = 1, 2, 4, 8, ... one gateway process flies N hovering vehicles (vehicle_sim and the mocap
 source in their own processes, mocap at 200 Hz, link emulation off; stack/fleet.py). N passes if
-every vehicle still receives its setpoints at >= 95% of the 16 Hz control rate and the p99
-pose-to-setpoint latency inside the gateway (pose arrival to setpoint arrival at the relay) is
+every vehicle's ticks still send their setpoints at >= 15.9 Hz (of the 16 Hz control rate; the
+half-period repeats not counted) and the p99
+pose-to-setpoint latency inside the gateway (pose arrival to the setpoint leaving its socket) is
 <= 5 ms. The sweep goes on while the rates hold (a latency miss alone does not stop it, so the
 figures of larger fleets are printed too) and stops at the first N whose rates fail;
 max_vehicles is the largest N that passed both. The end-to-end p99 (from the capture
@@ -35,6 +36,7 @@ from stack.launch import unwind_on_sigterm
 _emit = emitter("scale")
 
 RATE_HZ = 16.0
+MIN_RATE_HZ = 15.9
 P99_BUDGET_MS = 5.0
 
 
@@ -59,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         end_to_end = float(np.percentile(np.array(m.latencies_s) * 1e3, 99))
         min_rate = min(m.rates_hz.values())
         cpu = m.gateway_cpu_s * 1e3 / (count * m.window_s)
-        rates_hold = min_rate >= 0.95 * RATE_HZ
+        rates_hold = min_rate >= MIN_RATE_HZ
         passed = rates_hold and inside <= P99_BUDGET_MS
         case = f"n={count}"
         _emit(case, "min_rate_hz", min_rate, "Hz", **context)

@@ -138,22 +138,23 @@ class TickRecord:
     pose_arrival_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        """A JSON-ready row."""
+        """A JSON-ready row, every float at full precision (16 of these a vehicle-second: built
+        from ``tolist``, never float by float)."""
 
         def vec(v: FloatArray | None) -> list[float] | None:
-            return None if v is None else [round(float(x), 6) for x in v]
+            return None if v is None else v.tolist()
 
         return {
-            "t": round(self.time_s, 6),
+            "t": self.time_s,
             "state": self.state,
             "phase": self.phase,
             "estimate": vec(self.estimate_ned_m),
             "velocity": vec(self.velocity_ned_m_s),
             "reference": vec(self.reference_ned_m),
             "rates": vec(self.rates_frd_rad_s),
-            "thrust": None if self.thrust_norm is None else round(self.thrust_norm, 5),
+            "thrust": self.thrust_norm,
             "pose_capture": self.pose_capture_s,
-            "mocap_age": round(self.mocap_age_s, 5) if math.isfinite(self.mocap_age_s) else None,  # strict JSON
+            "mocap_age": self.mocap_age_s if math.isfinite(self.mocap_age_s) else None,  # strict JSON
             "u": vec(self.u_n_s),
             "mocap_rejected": self.mocap_rejected,
             "vehicle_connected": self.vehicle_connected,
@@ -385,6 +386,11 @@ class GatewayCore:
             mission_phase=phase,
             vehicle_restarted=self._vehicle_restarted,
         )
+
+    def shift_ticks(self, fraction: float) -> None:
+        """Move this vehicle's ticks ``fraction`` of a period later (once, before the first): the
+        fleet spreads its vehicles' ticks over the period (gateway/fleet.py, TICK_BATCH)."""
+        self._next_tick_s += fraction * self._period
 
     def tick_due(self, now: float) -> bool:
         """Whether a pose arriving at ``now`` should run the tick (it is nearly due)."""

@@ -7,9 +7,13 @@ session, the mission (``GatewayCore``). Batched over vehicles are the pose path 
   * vehicles with the same controller, vehicle model and tuning are rows of one ``FleetLaw``, so
     the ticks a frame makes due run as one law update per group (``tick_together``), whatever
     each vehicle's mission clock; a tick nothing batches (a timer's, an estop's) updates its one row.
-Cores made together (the daemon's) tick in phase: their ticks fall due on the same frames, so a
-fleet at 16 Hz runs one law update per group every 62.5 ms; a tick no pose ran in time is run by
-the core's timer alone (``ticks_on_timer``).
+Ticks are spread over the period in slots of at most TICK_BATCH vehicles: up to TICK_BATCH
+vehicles tick in phase, on the same frames, one law update per group every 62.5 ms at 16 Hz; a
+larger fleet's vehicles take ceil(N / TICK_BATCH) evenly spaced phases. The ticks of one frame run
+and leave one after another, so a fleet ticked all in phase would make its last vehicle wait for
+every other's tick (about 6 ms at N = 16 here, growing with N); in slots each frame carries a
+bounded share, and the CPU is spent evenly over the period rather than in one burst. A tick no pose
+ran in time is run by the core's timer alone (``ticks_on_timer``).
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ from gateway.core import ControlDue, GatewayCore, GatewaySettings
 from gateway.fleet_poses import FleetPoses, PoseSettings
 from gateway.frame_wire import WireFrame
 from mhg_geometry.rotations import IntArray
+
+TICK_BATCH = 8
+"""The most vehicles whose ticks fall due together (see the module docstring)."""
 
 
 def _law_key(settings: GatewaySettings) -> tuple[object, ...]:
@@ -66,6 +73,9 @@ class GatewayFleet:
             )
             for i, s in enumerate(settings)
         ]
+        slots = -(-len(self.cores) // TICK_BATCH)
+        for i, core in enumerate(self.cores):
+            core.shift_ticks((i % slots) / slots)
 
     def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:

@@ -11,8 +11,11 @@ Theory of operation.
     (``VehicleConnected``); VEHICLE_TIMEOUT_S without any frame taken from it loses it
     (``VehicleLost``): any frame, as MAVSDK does, so a lossy link that drops the 1 Hz heartbeats
     while ~50 other telemetry messages a second still arrive does not lose a healthy vehicle.
-  * Decoding: only the messages the session acts on (HANDLED_MESSAGES) go through pymavlink;
-    the vehicle's other frames prove it alive (after the signature check, when signing is on)
+  * Decoding: only the messages the session acts on (HANDLED_MESSAGES) are decoded: the two
+    high-rate streams (ATTITUDE_QUATERNION, EXTENDED_SYS_STATE) frame by frame from pymavlink's
+    own layouts and CRC seeds (mhg_common.mavlink_fixed, a tenth of pymavlink's parser's cost),
+    the rest through pymavlink's parser; a frame failing its CRC is counted (``bad_frames``).
+    The vehicle's other frames prove it alive (after the signature check, when signing is on)
     and are counted (``not_decoded``), but are never unpacked. Their CRC is not checked either:
     on UDP a corrupt datagram is dropped by the kernel's checksum, and an undecoded frame can
     change nothing but liveness.
@@ -64,6 +67,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 
@@ -78,6 +82,11 @@ HANDLED_MESSAGES = frozenset(
     }
 )
 """The messages the session has a handler for (``_on_<name>``; a test keeps the two equal)."""
+_FIXED = {
+    c.id: fixed_layout(c) for c in (mav.MAVLink_attitude_quaternion_message, mav.MAVLink_extended_sys_state_message)
+}
+"""The handled streams decoded without pymavlink's parser (mhg_common.mavlink_fixed): 55 of the
+56 frames a second of a trimmed onboard link."""
 NOT_STREAMS = frozenset({mav.MAVLINK_MSG_ID_COMMAND_LONG, mav.MAVLINK_MSG_ID_COMMAND_INT})
 """Unused messages that are not streams (the vehicle's own commands): never trimmed."""
 HEARTBEAT_PERIOD_S = 1.0
@@ -289,9 +298,12 @@ class MavlinkSession:
         ours = [f for f in frames if f.sysid == self.target_sysid]
         if len(ours) < len(frames):
             self.counters["other_systems"] += len(frames) - len(ours)
-        wanted = [f for f in ours if f.msgid in HANDLED_MESSAGES]
+        wanted = [f for f in ours if f.msgid in HANDLED_MESSAGES and f.msgid not in _FIXED]
+        fixed = [f for f in ours if f.msgid in _FIXED]
         unused = [f for f in ours if f.msgid not in HANDLED_MESSAGES]
         taken = bool(unused) and self._take_undecoded(data, unused, now)
+        for f in fixed:
+            taken = self._take_fixed(data, f, now) or taken
         if not wanted:
             return taken
         try:
@@ -304,31 +316,43 @@ class MavlinkSession:
                 self.counters["bad_frames"] += 1
             elif message.get_srcSystem() != self.target_sysid:
                 self.counters["other_systems"] += 1
-            elif (rejection := self._signing_rejection(message)) is not None:
+            elif (rejection := self._signing_rejection(bytes(message.get_msgbuf()), message.get_msgId())) is not None:
                 self.counters[f"signing_rejected:{rejection.value}"] += 1
             else:
                 taken = True
-                self.last_heard_s = now
-                boot_ms = getattr(message, "time_boot_ms", None)  # the autopilot's clock, not a camera's
-                if boot_ms is not None and message.get_srcComponent() == 1:
-                    self._note_boot_ms(int(boot_ms))
-                handler = getattr(self, f"_on_{message.get_type().lower()}", None)
-                if handler is not None:
-                    handler(message, now)
+                self._take(message, message.get_type(), message.get_srcComponent(), now)
         return taken
+
+    def _take_fixed(self, data: bytes, f: FrameHeader, now: float) -> bool:
+        """A frame of the target's fast-decoded messages (``_FIXED``); True if it was taken."""
+        message = decode_fixed(data, f, _FIXED[f.msgid])
+        if message is None:
+            self.counters["bad_frames"] += 1
+            return False
+        if (rejection := self._signing_rejection(data[f.start : f.end], f.msgid)) is not None:
+            self.counters[f"signing_rejected:{rejection.value}"] += 1
+            return False
+        self._take(message, _FIXED[f.msgid].name, f.compid, now)
+        return True
+
+    def _take(self, message: Any, name: str, compid: int, now: float) -> None:
+        """A message taken from the target system: liveness, its boot clock, its handler."""
+        self.last_heard_s = now
+        boot_ms = getattr(message, "time_boot_ms", None)  # the autopilot's clock, not a camera's
+        if boot_ms is not None and compid == 1:
+            self._note_boot_ms(int(boot_ms))
+        handler = getattr(self, f"_on_{name.lower()}", None)
+        if handler is not None:
+            handler(message, now)
 
     def _take_undecoded(self, data: bytes, frames: list[FrameHeader], now: float) -> bool:
         """The target's frames the session has no use for: liveness (once signed, with signing
         on) and the telemetry trim, without decoding them. True if any was taken."""
         taken = False
         for f in frames:
-            if self._signing is not None:
-                rejection = self._signing.check(data[f.start : f.end])
-                if rejection is not None and not (
-                    rejection is Rejection.UNSIGNED and f.msgid in self._unsigned_allowed
-                ):
-                    self.counters[f"signing_rejected:{rejection.value}"] += 1
-                    continue
+            if (rejection := self._signing_rejection(data[f.start : f.end], f.msgid)) is not None:
+                self.counters[f"signing_rejected:{rejection.value}"] += 1
+                continue
             taken = True
             self.counters["not_decoded"] += 1
             if f.compid == 1 and f.msgid not in NOT_STREAMS:
@@ -364,11 +388,12 @@ class MavlinkSession:
         elif boot_ms > self._boot_ms_high or backstep >= BOOT_MS_WRAP_GUARD:
             self._boot_ms_high = boot_ms
 
-    def _signing_rejection(self, message: Any) -> Rejection | None:
+    def _signing_rejection(self, frame: bytes, msgid: int) -> Rejection | None:
+        """Why signing refuses this frame (None with signing off, or an allowed unsigned id)."""
         if self._signing is None:
             return None
-        rejection = self._signing.check(bytes(message.get_msgbuf()))
-        if rejection is Rejection.UNSIGNED and message.get_msgId() in self._unsigned_allowed:
+        rejection = self._signing.check(frame)
+        if rejection is Rejection.UNSIGNED and msgid in self._unsigned_allowed:
             return None
         return rejection
 

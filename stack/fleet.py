@@ -373,10 +373,12 @@ def gateway_logs(run_dir: Path, names: list[str]) -> dict[str, tuple[list[dict[s
 
 @dataclass(frozen=True, slots=True)
 class FleetMeasurement:
-    """What one timed hover of a fleet showed: latencies at the receiving sockets (s), setpoints
-    received per vehicle per second, the gateway process's CPU time over the window (s), the
+    """What one timed hover of a fleet showed: latencies at the receiving sockets (s), the rate of
+    each vehicle's ticks' setpoints leaving the gateway (Hz, from the first to the last in the
+    window; the half-period repeats are not counted), the gateway process's CPU time over the window (s), the
     latency as the gateway measured it at its own socket, and the part spent inside the gateway
-    (from the pose's arrival to the setpoint reaching the relay).
+    (from the pose's arrival to its setpoint leaving the gateway's socket, both stamped by the
+    gateway on the host's monotonic clock: the flight log's ``pose_arrival`` and ``sent``).
 
     Latencies are those of setpoints a pose triggered. A tick the timer ran because no pose came
     in time (the simulated mocap occludes a body now and then, 0.05/s for 0.1 s on average) flies
@@ -440,17 +442,25 @@ def hover_and_measure(
         rows, report = logs[name]
         boot = float(report["session_boot_s"])
         ticks = {
-            int((r["t"] - boot) * 1000): (r["pose_capture"], r["pose_arrival"], r["t"] - r["pose_arrival"])
+            int((r["t"] - boot) * 1000): (r["pose_capture"], r["t"] - r["pose_arrival"])
             for r in rows
             if r["rates"] is not None and r["pose_capture"] is not None
         }
         window = [(ms, t) for ms, t in received if start <= t < end]
-        rates[name] = len(window) / (end - start)
+        sent = [r["sent"] for r in rows if r.get("sent") is not None and start <= r["sent"] < end]
+        rates[name] = (len(sent) - 1) / (sent[-1] - sent[0]) if len(sent) > 1 else 0.0
         matched = [(ticks[ms], t) for ms, t in window if ms in ticks]
-        fresh = [(tick, t) for tick, t in matched if tick[2] <= POSE_TRIGGERED_S]
+        fresh = [(tick, t) for tick, t in matched if tick[1] <= POSE_TRIGGERED_S]
         stale += len(matched) - len(fresh)
         latencies += [t - tick[0] for tick, t in fresh]
-        inside += [t - tick[1] for tick, t in fresh]
+        inside += [
+            r["sent"] - r["pose_arrival"]
+            for r in rows
+            if r.get("sent") is not None
+            and r["pose_arrival"] is not None
+            and start <= r["sent"] < end
+            and r["t"] - r["pose_arrival"] <= POSE_TRIGGERED_S
+        ]
         at_socket.counts += LatencyHistogram.from_json(report["latency"]).counts
         at_socket.count += int(report["latency"]["count"])
         at_socket.max_s = max(at_socket.max_s, float(report["latency"]["max_s"]))

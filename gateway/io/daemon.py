@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import orjson
 import zenoh
 
 from gateway.autostart import Autostart
@@ -150,6 +151,8 @@ class _Flown:
     core: GatewayCore
     port: VehiclePort
     transport: asyncio.DatagramTransport
+    clock: Callable[[], float]
+    """The loop's clock (the sim clock in lockstep), read when a setpoint has left the socket."""
     flight_log: FlightLog | None = None
     latency: LatencyHistogram = field(default_factory=LatencyHistogram)
     latency_sum_s: float = 0.0
@@ -161,8 +164,8 @@ class _Flown:
     timer_due_s: float = math.inf
 
     def flush(self, now: float) -> None:
-        """Answer decided commands, stream tick records, send what the core queued (a setpoint's
-        latency is measured as it leaves the socket)."""
+        """Answer decided commands, send what the core queued, stream tick records. A setpoint's
+        latency is measured as it leaves the socket; a tick's row says when that was (``sent``)."""
         while (reply := self.core.next_reply()) is not None:
             if (why := self.autostart.replied(reply[0], reply[1], now)) is not None:
                 log.warning(
@@ -174,17 +177,24 @@ class _Flown:
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
+        records = []
         while (record := self.core.next_record()) is not None:
-            if self.flight_log is not None:
-                self.flight_log.write(record.to_json(), now)
+            records.append(record)
         out = self.core.datagrams_to_send(now)
+        sent_s = None
         if out and self.port.vehicle_addr is not None:
             for data in out:
                 self.transport.sendto(data, self.port.vehicle_addr)
+            sent_s = self.clock()
             if self.core.last_sent_capture_s is not None:
                 self.latency.add(now - self.core.last_sent_capture_s)
                 self.latency_sum_s += now - self.core.last_sent_capture_s
                 self.core.last_sent_capture_s = None
+        if self.flight_log is not None:
+            for record in records:
+                row = record.to_json()
+                row["sent"] = sent_s if record.rates_frd_rad_s is not None else None
+                self.flight_log.write(row, now)
 
     def step(self, loop: asyncio.AbstractEventLoop) -> None:
         """After any input to the core: send what it queued, and wake for its next deadline.
@@ -318,7 +328,7 @@ async def _serve(
     for vehicle, port in zip(config.vehicles, ports, strict=True):
         where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)
         flight_log = FlightLog(where, rotate) if where else None
-        flown.append(_Flown(vehicle, port.core, port, transports[vehicle.local_port], flight_log))
+        flown.append(_Flown(vehicle, port.core, port, transports[vehicle.local_port], loop.time, flight_log))
         port.on_input = functools.partial(flown[-1].step, loop)
     metrics = GatewayMetrics()
     if config.service.metrics_port:
@@ -449,7 +459,7 @@ async def _fly(
                 next_round = now + ROUND_PERIOD_S
             if now >= next_status:
                 for v in flown:
-                    v.status.put(json.dumps(v.core.status()))
+                    v.status.put(_status_payload(v.core))
                 metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)
                 next_status = now + 1.0 / life.status_hz
             if watchdog is not None and now >= next_watchdog:
@@ -481,7 +491,7 @@ async def _fly(
         for v in flown:
             v.stop_timer()
             v.flush(loop.time())
-            v.status.put(json.dumps(v.core.status()))
+            v.status.put(_status_payload(v.core))
             v.token.undeclare()
         if member is not None:
             member.close()
@@ -600,6 +610,13 @@ def _comparable(described: dict[str, Any]) -> dict[str, Any]:
     for v in out["vehicles"]:
         v.pop("geofence_ned_m")
     return out
+
+
+def _status_payload(core: GatewayCore) -> bytes:
+    """The status JSON, by orjson: a fleet publishes ten a second per vehicle, ~2 µs each against
+    the json module's ~20 µs. Counter keys that are enums (the estimator's outcomes) are written
+    as their values, as json writes them."""
+    return orjson.dumps(core.status(), option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
 
 
 def _write_summary(v: _Flown) -> None:

@@ -6,20 +6,27 @@ Past ``rotate_bytes`` the file is renamed and gzipped to ``flight.<N>.jsonl.gz``
 oldest first) in a worker thread, off the event loop, and a new flight.jsonl begins, so memory
 and the open file stay bounded for any uptime. ``read_flight_log`` reads the rotated set in order
 and then flight.jsonl; a torn last line (the kill came mid-write) is skipped.
+
+Rows are encoded by orjson (about a tenth of the json module's cost: at a fleet's 16 rows per
+vehicle-second the log was a tenth of the gateway's CPU). orjson writes a non-finite float as
+``null``, so a row never fails to log for one.
 """
 
 from __future__ import annotations
 
 import gzip
-import json
 import re
 import shutil
 import threading
 from pathlib import Path
 from typing import IO, Any
 
+import orjson
+
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
 FLUSH_PERIOD_S = 1.0
+_OPTIONS = orjson.OPT_APPEND_NEWLINE | orjson.OPT_SERIALIZE_NUMPY
+"""numpy scalars and C-contiguous arrays are written as numbers and lists (orjson refuses them otherwise)."""
 _ROTATED = re.compile(r"^flight\.(\d+)\.jsonl\.gz$")
 
 
@@ -30,14 +37,14 @@ class FlightLog:
         directory.mkdir(parents=True, exist_ok=True)
         self.directory, self.rotate_bytes = directory, rotate_bytes
         self._index = max((_rotated_index(p) for p in directory.glob("flight.*.jsonl.gz")), default=0)
-        self._file: IO[str] = (directory / "flight.jsonl").open("a")
+        self._file: IO[bytes] = (directory / "flight.jsonl").open("ab")
         self._written = self._file.tell()
         self._last_flush_s = -float("inf")
         self._workers: list[threading.Thread] = []
 
     def write(self, row: dict[str, Any], now: float) -> None:
         """Append one row; flush if a second has passed; rotate past the size limit."""
-        line = json.dumps(row, allow_nan=False) + "\n"
+        line = orjson.dumps(row, option=_OPTIONS)
         self._file.write(line)
         self._written += len(line)
         if self._written >= self.rotate_bytes:
@@ -58,7 +65,7 @@ class FlightLog:
         worker = threading.Thread(target=_compress, args=(full,), name=f"gzip {full.name}")
         worker.start()
         self._workers = [w for w in self._workers if w.is_alive()] + [worker]
-        self._file = (self.directory / "flight.jsonl").open("a")
+        self._file = (self.directory / "flight.jsonl").open("ab")
         self._written = 0
 
     def close(self) -> None:
@@ -91,8 +98,8 @@ def read_flight_log(directory: Path) -> list[dict[str, Any]]:
         lines = text.splitlines()
         for i, line in enumerate(lines):
             try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
+                rows.append(orjson.loads(line))
+            except orjson.JSONDecodeError:
                 if i != len(lines) - 1:
                     raise
     return rows

@@ -13,6 +13,7 @@ from gateway.control.setpoints import FleetEstimate, FleetSetpoints
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
+from gateway.fleet import TICK_BATCH, GatewayFleet
 from gateway.supervisor import State
 from mhg_geometry.rotations import FloatArray, IntArray
 from stack.in_memory import StackInMemory, stack
@@ -128,3 +129,19 @@ def test_vehicles_on_other_laws_fly_side_by_side() -> None:
         assert hover is not None
         assert s.fleet.cores[i].supervisor.state is State.TRACKING
         assert abs(float(s.sim.truth(i).position_ned_m[2]) + 0.4) < 0.05, f"vehicle {i + 1} hovers at 0.4 m"
+
+
+def test_a_fleet_larger_than_a_tick_batch_spreads_its_ticks_over_the_period_in_slots() -> None:
+    """20 vehicles: three evenly spaced phases of at most TICK_BATCH vehicles, so no frame runs
+    more than a batch of ticks; 8 or fewer tick in phase, as one batch."""
+    period = default_tuning().period_s
+    settings = [GatewaySettings(shipped_vehicle("iris"), default_tuning(), target_sysid=i + 1) for i in range(20)]
+    fleet = GatewayFleet(settings, 0.0)
+    grid = np.arange(-period, period, period / 1000)
+    first_due = [next(float(t) for t in grid if core.tick_due(float(t))) for core in fleet.cores]
+    phases = sorted(set(np.round(first_due, 9)))
+    assert len(phases) == 3
+    assert np.allclose(np.diff(phases), period / 3, atol=period / 500)
+    assert max(first_due.count(p) for p in first_due) <= TICK_BATCH
+    small = GatewayFleet(settings[:TICK_BATCH], 0.0)
+    assert len({next(float(t) for t in grid if core.tick_due(float(t))) for core in small.cores}) == 1

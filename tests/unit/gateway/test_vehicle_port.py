@@ -59,7 +59,7 @@ def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() ->
         port = VehiclePort(core, loop)
         port.vehicle_addr = ("127.0.0.1", 14580)
         transport = _Transport()
-        flown = _Flown(vehicle, core, port, transport)  # type: ignore[arg-type]
+        flown = _Flown(vehicle, core, port, transport, loop.time)  # type: ignore[arg-type]
         port.on_input = lambda: flown.step(loop)
         flown.step(loop)
         assert flown.timer is not None and flown.timer_due_s <= core.get_timer()

@@ -1,0 +1,81 @@
+"""Decode one MAVLink frame of a fixed numeric layout without pymavlink's stream parser. Pure.
+
+Why: pymavlink's ``parse_buffer`` walks each frame byte by byte through its stream parser and
+builds a message object: about 20 µs a frame here. A fleet's gateway decodes every vehicle's
+ATTITUDE_QUATERNION, 50 a second each, so at 100 vehicles that parser alone is a quarter of a
+core. A frame already split by its header (mhg_common.mavlink_frames) needs only its CRC checked
+and its payload unpacked: about 2 µs.
+
+Nothing here is hand-written MAVLink: the layout (the payload's ``struct`` format in wire order,
+the field names, array lengths) and the CRC_EXTRA seed are pymavlink's own class attributes for
+the message, and the CRC is X.25 (CRC-16/MCRF4XX), computed by fastcrc as pymavlink does. A
+MAVLink 2 payload whose trailing zeros the sender trimmed is zero-extended first, as the spec says.
+Only messages with numeric fields take this path (no char arrays, which pymavlink decodes as text).
+"""
+
+from __future__ import annotations
+
+import collections
+from typing import Any, NamedTuple
+
+import fastcrc
+
+from mhg_common.mavlink_frames import FrameHeader
+
+_STX_V2 = 0xFD
+_V2_HEADER = 10
+_V1_HEADER = 6
+
+
+class FixedLayout(NamedTuple):
+    """What decoding one message needs, taken from its pymavlink class."""
+
+    msgid: int
+    name: str
+    """pymavlink's message name (ATTITUDE_QUATERNION)."""
+    crc_extra: int
+    unpacker: Any  # struct.Struct of the payload in wire order
+    picks: tuple[int | slice, ...]
+    """Where each field of the definition's order lies among the unpacked values (arrays: slices)."""
+    message: Any
+    """A named tuple of the fields in the message definition's order (arrays as tuples)."""
+
+
+def fixed_layout(message_class: Any) -> FixedLayout:
+    """The layout of a pymavlink message class; ValueError if it has a char field."""
+    if any(t == "char" for t in message_class.fieldtypes):
+        raise ValueError(f"{message_class.msgname} has a char field: decode it with pymavlink")
+    lengths = dict(zip(message_class.fieldnames, message_class.array_lengths, strict=True))
+    at: dict[str, int | slice] = {}
+    i = 0
+    for name in message_class.ordered_fieldnames:  # wire order
+        count = lengths[name]
+        at[name] = slice(i, i + count) if count else i
+        i += count or 1
+    return FixedLayout(
+        message_class.id,
+        message_class.msgname,
+        message_class.crc_extra,
+        message_class.unpacker,
+        tuple(at[name] for name in message_class.fieldnames),
+        collections.namedtuple(message_class.msgname.title().replace("_", ""), message_class.fieldnames),
+    )
+
+
+def decode_fixed(data: bytes, frame: FrameHeader, layout: FixedLayout) -> Any | None:
+    """Frame ``frame`` of ``data`` (of message ``layout.msgid``) as ``layout.message``; None when
+    its CRC is wrong (corrupt, or another dialect's message of that id)."""
+    header = _V2_HEADER if data[frame.start] == _STX_V2 else _V1_HEADER
+    length = data[frame.start + 1]
+    crc_at = frame.start + header + length
+    crc = fastcrc.crc16.mcrf4xx(data[frame.start + 1 : crc_at] + bytes((layout.crc_extra,)))
+    if crc != data[crc_at] | data[crc_at + 1] << 8:
+        return None
+    payload = data[frame.start + header : crc_at]
+    size = layout.unpacker.size
+    if length < size:
+        payload += bytes(size - length)
+    elif length > size:
+        payload = payload[:size]  # a newer dialect's extensions this one does not know
+    values = layout.unpacker.unpack(payload)
+    return layout.message._make([values[at] for at in layout.picks])

@@ -1,0 +1,81 @@
+"""The fixed-layout decoder agrees with pymavlink's own decoder field for field, refuses a frame
+whose CRC is wrong, and reads trimmed and longer payloads as the MAVLink spec says."""
+
+from __future__ import annotations
+
+import fastcrc
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
+from mhg_common.mavlink_frames import split_frames
+
+
+def _codec() -> mav.MAVLink:
+    return mav.MAVLink(None, srcSystem=7, srcComponent=1)
+
+
+def _as_reference(message: mav.MAVLink_message) -> dict[str, object]:
+    return {name: getattr(message, name) for name in message.get_fieldnames()}
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_random_attitude_and_landed_state_frames_decode_as_pymavlink_decodes_them(version: int) -> None:
+    rng = np.random.default_rng(4)
+    codec = _codec()
+    reader = mav.MAVLink(None)
+    attitude = fixed_layout(mav.MAVLink_attitude_quaternion_message)
+    landed = fixed_layout(mav.MAVLink_extended_sys_state_message)
+    for _ in range(200):
+        q = rng.normal(size=4)
+        # zeros at the end exercise MAVLink 2's trimmed payloads
+        offset = [0.0, 0.0, 0.0, 0.0] if rng.random() < 0.5 else list(rng.normal(size=4))
+        messages = [
+            codec.attitude_quaternion_encode(int(rng.integers(0, 2**32)), *q, *rng.normal(size=3), offset),
+            codec.extended_sys_state_encode(int(rng.integers(0, 5)), int(rng.integers(0, 5))),
+        ]
+        frames = [bytes(m.pack(codec, force_mavlink1=version == 1)) for m in messages]
+        assert all(f[0] == (0xFE if version == 1 else 0xFD) for f in frames)
+        for data, layout in zip(frames, (attitude, landed), strict=True):
+            header = split_frames(data)
+            assert header is not None
+            ours = decode_fixed(data, header[0], layout)
+            theirs = reader.decode(bytearray(data))
+            assert ours is not None
+            reference = _as_reference(theirs)
+            for name, value in ours._asdict().items():
+                expected = reference[name]
+                assert (list(value) if isinstance(value, tuple) else value) == expected, name
+
+
+def test_a_flipped_bit_anywhere_but_the_marker_is_refused_by_the_crc() -> None:
+    codec = _codec()
+    data = bytes(codec.attitude_quaternion_encode(1234, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3, [0, 0, 0, 0]).pack(codec))
+    layout = fixed_layout(mav.MAVLink_attitude_quaternion_message)
+    header = split_frames(data)
+    assert header is not None and decode_fixed(data, header[0], layout) is not None
+    for i in range(10, len(data)):  # payload and CRC: the header's length byte would re-tile the frame
+        corrupt = bytearray(data)
+        corrupt[i] ^= 0x10
+        assert decode_fixed(bytes(corrupt), header[0], layout) is None, i
+
+
+def test_a_longer_payload_of_a_newer_dialect_reads_the_known_fields() -> None:
+    codec = _codec()
+    message = codec.extended_sys_state_encode(3, 2)
+    layout = fixed_layout(mav.MAVLink_extended_sys_state_message)
+    # The same message from a dialect with one more extension byte: length 3, CRC over it.
+    payload = bytes([3, 2, 9])
+    body = bytes([len(payload), 0, 0, 0, 7, 1]) + message.id.to_bytes(3, "little") + payload
+    crc = fastcrc.crc16.mcrf4xx(body + bytes([layout.crc_extra]))
+    data = bytes([0xFD]) + body + crc.to_bytes(2, "little")
+    header = split_frames(data)
+    assert header is not None
+    decoded = decode_fixed(data, header[0], layout)
+    assert decoded is not None and (decoded.vtol_state, decoded.landed_state) == (3, 2)
+
+
+def test_a_message_with_text_is_left_to_pymavlink() -> None:
+    with pytest.raises(ValueError, match="STATUSTEXT has a char field"):
+        fixed_layout(mav.MAVLink_statustext_message)
