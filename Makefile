@@ -66,12 +66,13 @@ bench: $(STAMP)
 	$(PY) bench/control_tick.py > runs/bench/control_tick.jsonl
 	$(PY) bench/sim_speed.py > runs/bench/sim_speed.jsonl
 	$(PY) bench/tracking.py > runs/bench/tracking.jsonl
+	$(PY) bench/error_budget.py > runs/bench/error_budget.jsonl
 	$(PY) bench/latency.py > runs/bench/latency.jsonl
 	$(PY) bench/scale.py > runs/bench/scale.jsonl
 	$(PY) bench/pose_path.py > runs/bench/pose_path.jsonl
 	$(PY) bench/fleet_figure8.py > runs/bench/fleet_figure8.jsonl
 	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
-	    runs/bench/tracking.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl \
+	    runs/bench/tracking.jsonl runs/bench/error_budget.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl \
 	    runs/bench/pose_path.jsonl runs/bench/fleet_figure8.jsonl > docs/performance.md
 	$(PY) bench/faults.py --lockstep > runs/bench/faults.jsonl
 	$(PY) bench/render_reliability.py runs/bench/faults.jsonl > docs/reliability.md

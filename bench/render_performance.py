@@ -14,6 +14,7 @@ COMMANDS = {
     "control_tick": "python bench/control_tick.py",
     "sim_speed": "python bench/sim_speed.py",
     "tracking": "python bench/tracking.py",
+    "error_budget": "python bench/error_budget.py",
     "latency": "python bench/latency.py",
     "scale": "python bench/scale.py",
     "pose_path": "python bench/pose_path.py",
@@ -28,6 +29,16 @@ NOTES = {
         "structure and default gains run off-board at the same 16 Hz (docs/control.md); its P-PID "
         "lags a moving reference and, unlike the MPC, has no preview of it. check/* flies the paper's "
         "mission once in memory and once through real processes on loopback: the two agree."
+    ),
+    "error_budget": (
+        "Where the figure-8's millimetres come from: flown in memory, the first row with perfect mocap, "
+        "an ideal link and the true mass, each next row adding one impairment (latency and jitter; "
+        "0.2 mm position noise; 0.2 degrees attitude noise; dropouts, occlusions and outliers; a 10% "
+        "mass error; the radio's 20% loss and 30 ms). share_mm is the row's RMS over the previous row's "
+        "in quadrature. 'default' is the law as shipped (the disturbance observer, the estimator's "
+        "acceleration noise 0.3); 'before' the defaults it replaced (the position integral, 1.0). "
+        "The law alone on the reference plant with the true state: about 0.5 mm "
+        "(tests/integration/test_closed_loop.py)."
     ),
     "latency": (
         "Real processes on loopback, link emulation off, mocap at 200 Hz, hovering vehicles. latency_ms_* "

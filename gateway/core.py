@@ -405,7 +405,7 @@ class GatewayCore:
     def finish_alone(self, due: ControlDue) -> None:
         """Finish a controlling tick through this vehicle's own row of its law."""
         try:
-            out = self.controller.update(due.estimate, due.reference, due.t_ref)
+            out = self.controller.update(due.estimate, due.reference, due.now, due.t_ref)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
             self._fault(due.now, err)
             return

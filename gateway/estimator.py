@@ -78,7 +78,11 @@ def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: fl
 class EstimatorSettings:
     """Filter noises and gating."""
 
-    accel_noise_m_s2: float = 1.0
+    accel_noise_m_s2: float = 0.3
+    """The white acceleration the constant-velocity model allows (density, m/s² per √Hz). Lower
+    smooths the velocity the controller sees (at 1.0 the lab system's 0.2 mm of position noise made
+    ~4 mm of hover error through it; bench/error_budget.py); higher follows harder manoeuvres with
+    less lag (0.1 lags the 4x figure-8 by ~30 mm RMS). 0.3 holds both figures inside the issue's."""
     position_noise_m: float = 0.0005
     gate_floor_m: float = 0.01
     reset_after: int = 5

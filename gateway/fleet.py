@@ -112,9 +112,10 @@ def tick_together(cores: Sequence[GatewayCore], now: float) -> None:
             continue
         estimate = FleetEstimate(position, velocity, np.array([d.estimate.q_wxyz_body_to_ned for _, d in batch]))
         rows = np.array([c.controller.row for c, _ in batch])
+        clock = np.array([d.now for _, d in batch])
         times = np.array([d.t_ref for _, d in batch])
         try:
-            out = law.update(estimate, [d.reference for _, d in batch], times, rows)
+            out = law.update(estimate, [d.reference for _, d in batch], clock, rows, times)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             for core, due in batch:
                 core.counters["tick_batch_failed"] += 1

@@ -233,6 +233,15 @@ class Simulation:
 
     # -- physics side ---------------------------------------------------------------------------
 
+    def push(self, vehicle: int, force_ned_n: FloatArray) -> None:
+        """A constant external force (N, NED) on vehicle ``vehicle`` from now on, added to its
+        physics (a tether, a steady side wind's push): for tests and benches of disturbance
+        rejection. ``np.zeros(3)`` takes it away."""
+        force = np.asarray(force_ned_n, dtype=np.float64)
+        if force.shape != (3,) or not np.all(np.isfinite(force)):
+            raise ValueError(f"a push is three finite newtons, got {force_ned_n!r}")
+        self._env.external_force_n[vehicle] = force
+
     def advance(self, now: float) -> None:
         """Run physics steps until the simulation clock reaches ``now``."""
         while self.time_s + self.dt <= now + 1e-12:

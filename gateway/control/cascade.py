@@ -148,9 +148,11 @@ class FleetCascade:
         references: Sequence[Reference],
         now: float | FloatArray,
         rows: IntArray | None = None,
+        reference_s: float | FloatArray | None = None,
     ) -> FleetSetpoints:
-        """One tick at ``now`` (s; scalar or per row) for every vehicle, or for those in ``rows``
-        (distinct; the estimates and references in that order)."""
+        """One tick at ``now`` (s; scalar or per row; the integrators' clock) for every vehicle, or
+        for those in ``rows`` (distinct; the estimates and references in that order), the
+        references read at ``reference_s`` (default ``now``)."""
         position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
         count = self._count if rows is None else len(rows)
         picked = rows if rows is not None else slice(None)
@@ -164,7 +166,7 @@ class FleetCascade:
         dt = np.where(fresh, np.clip(now - last_time, 1e-3, 4 * g_.period_s), g_.period_s)
         integral, velocity_dot = self._integral[picked], self._velocity_dot[picked]
 
-        times = np.broadcast_to(np.asarray(now, dtype=np.float64), (count,))
+        times = np.broadcast_to(np.asarray(now if reference_s is None else reference_s, dtype=np.float64), (count,))
         points = [reference.sample(float(t)) for reference, t in zip(references, times, strict=True)]
         p_ref = np.array([p.position_ned_m for p in points])
         v_ff = np.array([p.velocity_ned_m_s for p in points])

@@ -55,6 +55,7 @@ class FleetController:
         self._steps: FloatArray = np.arange(tuning.horizon, dtype=np.float64) * tuning.period_s
         self._thrust_n = np.full(count, vehicle.hover_thrust_n)
         self._bias_n = np.zeros((count, 3))
+        self._observer = np.zeros((count, law_kernel.OBSERVED))
         self._bias_limit_n = tuning.position_integral_limit * vehicle.hover_thrust_n
         self._last_time_s = np.full(count, -np.inf)
         k = np.empty(law_kernel.CONSTANTS)
@@ -69,6 +70,7 @@ class FleetController:
         k[law_kernel.YAW_LIMIT] = tuning.yaw_integral_limit_rad_s
         k[law_kernel.SIGMA_STEP] = tuning.sigma_derivative_step_s
         k[law_kernel.MAX_THRUST], k[law_kernel.CURVE_FACTOR] = curve.max_thrust_n, curve.model_factor
+        k[law_kernel.OBSERVER_TAU] = tuning.disturbance_time_constant_s
         self._constants = k
 
     @property
@@ -98,8 +100,9 @@ class FleetController:
 
     @property
     def force_bias_n(self) -> FloatArray:
-        """The integrated force bias b (B, 3), NED newtons, that makes tracking offset-free (a copy)."""
-        return self._bias_n.copy()
+        """The force bias b (B, 3), NED newtons, that makes tracking offset-free: the position
+        integral's plus the disturbance observer's b̂ (a copy)."""
+        return self._bias_n + self._observer[:, :3]
 
     def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;
@@ -110,6 +113,7 @@ class FleetController:
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
         self._bias_n[selected] = 0.0
+        self._observer[selected] = 0.0
         self._yaw.reset(selected)
 
     def update(
@@ -118,11 +122,15 @@ class FleetController:
         references: Sequence[Reference],
         now: float | FloatArray,
         rows: IntArray | None = None,
+        reference_s: float | FloatArray | None = None,
     ) -> FleetSetpoints:
         """One control tick at time ``now`` (s; one for all, or one per row) for every vehicle, or
         for the vehicles ``rows`` (distinct), whose estimates and references come in that order.
-        Singular rows are flagged, not raised. The arithmetic after the preview is one compiled
-        loop over the rows (gateway.control.law_kernel), steps 1-4 of this module's docstring."""
+        ``now`` is the controller's clock, which its integrators and observer step on; the
+        references are read at ``reference_s`` (default ``now``; the gateway's mission clock, which
+        stands still while a vehicle holds). Singular rows are flagged, not raised. The arithmetic
+        after the preview is one compiled loop over the rows (gateway.control.law_kernel), steps
+        1-4 of this module's docstring."""
         count = self._count if rows is None else len(rows)
         check_fleet_inputs(estimate, len(references), count)
         q = np.ascontiguousarray(estimate.q_wxyz_body_to_ned, dtype=np.float64)
@@ -132,7 +140,8 @@ class FleetController:
         picked = np.arange(count, dtype=np.int64) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
         times = np.empty(count)
         times[:] = now
-        window = preview_many(references, times[:, None] + self._steps)
+        read = times if reference_s is None else np.broadcast_to(np.asarray(reference_s, dtype=np.float64), (count,))
+        window = preview_many(references, read[:, None] + self._steps)
         rates, rate_accel = np.empty((count, 3)), np.empty((count, 3))
         u, u_dot, force = np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3))
         thrust_cmd, thrust_norm, saturated = np.empty(count), np.empty(count), np.empty(count, dtype=np.bool_)
@@ -153,6 +162,7 @@ class FleetController:
             np.ascontiguousarray(window.yaw_rate_rad_s),
             self._thrust_n,
             self._bias_n,
+            self._observer,
             self._last_time_s,
             self._yaw.integral_rad_s,
             self._design.law.gain,
@@ -216,8 +226,10 @@ class FleetLaw(Protocol):
         references: Sequence[Reference],
         now: float | FloatArray,
         rows: IntArray | None = None,
+        reference_s: float | FloatArray | None = None,
     ) -> FleetSetpoints:
-        """One tick at ``now`` (s; scalar or per row) for every vehicle, or for those in ``rows``."""
+        """One tick at ``now`` (s; scalar or per row; the integrators' clock) for every vehicle, or
+        for those in ``rows``, with the references read at ``reference_s`` (default ``now``)."""
 
 
 def fleet_law(kind: str, vehicle: VehicleParams, tuning: Tuning, count: int) -> FleetLaw:
@@ -273,12 +285,15 @@ class Controller:
         mask[self.row] = True
         self.law.reset(thrust_n, mask)
 
-    def update(self, estimate: Estimate, reference: Reference, now: float) -> Setpoint | SigmaSingular:
-        """One control tick at time ``now`` (s). A singular Σ state is returned, not raised."""
+    def update(
+        self, estimate: Estimate, reference: Reference, now: float, reference_s: float | None = None
+    ) -> Setpoint | SigmaSingular:
+        """One control tick at time ``now`` (s), the reference read at ``reference_s`` (default
+        ``now``). A singular Σ state is returned, not raised."""
         fleet = FleetEstimate(
             estimate.position_ned_m[None], estimate.velocity_ned_m_s[None], estimate.q_wxyz_body_to_ned[None]
         )
-        return setpoint_of(self.law.update(fleet, (reference,), now, self._rows), 0)
+        return setpoint_of(self.law.update(fleet, (reference,), now, self._rows, reference_s), 0)
 
 
 def setpoint_of(out: FleetSetpoints, j: int) -> Setpoint | SigmaSingular:

@@ -28,7 +28,11 @@ from mhg_common.jit import numba
 # Positions in the constants vector ``k`` the kernel takes (FleetController builds it once).
 PERIOD, MASS, DRAG, BETA, GRAVITY, THRUST_MIN, THRUST_MAX, BIAS_LIMIT, BIAS_GAIN = range(9)
 MAX_TILT_RATE, MAX_YAW_RATE, YAW_KP, YAW_KI, YAW_LIMIT, SIGMA_STEP, MAX_THRUST, CURVE_FACTOR = range(9, 17)
-CONSTANTS = 17
+OBSERVER_TAU = 17
+CONSTANTS = 18
+OBSERVED = 10
+"""Columns of the observer's state per vehicle: b̂ (3), the previous tick's v (3) and F (3), and
+how many innovations it has taken since it was reset."""
 
 _V = numba.float64[::1]
 _M = numba.float64[:, ::1]
@@ -147,7 +151,7 @@ _B = numba.boolean[::1]
 
 # rows, p, v, q, now; the reference window: position, velocity, acceleration, jerk, yaw, yaw rate
 _INPUTS = (numba.int64[::1], _M, _M, _M, _V, _T, _T, _T, _T, _M, _M)
-_STATE = (_V, _M, _V, _V, _M, _V)  # thrust, bias, last time, yaw integral; gain, constants
+_STATE = (_V, _M, _M, _V, _V, _M, _V)  # thrust, bias, observer, last time, yaw integral; gain, constants
 _OUTPUTS = (_M, _M, _M, _M, _M, _V, _V, _B, _V, _M, _B, _V)
 
 
@@ -166,6 +170,7 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
     yaw_rate_ref: np.ndarray,
     thrust_state: np.ndarray,
     bias_state: np.ndarray,
+    observer_state: np.ndarray,
     last_time: np.ndarray,
     yaw_integral: np.ndarray,
     gain: np.ndarray,
@@ -198,6 +203,7 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
     f_h = np.empty(3)
     force = np.empty(3)
     bias = np.empty(3)
+    observed = np.empty(3)
     u = np.empty(3)
     u_dot = np.empty(3)
     v_h = np.empty(3)
@@ -226,8 +232,29 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
             b = bias_state[i, a] + k[BIAS_GAIN] * (p[a] - pos_ref[j, 0, a]) * dt
             bias[a] = min(max(b, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
         _force(r, v, thrust, mg, c, f0)
+        # The disturbance observer: the velocity the model predicted from the last tick (its v,
+        # the mean of its F and this one's, b̂, drag) against the one measured; the innovation moves
+        # b̂ by 1 - exp(-dt/tau) of the force that explains it; not across a gap of 4 periods
+        # or more (the model's mean force no longer describes it: the next tick starts afresh).
+        tau = k[OBSERVER_TAU]
+        if tau > 0.0 and math.isfinite(last) and 0.0 < t_now - last < 4.0 * period:
+            # The mean of the innovations so far until that weighs less than the fading memory
+            # (the best estimate of a constant in white noise): a fresh engagement learns a mass
+            # error from its first innovations instead of over several time constants.
+            taken = observer_state[i, 9] + 1.0
+            blend = max(1.0 - math.exp(-dt / tau), 1.0 / taken)
+            for a in range(3):
+                b_hat, v_before, f_before = observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a]
+                drift = 0.5 * (f_before + f0[a]) + b_hat - mg * c * 0.5 * (v_before + v[a])
+                innovation = v[a] - (v_before + dt / mass * drift)
+                b_hat += blend * mass / dt * innovation
+                observed[a] = min(max(b_hat, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
+        else:
+            taken = observer_state[i, 9]
+            for a in range(3):
+                observed[a] = observer_state[i, a]
         for a in range(3):
-            force[a] = f0[a] + bias[a]
+            force[a] = f0[a] + bias[a] + observed[a]
         # The MPC's first two moves: gain @ [x0, X_d, U_d[:N-1]], with the feedforward of eq. 18:
         # F_d = m a_d + m g c̄ v_d, u_d = F_d' + beta F_d (from the jerk).
         for a in range(3):
@@ -275,9 +302,10 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
         tz = min(max(yaw_rate, -k[MAX_YAW_RATE]), k[MAX_YAW_RATE])
         if not ok:
             tx, ty, tz = 0.0, 0.0, 0.0
-        # Ω̇_d: Σ a small step ahead and behind along the predicted motion, differenced.
+        # Ω̇_d: Σ a small step ahead and behind along the predicted motion, differenced; the
+        # force of the motion and of Σ is F + b on each side, as in the solve above.
         for a in range(3):
-            accel[a] = (f0[a] - mg * c * v[a]) / mass
+            accel[a] = (force[a] - mg * c * v[a]) / mass
         h = k[SIGMA_STEP]
         ahead_x, ahead_y, behind_x, behind_y, either_singular = 0.0, 0.0, 0.0, 0.0, False
         for side in range(2):
@@ -288,6 +316,8 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
                 u_h[a] = u[a] + u_dot[a] * step
             t_h = thrust + thrust_rate * step
             _force(r_h, v_h, t_h, mg, c, f_h)
+            for a in range(3):
+                f_h[a] += force[a] - f0[a]
             _, hx, hy, side_singular, _ = _sigma(r_h, v_h, t_h, f_h, u_h, k)
             either_singular = either_singular or side_singular
             if side == 0:
@@ -309,6 +339,10 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
         if ok and not saturated:
             for a in range(3):
                 bias_state[i, a] = bias[a]
+        if ok:  # the observer's model holds when saturated too: F is what the vehicle was sent
+            for a in range(3):
+                observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a] = observed[a], v[a], f0[a]
+            observer_state[i, 9] = taken
         last_time[i] = t_now if ok else last
         rates_out[j, 0], rates_out[j, 1], rates_out[j, 2] = tx, ty, tz
         for a in range(3):

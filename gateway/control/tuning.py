@@ -4,7 +4,9 @@ A tuning is refused, with the check that failed, by how much and what to change,
   * Q or P is not symmetric,
   * H = C^T Qbar C + Pbar (eq. 34) is not positive definite (the cost has no minimum), or
   * the nominal sampled-data loop is unstable: the exact zero-order-hold plant at the tuning's
-    rate, driven by the first move of the MPC, has spectral radius >= ``max_spectral_radius``.
+    rate, driven by the first move of the MPC and by whatever offset-free parts the tuning switches
+    on (the disturbance observer, the position integral; ``augmented_loop``), has spectral radius
+    >= ``max_spectral_radius``.
 
 Presets:
   * ``paper``: Section 5 as printed (N = 5, beta = 0.1, c̄ = 0.01, P = I, the printed Q) with the
@@ -12,7 +14,8 @@ Presets:
     determinant 150 - 200^2 < 0) and its weights are absolute, so the loop it gives depends on
     the mass: at 16 Hz it is stable only for roughly 0.025-0.15 kg and is refused elsewhere.
   * ``default``: positive definite weights on position, velocity, F/m and u/m, so the closed loop
-    is the same for every mass; stable with margin for every shipped vehicle preset.
+    is the same for every mass; stable with margin for every shipped vehicle preset; offset-free
+    by the disturbance observer (τ = 0.3 s), the loop with it checked as a whole.
 """
 
 from __future__ import annotations
@@ -34,9 +37,14 @@ class Tuning:
 
     q (9x9) weights the state error [zeta_xyz, v_xyz, F_xyz]; p (3x3) weights u - u_d. With
     ``weights_per_unit_mass`` the F and u weights apply to F/m and u/m instead.
-    ``position_integral_per_s2`` integrates the position error into a force bias (per unit mass)
-    that joins the force state, limited to ``position_integral_limit`` of the weight: it makes
-    tracking offset-free under a mass or thrust error (0 flies the paper's law as printed).
+    Offset-free tracking (0 for both flies the paper's law as printed): a force bias b joins the
+    force state, for the MPC's prediction, Σ and Ω̇_d alike, limited to ``position_integral_limit``
+    of the weight, from either or both of
+      * ``disturbance_time_constant_s`` τ, the disturbance observer: b̂ from the velocity the model
+        predicted against the one measured at each tick, a fading memory of time constant τ
+        (after a reset, the plain mean of the innovations until that weighs less);
+      * ``position_integral_per_s2``: the position error integrated (per unit mass), frozen while
+        the thrust or the tilt rate saturates.
     """
 
     name: str
@@ -58,6 +66,7 @@ class Tuning:
     max_spectral_radius: float = 0.999
     position_integral_per_s2: float = 0.0
     position_integral_limit: float = 0.3
+    disturbance_time_constant_s: float = 0.0
     sigma_derivative_step_s: float = 1e-4
 
     @property
@@ -121,7 +130,7 @@ def default_tuning(rate_hz: float = 16.0) -> Tuning:
         p=0.02 * np.eye(3),
         discretisation=Discretisation.ZOH,
         weights_per_unit_mass=True,
-        position_integral_per_s2=2.0,
+        disturbance_time_constant_s=0.3,
     )
 
 
@@ -134,6 +143,50 @@ def preset(name: str) -> Tuning:
         return PRESETS[name]()
     except KeyError:
         raise KeyError(f"unknown tuning preset {name!r}; known: {sorted(PRESETS)}") from None
+
+
+def augmented_loop(
+    plant: DiscreteModel, gain: FloatArray, vehicle: VehicleParams, cbar: float, tuning: Tuning
+) -> FloatArray:
+    """The sampled closed loop the controller flies, as one matrix: the exact ZOH plant [ζ, v, F],
+    the MPC's first move u = -K [ζ, v, F + b] at zero reference, and b's two sources when switched
+    on, as the law kernel runs them at the nominal period T:
+      * the position integral, b_i(k) = b_i(k-1) + m k_I T ζ(k);
+      * the disturbance observer, b̂(k) = b̂(k-1) + (1 - e^(-T/τ)) (m/T) e(k) with the innovation
+        e(k) = v(k) - v(k-1) - (T/m) ((F(k-1) + F(k))/2 + b̂(k-1) - m g c̄ (v(k-1) + v(k))/2).
+    State: x(k) (9), then b_i(k-1) (3) with the integral, then b̂(k-1), v(k-1), F(k-1) (9) with
+    the observer. An unknown constant force only shifts the loop's fixed point, so it is left out."""
+    period, mass, g = plant.period_s, vehicle.mass_kg, vehicle.gravity_m_s2
+    eye = np.eye(3)
+    integral = tuning.position_integral_per_s2 > 0
+    observer = tuning.disturbance_time_constant_s > 0
+    size = 9 + (3 if integral else 0) + (9 if observer else 0)
+
+    def pick(start: int) -> FloatArray:  # the 3 states at ``start`` of the augmented vector
+        out = np.zeros((3, size))
+        out[:, start : start + 3] = eye
+        return out
+
+    zeta, velocity, force = pick(0), pick(3), pick(6)
+    bias = np.zeros((3, size))  # b(k) in terms of z(k)
+    rows: list[FloatArray] = []
+    if integral:
+        b_int = pick(9) + mass * tuning.position_integral_per_s2 * period * zeta
+        bias = bias + b_int
+        rows.append(b_int)
+    if observer:
+        at = 12 if integral else 9
+        b_hat, v_before, f_before = pick(at), pick(at + 3), pick(at + 6)
+        drift = 0.5 * (f_before + force) + b_hat - mass * g * cbar * 0.5 * (v_before + velocity)
+        innovation = velocity - v_before - period / mass * drift
+        blend = 1.0 - np.exp(-period / tuning.disturbance_time_constant_s)
+        b_new = b_hat + blend * mass / period * innovation
+        bias = bias + b_new
+        rows += [b_new, velocity, force]
+    x = np.vstack((zeta, velocity, force))  # x(k) in terms of z(k)
+    u = -gain @ (x + np.vstack((np.zeros((6, size)), bias)))  # u = -K [ζ, v, F + b]
+    x_next = plant.a @ x + plant.b @ u
+    return np.vstack([x_next, *rows])
 
 
 def _scaled_weights(tuning: Tuning, mass_kg: float) -> tuple[FloatArray, FloatArray]:
@@ -185,7 +238,14 @@ def design(vehicle: VehicleParams, tuning: Tuning) -> ControlDesign:
     plant = (
         model if tuning.discretisation is Discretisation.ZOH else discretise(a, b, tuning.period_s, Discretisation.ZOH)
     )
-    closed_loop = plant.a - plant.b @ law.feedback_gain
+    if not tuning.position_integral_per_s2 >= 0 or not tuning.disturbance_time_constant_s >= 0:
+        raise reject(
+            "offset-free gains",
+            f"position_integral_per_s2 = {tuning.position_integral_per_s2}, disturbance_time_constant_s = "
+            f"{tuning.disturbance_time_constant_s}",
+            "Give each a value >= 0 (0 switches it off)",
+        )
+    closed_loop = augmented_loop(plant, law.feedback_gain, vehicle, cbar, tuning)
     rho = float(np.max(np.abs(np.linalg.eigvals(closed_loop))))
     if not rho < tuning.max_spectral_radius:
         raise reject(
@@ -193,7 +253,8 @@ def design(vehicle: VehicleParams, tuning: Tuning) -> ControlDesign:
             f"spectral radius {rho:.4f} >= {tuning.max_spectral_radius} at {tuning.rate_hz:g} Hz with N = "
             f"{tuning.horizon} for m = {vehicle.mass_kg:g} kg",
             "Weigh F and u per unit mass (weights_per_unit_mass = true, as the 'default' preset does), "
-            "lengthen the horizon, or make Q positive definite",
+            "lengthen the horizon, make Q positive definite, or slow the position integral or the "
+            "disturbance observer (a smaller position_integral_per_s2, a longer disturbance_time_constant_s)",
         )
     report = TuningReport(rho, h_min, float(np.linalg.eigvalsh(0.5 * (tuning.q + tuning.q.T))[0]))
     return ControlDesign(vehicle, tuning, cbar, model, law, report)

@@ -52,8 +52,11 @@ def test_paper_preset_flies_the_30_gram_vehicle() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("integral", [True, False])
-def test_the_position_integral_removes_the_offset_of_a_ten_percent_mass_error(integral: bool) -> None:
+@pytest.mark.parametrize("variant", ["observer", "integral", "neither"])
+def test_the_disturbance_observer_or_the_integral_removes_the_offset_of_a_ten_percent_mass_error(
+    variant: str,
+) -> None:
+    """The default's observer, the older position integral, and the law as printed (neither)."""
     believed = shipped_vehicle("iris")
     ref = FigureEight()
     start = ref.sample(0.0)
@@ -65,9 +68,18 @@ def test_the_position_integral_removes_the_offset_of_a_ten_percent_mass_error(in
         thrust_model_factor=believed.thrust_curve.model_factor,
     )
     plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
-    tuning = default_tuning() if integral else replace(default_tuning(), position_integral_per_s2=0.0)
+    tuning = {
+        "observer": default_tuning(),
+        "integral": replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0),
+        "neither": replace(default_tuning(), disturbance_time_constant_s=0.0),
+    }[variant]
     record = fly(Controller(believed, tuning), plant, ref, 2 * ref.period_s)
-    if integral:
-        assert record.rms_error_m(after_s=ref.period_s) <= 0.005  # measured ~2 mm
+    after_lap = record.rms_error_m(after_s=ref.period_s)
+    if variant == "observer":
+        assert after_lap <= 0.002  # measured ~1 mm
+        assert record.rms_error_m(after_s=5.0) <= 0.002  # settled within 5 s of engaging
+    elif variant == "integral":
+        assert after_lap <= 0.005  # measured ~4 mm
+        assert record.rms_error_m(after_s=5.0) > 0.005  # ~10 mm: a time constant of about 4 s
     else:
-        assert record.rms_error_m(after_s=ref.period_s) > 0.05  # the printed law sags ~11 cm
+        assert after_lap > 0.05  # the printed law sags ~11 cm

@@ -65,9 +65,10 @@ class _BatchSpy:
             references: Sequence[Reference],
             now: float | FloatArray,
             rows: IntArray | None = None,
+            reference_s: float | FloatArray | None = None,
         ) -> FleetSetpoints:
             self.sizes.append(law.count if rows is None else len(rows))
-            return update(estimate, references, now, rows)
+            return update(estimate, references, now, rows, reference_s)
 
         law.update = spy  # type: ignore[method-assign]
 

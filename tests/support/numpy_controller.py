@@ -21,6 +21,7 @@ def rate_derivative_along_prediction(
     r_body_to_ned: FloatArray,
     velocity_ned_m_s: FloatArray,
     thrust_n: FloatArray,
+    bias_n: FloatArray,
     body_rates_frd_rad_s: FloatArray,
     thrust_rate_n_s: FloatArray,
     u_n_s: FloatArray,
@@ -33,9 +34,11 @@ def rate_derivative_along_prediction(
     Σ is evaluated a small ``step_s`` ahead of and behind the present along the predicted motion
     of eq. 15 (R' = R Ω_x, v' from eq. 18, T' = W) with the MPC input moving as u + u' t, and
     differenced centrally. A vehicle for which either side is singular gets no feedforward (zeros).
+    The force of the motion and of Σ on each side is F + b, the bias ``bias_n`` (B, 3) included.
     """
     mg_c = params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m
-    accel = (force_state(r_body_to_ned, velocity_ned_m_s, thrust_n, params) - mg_c * velocity_ned_m_s) / params.mass_kg
+    force = force_state(r_body_to_ned, velocity_ned_m_s, thrust_n, params) + bias_n
+    accel = (force - mg_c * velocity_ned_m_s) / params.mass_kg
     # Both sides in one batch of 2B: rows [0, B) step ahead, rows [B, 2B) step behind.
     count = len(thrust_n)
     h = np.repeat([step_s, -step_s], count)
@@ -44,7 +47,7 @@ def rate_derivative_along_prediction(
     v_h = twice((velocity_ned_m_s, velocity_ned_m_s)) + twice((accel, accel)) * h[:, None]
     t_h = twice((thrust_n, thrust_n)) + twice((thrust_rate_n_s, thrust_rate_n_s)) * h
     u_h = twice((u_n_s, u_n_s)) + twice((u_dot_n_s2, u_dot_n_s2)) * h[:, None]
-    sides = solve_sigma_batch(r_h, v_h, t_h, force_state(r_h, v_h, t_h, params), u_h, params)
+    sides = solve_sigma_batch(r_h, v_h, t_h, force_state(r_h, v_h, t_h, params) + twice((bias_n, bias_n)), u_h, params)
     rate_accel = np.zeros_like(body_rates_frd_rad_s)
     rate_accel[:, :2] = (sides.rates_xy_rad_s[:count] - sides.rates_xy_rad_s[count:]) / (2.0 * step_s)
     rate_accel[sides.singular[:count] | sides.singular[count:]] = 0.0
@@ -73,6 +76,7 @@ def update(
     references: Sequence[Reference],
     now: float | FloatArray,
     rows: IntArray | None = None,
+    reference_s: float | FloatArray | None = None,
 ) -> FleetSetpoints:
     """One control tick at time ``now`` (s; one for all, or one per row) for every vehicle, or
     for the vehicles ``rows`` (distinct), whose estimates and references come in that order.
@@ -89,7 +93,9 @@ def update(
     dt = np.where(np.isfinite(last_time), np.clip(now - last_time, 0.0, 4 * period), period)
 
     thrust = self._thrust_n[picked].copy()  # (was a view for all rows: Σ then reported the updated T)
-    times = np.broadcast_to(np.asarray(now, dtype=np.float64), (len(references),))
+    times = np.broadcast_to(
+        np.asarray(now if reference_s is None else reference_s, dtype=np.float64), (len(references),)
+    )
     x_ref, u_ref, yaw_ref, yaw_rate_ref = _preview(self, references, times)
     # Offset-free: a force bias b, integrated from the position error, joins the force state, so
     # an unmodelled force (a mass error, a payload, a weak battery) is cancelled, not tracked off.
@@ -98,7 +104,30 @@ def update(
     bias = np.clip(
         bias_before + gain * (position - x_ref[:, 0, :3]) * dt[:, None], -self._bias_limit_n, self._bias_limit_n
     )
-    force = force_state(r, velocity, thrust, params) + bias
+    f0 = force_state(r, velocity, thrust, params)
+    # The disturbance observer: the velocity predicted from the last tick against the one measured.
+    observer = self._observer[picked]
+    b_hat = observer[:, :3]
+    tau = tuning.disturbance_time_constant_s
+    elapsed = now - last_time
+    fresh = np.isfinite(last_time) & (elapsed > 0.0) & (elapsed < 4 * period)
+    if tau > 0.0:
+        step = np.where(fresh, elapsed, 1.0)[:, None]
+        drift = (
+            0.5 * (observer[:, 6:9] + f0)
+            + b_hat
+            - params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m * 0.5 * (observer[:, 3:6] + velocity)
+        )
+        innovation = velocity - (observer[:, 3:6] + step / params.mass_kg * drift)
+        taken = observer[:, 9] + fresh
+        blend = np.maximum(1.0 - np.exp(-step / tau), 1.0 / np.maximum(taken, 1.0)[:, None])
+        moved = np.clip(
+            b_hat + blend * params.mass_kg / step * innovation,
+            -self._bias_limit_n,
+            self._bias_limit_n,
+        )
+        b_hat = np.where(fresh[:, None], moved, b_hat)
+    force = f0 + bias + b_hat
     sequence = self._design.law.solve_batch(np.concatenate((position, velocity, force), axis=1), x_ref, u_ref)
     u, u_dot = sequence[:, 0], (sequence[:, 1] - sequence[:, 0]) / period
 
@@ -112,7 +141,7 @@ def update(
     )
     rates = np.where(ok[:, None], np.column_stack((tilt, rate_z)), 0.0)
     rate_accel = rate_derivative_along_prediction(
-        r, velocity, thrust, rates, sigma.thrust_rate_n_s, u, u_dot, params, tuning.sigma_derivative_step_s
+        r, velocity, thrust, force - f0, rates, sigma.thrust_rate_n_s, u, u_dot, params, tuning.sigma_derivative_step_s
     )
 
     unclamped = thrust + sigma.thrust_rate_n_s * period
@@ -121,6 +150,8 @@ def update(
     saturated = ok & ((thrust_next != unclamped) | np.any(tilt != sigma.rates_xy_rad_s, axis=1))
     self._thrust_n[picked] = np.where(ok, thrust_next, thrust)
     self._bias_n[picked] = np.where((saturated | ~ok)[:, None], bias_before, bias)  # anti-windup
+    count = observer[:, 9:] + (fresh & (tau > 0.0))[:, None]
+    self._observer[picked] = np.where(ok[:, None], np.concatenate((b_hat, velocity, f0, count), axis=1), observer)
     self._last_time_s[picked] = np.where(ok, now, last_time)
     return FleetSetpoints(
         time_s=now,

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gateway.control.controller import Controller
+from gateway.control.controller import Controller, FleetController
 from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from gateway.control.trajectory import FigureEight, ReferencePoint
@@ -127,3 +127,59 @@ def test_rate_feedforward_is_the_derivative_of_sigma_along_the_motion() -> None:
     slope = (omega_at(2e-3) - omega_at(-2e-3)) / 4e-3
     np.testing.assert_allclose(out.body_rate_accel_frd_rad_s2[:2], slope, rtol=1e-4, atol=1e-6)
     assert out.body_rate_accel_frd_rad_s2[2] == 0.0
+
+
+def test_rate_feedforward_moves_and_solves_with_the_force_bias() -> None:
+    """With a force bias b, Ω̇_d is Σ differenced along the motion of F + b, the force the Σ
+    solve itself used; without b it would be off by about b's share."""
+    tuning = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
+    law = FleetController(VEHICLE, tuning, 1)
+    law._bias_n[0] = [0.3, -0.2, 0.5]  # as a position integral would have built it up
+    ctl = Controller(VEHICLE, tuning, law=law)
+    ref = FigureEight(speed=4.0)
+    r = rotation_from_euler(0.2, -0.1, 0.4)
+    now = 0.3
+    start = ref.sample(now)
+    est = Estimate(start.position_ned_m + 0.05, start.velocity_ned_m_s, quaternion_from_rotation(r))
+    thrust = ctl.thrust_state_n
+    out = ctl.update(est, ref, now)
+    assert isinstance(out, Setpoint) and not out.saturated
+    bias = law.force_bias_n[0]  # the bias this tick used (the integral's first step included)
+    assert np.linalg.norm(bias) > 0.05 * VEHICLE.hover_thrust_n
+    params = SigmaParams(VEHICLE.mass_kg, VEHICLE.drag_cbar_s_per_m, tuning.beta_per_s, G)
+    w = (ctl.thrust_state_n - thrust) / tuning.period_s
+    rates = out.body_rates_frd_rad_s
+
+    def slope(b: np.ndarray) -> np.ndarray:
+        def omega_at(h: float) -> np.ndarray:
+            force = force_state(r, est.velocity_ned_m_s, thrust, params) + b
+            accel = (force - VEHICLE.mass_kg * G * 0.02 * est.velocity_ned_m_s) / VEHICLE.mass_kg
+            r_h = r @ rotation_exp(rates * h)
+            v_h = est.velocity_ned_m_s + accel * h
+            t_h = thrust + w * h
+            sol = solve_sigma(
+                r_h, v_h, t_h, force_state(r_h, v_h, t_h, params) + b, out.u_n_s + out.u_dot_n_s2 * h, params
+            )
+            assert isinstance(sol, SigmaSolution)
+            return np.array([sol.rate_x_rad_s, sol.rate_y_rad_s])
+
+        difference: np.ndarray = (omega_at(2e-3) - omega_at(-2e-3)) / 4e-3
+        return difference
+
+    np.testing.assert_allclose(out.body_rate_accel_frd_rad_s2[:2], slope(bias), rtol=1e-4, atol=1e-6)
+    assert not np.allclose(out.body_rate_accel_frd_rad_s2[:2], slope(np.zeros(3)), rtol=1e-3, atol=1e-4)
+
+
+def test_the_offset_free_parts_step_on_the_controllers_clock_while_the_reference_clock_stands_still() -> None:
+    """A vehicle holding has its mission clock stopped (the gateway reads its reference at
+    reference_s); the integral and the observer still step on the controller's own clock."""
+    for observer, integral in ((0.0, 2.0), (0.3, 0.0)):
+        tuning = replace(default_tuning(), disturbance_time_constant_s=observer, position_integral_per_s2=integral)
+        law = FleetController(VEHICLE, tuning, 1)
+        ctl = Controller(VEHICLE, tuning, law=law)
+        hold = ReferencePoint(np.zeros(3))
+        for k in range(16):
+            # Below the point and sinking a little more each tick than the model says: both see it.
+            est = Estimate(np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 0.01 * k]), np.array([1.0, 0.0, 0.0, 0.0]))
+            ctl.update(est, hold, now=k / 16, reference_s=0.0)
+        assert law.force_bias_n[0, 2] > 0.01 * VEHICLE.hover_thrust_n, (observer, integral)

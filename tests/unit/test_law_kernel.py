@@ -6,6 +6,7 @@ yaw wraps and singular states. Every output and every piece of state agrees."""
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -56,13 +57,17 @@ def _assert_same_state(a: FleetController, b: FleetController) -> None:
     np.testing.assert_allclose(a.thrust_state_n, b.thrust_state_n, rtol=1e-12)
     np.testing.assert_allclose(a.force_bias_n, b.force_bias_n, rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(a._last_time_s, b._last_time_s)
+    np.testing.assert_allclose(a._observer, b._observer, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a._yaw.integral_rad_s, b._yaw.integral_rad_s, rtol=1e-9, atol=1e-15)
 
 
+@pytest.mark.parametrize("observer_s", [0.0, 0.3])
 @pytest.mark.parametrize("seed", range(4))
-def test_kernel_matches_numpy_over_many_ticks(seed: int) -> None:
+def test_kernel_matches_numpy_over_many_ticks(seed: int, observer_s: float) -> None:
+    """With and without the disturbance observer (and the position integral on in both)."""
     rng = np.random.default_rng(seed)
-    compiled = FleetController(shipped_vehicle("iris"), default_tuning(), COUNT)
+    tuning = replace(default_tuning(), disturbance_time_constant_s=observer_s, position_integral_per_s2=2.0)
+    compiled = FleetController(shipped_vehicle("iris"), tuning, COUNT)
     compiled.reset(rng.uniform(2.0, 30.0, COUNT))  # some thrusts at the clamps
     oracle = copy.deepcopy(compiled)
     references = _references(rng)
@@ -89,6 +94,7 @@ def test_kernel_matches_numpy_over_many_ticks(seed: int) -> None:
         assert a.sigma is not None
         singular += int(a.sigma.singular.sum())
     assert saturated > 0 and singular > 0  # the clamps and the singular branch were exercised
+    assert (np.abs(compiled.force_bias_n - compiled._bias_n).max() > 0.1) == (observer_s > 0)  # b̂ moved
 
 
 def test_a_quaternion_without_direction_is_refused() -> None:

@@ -8,9 +8,13 @@ import numpy as np
 import pytest
 
 from gateway.config import shipped_vehicle, shipped_vehicle_names
+from gateway.control.controller import Controller
 from gateway.control.errors import TuningRejected
+from gateway.control.trajectory import ReferencePoint
 from gateway.control.tuning import default_tuning, design, paper_tuning, preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
+from tests.support.closed_loop import fly
+from tests.support.plant import PlantParams, PlantState, ReferencePlant
 
 G = 9.80665
 
@@ -83,3 +87,48 @@ def test_presets_by_name() -> None:
     assert preset("paper").horizon == 5
     with pytest.raises(KeyError, match="known"):
         preset("aggressive")
+
+
+def test_the_stability_check_covers_the_offset_free_parts_switched_on() -> None:
+    """The observer and the integral are states of the loop the check measures: the integral's
+    slow pole shows (the issue measured 0.985), a too greedy integral is refused, and so is a
+    negative gain."""
+    iris = shipped_vehicle("iris")
+    bare = replace(default_tuning(), disturbance_time_constant_s=0.0)
+    assert design(iris, bare).report.spectral_radius == pytest.approx(0.785, abs=1e-3)
+    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.814, abs=1e-3)
+    integral = replace(bare, position_integral_per_s2=2.0)
+    assert design(iris, integral).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
+    with pytest.raises(TuningRejected, match=r"spectral radius 1\.00.*position_integral_per_s2"):
+        design(iris, replace(bare, position_integral_per_s2=50.0))
+    with pytest.raises(TuningRejected, match="offset-free gains"):
+        design(iris, replace(bare, disturbance_time_constant_s=-0.1))
+
+
+def test_the_augmented_loop_predicts_the_integral_that_diverges() -> None:
+    """The check's verdict holds on the reference plant (a nonlinear rigid body, true state): an
+    integral it calls unstable (ρ >= 1 at 55 per s²) diverges from a 5 cm offset, one it accepts
+    (2.0, ρ = 0.986) settles."""
+    iris = shipped_vehicle("iris")
+    truth = PlantParams(
+        mass_kg=iris.mass_kg,
+        cbar_s_per_m=iris.drag_cbar_s_per_m,
+        bbar_s_per_m=0.0,
+        max_thrust_n=iris.thrust_curve.max_thrust_n,
+        thrust_model_factor=iris.thrust_curve.model_factor,
+    )
+    point = ReferencePoint(np.array([0.0, 0.0, -1.0]))
+    for gain, settles in ((2.0, True), (55.0, False)):
+        tuning = replace(
+            default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=gain, max_spectral_radius=10.0
+        )
+        rho = design(iris, tuning).report.spectral_radius
+        assert (rho < 1.0) == settles
+        plant = ReferencePlant(truth, PlantState(np.array([0.05, 0.0, -1.0]), np.zeros(3)))
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging plant overflows on its way out
+                record = fly(Controller(iris, tuning), plant, point, 20.0)
+            settled = record.max_error_m(after_s=15.0) < 0.01
+        except ValueError:  # the state ran off to infinity: the estimate is no longer finite
+            settled = False
+        assert settled == settles, (gain, rho)

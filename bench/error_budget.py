@@ -1,0 +1,159 @@
+"""Benchmark where the figure-8's millimetres come from: one impairment added at a time.
+
+The paper's figure-8 (2 laps, by command after take-off) flown in memory on a virtual clock
+(stack/in_memory.py: vehicle_sim's physics with its rate loop and motors, the simulated mocap, the
+gateway's estimator and law), the error being the true position minus the reference at each control
+tick over the laps. The first row has perfect mocap (no noise, latency, gaps or outliers), an ideal
+link and the true mass; each next row adds one impairment to the previous:
+
+  perfect-mocap   vehicle_sim's rate loop and motors, the estimator on perfect poses
+  +latency        the mocap's 4 ms latency and 1 ms jitter
+  +position-noise 0.2 mm of position noise (the simulated lab system's)
+  +attitude-noise 0.2 degrees of attitude noise
+  +gaps           dropouts, occlusions and 3 cm outliers at the simulated system's rates
+  +mass-error     the vehicle 10% heavier than the gateway believes
+  +radio          the 16 Hz radio's 20% loss and 30 ms latency (bench/tracking.py's lossy case)
+
+(The law alone, on the reference plant with the true state, is tests/integration/test_closed_loop.py:
+about 0.5 mm.) Each row is flown twice: with the current defaults, and with the defaults before the
+disturbance observer (the position integral, the estimator's acceleration noise at 1.0), so the
+budget shows what each change bought. Same seeds everywhere.
+
+Prints JSON Lines (DESIGN.md section 7):
+  rms_mm, max_mm   case <law>/<row>, law "default" or "before"
+  share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
+                   0 when the row flew better)
+Run: python bench/error_budget.py [--laps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gateway.config import shipped_vehicle
+from gateway.control.tuning import Tuning, default_tuning
+from gateway.core import GatewaySettings
+from gateway.estimator import EstimatorSettings
+from gateway.fleet import GatewayFleet
+from gateway.supervisor import State
+from mocap.frames import WorldFrame
+from mocap.sim_source import SimSourceParams, SimulatedMocap
+from stack.bench_output import emitter
+from stack.in_memory import StackInMemory
+from stack.launch import unwind_on_sigterm
+from vehicle_sim.config import load_link_profiles
+from vehicle_sim.link import LinkProfile
+from vehicle_sim.model import preset
+from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
+
+_emit = emitter("error_budget", digits=3)
+ROOT = Path(__file__).resolve().parent.parent
+
+PERFECT = SimSourceParams(
+    frame=WorldFrame.Z_UP,
+    position_noise_std_m=0.0,
+    orientation_noise_std_rad=0.0,
+    latency_s=0.0,
+    jitter_s=0.0,
+    dropout_probability=0.0,
+    occlusion_rate_per_s=0.0,
+    outlier_probability=0.0,
+)
+LAB = SimSourceParams(frame=WorldFrame.Z_UP)
+
+
+def _rows() -> list[tuple[str, SimSourceParams, float, tuple[LinkProfile, LinkProfile]]]:
+    """(row, mocap, mass scale, link), each adding one impairment to the one before."""
+    ideal = (LinkProfile(), LinkProfile())
+    up, down = load_link_profiles("paper-16hz", ROOT)
+    lossy = (replace(up, loss=0.2, latency_s=0.03), down)
+    latency = replace(PERFECT, latency_s=LAB.latency_s, jitter_s=LAB.jitter_s)
+    position = replace(latency, position_noise_std_m=LAB.position_noise_std_m)
+    attitude = replace(position, orientation_noise_std_rad=LAB.orientation_noise_std_rad)
+    return [
+        ("perfect-mocap", PERFECT, 1.0, ideal),
+        ("+latency", latency, 1.0, ideal),
+        ("+position-noise", position, 1.0, ideal),
+        ("+attitude-noise", attitude, 1.0, ideal),
+        ("+gaps", LAB, 1.0, ideal),
+        ("+mass-error", LAB, 1.1, ideal),
+        ("+radio", LAB, 1.1, lossy),
+    ]
+
+
+def _laws() -> dict[str, tuple[Tuning, EstimatorSettings]]:
+    before = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
+    return {
+        "default": (default_tuning(), EstimatorSettings()),
+        "before": (before, EstimatorSettings(accel_noise_m_s2=1.0)),
+    }
+
+
+def fly(
+    mocap: SimSourceParams,
+    mass_scale: float,
+    link: tuple[LinkProfile, LinkProfile],
+    tuning: Tuning,
+    estimator: EstimatorSettings,
+    laps: int,
+) -> np.ndarray:
+    """Take off, hover, fly ``laps`` figure-8s by command; the tick errors over the laps (m)."""
+    up, down = link
+    spec = VehicleSpec(
+        "vehicle1", preset("iris").scaled(mass_scale=mass_scale), np.zeros(3), 1, 14580, ("127.0.0.1", 14540)
+    )
+    sim = Simulation([spec], SimSettings(uplink=up, downlink=down, seed=7), 0.0)
+    settings = GatewaySettings(
+        shipped_vehicle("iris"),
+        tuning,
+        link_latency_s=up.latency_s,
+        uplink_rate_hz=up.rate_limit_hz,
+        estimator=estimator,
+        mission_step_test=False,
+    )
+    s = StackInMemory(
+        sim, GatewayFleet([settings], 0.0), mocap=SimulatedMocap(mocap, ["vehicle1"], np.random.default_rng(3))
+    )
+    s.run(2.0)
+    s.command("start")
+    while s.t < 30.0 and not (s.log and s.log[-1].phase == "hover"):
+        s.run(0.25)
+    s.run(1.0)
+    s.command("trajectory", {"name": "figure8", "laps": laps, "speed": 1.0})
+    limit = s.t + 12.0 + laps * 20.0
+    while s.t < limit and not (s.log and s.log[-1].phase == "lead_out"):
+        s.run(0.5)
+    errors = s.errors_by_phase().get("figure8", np.array([]))
+    if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
+        raise RuntimeError(f"the figure-8 was not flown: {s.gateway.supervisor.transitions[-3:]}")
+    return errors
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Fly every row with both laws and print their records."""
+    unwind_on_sigterm()
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per row")
+    args = parser.parse_args(argv)
+    context = {"vehicle": "iris", "rate_hz": 16.0, "laps": args.laps, "speed": 1.0}
+    for law, (tuning, estimator) in _laws().items():
+        previous = 0.0
+        for row, mocap, mass_scale, link in _rows():
+            errors = fly(mocap, mass_scale, link, tuning, estimator, args.laps)
+            rms = float(np.sqrt(np.mean(errors**2))) * 1e3
+            case = f"{law}/{row}"
+            _emit(case, "rms_mm", rms, "mm", ticks=int(errors.size), **context)
+            _emit(case, "max_mm", float(np.max(errors)) * 1e3, "mm", **context)
+            _emit(case, "share_mm", math.sqrt(max(rms**2 - previous**2, 0.0)), "mm", **context)
+            previous = rms
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
