@@ -24,7 +24,7 @@ from gateway.commands import SafetySettings
 from gateway.control.controller import CONTROLLER_KINDS
 from gateway.control.errors import TuningRejected
 from gateway.control.tuning import design, preset
-from gateway.control.vehicle import ThrustCurve, VehicleParams
+from gateway.control.vehicle import GRAVITY_M_S2, ThrustCurve, VehicleParams
 from gateway.core import GatewaySettings
 from gateway.frame_wire import FRAME_KEY
 from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
@@ -52,6 +52,7 @@ PARAM_UNITS: Mapping[str, str] = {
     "drag_cbar": "s/m",
     "drag_bbar": "s/m",
     "rotor_inertia": "kg m^2",
+    "gravity": "m/s^2",
 }
 """Every parameter a preset may hold, with the only unit accepted for it."""
 
@@ -108,12 +109,16 @@ def vehicle_from_document(doc: Mapping[str, object], file: str) -> VehicleParams
     linear, quadratic = p["rotor_thrust_coeff_linear"] * w_max, p["rotor_thrust_coeff"] * w_max**2
     if linear + quadratic <= 0:
         raise ConfigError(file, "params.rotor_thrust_coeff", "the rotors produce no thrust at full speed")
+    gravity = p.get("gravity", GRAVITY_M_S2)  # optional: where the lab is (standard gravity)
+    if not 0.0 < gravity <= 30.0:
+        raise ConfigError(file, "params.gravity", f"must lie in (0, 30] m/s^2, got {gravity}")
     try:
         return VehicleParams(
             name=name,
             mass_kg=p["mass"],
             drag_cbar_s_per_m=p["drag_cbar"],
             thrust_curve=ThrustCurve(4.0 * (linear + quadratic), quadratic / (linear + quadratic)),
+            gravity_m_s2=gravity,
         )
     except ValueError as err:
         raise ConfigError(file, "params", str(err)) from err

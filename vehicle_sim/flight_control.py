@@ -25,7 +25,7 @@ import numpy as np
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim import physics_kernels as kernels
-from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
+from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import E3
 
 RATE_GAIN_PER_S = np.array([30.0, 30.0, 12.0])
@@ -141,7 +141,7 @@ def acceleration_to_rates(
     model: VehicleModel, q_wxyz: FloatArray, accel_ned_m_s2: FloatArray, yaw_rad: float, gains: PositionGains
 ) -> tuple[FloatArray, float]:
     """Body rates and normalised thrust that produce a desired NED acceleration at a desired yaw."""
-    force = model.mass_kg * (accel_ned_m_s2 - GRAVITY_M_S2 * E3)  # = -T R e3
+    force = model.mass_kg * (accel_ned_m_s2 - model.gravity_m_s2 * E3)  # = -T R e3
     horizontal = np.linalg.norm(force[:2])
     limit = np.tan(gains.max_tilt_rad) * max(-force[2], 1e-6)
     if horizontal > limit:

@@ -41,8 +41,11 @@ PARAM_UNITS = {
     "drag_cbar": "s/m",
     "drag_bbar": "s/m",
     "rotor_inertia": "kg m^2",
+    "gravity": "m/s^2",
 }
-REQUIRED = tuple(name for name in PARAM_UNITS if name not in ("rotor_inertia", "rotor_drag_coeff", "drag_bbar"))
+REQUIRED = tuple(
+    name for name in PARAM_UNITS if name not in ("rotor_inertia", "rotor_drag_coeff", "drag_bbar", "gravity")
+)
 
 SPIN = np.array([-1.0, 1.0, -1.0, 1.0])
 """Spin direction of rotors 1..4 about body +e3 (FRD z, down): the (-1)^i of eq. 3."""
@@ -65,6 +68,8 @@ class VehicleModel:
     drag_cbar_s_per_m: float
     drag_bbar_s_per_m: float = 0.0
     rotor_inertia_kg_m2: float = 0.0
+    gravity_m_s2: float = GRAVITY_M_S2
+    """Where it flies (the preset's optional ``gravity``, standard gravity by default)."""
     rotor_xy_m: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -167,8 +172,11 @@ def load_model(path: Path) -> VehicleModel:
         drag_cbar_s_per_m=p["drag_cbar"],
         drag_bbar_s_per_m=p.get("drag_bbar", 0.0),
         rotor_inertia_kg_m2=p.get("rotor_inertia", 0.0),
+        gravity_m_s2=p.get("gravity", GRAVITY_M_S2),
     )
-    if 4 * model.max_rotor_thrust_n <= model.mass_kg * GRAVITY_M_S2:
+    if not 0.0 < model.gravity_m_s2 <= 30.0:
+        raise SimConfigError(file, "params.gravity", f"must lie in (0, 30] m/s^2, got {model.gravity_m_s2}")
+    if 4 * model.max_rotor_thrust_n <= model.mass_kg * model.gravity_m_s2:
         raise SimConfigError(file, "params.rotor_thrust_coeff", "four rotors at full speed cannot lift the vehicle")
     if min(model.inertia_kg_m2) <= 0 or model.motor_time_constant_s <= 0 or model.arm_length_m <= 0:
         raise SimConfigError(file, "params", "inertia, arm length and motor time constant must be positive")

@@ -75,6 +75,7 @@ class FleetParams:
     mixer: FloatArray
     rotor_inertia: FloatArray
     motor_tau: FloatArray
+    gravity: FloatArray
     speed_max: FloatArray
     models: list[VehicleModel] = field(default_factory=list)
 
@@ -94,6 +95,7 @@ class FleetParams:
             mixer=np.array([m.mixer() for m in models]),
             rotor_inertia=np.array([m.rotor_inertia_kg_m2 for m in models]),
             motor_tau=np.array([m.motor_time_constant_s for m in models]),
+            gravity=np.array([m.gravity_m_s2 for m in models]),
             speed_max=np.array([m.rotor_speed_max_rad_s for m in models]),
             models=list(models),
         )
@@ -117,6 +119,7 @@ def _params_args(params: FleetParams) -> tuple[FloatArray, ...]:
         params.mixer,
         params.rotor_inertia,
         params.motor_tau,
+        params.gravity,
     )
 
 
@@ -188,5 +191,7 @@ def apply_ground(x: FloatArray, params: FleetParams, ground_z_m: float = 0.0) ->
     """
     touching = np.empty(len(x), dtype=np.bool_)
     resting = np.empty(len(x), dtype=np.bool_)
-    kernels.ground_rows(x, params.mass, params.c_t, params.c_t0, ground_z_m, CONTACT_TOLERANCE, touching, resting)
+    kernels.ground_rows(
+        x, params.mass, params.c_t, params.c_t0, params.gravity, ground_z_m, CONTACT_TOLERANCE, touching, resting
+    )
     return touching

@@ -21,10 +21,9 @@ import math
 import numpy as np
 
 from mhg_common.jit import numba
-from vehicle_sim.model import GRAVITY_M_S2, SPIN
+from vehicle_sim.model import SPIN
 
 _S0, _S1, _S2, _S3 = (float(s) for s in SPIN)
-_G = float(GRAVITY_M_S2)
 
 # Signatures are given, so the kernels compile (or load from the cache) at import, never in the
 # middle of a flight, and an array of the wrong layout is refused (TypeError) instead of compiled
@@ -34,7 +33,17 @@ _M = numba.float64[:, ::1]
 _T = numba.float64[:, :, ::1]
 _B = numba.boolean[::1]
 _F = numba.float64
-_CONSTANTS = (_V, _M, _V, _V, _T, _T, _V, _V)  # mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau
+_CONSTANTS = (
+    _V,
+    _M,
+    _V,
+    _V,
+    _T,
+    _T,
+    _V,
+    _V,
+    _V,
+)  # mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, g
 
 
 @numba.njit(numba.void(_V, _V, numba.int64, *_CONSTANTS, _M, _M, _V), cache=True)
@@ -50,6 +59,7 @@ def derivative_row(
     mixer: np.ndarray,
     rotor_inertia: np.ndarray,
     motor_tau: np.ndarray,
+    gravity: np.ndarray,
     wind: np.ndarray,
     ext: np.ndarray,
     out: np.ndarray,
@@ -91,7 +101,7 @@ def derivative_row(
     out[0], out[1], out[2] = vx, vy, vz
     out[3] = (r00 * fx + r01 * fy + r02 * fz + ext[i, 0]) / m
     out[4] = (r10 * fx + r11 * fy + r12 * fz + ext[i, 1]) / m
-    out[5] = (r20 * fx + r21 * fy + r22 * fz + ext[i, 2]) / m + _G
+    out[5] = (r20 * fx + r21 * fy + r22 * fz + ext[i, 2]) / m + gravity[i]
     # q' = 0.5 q (x) [0, w].
     out[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
     out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
@@ -121,6 +131,7 @@ def rk4_rows(
     mixer: np.ndarray,
     rotor_inertia: np.ndarray,
     motor_tau: np.ndarray,
+    gravity: np.ndarray,
     wind: np.ndarray,
     ext: np.ndarray,
     dt: float,
@@ -137,16 +148,24 @@ def rk4_rows(
         row = x[i]
         for j in range(4):
             c[j] = min(max(cmd[i, j], 0.0), speed_max[i])
-        derivative_row(row, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, wind, ext, k1)
+        derivative_row(
+            row, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, gravity, wind, ext, k1
+        )
         for n in range(17):
             stage[n] = row[n] + 0.5 * dt * k1[n]
-        derivative_row(stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, wind, ext, k2)
+        derivative_row(
+            stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, gravity, wind, ext, k2
+        )
         for n in range(17):
             stage[n] = row[n] + 0.5 * dt * k2[n]
-        derivative_row(stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, wind, ext, k3)
+        derivative_row(
+            stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, gravity, wind, ext, k3
+        )
         for n in range(17):
             stage[n] = row[n] + dt * k3[n]
-        derivative_row(stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, wind, ext, k4)
+        derivative_row(
+            stage, c, i, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, gravity, wind, ext, k4
+        )
         for n in range(17):
             row[n] = row[n] + dt / 6.0 * (k1[n] + 2.0 * k2[n] + 2.0 * k3[n] + k4[n])
         norm = math.sqrt(row[6] * row[6] + row[7] * row[7] + row[8] * row[8] + row[9] * row[9])
@@ -154,12 +173,13 @@ def rk4_rows(
             row[n] /= norm
 
 
-@numba.njit(numba.void(_M, _V, _V, _V, _F, _F, _B, _B), cache=True)
+@numba.njit(numba.void(_M, _V, _V, _V, _V, _F, _F, _B, _B), cache=True)
 def ground_rows(
     x: np.ndarray,
     mass: np.ndarray,
     c_t: np.ndarray,
     c_t0: np.ndarray,
+    gravity: np.ndarray,
     ground_z: float,
     tolerance: float,
     touching: np.ndarray,
@@ -178,7 +198,7 @@ def ground_rows(
         for j in range(4):
             s = row[13 + j]
             thrust += s * (c_t0[i] + c_t[i] * s)
-        if thrust > mass[i] * _G * (1.0 + tolerance):
+        if thrust > mass[i] * gravity[i] * (1.0 + tolerance):
             continue
         resting[i] = True
         w, qx, qy, qz = row[6], row[7], row[8], row[9]
@@ -201,6 +221,7 @@ def step_rows(
     mixer: np.ndarray,
     rotor_inertia: np.ndarray,
     motor_tau: np.ndarray,
+    gravity: np.ndarray,
     wind: np.ndarray,
     ext: np.ndarray,
     dt: float,
@@ -210,8 +231,10 @@ def step_rows(
     resting: np.ndarray,
 ) -> None:
     """``rk4_rows`` then ``ground_rows``: one physics step of the fleet in one call."""
-    rk4_rows(x, cmd, speed_max, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, wind, ext, dt)
-    ground_rows(x, mass, c_t, c_t0, ground_z, tolerance, touching, resting)
+    rk4_rows(
+        x, cmd, speed_max, mass, inertia, c_t, c_t0, drag_k, mixer, rotor_inertia, motor_tau, gravity, wind, ext, dt
+    )
+    ground_rows(x, mass, c_t, c_t0, gravity, ground_z, tolerance, touching, resting)
 
 
 @numba.njit(numba.void(_M, _M, _F, _B, _M, _M, _V, _V, _V, _M, _V, _V, _T, _V, _V, _V, _M), cache=True)

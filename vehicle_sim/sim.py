@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
-from vehicle_sim.model import GRAVITY_M_S2, FloatArray, VehicleModel
+from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import (
     Environment,
     FleetParams,
@@ -167,7 +167,7 @@ class Simulation:
 
     @staticmethod
     def _airframe_params(model: VehicleModel) -> dict[str, float]:
-        hover = model.mass_kg * GRAVITY_M_S2 / (4 * model.max_rotor_thrust_n)
+        hover = model.mass_kg * model.gravity_m_s2 / (4 * model.max_rotor_thrust_n)
         f = model.thrust_model_factor
         hover_norm = hover if f < 1e-9 else 2 * hover / ((1 - f) + math.sqrt((1 - f) ** 2 + 4 * f * hover))
         return {"MPC_THR_HOVER": hover_norm, "THR_MDL_FAC": f}
@@ -272,7 +272,7 @@ class Simulation:
         velocity = x[:, 3:6].copy()
         accel_world = (velocity - self._last_velocity) / (self.dt * RATE_LOOP_DIVIDER)
         self._last_velocity = velocity
-        accel_world[:, 2] -= GRAVITY_M_S2
+        accel_world[:, 2] -= self.params.gravity
         specific = np.einsum("bji,bj->bi", r, accel_world)  # R^T (a - g e3), body FRD
         position, q, rates = x[:, 0:3].copy(), x[:, 6:10].copy(), x[:, 10:13].copy()
         landed = self._landed.tolist()

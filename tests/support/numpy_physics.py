@@ -8,7 +8,7 @@ import numpy as np
 
 from mhg_geometry.rotations import BoolArray, FloatArray, rotation_from_unit_quaternion, yaw_from_quaternion
 from vehicle_sim.flight_control import RATE_GAIN_PER_S, FleetRateLoop
-from vehicle_sim.model import GRAVITY_M_S2, SPIN
+from vehicle_sim.model import SPIN
 from vehicle_sim.physics import CONTACT_TOLERANCE, Environment, FleetParams, total_thrust
 
 __all__ = ["apply_ground", "derivative", "rk4_step", "rotor_commands", "supported"]
@@ -61,7 +61,7 @@ def _derivative(x: FloatArray, cmd: FloatArray, params: FleetParams, env: Enviro
     accel = (r @ force_body[:, :, None])[:, :, 0]
     accel += env.external_force_n
     accel /= params.mass[:, None]
-    accel[:, 2] += GRAVITY_M_S2
+    accel[:, 2] += params.gravity
     q_dot = (q[:, :, None] * w[:, None, :]).reshape(count, 12) @ _QUATERNION_RATE
     momentum = params.rotor_inertia * (speed @ SPIN)
     inertial = (w[:, :, None] * (params.inertia * w)[:, None, :]).reshape(count, 9) @ _CROSS  # w x I w
@@ -92,7 +92,7 @@ def rk4_step(x: FloatArray, rotor_cmd: FloatArray, params: FleetParams, env: Env
 def supported(x: FloatArray, params: FleetParams) -> BoolArray:
     """(B,) whether the rotors' thrust is at most the weight (up to CONTACT_TOLERANCE): on the
     ground, such a vehicle rests."""
-    held: BoolArray = total_thrust(x, params) <= params.mass * GRAVITY_M_S2 * (1.0 + CONTACT_TOLERANCE)
+    held: BoolArray = total_thrust(x, params) <= params.mass * params.gravity * (1.0 + CONTACT_TOLERANCE)
     return held
 
 

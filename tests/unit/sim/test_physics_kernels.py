@@ -3,6 +3,8 @@ numpy_physics.py), over random states of a mixed fleet: the same numbers, row fo
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from vehicle_sim.model import preset
 from vehicle_sim.physics import Environment, FleetParams, apply_ground, derivative, rk4_step, step
 
 MODELS = [preset(name) for name in ("crazyflie", "hummingbird", "iris", "iris", "hummingbird", "crazyflie", "iris")]
+MODELS[3] = replace(MODELS[3], gravity_m_s2=3.72)  # one vehicle on Mars: gravity is per vehicle too
 
 
 def _states(rng: np.random.Generator, count: int) -> np.ndarray:
