@@ -15,12 +15,13 @@ link and the true mass; each next row adds one impairment to the previous:
   +radio          the 16 Hz radio's 20% loss and 30 ms latency (bench/tracking.py's lossy case)
 
 (The law alone, on the reference plant with the true state, is tests/integration/test_closed_loop.py:
-about 0.5 mm.) Each row is flown twice: with the current defaults, and with the defaults before the
-disturbance observer (the position integral, the estimator's acceleration noise at 1.0), so the
-budget shows what each change bought. Same seeds everywhere.
+about 0.5 mm.) Each row is flown three times: with the defaults (the position integral, the
+estimator's acceleration noise 0.3), with the disturbance observer instead of the integral, and with
+the estimator's acceleration noise as it was before this bench (1.0), so the budget shows what each
+buys. Same seeds everywhere.
 
 Prints JSON Lines (DESIGN.md section 7):
-  rms_mm, max_mm   case <law>/<row>, law "default" or "before"
+  rms_mm, max_mm   case <law>/<row>, law "default", "observer" or "before"
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
 Run: python bench/error_budget.py [--laps N]
@@ -88,10 +89,11 @@ def _rows() -> list[tuple[str, SimSourceParams, float, tuple[LinkProfile, LinkPr
 
 
 def _laws() -> dict[str, tuple[Tuning, EstimatorSettings]]:
-    before = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
+    observer = replace(default_tuning(), disturbance_time_constant_s=0.3, position_integral_per_s2=0.0)
     return {
         "default": (default_tuning(), EstimatorSettings()),
-        "before": (before, EstimatorSettings(accel_noise_m_s2=1.0)),
+        "observer": (observer, EstimatorSettings()),
+        "before": (default_tuning(), EstimatorSettings(accel_noise_m_s2=1.0)),
     }
 
 

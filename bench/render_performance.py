@@ -35,8 +35,9 @@ NOTES = {
         "an ideal link and the true mass, each next row adding one impairment (latency and jitter; "
         "0.2 mm position noise; 0.2 degrees attitude noise; dropouts, occlusions and outliers; a 10% "
         "mass error; the radio's 20% loss and 30 ms). share_mm is the row's RMS over the previous row's "
-        "in quadrature. 'default' is the law as shipped (the disturbance observer, the estimator's "
-        "acceleration noise 0.3); 'before' the defaults it replaced (the position integral, 1.0). "
+        "in quadrature. 'default' is the law as shipped (the position integral, the estimator's "
+        "acceleration noise 0.3); 'observer' the disturbance observer instead of the integral; "
+        "'before' the estimator's acceleration noise as it was (1.0). "
         "The law alone on the reference plant with the true state: about 0.5 mm "
         "(tests/integration/test_closed_loop.py)."
     ),

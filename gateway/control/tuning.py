@@ -15,7 +15,8 @@ Presets:
     the mass: at 16 Hz it is stable only for roughly 0.025-0.15 kg and is refused elsewhere.
   * ``default``: positive definite weights on position, velocity, F/m and u/m, so the closed loop
     is the same for every mass; stable with margin for every shipped vehicle preset; offset-free
-    by the disturbance observer (τ = 0.3 s), the loop with it checked as a whole.
+    by the position integral. The disturbance observer (``disturbance_time_constant_s``) is
+    faster but not yet the default: over a link of 100 ms it is unstable (docs/control.md).
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ def default_tuning(rate_hz: float = 16.0) -> Tuning:
         p=0.02 * np.eye(3),
         discretisation=Discretisation.ZOH,
         weights_per_unit_mass=True,
-        disturbance_time_constant_s=0.3,
+        position_integral_per_s2=2.0,
     )
 
 

@@ -56,7 +56,7 @@ def test_paper_preset_flies_the_30_gram_vehicle() -> None:
 def test_the_disturbance_observer_or_the_integral_removes_the_offset_of_a_ten_percent_mass_error(
     variant: str,
 ) -> None:
-    """The default's observer, the older position integral, and the law as printed (neither)."""
+    """The disturbance observer, the default's position integral, and the law as printed (neither)."""
     believed = shipped_vehicle("iris")
     ref = FigureEight()
     start = ref.sample(0.0)
@@ -69,9 +69,9 @@ def test_the_disturbance_observer_or_the_integral_removes_the_offset_of_a_ten_pe
     )
     plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
     tuning = {
-        "observer": default_tuning(),
-        "integral": replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0),
-        "neither": replace(default_tuning(), disturbance_time_constant_s=0.0),
+        "observer": replace(default_tuning(), disturbance_time_constant_s=0.3, position_integral_per_s2=0.0),
+        "integral": default_tuning(),
+        "neither": replace(default_tuning(), position_integral_per_s2=0.0),
     }[variant]
     record = fly(Controller(believed, tuning), plant, ref, 2 * ref.period_s)
     after_lap = record.rms_error_m(after_s=ref.period_s)

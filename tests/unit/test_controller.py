@@ -93,8 +93,9 @@ def test_singular_state_is_returned_not_raised() -> None:
 
 
 def test_rate_feedforward_is_the_derivative_of_sigma_along_the_motion() -> None:
-    """Ω̇_d equals the rate of change of Σ's Ω when state and u move as predicted."""
-    ctl = Controller(VEHICLE, default_tuning())
+    """Ω̇_d equals the rate of change of Σ's Ω when state and u move as predicted (no force bias:
+    the next test has one)."""
+    ctl = Controller(VEHICLE, replace(default_tuning(), position_integral_per_s2=0.0))
     ref = FigureEight(speed=4.0)
     start = ref.sample(0.3)
     r = rotation_from_euler(0.2, -0.1, 0.4)

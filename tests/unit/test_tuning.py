@@ -51,9 +51,11 @@ def test_paper_preset_stability_boundary_is_near_0_15_kg() -> None:
 
 @pytest.mark.parametrize("name", shipped_vehicle_names())
 def test_default_is_stable_with_margin_for_every_shipped_vehicle(name: str) -> None:
-    report = design(shipped_vehicle(name), default_tuning()).report
-    assert report.spectral_radius < 0.9
-    assert report.q_min_eigenvalue > 0
+    """The MPC's loop with margin; with the default's slow position integral in it, still stable."""
+    alone = design(shipped_vehicle(name), replace(default_tuning(), position_integral_per_s2=0.0)).report
+    assert alone.spectral_radius < 0.9
+    assert alone.q_min_eigenvalue > 0
+    assert design(shipped_vehicle(name), default_tuning()).report.spectral_radius < 0.99
 
 
 def test_asymmetric_q_is_refused() -> None:
@@ -94,11 +96,11 @@ def test_the_stability_check_covers_the_offset_free_parts_switched_on() -> None:
     slow pole shows (the issue measured 0.985), a too greedy integral is refused, and so is a
     negative gain."""
     iris = shipped_vehicle("iris")
-    bare = replace(default_tuning(), disturbance_time_constant_s=0.0)
+    bare = replace(default_tuning(), position_integral_per_s2=0.0)
     assert design(iris, bare).report.spectral_radius == pytest.approx(0.785, abs=1e-3)
-    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.814, abs=1e-3)
-    integral = replace(bare, position_integral_per_s2=2.0)
-    assert design(iris, integral).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
+    observer = replace(bare, disturbance_time_constant_s=0.3)
+    assert design(iris, observer).report.spectral_radius == pytest.approx(0.814, abs=1e-3)
+    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
     with pytest.raises(TuningRejected, match=r"spectral radius 1\.00.*position_integral_per_s2"):
         design(iris, replace(bare, position_integral_per_s2=50.0))
     with pytest.raises(TuningRejected, match="offset-free gains"):
