@@ -17,7 +17,7 @@ Prints JSON Lines (DESIGN.md section 7):
   ratio_rms_mpc_over_cascade   case <profile>/<speed> (below 1: the MPC tracks better)
   rms_m                        cases check/in-memory and check/real-process (the paper's mission)
   ratio_real_over_in_memory    case check
-Run: python bench/tracking.py [--no-real] [--laps N]
+Run: python bench/tracking.py [--no-real | --check-only] [--laps N]
 """
 
 from __future__ import annotations
@@ -134,10 +134,11 @@ def main(argv: list[str] | None = None) -> int:
     unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--no-real", action="store_true", help="skip the real-process check")
+    parser.add_argument("--check-only", action="store_true", help="only the real-process check and its in-memory twin")
     parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per case")
     args = parser.parse_args(argv)
     context = {"vehicle": "iris", "mass_error": MASS_ERROR, "rate_hz": 16.0, "laps": args.laps}
-    for speed in (1, 4):
+    for speed in () if args.check_only else (1, 4):
         for name, link in profiles().items():
             rms: dict[str, float] = {}
             for controller in ("mpc", "cascade"):

@@ -229,7 +229,7 @@ class FleetCascade:
 
         force = force_state(r, velocity, self._thrust_n[picked], self._sigma)  # what acts now, as the MPC reports it
         self._thrust_n[picked] = thrust
-        self._last_time_s[picked] = times
+        self._last_time_s[picked] = np.broadcast_to(np.asarray(now, dtype=np.float64), (count,))  # dt's clock
         zeros = np.zeros((count, 3))
         return FleetSetpoints(
             time_s=now,

@@ -148,3 +148,18 @@ def test_a_cascade_vehicle_keeps_the_estimate_it_was_tuned_on_unless_told_otherw
     assert cascade.estimator.accel_noise_m_s2 == CASCADE_ACCEL_NOISE_M_S2 != EstimatorSettings().accel_noise_m_s2
     chosen = EstimatorSettings(accel_noise_m_s2=0.5)
     assert GatewaySettings(iris, tuning, controller="cascade", estimator=chosen).estimator is chosen
+
+
+def test_the_integrators_step_on_the_clock_whatever_time_the_reference_is_read_at() -> None:
+    """The gateway reads a mission at its mission clock (ahead by the look-ahead, or stopped in a
+    hold); a fixed point read at any time is the same point, so the outputs must not change."""
+    point = ReferencePoint(np.array([0.2, -0.1, -1.0]))
+    plain, offset = FleetCascade(VEHICLE, CascadeGains(), 1), FleetCascade(VEHICLE, CascadeGains(), 1)
+    for k in range(24):
+        estimate = FleetEstimate(
+            np.array([[0.0, 0.0, -1.0 + 0.01 * k]]), np.array([[0.05, 0.0, 0.02]]), np.array([[1.0, 0.0, 0.0, 0.0]])
+        )
+        a = plain.update(estimate, [point], k / 16)
+        b = offset.update(estimate, [point], k / 16, reference_s=k / 16 + 0.131 if k % 5 else 3.0)
+        np.testing.assert_allclose(a.body_rates_frd_rad_s, b.body_rates_frd_rad_s, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.thrust_n, b.thrust_n, rtol=1e-12)
