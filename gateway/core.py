@@ -85,10 +85,6 @@ YAW_OFFSET_TIME_S = 0.5
 heading drift, so it may be slow; a tick's sample moves it by 1 - exp(-dt / this)."""
 
 
-CASCADE_ACCEL_NOISE_M_S2 = 1.0
-"""The estimator's acceleration noise under the cascade (see ``GatewaySettings``)."""
-
-
 @dataclass(frozen=True, slots=True, eq=False)
 class GatewaySettings:
     """Everything one vehicle's core needs (validated by the config loader)."""
@@ -119,13 +115,6 @@ class GatewaySettings:
     """The gateway's MAVLink identity: system and component id, HEARTBEAT type."""
     own_compid: int = GATEWAY_COMPID
     own_type: int = GATEWAY_TYPE
-
-    def __post_init__(self) -> None:
-        # The cascade was tuned on the estimator's former acceleration noise; at the smoother 0.3
-        # its velocity loop lags (the ideal 1x figure-8: 50 -> 67 mm RMS). A cascade vehicle left at
-        # the default estimator keeps the estimate it was tuned on.
-        if self.controller == "cascade" and self.estimator == EstimatorSettings():
-            object.__setattr__(self, "estimator", EstimatorSettings(accel_noise_m_s2=CASCADE_ACCEL_NOISE_M_S2))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -13,8 +13,6 @@ from gateway.control.controller import Controller
 from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
-from gateway.core import CASCADE_ACCEL_NOISE_M_S2, GatewaySettings
-from gateway.estimator import EstimatorSettings
 from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_euler
 from tests.support.closed_loop import fly
 from tests.support.plant import PlantParams, PlantState, ReferencePlant
@@ -139,15 +137,6 @@ def test_the_cascade_flies_the_figure_eight_and_its_integral_absorbs_a_mass_erro
     record = fly(Controller(VEHICLE, default_tuning(), "cascade"), plant, ref, 2 * ref.period_s)
     assert record.rms_error_m(after_s=ref.period_s) <= 0.05  # measured ~3 cm: P-PID lags a moving reference
     assert record.max_error_m() <= 0.15
-
-
-def test_a_cascade_vehicle_keeps_the_estimate_it_was_tuned_on_unless_told_otherwise() -> None:
-    iris, tuning = shipped_vehicle("iris"), default_tuning()
-    assert GatewaySettings(iris, tuning).estimator == EstimatorSettings()
-    cascade = GatewaySettings(iris, tuning, controller="cascade")
-    assert cascade.estimator.accel_noise_m_s2 == CASCADE_ACCEL_NOISE_M_S2 != EstimatorSettings().accel_noise_m_s2
-    chosen = EstimatorSettings(accel_noise_m_s2=0.5)
-    assert GatewaySettings(iris, tuning, controller="cascade", estimator=chosen).estimator is chosen
 
 
 def test_the_integrators_step_on_the_clock_whatever_time_the_reference_is_read_at() -> None:
