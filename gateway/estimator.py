@@ -82,8 +82,8 @@ class EstimatorSettings:
     """The white acceleration the constant-velocity model allows (density, m/s² per √Hz). Lower
     smooths the velocity the controller sees (at 1.0 the lab system's 0.2 mm of position noise made
     ~4 mm of hover error through it; bench/error_budget.py); higher follows harder manoeuvres with
-    less lag (0.1 doubles the 4x figure-8's error). 0.3: about half the noise's share of 1.0 on
-    the 1x figure-8, and no more error on the 4x one."""
+    less lag (0.1 lagged the 4x figure-8 by twice as much). At 0.3 against 1.0 the noise's share of
+    the 1x figure-8 halves and the 4x figure-8 improves too (bench/tracking.py: 24 -> 16 mm)."""
     position_noise_m: float = 0.0005
     gate_floor_m: float = 0.01
     reset_after: int = 5
