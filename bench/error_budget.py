@@ -20,8 +20,14 @@ estimator's acceleration noise 0.3), with the disturbance observer instead of th
 the estimator's acceleration noise as it was before this bench (1.0), so the budget shows what each
 buys. Same seeds everywhere.
 
+Then the vehicle is engaged afresh at hover (the controller reset to the believed hover thrust, as
+taking over a flying vehicle does; the lab mocap, an ideal link) with no disturbance, a 10% mass
+error, a 10% weaker thrust curve, or a side push of a tenth of the weight, for the default and the
+observer: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
+
 Prints JSON Lines (DESIGN.md section 7):
   rms_mm, max_mm   case <law>/<row>, law "default", "observer" or "before"
+  rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance>
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
 Run: python bench/error_budget.py [--laps N]
@@ -42,7 +48,6 @@ from gateway.control.tuning import Tuning, default_tuning
 from gateway.core import GatewaySettings
 from gateway.estimator import EstimatorSettings
 from gateway.fleet import GatewayFleet
-from gateway.supervisor import State
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams, SimulatedMocap
 from stack.bench_output import emitter
@@ -97,19 +102,18 @@ def _laws() -> dict[str, tuple[Tuning, EstimatorSettings]]:
     }
 
 
-def fly(
+def _stack(
     mocap: SimSourceParams,
-    mass_scale: float,
     link: tuple[LinkProfile, LinkProfile],
     tuning: Tuning,
     estimator: EstimatorSettings,
-    laps: int,
-) -> np.ndarray:
-    """Take off, hover, fly ``laps`` figure-8s by command; the tick errors over the laps (m)."""
+    mass_scale: float = 1.0,
+    thrust_scale: float = 1.0,
+) -> StackInMemory:
+    """One iris in memory, ``mass_scale`` heavier and ``thrust_scale`` stronger than believed."""
     up, down = link
-    spec = VehicleSpec(
-        "vehicle1", preset("iris").scaled(mass_scale=mass_scale), np.zeros(3), 1, 14580, ("127.0.0.1", 14540)
-    )
+    model = preset("iris").scaled(mass_scale=mass_scale, thrust_scale=thrust_scale)
+    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
     sim = Simulation([spec], SimSettings(uplink=up, downlink=down, seed=7), 0.0)
     settings = GatewaySettings(
         shipped_vehicle("iris"),
@@ -119,26 +123,17 @@ def fly(
         estimator=estimator,
         mission_step_test=False,
     )
-    s = StackInMemory(
+    return StackInMemory(
         sim, GatewayFleet([settings], 0.0), mocap=SimulatedMocap(mocap, ["vehicle1"], np.random.default_rng(3))
     )
-    s.run(2.0)
-    s.command("start")
-    while s.t < 30.0 and not (s.log and s.log[-1].phase == "hover"):
-        s.run(0.25)
-    s.run(1.0)
-    s.command("trajectory", {"name": "figure8", "laps": laps, "speed": 1.0})
-    limit = s.t + 12.0 + laps * 20.0
-    while s.t < limit and not (s.log and s.log[-1].phase == "lead_out"):
-        s.run(0.5)
-    errors = s.errors_by_phase().get("figure8", np.array([]))
-    if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
-        raise RuntimeError(f"the figure-8 was not flown: {s.gateway.supervisor.transitions[-3:]}")
-    return errors
+
+
+DISTURBANCES = {"none": (1.0, 1.0, 0.0), "mass": (1.1, 1.0, 0.0), "thrust": (1.0, 0.9, 0.0), "side": (1.0, 1.0, 0.1)}
+"""Engagement cases: (mass scale, thrust scale, side push as a fraction of the weight)."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Fly every row with both laws and print their records."""
+    """Fly every row with each law, then the engagements, and print their records."""
     unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per row")
@@ -147,13 +142,24 @@ def main(argv: list[str] | None = None) -> int:
     for law, (tuning, estimator) in _laws().items():
         previous = 0.0
         for row, mocap, mass_scale, link in _rows():
-            errors = fly(mocap, mass_scale, link, tuning, estimator, args.laps)
+            errors = _stack(mocap, link, tuning, estimator, mass_scale).figure_eight_errors(args.laps)
             rms = float(np.sqrt(np.mean(errors**2))) * 1e3
             case = f"{law}/{row}"
             _emit(case, "rms_mm", rms, "mm", ticks=int(errors.size), **context)
             _emit(case, "max_mm", float(np.max(errors)) * 1e3, "mm", **context)
             _emit(case, "share_mm", math.sqrt(max(rms**2 - previous**2, 0.0)), "mm", **context)
             previous = rms
+    ideal = (LinkProfile(), LinkProfile())
+    for law in ("default", "observer"):
+        tuning, estimator = _laws()[law]
+        for name, (mass_scale, thrust_scale, side) in DISTURBANCES.items():
+            s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale)
+            model = s.sim.vehicles[0].spec.model
+            weight = model.mass_kg * model.gravity_m_s2
+            rms, largest = s.engaged_at_hover(np.array([side * weight, 0.0, 0.0]) if side else None)
+            case = f"engaged/{law}/{name}"
+            _emit(case, "rms_3_10s_mm", rms * 1e3, "mm", **context)
+            _emit(case, "max_mm", largest * 1e3, "mm", **context)
     return 0
 
 

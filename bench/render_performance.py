@@ -39,7 +39,10 @@ NOTES = {
         "acceleration noise 0.3); 'observer' the disturbance observer instead of the integral; "
         "'before' the estimator's acceleration noise as it was (1.0). "
         "The law alone on the reference plant with the true state: about 0.5 mm "
-        "(tests/integration/test_closed_loop.py)."
+        "(tests/integration/test_closed_loop.py). engaged/* engages the vehicle afresh at hover (the "
+        "controller reset to the believed hover thrust, as taking over a flying vehicle does) with "
+        "no disturbance, a 10% mass error, a 10% weaker thrust curve or a side push of a tenth of the "
+        "weight: the RMS over 3-10 s after it and the largest error over 0-10 s."
     ),
     "latency": (
         "Real processes on loopback, link emulation off, mocap at 200 Hz, hovering vehicles. latency_ms_* "

@@ -79,20 +79,7 @@ def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mi
 
 def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], speed: float, laps: int) -> np.ndarray:
     """Take off, fly ``laps`` figure-8s at ``speed`` by command; the tick errors over the laps (m)."""
-    s = _stack(controller, link, seed=7)
-    s.run(2.0)
-    s.command("start")
-    while s.t < 30.0 and not (s.log and s.log[-1].phase == "hover"):
-        s.run(0.25)
-    s.run(1.0)
-    s.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
-    limit = s.t + 12.0 + laps * 20.0 / speed
-    while s.t < limit and not (s.log and s.log[-1].phase == "lead_out"):
-        s.run(0.5)
-    errors = s.errors_by_phase().get("figure8", np.array([]))
-    if s.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
-        raise RuntimeError(f"{controller} did not fly the figure-8: {s.gateway.supervisor.transitions[-3:]}")
-    return errors
+    return _stack(controller, link, seed=7).figure_eight_errors(laps, speed)
 
 
 def fly_paper_mission_in_memory(link: tuple[LinkProfile, LinkProfile]) -> np.ndarray:

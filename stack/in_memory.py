@@ -16,6 +16,7 @@ from gateway.core import GatewayCore, GatewaySettings, TickRecord
 from gateway.fleet import GatewayFleet
 from gateway.frame_fanout import FrameFanout
 from gateway.frame_wire import FRAME_ENCODING
+from gateway.supervisor import State
 from mocap.frame_wire import encode_frame
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams, SimulatedMocap
@@ -115,6 +116,49 @@ class StackInMemory:
             for i, core in enumerate(cores):
                 while (record := core.next_record()) is not None:
                     self.logs[i].append(record)
+
+    def take_off_and_hover(self) -> None:
+        """Vehicle 0 from the ground: start its mission and run until it hovers (RuntimeError if
+        it does not within 30 s of simulated time)."""
+        self.run(2.0)
+        self.command("start")
+        while self.t < 30.0 and not (self.log and self.log[-1].phase == "hover"):
+            self.run(0.25)
+        if not (self.log and self.log[-1].phase == "hover"):
+            raise RuntimeError(f"no hover by {self.t:.1f} s: {self.gateway.supervisor.transitions[-3:]}")
+
+    def figure_eight_errors(self, laps: int, speed: float = 1.0) -> np.ndarray:
+        """Take off, hover 1 s, fly ``laps`` figure-8s at ``speed`` by command: the tick errors
+        over the laps (m; lead-in and lead-out excluded). RuntimeError if they were not flown."""
+        self.take_off_and_hover()
+        self.run(1.0)
+        self.command("trajectory", {"name": "figure8", "laps": laps, "speed": speed})
+        limit = self.t + 12.0 + laps * 20.0 / speed
+        while self.t < limit and not (self.log and self.log[-1].phase == "lead_out"):
+            self.run(0.5)
+        errors = self.errors_by_phase().get("figure8", np.array([]))
+        if self.gateway.supervisor.state is not State.TRACKING or errors.size == 0:
+            raise RuntimeError(f"the figure-8 was not flown: {self.gateway.supervisor.transitions[-3:]}")
+        return errors
+
+    def engaged_at_hover(self, push_n: np.ndarray | None = None) -> tuple[float, float]:
+        """Take off, hold 3 s, engage afresh (the controller reset to hover thrust, as taking over
+        a flying vehicle does) with ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s:
+        the RMS error over 3-10 s after the engagement and the largest over 0-10 s (m)."""
+        self.take_off_and_hover()
+        self.command("hold")
+        self.run(3.0)
+        engaged = self.t
+        self.gateway.controller.reset()
+        if push_n is not None:
+            self.sim.push(0, push_n)
+        self.run(10.0)
+        if self.gateway.supervisor.state is not State.HOLD:
+            raise RuntimeError(f"not holding after the engagement: {self.gateway.supervisor.transitions[-3:]}")
+        rows = [r for r in self.log if r.time_s >= engaged and r.reference_ned_m is not None]
+        since = np.array([r.time_s - engaged for r in rows])
+        error = np.array([np.linalg.norm(self.truth_at(r.time_s) - r.reference_ned_m) for r in rows])
+        return float(np.sqrt(np.mean(error[since >= 3.0] ** 2))), float(error.max())
 
     def errors_by_phase(self, vehicle: int = 0) -> dict[str, np.ndarray]:
         """Per mission phase: |true position - reference| (m) at each control tick with a reference."""

@@ -33,22 +33,7 @@ def _engaged_at_hover(disturbance: str, tuning: Tuning) -> tuple[float, float]:
     spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
     sim = Simulation([spec], SimSettings(uplink=LinkProfile(), downlink=LinkProfile(), seed=7), 0.0)
     s = stack(GatewaySettings(shipped_vehicle("iris"), tuning, link_latency_s=0.0, mission_step_test=False), sim)
-    s.run(2.0)
-    s.command("start")
-    while s.t < 30.0 and not (s.log and s.log[-1].phase == "hover"):
-        s.run(0.25)
-    s.command("hold")
-    s.run(3.0)
-    engaged = s.t
-    s.gateway.controller.reset()  # what ENGAGING does: from hover thrust, every offset-free state cleared
-    if disturbance == "side":
-        sim.push(0, np.array([0.1 * WEIGHT_N, 0.0, 0.0]))
-    s.run(10.0)
-    assert s.gateway.supervisor.state.value == "hold"
-    rows = [r for r in s.log if r.time_s >= engaged and r.reference_ned_m is not None]
-    since = np.array([r.time_s - engaged for r in rows])
-    error = np.array([np.linalg.norm(s.truth_at(r.time_s) - r.reference_ned_m) for r in rows])
-    return float(np.sqrt(np.mean(error[since >= 3.0] ** 2))), float(error.max())
+    return s.engaged_at_hover(np.array([0.1 * WEIGHT_N, 0.0, 0.0]) if disturbance == "side" else None)
 
 
 @pytest.mark.slow
