@@ -11,6 +11,8 @@ max_vehicles is the largest N that passed both. The end-to-end p99 (from the cap
 timestamp, so including the simulated mocap latency and vehicle_sim's own lag on a loaded machine)
 is printed beside it. Latencies are of setpoints a pose triggered; those the timer ran while a
 body was occluded fly an ever older pose and are counted apart (stack/fleet.FleetMeasurement).
+A fleet that does not take off in time ends the sweep; its run directory (the processes' logs) is
+kept in runs/scale-n<N>-did-not-fly.
 
 Prints JSON Lines (DESIGN.md section 7):
   min_rate_hz, in_gateway_ms_p99, latency_ms_p99, cpu_ms_per_vehicle_second, passed,
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -55,7 +58,10 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 m = hover_and_measure(Path(directory), count, args.window)
             except RuntimeError as err:
-                print(f"scale: n={count} did not fly: {err}", file=sys.stderr)
+                kept = Path("runs") / f"scale-n{count}-did-not-fly"
+                shutil.rmtree(kept, ignore_errors=True)
+                shutil.copytree(directory, kept)  # its logs say which vehicles did not get up, and why
+                print(f"scale: n={count} did not fly: {err}; its run is kept in {kept}", file=sys.stderr)
                 break
         inside = float(np.percentile(np.array(m.in_gateway_s) * 1e3, 99))
         end_to_end = float(np.percentile(np.array(m.latencies_s) * 1e3, 99))
