@@ -61,16 +61,7 @@ from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 _emit = emitter("error_budget", digits=3)
 ROOT = Path(__file__).resolve().parent.parent
 
-PERFECT = SimSourceParams(
-    frame=WorldFrame.Z_UP,
-    position_noise_std_m=0.0,
-    orientation_noise_std_rad=0.0,
-    latency_s=0.0,
-    jitter_s=0.0,
-    dropout_probability=0.0,
-    occlusion_rate_per_s=0.0,
-    outlier_probability=0.0,
-)
+PERFECT = SimSourceParams.perfect()
 LAB = SimSourceParams(frame=WorldFrame.Z_UP)
 
 

@@ -11,7 +11,7 @@ Ticks are spread over the period in slots of at most TICK_BATCH vehicles: up to 
 vehicles tick in phase, on the same frames, one law update per group every 62.5 ms at 16 Hz; a
 larger fleet's vehicles take ceil(N / TICK_BATCH) evenly spaced phases. The ticks of one frame run
 and leave one after another, so a fleet ticked all in phase would make its last vehicle wait for
-every other's tick (about 6 ms at N = 16 here, growing with N); in slots each frame carries a
+every other's tick (a wait that grows with N); in slots each frame carries a
 bounded share, and the CPU is spent evenly over the period rather than in one burst. A tick no pose
 ran in time is run by the core's timer alone (``ticks_on_timer``).
 """

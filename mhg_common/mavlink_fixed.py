@@ -1,10 +1,10 @@
 """Decode one MAVLink frame of a fixed numeric layout without pymavlink's stream parser. Pure.
 
 Why: pymavlink's ``parse_buffer`` walks each frame byte by byte through its stream parser and
-builds a message object: about 20 µs a frame here. A fleet's gateway decodes every vehicle's
-ATTITUDE_QUATERNION, 50 a second each, so at 100 vehicles that parser alone is a quarter of a
-core. A frame already split by its header (mhg_common.mavlink_frames) needs only its CRC checked
-and its payload unpacked: about 2 µs.
+builds a message object, several times the work of what a frame needs. A fleet's gateway decodes
+every vehicle's ATTITUDE_QUATERNION, 50 a second each, so that parser grows into a large share of
+the gateway at a fleet. A frame already split by its header (mhg_common.mavlink_frames) needs only
+its CRC checked and its payload unpacked.
 
 Nothing here is hand-written MAVLink: the layout (the payload's ``struct`` format in wire order,
 the field names, array lengths) and the CRC_EXTRA seed are pymavlink's own class attributes for

@@ -59,6 +59,20 @@ class SimSourceParams:
     clock_offset_ns: int = 0
     max_truth_gap_s: float = 0.05
 
+    @classmethod
+    def perfect(cls, frame: WorldFrame = WorldFrame.Z_UP) -> SimSourceParams:
+        """No noise, latency, jitter, dropouts, occlusions or outliers: truth at the frame rate."""
+        return cls(
+            frame=frame,
+            position_noise_std_m=0.0,
+            orientation_noise_std_rad=0.0,
+            latency_s=0.0,
+            jitter_s=0.0,
+            dropout_probability=0.0,
+            occlusion_rate_per_s=0.0,
+            outlier_probability=0.0,
+        )
+
     def __post_init__(self) -> None:
         checks = {
             "rate_hz": 50.0 <= self.rate_hz <= 360.0,

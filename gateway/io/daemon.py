@@ -613,8 +613,8 @@ def _comparable(described: dict[str, Any]) -> dict[str, Any]:
 
 
 def _status_payload(core: GatewayCore) -> bytes:
-    """The status JSON, by orjson: a fleet publishes ten a second per vehicle, ~2 µs each against
-    the json module's ~20 µs. Counter keys that are enums (the estimator's outcomes) are written
+    """The status JSON, by orjson: a fleet publishes ten a second per vehicle, and orjson encodes
+    it in a fraction of the json module's time. Counter keys that are enums (the estimator's outcomes) are written
     as their values, as json writes them."""
     return orjson.dumps(core.status(), option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
 

@@ -7,9 +7,9 @@ oldest first) in a worker thread, off the event loop, and a new flight.jsonl beg
 and the open file stay bounded for any uptime. ``read_flight_log`` reads the rotated set in order
 and then flight.jsonl; a torn last line (the kill came mid-write) is skipped.
 
-Rows are encoded by orjson (about a tenth of the json module's cost: at a fleet's 16 rows per
-vehicle-second the log was a tenth of the gateway's CPU). orjson writes a non-finite float as
-``null``, so a row never fails to log for one.
+Rows are encoded by orjson (a fraction of the json module's cost: at a fleet's 16 rows per
+vehicle-second the json-encoded log was a tenth of the gateway's CPU in a py-spy profile).
+orjson writes a non-finite float as ``null``, so a row never fails to log for one.
 """
 
 from __future__ import annotations

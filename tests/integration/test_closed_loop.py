@@ -11,20 +11,14 @@ from gateway.control.controller import Controller
 from gateway.control.trajectory import FigureEight
 from gateway.control.tuning import default_tuning, paper_tuning
 from gateway.control.vehicle import VehicleParams
-from tests.support.closed_loop import FlightRecord, fly
-from tests.support.plant import PlantParams, PlantState, ReferencePlant
+from tests.support.closed_loop import FlightRecord, fly, plant_for
+from tests.support.plant import PlantState, ReferencePlant
 
 
 def _fly(vehicle: VehicleParams, drop_fraction: float, laps: float = 2.0, paper: bool = False) -> FlightRecord:
     ref = FigureEight()
     start = ref.sample(0.0)
-    truth = PlantParams(
-        mass_kg=vehicle.mass_kg,
-        cbar_s_per_m=vehicle.drag_cbar_s_per_m,
-        bbar_s_per_m=0.0,
-        max_thrust_n=vehicle.thrust_curve.max_thrust_n,
-        thrust_model_factor=vehicle.thrust_curve.model_factor,
-    )
+    truth = plant_for(vehicle)
     plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
     ctl = Controller(vehicle, paper_tuning() if paper else default_tuning())
     return fly(ctl, plant, ref, laps * ref.period_s, drop_fraction=drop_fraction, seed=4)
@@ -60,13 +54,7 @@ def test_the_disturbance_observer_or_the_integral_removes_the_offset_of_a_ten_pe
     believed = shipped_vehicle("iris")
     ref = FigureEight()
     start = ref.sample(0.0)
-    truth = PlantParams(
-        mass_kg=1.1 * believed.mass_kg,
-        cbar_s_per_m=believed.drag_cbar_s_per_m,
-        bbar_s_per_m=0.0,
-        max_thrust_n=believed.thrust_curve.max_thrust_n,
-        thrust_model_factor=believed.thrust_curve.model_factor,
-    )
+    truth = plant_for(believed, mass_scale=1.1)
     plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
     tuning = {
         "observer": replace(default_tuning(), disturbance_time_constant_s=0.3, position_integral_per_s2=0.0),

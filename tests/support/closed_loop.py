@@ -9,7 +9,21 @@ import numpy as np
 from gateway.control.controller import Controller
 from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.trajectory import Reference
-from tests.support.plant import Array, ReferencePlant
+from gateway.control.vehicle import VehicleParams
+from tests.support.plant import Array, PlantParams, ReferencePlant
+
+
+def plant_for(vehicle: VehicleParams, mass_scale: float = 1.0, rate_feedforward: bool = True) -> PlantParams:
+    """The reference plant's truth for what the controller believes ``vehicle`` is, ``mass_scale``
+    heavier (no b̄ coupling: the controller's model has none)."""
+    return PlantParams(
+        mass_kg=vehicle.mass_kg * mass_scale,
+        cbar_s_per_m=vehicle.drag_cbar_s_per_m,
+        bbar_s_per_m=0.0,
+        max_thrust_n=vehicle.thrust_curve.max_thrust_n,
+        thrust_model_factor=vehicle.thrust_curve.model_factor,
+        use_rate_feedforward=rate_feedforward,
+    )
 
 
 @dataclass

@@ -14,8 +14,8 @@ from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
 from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_euler
-from tests.support.closed_loop import fly
-from tests.support.plant import PlantParams, PlantState, ReferencePlant
+from tests.support.closed_loop import fly, plant_for
+from tests.support.plant import PlantState, ReferencePlant
 
 VEHICLE = shipped_vehicle("iris")
 HERE = np.array([0.0, 0.0, -1.0])
@@ -125,14 +125,7 @@ def test_bad_gains_and_estimates_are_refused() -> None:
 def test_the_cascade_flies_the_figure_eight_and_its_integral_absorbs_a_mass_error(mass_factor: float) -> None:
     ref = FigureEight()
     start = ref.sample(0.0)
-    truth = PlantParams(
-        mass_kg=VEHICLE.mass_kg * mass_factor,
-        cbar_s_per_m=VEHICLE.drag_cbar_s_per_m,
-        bbar_s_per_m=0.0,
-        max_thrust_n=VEHICLE.thrust_curve.max_thrust_n,
-        thrust_model_factor=VEHICLE.thrust_curve.model_factor,
-        use_rate_feedforward=False,
-    )
+    truth = plant_for(VEHICLE, mass_scale=mass_factor, rate_feedforward=False)
     plant = ReferencePlant(truth, PlantState(start.position_ned_m.copy(), start.velocity_ned_m_s.copy()))
     record = fly(Controller(VEHICLE, default_tuning(), "cascade"), plant, ref, 2 * ref.period_s)
     assert record.rms_error_m(after_s=ref.period_s) <= 0.05  # measured ~3 cm: P-PID lags a moving reference

@@ -13,8 +13,8 @@ from gateway.control.errors import TuningRejected
 from gateway.control.trajectory import ReferencePoint
 from gateway.control.tuning import default_tuning, design, paper_tuning, preset
 from gateway.control.vehicle import ThrustCurve, VehicleParams
-from tests.support.closed_loop import fly
-from tests.support.plant import PlantParams, PlantState, ReferencePlant
+from tests.support.closed_loop import fly, plant_for
+from tests.support.plant import PlantState, ReferencePlant
 
 G = 9.80665
 
@@ -112,13 +112,7 @@ def test_the_augmented_loop_predicts_the_integral_that_diverges() -> None:
     integral it calls unstable (ρ >= 1 at 55 per s²) diverges from a 5 cm offset, one it accepts
     (2.0, ρ = 0.986) settles."""
     iris = shipped_vehicle("iris")
-    truth = PlantParams(
-        mass_kg=iris.mass_kg,
-        cbar_s_per_m=iris.drag_cbar_s_per_m,
-        bbar_s_per_m=0.0,
-        max_thrust_n=iris.thrust_curve.max_thrust_n,
-        thrust_model_factor=iris.thrust_curve.model_factor,
-    )
+    truth = plant_for(iris)
     point = ReferencePoint(np.array([0.0, 0.0, -1.0]))
     for gain, settles in ((2.0, True), (55.0, False)):
         tuning = replace(

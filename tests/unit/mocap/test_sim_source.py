@@ -15,15 +15,7 @@ from mocap.pose import PoseSample
 from mocap.sim_source import SimSourceParams, SimulatedMocap
 from tests.support.truth import circle_truth
 
-CLEAN = SimSourceParams(
-    position_noise_std_m=0.0,
-    orientation_noise_std_rad=0.0,
-    latency_s=0.0,
-    jitter_s=0.0,
-    dropout_probability=0.0,
-    occlusion_rate_per_s=0.0,
-    outlier_probability=0.0,
-)
+CLEAN = SimSourceParams.perfect()
 
 
 def _drive(
