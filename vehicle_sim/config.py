@@ -19,10 +19,10 @@ import numpy as np
 
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
+from vehicle_sim.autopilot.px4 import DEFAULT_PARAMS
 from vehicle_sim.errors import SimConfigError
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import PRESETS_DIR, load_model
-from vehicle_sim.px4 import DEFAULT_PARAMS
 from vehicle_sim.sim import SimSettings, VehicleSpec
 
 CONFIG_ROOT = PRESETS_DIR.parent

@@ -28,6 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
+from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView
+from vehicle_sim.autopilot.endpoint import Address
+from vehicle_sim.autopilot.px4 import Px4Endpoint
 from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import FloatArray, VehicleModel
@@ -38,7 +41,6 @@ from vehicle_sim.physics import (
     total_thrust,
 )
 from vehicle_sim.physics import step as physics_step
-from vehicle_sim.px4 import Address, Demand, DemandKind, Px4Endpoint, VehicleView
 
 PHYSICS_HZ = 400
 """RK4 at 2.5 ms: 0.2 of the fastest preset's motor time constant (hummingbird, 5 ms), where one
@@ -152,6 +154,7 @@ class Simulation:
                 params={**self._airframe_params(spec.model), **settings.params},
                 wall_clock_10us=signing_clock_10us,
                 on_output=functools.partial(self._dirty.add, i),
+                gravity_m_s2=spec.model.gravity_m_s2,
             )
             self.vehicles.append(
                 _Vehicle(

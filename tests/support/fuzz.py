@@ -22,7 +22,7 @@ from mocap.errors import PoseDecodeError
 from mocap.frames import WorldFrame
 from mocap.pose import PoseSample
 from mocap.wire import JSON_ENCODING, NATIVE_ENCODING, decode_pose, encode_cdr, encode_json, encode_native
-from vehicle_sim.px4 import Px4Endpoint
+from vehicle_sim.autopilot.px4 import Px4Endpoint
 
 _INT_RANGES = {
     "int8_t": (-(2**7), 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": (-(2**15), 2**15 - 1),

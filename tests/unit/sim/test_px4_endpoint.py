@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,9 +11,10 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
 from tests.support.mav_peer import Harness, MavPeer
+from vehicle_sim.autopilot.demand import DemandKind
+from vehicle_sim.autopilot.endpoint import float_bytes_as_int, int_as_float_bytes
+from vehicle_sim.autopilot.px4_modes import Mode
 from vehicle_sim.model import preset
-from vehicle_sim.modes import Mode
-from vehicle_sim.px4 import DemandKind
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 
 ARM, SET_MODE = mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE
@@ -262,13 +265,39 @@ def test_params_timesync_ping_and_mission_list() -> None:
     h.peer.send(c.ping_encode(99, 7, 0, 0), h.t)
     h.peer.send(c.mission_request_list_encode(1, 1, 0), h.t)
     h.run(0.1)
-    values = {p.param_id: p.param_value for p in h.peer.of_type("PARAM_VALUE")}
-    assert values["COM_OF_LOSS_T"] == pytest.approx(2.5)
-    assert values["NAV_RCL_ACT"] == 2 and values["COM_OBL_RC_ACT"] == 0
+    values = {p.param_id: p for p in h.peer.of_type("PARAM_VALUE")}
+    assert values["COM_OF_LOSS_T"].param_value == pytest.approx(2.5)
+    assert values["NAV_RCL_ACT"].param_type == mav.MAV_PARAM_TYPE_INT32
+    assert float_bytes_as_int(values["NAV_RCL_ACT"].param_value) == 2  # byte-wise, as PX4 advertises
+    assert float_bytes_as_int(values["COM_OBL_RC_ACT"].param_value) == 0
     assert h.sim.vehicles[0].endpoint.params["COM_OF_LOSS_T"] == 2.5
     assert any(t.ts1 == 123456 and t.tc1 > 0 for t in h.peer.of_type("TIMESYNC"))
     assert any(p.seq == 7 and p.target_system == 245 for p in h.peer.of_type("PING"))
     assert h.peer.of_type("MISSION_COUNT")[0].count == 0
+
+
+def test_integer_parameters_travel_bytewise_and_a_mistyped_set_is_answered_with_the_kept_value() -> None:
+    h = _harness()
+    h.run(0.1)
+    c = h.peer.codec
+    h.peer.send(c.param_set_encode(1, 1, b"NAV_DLL_ACT", int_as_float_bytes(3), mav.MAV_PARAM_TYPE_INT32), h.t)
+    h.run(0.1)
+    echo = h.peer.of_type("PARAM_VALUE")[-1]
+    assert echo.param_id == "NAV_DLL_ACT" and float_bytes_as_int(echo.param_value) == 3
+    assert h.sim.vehicles[0].endpoint.params["NAV_DLL_ACT"] == 3
+    # A C-cast 1.0 is the int 1065353216 byte-wise: PX4 would store those bytes; refuse it instead.
+    h.peer.send(c.param_set_encode(1, 1, b"NAV_DLL_ACT", 1.0, mav.MAV_PARAM_TYPE_REAL32), h.t)
+    h.run(0.1)
+    echo = h.peer.of_type("PARAM_VALUE")[-1]
+    assert echo.param_id == "NAV_DLL_ACT" and float_bytes_as_int(echo.param_value) == 3
+    endpoint = h.sim.vehicles[0].endpoint
+    assert endpoint.params["NAV_DLL_ACT"] == 3 and endpoint.counters["param_set_type_mismatch"] == 1
+    # The byte-wise image of an integer may be a NaN float: still an integer, still taken.
+    nan_image = 0x7FC00001
+    assert math.isnan(int_as_float_bytes(nan_image))
+    h.peer.send(c.param_set_encode(1, 1, b"MAV_TYPE", int_as_float_bytes(nan_image), mav.MAV_PARAM_TYPE_INT32), h.t)
+    h.run(0.1)
+    assert endpoint.params["MAV_TYPE"] == nan_image
 
 
 def test_first_datagram_fixes_the_partner() -> None:

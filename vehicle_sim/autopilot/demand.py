@@ -1,0 +1,66 @@
+"""What an autopilot personality sees of its vehicle and what it asks the onboard controllers to fly.
+
+The simulator hands every endpoint a ``VehicleView`` after each physics step and flies the
+``Demand`` the endpoint returns; both are frozen so one instance can be shared without copying.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from vehicle_sim.model import FloatArray
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class VehicleView:
+    """What the autopilot's estimator knows (the simulator passes the truth)."""
+
+    position_ned_m: FloatArray
+    velocity_ned_m_s: FloatArray
+    q_wxyz: FloatArray
+    rates_frd_rad_s: FloatArray
+    accel_frd_m_s2: FloatArray
+    landed: bool
+
+    @classmethod
+    def at_rest(cls, gravity_m_s2: float) -> VehicleView:
+        """Level on the ground at the origin: what the IMU reads before the first physics step."""
+        return cls(
+            np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.array([0, 0, -gravity_m_s2]), True
+        )
+
+
+class DemandKind(StrEnum):
+    """What sort of thing the onboard controllers must fly."""
+
+    OFF = "off"
+    """Motors stopped."""
+    RATES = "rates"
+    """Body rates + normalised thrust, from setpoint number ``setpoint_seq``."""
+    ATTITUDE = "attitude"
+    """q + thrust + yaw rate."""
+    POSITION = "position"
+    """Hold target_ned_m at yaw_rad."""
+    DESCEND = "descend"
+    """Level, down at descent_m_s, holding target_ned_m's x-y unless it is None."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Demand:
+    """What the onboard controllers must fly now (see DemandKind for what each field means)."""
+
+    kind: DemandKind
+    rates_frd_rad_s: FloatArray = field(default_factory=lambda: np.zeros(3))
+    thrust_norm: float = 0.0
+    q_wxyz: FloatArray = field(default_factory=lambda: np.array([1.0, 0, 0, 0]))
+    target_ned_m: FloatArray | None = None
+    yaw_rad: float = 0.0
+    descent_m_s: float = 0.0
+    setpoint_seq: int = 0
+
+
+OFF = Demand(DemandKind.OFF)
+"""Motors stopped (one shared instance: a demand is never changed)."""
