@@ -93,10 +93,12 @@ def test_connect_stream_confirm_offboard_arm_and_climb() -> None:
 def test_refused_arming_reports_the_ack_and_the_reason() -> None:
     loop = Loop()
     loop.run(1.2)
+    loop.session.request_mode(*OFFBOARD, loop.t)  # accepted while disarmed; no setpoint is streaming
+    loop.run(1.2)
     loop.session.arm(loop.t)
     loop.run(0.5)
     assert CommandAcked(400, 1) in loop.events
-    assert any(isinstance(e, StatusText) and "No manual control input" in e.text for e in loop.events)
+    assert any(isinstance(e, StatusText) and "No offboard signal" in e.text for e in loop.events)
 
 
 def test_lost_acks_are_retried_then_reported() -> None:

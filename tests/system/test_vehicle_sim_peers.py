@@ -1,8 +1,10 @@
 """vehicle_sim against real MAVLink peers, as separate processes on loopback.
 
-MAVSDK (the mavsdk package: MAVSDK's C++ core) connects, sees a PX4, arms, starts offboard with
-attitude-rate setpoints and the vehicle climbs; when the setpoints stop the vehicle leaves
-OFFBOARD on PX4's timing. MAVProxy (headless) sees mode and arm changes. Signing: a signed peer
+MAVSDK (the mavsdk package: MAVSDK's C++ core) connects, sees a PX4, reads and writes integer and
+float parameters, and flies its offboard examples' sequence: arm in the boot mode, an initial
+setpoint, offboard start, attitude-rate flight (the vehicle climbs); when the setpoints stop the
+vehicle leaves OFFBOARD on PX4's timing. MAVProxy (headless) sees mode and arm changes and
+decodes the parameters. Signing: a signed peer
 is obeyed, an unsigned or wrongly signed one ignored.
 """
 
@@ -70,6 +72,7 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
     from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk  # noqa: PLC0415 - loads the C++ core
     from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: PLC0415
     from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: PLC0415
+    from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: PLC0415
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: PLC0415
     from mavsdk.plugins.offboard import AttitudeRate  # noqa: PLC0415
 
@@ -84,10 +87,15 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
             assert system is not None
             result: dict[str, Any] = {"autopilot": await system.autopilot_type()}
             action, offboard, telemetry = ActionAsync(system), OffboardAsync(system), TelemetryAsync(system)
-            await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.3))
-            await asyncio.sleep(0.5)
-            await offboard.start()
+            param = ParamAsync(system)
+            result["NAV_RCL_ACT"] = await param.get_param_int("NAV_RCL_ACT")
+            result["COM_OF_LOSS_T"] = await param.get_param_float("COM_OF_LOSS_T")
+            await param.set_param_int("COM_OBL_RC_ACT", 5)  # Hold on offboard loss; read back below
+            result["COM_OBL_RC_ACT"] = await param.get_param_int("COM_OBL_RC_ACT")
+            # MAVSDK's offboard examples: arm in the boot mode, an initial setpoint, then start.
             await action.arm()
+            await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.3))
+            await offboard.start()
             await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.8))
             start = await telemetry.position_velocity_ned()
             await asyncio.sleep(3.0)
@@ -111,6 +119,8 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
         assert sim.poll() is None, (tmp_path / "sim.log").read_text()
     beats = [(t, hb) for t, hb in listener.beats if t > result["closing_at"]]
     assert result["autopilot"] == Autopilot.PX4
+    assert (result["NAV_RCL_ACT"], result["COM_OBL_RC_ACT"]) == (2, 5)  # byte-wise INT32 both ways
+    assert result["COM_OF_LOSS_T"] == 1.0
     assert result["armed"] is True and int(result["mode"]) == 7  # FlightMode.OFFBOARD
     assert result["climb_m"] > 1.0
     left = [t for t, hb in beats if hb.custom_mode != OFFBOARD_MODE]
@@ -160,6 +170,10 @@ def test_mavproxy_sees_mode_and_arm_changes(tmp_path: Path) -> None:
     text = log.read_text(errors="replace")
     assert "online system 1" in text, text
     assert "Mode OFFBOARD" in text and "ARMED" in text, text
+    # MAVProxy fetches the parameters (trying FTP first, NAK'd at once) and saves what it decoded.
+    saved = dict(line.split() for line in (tmp_path / "mav.parm").read_text().splitlines() if line.strip())
+    assert saved["NAV_RCL_ACT"] == "2" and saved["COM_OBL_RC_ACT"] == "0" and saved["MAV_SYS_ID"] == "1", saved
+    assert float(saved["COM_OF_LOSS_T"]) == 1.0
 
 
 def _signed(conn: Any, key: bytes) -> None:

@@ -18,6 +18,8 @@ What lives here, because PX4 and ArduPilot do it alike on the wire:
   * The parameter protocol, with the personality's integer encoding: byte-wise (PX4: the
     integer's bytes in the float field) or C-cast (ArduPilot: the number as a float).
   * PING, TIMESYNC, SETUP_SIGNING (refused while armed), and COMMAND_LONG/COMMAND_INT unpacking.
+  * The services a simulator lacks, answered at once rather than left to time out: an empty
+    mission store (downloads list nothing, uploads are refused), no MAVLink FTP (NAK).
   * What it never does: ACK a command not addressed to it, act on a sender using its own
     sysid/compid, raise on any input (bad bytes are counted in ``counters``).
 """
@@ -40,6 +42,7 @@ from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import Demand, VehicleView
 
 Address = tuple[str, int]
+FTP_NAK, FTP_ERROR_UNKNOWN_COMMAND = 129, 7  # mavlink.io/en/services/ftp.html: opcodes and error codes
 Encoder = Callable[[mav.MAVLink, float], Any]
 
 
@@ -441,6 +444,52 @@ class MavlinkEndpoint:
         else:
             self.set_signing_key(key, int(message.initial_timestamp))
         self.counters["setup_signing_applied"] += 1
+
+    # -- the services a simulator does not have: answered, not left to time out -----------------
+
+    def _on_mission_request_list(self, link_index: int, message: Any, now: float) -> None:
+        """The mission store is empty, for every mission type."""
+        if message.target_system in (0, self.sysid):
+            codec = self.links[link_index].codec
+            src = (message.get_srcSystem(), message.get_srcComponent())
+            self._send(link_index, codec.mission_count_encode(*src, 0, message.mission_type))
+
+    def _on_mission_count(self, link_index: int, message: Any, now: float) -> None:
+        """An upload: nothing is stored, so any item is too many (MAV_MISSION_NO_SPACE); none is fine."""
+        if self._addressed_to_me(message.target_system, message.target_component):
+            result = mav.MAV_MISSION_ACCEPTED if message.count == 0 else mav.MAV_MISSION_NO_SPACE
+            self._mission_ack(link_index, message, result)
+            self.counters["mission_uploads_refused" if message.count else "mission_uploads_empty"] += 1
+
+    def _on_mission_clear_all(self, link_index: int, message: Any, now: float) -> None:
+        if self._addressed_to_me(message.target_system, message.target_component):
+            self._mission_ack(link_index, message, mav.MAV_MISSION_ACCEPTED)
+
+    def _mission_ack(self, link_index: int, message: Any, result: int) -> None:
+        codec = self.links[link_index].codec
+        src = (message.get_srcSystem(), message.get_srcComponent())
+        self._send(link_index, codec.mission_ack_encode(*src, result, message.mission_type))
+
+    def _on_file_transfer_protocol(self, link_index: int, message: Any, now: float) -> None:
+        """MAVLink FTP is not served: every request gets a NAK with UnknownCommand at once, so a
+        client that tries it anyway (MAVProxy's parameter download) falls back instead of waiting."""
+        if message.target_system not in (0, self.sysid) or message.target_component not in (0, 1):
+            return
+        request = bytes(message.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) % 65536).to_bytes(2, "little")
+        reply[2] = request[2]  # session
+        reply[3] = FTP_NAK
+        reply[4] = 1  # size: one error byte
+        reply[5] = request[3]  # the opcode refused
+        reply[12] = FTP_ERROR_UNKNOWN_COMMAND
+        codec = self.links[link_index].codec
+        self._send(
+            link_index,
+            codec.file_transfer_protocol_encode(0, message.get_srcSystem(), message.get_srcComponent(), list(reply)),
+        )
+        self.counters["ftp_refused"] += 1
 
     # -- output ---------------------------------------------------------------------------------
 

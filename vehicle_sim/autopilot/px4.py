@@ -9,6 +9,12 @@ Theory of operation.
     disarm in the air, kill, auto-disarm), the offboard signal (SET_ATTITUDE_TARGET with attitude
     or roll and pitch rates, SET_POSITION_TARGET_* with a position, velocity or acceleration;
     tracked in every mode, lost after COM_OF_LOSS_T) and the loss failsafe with PX4's defaults.
+  * Manual control: no RC or joystick is ever connected, as in PX4 SITL (its startup sets
+    COM_RC_IN_MODE 1 and nobody streams MANUAL_CONTROL). PX4 then treats manual control as
+    optional for arming (HealthAndArmingChecks/checks/rcAndDataLinkCheck.cpp: ``rc_is_optional``)
+    and ignores the loss of what it never had (failsafe.cpp: ``_manual_control_lost_at_arming``),
+    so arming in the boot mode, POSCTL, is accepted, as MAVSDK's offboard examples expect; with
+    centred (absent) sticks POSCTL holds its position.
   * Parameters travel byte-wise (the INT32's bytes in the float), as PX4 advertises.
   * It never applies setpoints outside OFFBOARD.
 """
@@ -93,6 +99,17 @@ NORMAL_STREAMS_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
     mav.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
 }
+
+
+PX4_CAPABILITIES_IMPLEMENTED = (
+    "MISSION_FLOAT", "PARAM_FLOAT", "MISSION_INT", "COMMAND_INT", "PARAM_ENCODE_BYTEWISE", "SET_ATTITUDE_TARGET",
+    "MAVLINK2", "MISSION_FENCE", "MISSION_RALLY",
+)  # fmt: skip
+"""PX4 also advertises FTP, SET_POSITION_TARGET_LOCAL_NED, SET_ACTUATOR_TARGET and FLIGHT_TERMINATION
+(mavlink_main.cpp, send_autopilot_capabilities); the simulator has no file server, flies no
+position setpoints, no actuator targets and no DO_FLIGHTTERMINATION, so it does not claim them.
+The mission capabilities stand for an empty mission store: lists download as empty, uploads are
+refused with MAV_MISSION_NO_SPACE."""
 
 
 class Px4Endpoint(MavlinkEndpoint):
@@ -227,16 +244,6 @@ class Px4Endpoint(MavlinkEndpoint):
     def _on_set_position_target_global_int(self, link_index: int, message: Any, now: float) -> None:
         self._on_set_position_target_local_ned(link_index, message, now)
 
-    def _on_mission_request_list(self, link_index: int, message: Any, now: float) -> None:
-        if message.target_system in (0, self.sysid):
-            codec = self.links[link_index].codec
-            self._send(
-                link_index,
-                codec.mission_count_encode(
-                    message.get_srcSystem(), message.get_srcComponent(), 0, message.mission_type
-                ),
-            )
-
     def _on_odometry(self, link_index: int, message: Any, now: float) -> None:
         """External vision: fused (EKF2_EV_CTRL > 0) only for estimator types 0-3 and frames 1/4/20/21."""
         if message.estimator_type not in EV_ESTIMATOR_TYPES:
@@ -272,8 +279,8 @@ class Px4Endpoint(MavlinkEndpoint):
         return now - self.offboard_signal_s < self.params["COM_OF_LOSS_T"]
 
     def _can_run(self, mode: Mode, now: float) -> bool:
-        if mode.needs_manual_input:
-            return False  # no RC or joystick is ever connected to the simulator
+        # Manual control is not a can-run requirement (failsafe/framework.cpp modeCanRun: "handled
+        # separately", by the manual-control-loss failsafe), so the pilot modes can run here.
         if mode.needs_local_position and not self.position_estimate:
             return False
         if mode is Mode.OFFBOARD:
@@ -284,8 +291,6 @@ class Px4Endpoint(MavlinkEndpoint):
         mode = self.effective
         if mode is Mode.OFFBOARD and not self._offboard_signal(now):
             return "Arming denied: No offboard signal"
-        if mode.needs_manual_input:
-            return "Arming denied: No manual control input"
         if mode.needs_local_position and not self.position_estimate:
             return "Arming denied: No valid position estimate"
         if mode in (Mode.LAND, Mode.RTL, Mode.DESCEND, Mode.TERMINATION, Mode.MISSION):
@@ -464,7 +469,7 @@ class Px4Endpoint(MavlinkEndpoint):
         yaw = float(yaw_from_quaternion(view.q_wxyz))
         anchor = self.mode_anchor if self.mode_anchor is not None else view.position_ned_m
         land_speed = self.params["MPC_LAND_SPEED"]
-        if mode is Mode.HOLD:
+        if mode in (Mode.HOLD, Mode.POSCTL, Mode.ALTCTL):  # the pilot modes with centred (absent) sticks hold
             return Demand(DemandKind.POSITION, target_ned_m=anchor, yaw_rad=yaw)
         if mode is Mode.TAKEOFF:
             target = np.array([anchor[0], anchor[1], self.home_ned_m[2] - self.params["MIS_TAKEOFF_ALT"]])
@@ -575,9 +580,7 @@ class Px4Endpoint(MavlinkEndpoint):
 
     def _autopilot_version(self, codec: mav.MAVLink, now: float) -> Any:
         caps = 0
-        for name in ("MISSION_FLOAT", "PARAM_FLOAT", "MISSION_INT", "COMMAND_INT", "PARAM_ENCODE_BYTEWISE", "FTP",
-                     "SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED", "FLIGHT_TERMINATION", "MAVLINK2",
-                     "MISSION_FENCE", "MISSION_RALLY"):  # fmt: skip
+        for name in PX4_CAPABILITIES_IMPLEMENTED:
             caps |= getattr(mav, f"MAV_PROTOCOL_CAPABILITY_{name}")
         version = (1 << 24) | (16 << 16) | (0 << 8) | 0xFF  # 1.16.0, release
         return codec.autopilot_version_encode(

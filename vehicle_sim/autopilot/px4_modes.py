@@ -44,11 +44,6 @@ class Mode(Enum):
         return (self.sub << 24) | (self.main << 16)
 
     @property
-    def needs_manual_input(self) -> bool:
-        """Modes flown by a pilot: unavailable without RC or a joystick."""
-        return self in (Mode.MANUAL, Mode.ALTCTL, Mode.POSCTL, Mode.ACRO, Mode.STABILIZED)
-
-    @property
     def needs_local_position(self) -> bool:
         """Modes that hold or fly to positions."""
         return self in (Mode.POSCTL, Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.RTL, Mode.LAND)

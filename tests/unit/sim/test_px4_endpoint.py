@@ -66,13 +66,33 @@ def test_arming_in_offboard_needs_the_offboard_signal_and_force_does_not_help() 
     assert hb.base_mode == 129 and hb.custom_mode == Mode.OFFBOARD.custom_mode and hb.system_status == 4
 
 
-def test_arming_in_a_manual_mode_without_rc_is_refused() -> None:
+def test_arming_in_the_boot_mode_without_rc_is_accepted_then_offboard_starts_as_mavsdk_does_it() -> None:
+    """PX4 SITL (COM_RC_IN_MODE 1, no joystick): manual control is optional for arming, so MAVSDK's
+    offboard examples arm in POSCTL, send a setpoint, then switch to OFFBOARD."""
+    h = _harness()
+    h.run(1.1)
+    h.peer.command(ARM, 1, now=h.t)
+    h.run(1.1)
+    assert h.acks(ARM) == [ACCEPTED]
+    hb = h.last_heartbeat()
+    assert hb.base_mode == 209 and hb.custom_mode == Mode.POSCTL.custom_mode and hb.system_status == 4
+    assert h.sim.truth(0).position_ned_m[2] == pytest.approx(0.0, abs=0.01)  # centred sticks: it stays put
+    h.thrust = 0.3  # the initial setpoint, then offboard.start()
+    h.run(0.2)
+    h.peer.command(SET_MODE, 129, 6, 0, now=h.t)
+    h.run(1.1)
+    assert h.acks(SET_MODE) == [ACCEPTED]
+    assert h.last_heartbeat().custom_mode == Mode.OFFBOARD.custom_mode
+
+
+def test_armed_in_the_boot_mode_without_taking_off_it_disarms_itself_after_com_disarm_prflt() -> None:
     h = _harness()
     h.run(0.2)
     h.peer.command(ARM, 1, now=h.t)
-    h.run(0.2)
-    assert h.acks(ARM) == [TEMP_REJECTED]
-    assert any("No manual control input" in s.text for s in h.peer.of_type("STATUSTEXT"))
+    h.run(9.5)
+    assert h.sim.vehicles[0].endpoint.armed
+    h.run(1.0)
+    assert not h.sim.vehicles[0].endpoint.armed
 
 
 def test_exactly_one_ack_per_command_and_set_mode_message_acks_176() -> None:
@@ -298,6 +318,29 @@ def test_integer_parameters_travel_bytewise_and_a_mistyped_set_is_answered_with_
     h.peer.send(c.param_set_encode(1, 1, b"MAV_TYPE", int_as_float_bytes(nan_image), mav.MAV_PARAM_TYPE_INT32), h.t)
     h.run(0.1)
     assert endpoint.params["MAV_TYPE"] == nan_image
+
+
+def test_only_implemented_services_are_advertised_and_the_rest_are_refused_at_once() -> None:
+    h = _harness()
+    h.run(0.1)
+    c = h.peer.codec
+    h.peer.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now=h.t)
+    ftp_open = bytearray(251)
+    ftp_open[0:2] = (41).to_bytes(2, "little")
+    ftp_open[3] = 4  # OpenFileRO
+    h.peer.send(c.file_transfer_protocol_encode(0, 1, 1, list(ftp_open)), h.t)
+    h.peer.send(c.mission_count_encode(1, 1, 3, mav.MAV_MISSION_TYPE_MISSION), h.t)
+    h.run(0.1)
+    (version,) = h.peer.of_type("AUTOPILOT_VERSION")
+    caps = version.capabilities
+    assert caps & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE and caps & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    for missing in ("FTP", "SET_POSITION_TARGET_LOCAL_NED", "FLIGHT_TERMINATION", "PARAM_ENCODE_C_CAST"):
+        assert not caps & getattr(mav, f"MAV_PROTOCOL_CAPABILITY_{missing}"), missing
+    (nak,) = h.peer.of_type("FILE_TRANSFER_PROTOCOL")
+    payload = bytes(nak.payload)
+    assert int.from_bytes(payload[0:2], "little") == 42 and payload[3] == 129 and payload[5] == 4 and payload[12] == 7
+    (ack,) = h.peer.of_type("MISSION_ACK")
+    assert ack.type == mav.MAV_MISSION_NO_SPACE and (ack.target_system, ack.target_component) == (245, 190)
 
 
 def test_first_datagram_fixes_the_partner() -> None:
