@@ -30,7 +30,7 @@ from gateway.frame_wire import FRAME_KEY
 from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
 from gateway.frames import FRAME_IDS, MocapAlignment
 from gateway.ingest import IngestSettings
-from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID
+from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID, VISION_FRAMES
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 
@@ -287,6 +287,8 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "system_id",
             "component_id",
             "mav_type",
+            "vision_hz",
+            "vision_frame",
         },
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
@@ -486,6 +488,7 @@ def _vehicle(
     if not 1 <= local_port <= 65535:
         raise ConfigError(file, f"{prefix}.local_port", f"must be a UDP port 1..65535, got {local_port}")
     own_sysid, own_compid, own_type = _identity(file, ml)
+    vision_hz, vision_frame = _vision(file, ml)
     sysid = _typed(file, v, prefix, "sysid", int, index + 1)
     if not 1 <= sysid <= 254:
         raise ConfigError(file, f"{prefix}.sysid", f"must be a MAVLink system id 1..254, got {sysid}")
@@ -514,6 +517,8 @@ def _vehicle(
             own_sysid=own_sysid,
             own_compid=own_compid,
             own_type=own_type,
+            vision_hz=vision_hz,
+            vision_frame=vision_frame,
         )
         if controller == "mpc":
             design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
@@ -529,6 +534,18 @@ def _vehicle(
 MAV_TYPES = {"gcs": mav.MAV_TYPE_GCS, "onboard_controller": mav.MAV_TYPE_ONBOARD_CONTROLLER}
 """What the gateway's HEARTBEAT may call it: GCS (PX4 counts those for its data-link loss check,
 NAV_DLL_ACT) or an onboard controller (a companion computer's type; then it does not count)."""
+
+
+def _vision(file: str, ml: Mapping[str, object]) -> tuple[float, int]:
+    """``[mavlink] vision_hz`` (0..100, default 30; 0: no external vision to the autopilot) and
+    ``vision_frame`` ("local_frd", the default, or "local_ned")."""
+    hz = _typed(file, ml, "mavlink", "vision_hz", float, 30.0)
+    if not 0.0 <= hz <= 100.0:
+        raise ConfigError(file, "mavlink.vision_hz", f"must lie in 0..100 Hz (0: off; PX4 asks for 30-50), got {hz}")
+    frame = _typed(file, ml, "mavlink", "vision_frame", str, "local_frd")
+    if frame not in VISION_FRAMES:
+        raise ConfigError(file, "mavlink.vision_frame", f"must be one of {', '.join(VISION_FRAMES)}, got {frame!r}")
+    return hz, VISION_FRAMES[frame]
 
 
 def _identity(file: str, ml: Mapping[str, object]) -> tuple[int, int, int]:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from gateway.commands import SafetySettings, check_path, checked_arguments
 from gateway.control.controller import Controller
@@ -115,6 +116,11 @@ class GatewaySettings:
     """The gateway's MAVLink identity: system and component id, HEARTBEAT type."""
     own_compid: int = GATEWAY_COMPID
     own_type: int = GATEWAY_TYPE
+    vision_hz: float = 30.0
+    """Forward the mocap's accepted poses to the autopilot as external vision (ODOMETRY) at this
+    rate of capture time (``[mavlink] vision_hz``; PX4 asks for 30-50 Hz); 0: off."""
+    vision_frame: int = mav.MAV_FRAME_LOCAL_FRD
+    """ODOMETRY's pose frame (gateway.mavlink_session.VISION_FRAMES)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -242,6 +248,8 @@ class GatewayCore:
         self._now = now
         self.last_sent_capture_s: float | None = None
         self._last_rates = np.zeros(3)
+        self._vision_period_s = 1.0 / settings.vision_hz if settings.vision_hz > 0 else math.inf
+        self._vision_due_s = -math.inf
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -252,8 +260,25 @@ class GatewayCore:
     def _take(self, result: Measurement | PoseRejected, now: float) -> None:
         if isinstance(result, Measurement):
             self.estimator.update(result)
+            self.forward_vision()
         if self.tick_due(now):
             self._tick(now)
+
+    def forward_vision(self) -> None:
+        """Hand the newest accepted pose to the autopilot as external vision when one is due: on
+        the capture clock, every ``1 / vision_hz`` on average, so a 200 Hz mocap forwards 30 Hz
+        evenly. Only poses the ingest gate and the filter took are forwarded, so the autopilot
+        never sees an outlier the gateway refused, and an occlusion stops the stream (PX4's EV
+        timeout then tells its estimator)."""
+        if self._vision_period_s == math.inf or not self.estimator.initialised:
+            return
+        capture = self.estimator.last_capture_s
+        if capture < self._vision_due_s:
+            return
+        period, late = self._vision_period_s, capture - self._vision_due_s
+        self._vision_due_s = (self._vision_due_s if late < period else capture) + period  # no burst after a gap
+        fleet, row = self.estimator.fleet, self.estimator.row
+        self.session.send_vision(fleet.measured_ned_m[row], fleet.q_wxyz[row], capture, self.settings.vision_frame)
 
     def receive_datagram(self, data: bytes, now: float) -> bool:
         """MAVLink from the vehicle; True if a frame of it was taken from the vehicle (signed, when

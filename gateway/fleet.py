@@ -82,7 +82,10 @@ class GatewayFleet:
         gate and filter them all, then run the ticks this made due together. Returns the vehicles
         that ticked (their setpoints wait to be sent)."""
         self.poses.receive_frame(frame, vehicles, body_rows, now)
-        due = [i for i in vehicles.tolist() if self.cores[i].tick_due(now)]
+        listed = vehicles.tolist()
+        for i in listed:
+            self.cores[i].forward_vision()
+        due = [i for i in listed if self.cores[i].tick_due(now)]
         tick_together([self.cores[i] for i in due], now)
         return due
 

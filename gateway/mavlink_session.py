@@ -38,6 +38,9 @@ Theory of operation.
     gateway's look-ahead uses when ``link_latency_s = "auto"``. PX4 answers on every link.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
+  * External vision (``send_vision``): the mocap's pose as ODOMETRY for the autopilot's estimator
+    (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; on a
+    paced uplink it rides in the datagram of the next setpoint, or takes a slot nothing else wants.
   * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
     clock (never below the last stamp + 1); a frame in changes state only if it comes from the
     target system with a valid signature and a fresh timestamp (mhg_common.mavlink_signing checks
@@ -70,6 +73,7 @@ from pymavlink.dialects.v20 import common as mav
 from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
+from mhg_geometry.rotations import FloatArray
 
 HANDLED_MESSAGES = frozenset(
     {
@@ -207,7 +211,13 @@ class _Pending:
 
 
 _COMMAND, _HEARTBEAT, _SETPOINT = 0, 1, 2
-"""Uplink priorities when the session paces its frames (lowest first)."""
+"""Uplink priorities when the session paces its frames (lowest first); external vision is below
+them all and kept apart (``send_vision``): the newest one only, never queued behind another."""
+VISION_FRAMES = {"local_frd": mav.MAV_FRAME_LOCAL_FRD, "local_ned": mav.MAV_FRAME_LOCAL_NED}
+"""ODOMETRY pose frames for the mocap's pose: FRD (a world frame of arbitrary heading: a mocap's
+axes, unless aligned to north) or NED. PX4 takes both (mavlink_receiver.cpp; px4-conformance.md 5.2)."""
+_NAN_COVARIANCE = [math.nan] + [0.0] * 20
+"""Covariance unknown (NaN first): PX4 then uses its EKF2_EVP_NOISE / EKF2_EVA_NOISE parameters."""
 
 
 class _Sink:
@@ -283,6 +293,7 @@ class MavlinkSession:
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
         self._trim = trim_telemetry
+        self._vision: Any | None = None  # the newest external-vision ODOMETRY not yet sent
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
         self._trim_queue: deque[int] = deque()
 
@@ -417,13 +428,23 @@ class MavlinkSession:
         setpoints still leave at once, but a command or heartbeat waits until a full period has
         passed since the last frame, so it is first in its slot; setpoints queued meanwhile are
         dropped here (counted), since the radio would drop them anyway. ``now`` is required then."""
-        if not self._queue:
+        if not self._queue and self._vision is None:
             return []
         if self._frame_period_s == 0.0:
             chosen, self._queue = self._queue, []
-            return [self._pack(message, now) for _, _, message in chosen]
+            out = [self._pack(message, now) for _, _, message in chosen]
+            if self._vision is not None:
+                out.append(self._pack(self._vision, now))
+                self._vision = None
+            return out
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
+        if not self._queue:  # only vision waits: it may take a free slot
+            if now < self._next_frame_s:
+                return []
+            self._next_frame_s = now + self._frame_period_s
+            vision, self._vision = self._vision, None
+            return [self._pack(vision, now)]
         first = min(self._queue)
         if first[0] != _SETPOINT:
             for entry in [e for e in self._queue if e[0] == _SETPOINT]:
@@ -433,7 +454,14 @@ class MavlinkSession:
                 return []
         self._queue.remove(first)
         self._next_frame_s = now + self._frame_period_s
-        return [self._pack(first[2], now)]
+        data = self._pack(first[2], now)
+        if first[0] == _SETPOINT and self._vision is not None:
+            # A setpoint's slot carries the newest vision in the same datagram: the radio's budget
+            # is datagrams, and vision alone would never find a free slot while setpoints stream.
+            data += self._pack(self._vision, now)
+            self._vision = None
+            self.counters["vision_with_setpoint"] += 1
+        return [data]
 
     def next_event(self) -> Event | None:
         """The oldest unread event, or None."""
@@ -442,7 +470,7 @@ class MavlinkSession:
     def get_timer(self) -> float:
         """When ``handle_timer`` must next run."""
         due = [self._next_heartbeat_s, self._next_timesync_s, *(p.deadline_s for p in self._pending.values())]
-        if self._queue and self._frame_period_s > 0:
+        if (self._queue or self._vision is not None) and self._frame_period_s > 0:
             due.append(self._next_frame_s)
         if self.connected:
             due.append(self.last_heard_s + VEHICLE_TIMEOUT_S)
@@ -498,6 +526,24 @@ class MavlinkSession:
             _SETPOINT,
         )
         self.counters["setpoints_sent"] += 1
+
+    def send_vision(
+        self, position_m: FloatArray, q_wxyz: FloatArray, capture_s: float, frame: int = mav.MAV_FRAME_LOCAL_FRD
+    ) -> None:
+        """External vision for the autopilot's estimator: one ODOMETRY with the mocap's pose (body
+        FRD in ``frame``), stamped with its capture time on the session's clock (microseconds
+        since ``boot_s``, the clock of SET_ATTITUDE_TARGET's time_boot_ms), estimator type VISION
+        (EKF2 fuses 0-3, not MOCAP), velocity, rates and covariances unknown (NaN). Only the newest
+        waits to be sent: a newer pose replaces one not yet sent (``vision_replaced``)."""
+        if self._vision is not None:
+            self.counters["vision_replaced"] += 1
+        nan3 = (math.nan, math.nan, math.nan)
+        self._vision = self._codec.odometry_encode(
+            max(0, int((capture_s - self._boot_s) * 1e6)), frame, mav.MAV_FRAME_BODY_FRD,
+            float(position_m[0]), float(position_m[1]), float(position_m[2]), [float(c) for c in q_wxyz],
+            *nan3, *nan3, _NAN_COVARIANCE, _NAN_COVARIANCE, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 0,
+        )  # fmt: skip
+        self.counters["vision_queued"] += 1
 
     def request_mode(self, main: int, sub: int, now: float) -> None:
         """DO_SET_MODE with the custom-mode flag; confirmation comes from HEARTBEAT."""

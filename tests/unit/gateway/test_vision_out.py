@@ -1,0 +1,66 @@
+"""The mocap's pose to the autopilot as external vision (ODOMETRY): fields, pacing, rate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from gateway.config import shipped_vehicle
+from gateway.control.tuning import default_tuning
+from gateway.core import GatewayCore, GatewaySettings
+from gateway.ingest import Measurement
+from gateway.mavlink_session import MavlinkSession
+
+
+def _frames(data: list[bytes]) -> list[list[str]]:
+    """The message names in each datagram."""
+    decoder = mav.MAVLink(None)
+    return [[m.get_type() for m in decoder.parse_buffer(d) or []] for d in data]
+
+
+def test_odometry_carries_the_pose_in_the_frames_ekf2_fuses_stamped_with_the_capture_time() -> None:
+    session = MavlinkSession(1, 10.0)
+    session.send_vision(np.array([1.0, -2.0, -0.5]), np.array([0.5, 0.5, 0.5, 0.5]), 12.345, mav.MAV_FRAME_LOCAL_FRD)
+    (odometry,) = [m for m in mav.MAVLink(None).parse_buffer(b"".join(session.datagrams_to_send(12.4))) or []
+                   if m.get_type() == "ODOMETRY"]  # fmt: skip
+    assert (odometry.frame_id, odometry.child_frame_id) == (mav.MAV_FRAME_LOCAL_FRD, mav.MAV_FRAME_BODY_FRD)
+    assert odometry.estimator_type == mav.MAV_ESTIMATOR_TYPE_VISION  # EKF2 fuses 0-3, never MOCAP (6)
+    assert odometry.time_usec == 2_345_000  # capture time on the session's clock (since its boot_s)
+    assert (odometry.x, odometry.y, odometry.z) == (1.0, -2.0, -0.5)
+    assert list(odometry.q) == [0.5, 0.5, 0.5, 0.5]
+    assert all(math.isnan(v) for v in (odometry.vx, odometry.rollspeed, odometry.pose_covariance[0]))
+
+
+def test_only_the_newest_vision_waits_and_on_a_paced_uplink_it_rides_with_a_setpoint() -> None:
+    session = MavlinkSession(1, 0.0, uplink_rate_hz=16.0)
+    session.datagrams_to_send(0.0)  # the first heartbeat and timesync leave
+    session.datagrams_to_send(0.1)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    for k in range(3):
+        session.send_vision(np.array([float(k), 0.0, 0.0]), q, 0.2 + 0.01 * k)
+    assert session.counters["vision_replaced"] == 2
+    session.send_rates((0.0, 0.0, 0.0), 0.5, 0.3)
+    out = session.datagrams_to_send(0.3)
+    assert _frames(out) == [["SET_ATTITUDE_TARGET", "ODOMETRY"]]  # one datagram: one radio slot
+    (odometry,) = [m for m in mav.MAVLink(None).parse_buffer(out[0]) or [] if m.get_type() == "ODOMETRY"]
+    assert odometry.x == 2.0
+    # Alone, vision takes a free slot, and never one a command needs.
+    session.send_vision(np.array([3.0, 0.0, 0.0]), q, 0.35)
+    session.arm(0.35)
+    assert _frames(session.datagrams_to_send(0.4)) == [["COMMAND_LONG"]]
+    assert session.datagrams_to_send(0.41) == []  # the slot is still the command's
+    assert _frames(session.datagrams_to_send(0.47)) == [["ODOMETRY"]]
+
+
+@pytest.mark.parametrize(("hz", "expected"), [(30.0, 30), (50.0, 50), (0.0, 0)])
+def test_a_200_hz_mocap_is_forwarded_at_the_configured_rate_of_capture_time(hz: float, expected: int) -> None:
+    core = GatewayCore(GatewaySettings(shipped_vehicle("iris"), default_tuning(), vision_hz=hz), 0.0)
+    for k in range(400):  # 2 s of poses at 200 Hz
+        t = 0.005 * k
+        core.estimator.update(Measurement(k, t, t + 0.002, np.array([0.0, 0.0, -1.0]), np.array([1.0, 0, 0, 0])))
+        core.forward_vision()
+    forwarded = core.session.counters["vision_queued"]
+    assert abs(forwarded - 2 * expected) <= 1
