@@ -1,4 +1,5 @@
-"""``mhg-vehicle-sim [--config FILE]`` (or ``python -m vehicle_sim``): PX4-like quadrotors on PX4 SITL ports.
+"""``mhg-vehicle-sim [--config FILE] [--autopilot px4|ardupilot]`` (or ``python -m vehicle_sim``):
+simulated quadrotors that speak PX4 (the default) or ArduCopter, on PX4 SITL's ports.
 
 With no arguments: one default vehicle (iris), offboard link on UDP 14580 sending to 14540,
 GCS link 18570 -> 14550, truth on Zenoh in peer mode.
@@ -7,6 +8,7 @@ GCS link 18570 -> 14550, truth on Zenoh in peer mode.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.metadata
 import logging
 import sys
@@ -20,6 +22,9 @@ def main(argv: list[str] | None = None) -> int:
     """Parse arguments, load the config, run the simulator."""
     parser = argparse.ArgumentParser(prog="mhg-vehicle-sim", description=__doc__)
     parser.add_argument("--config", type=Path, help="vehicle_sim TOML config (default: built-in defaults)")
+    parser.add_argument(
+        "--autopilot", choices=("px4", "ardupilot"), help="the personality (default: the config's sim.autopilot, px4)"
+    )
     parser.add_argument("--check-config", type=Path, metavar="FILE", help="validate FILE and exit (0, or 2)")
     parser.add_argument("--log-level", default="INFO")
     parser.add_argument(
@@ -35,6 +40,11 @@ def main(argv: list[str] | None = None) -> int:
     except SimConfigError as err:
         print(f"vehicle_sim: bad config: {err}", file=sys.stderr)
         return 2
+    if args.autopilot is not None and args.autopilot != config.settings.autopilot:
+        if config.settings.params:
+            print("vehicle_sim: --autopilot cannot change the personality of a config with [params]", file=sys.stderr)
+            return 2
+        config = dataclasses.replace(config, settings=dataclasses.replace(config.settings, autopilot=args.autopilot))
     if args.check_config:
         names = ", ".join(f"{v.name} (sysid {v.sysid})" for v in config.vehicles)
         print(f"vehicle_sim: {args.check_config} is valid: {names}")

@@ -19,11 +19,10 @@ import numpy as np
 
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
-from vehicle_sim.autopilot.px4 import DEFAULT_PARAMS
 from vehicle_sim.errors import SimConfigError
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import PRESETS_DIR, load_model
-from vehicle_sim.sim import SimSettings, VehicleSpec
+from vehicle_sim.sim import AUTOPILOTS, SimSettings, VehicleSpec
 
 CONFIG_ROOT = PRESETS_DIR.parent
 LINKS_DIR = CONFIG_ROOT / "links"
@@ -126,6 +125,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
             "preset",
             "seed",
             "position_estimate",
+            "autopilot",
             "rate_feedforward",
             "realtime",
             "spacing_m",
@@ -209,11 +209,16 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
     uplink = _profile(file, link.get("uplink", {}), "link.uplink", uplink)
     downlink = _profile(file, link.get("downlink", {}), "link.downlink", downlink)
 
+    autopilot = _get(file, sim, "sim", "autopilot", str, "px4")
+    if autopilot not in AUTOPILOTS:
+        raise SimConfigError(file, "sim.autopilot", f"must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
+    known_params = AUTOPILOTS[autopilot].default_params
+    label = {"px4": "PX4", "ardupilot": "ArduCopter"}[autopilot]
     params = doc.get("params", {})
     for name, value in params.items():
-        if name not in DEFAULT_PARAMS:
+        if name not in known_params:
             raise SimConfigError(
-                file, f"params.{name}", f"unknown PX4 parameter; known: {', '.join(sorted(DEFAULT_PARAMS))}"
+                file, f"params.{name}", f"unknown {label} parameter; known: {', '.join(sorted(known_params))}"
             )
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise SimConfigError(file, f"params.{name}", f"must be a number, got {value!r}")
@@ -255,6 +260,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> SimProcessConfig:
         seed=_get(file, sim, "sim", "seed", int, 0),
         signing_key=key,
         params={k: float(v) for k, v in params.items()},
+        autopilot=autopilot,
     )
     return SimProcessConfig(
         file,

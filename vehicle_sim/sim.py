@@ -28,10 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mhg_geometry.rotations import rotation_from_unit_quaternion
+from vehicle_sim.autopilot.ardupilot import ArduCopterEndpoint
 from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView
 from vehicle_sim.autopilot.endpoint import Address
 from vehicle_sim.autopilot.px4 import Px4Endpoint
-from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates
+from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates, thrust_norm_for
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import (
@@ -79,6 +80,8 @@ class SimSettings:
     seed: int = 0
     signing_key: bytes | None = None
     params: dict[str, float] = field(default_factory=dict)
+    autopilot: str = "px4"
+    """The autopilot every vehicle speaks: "px4" or "ardupilot" (ArduCopter), vehicle_sim.autopilot."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -96,10 +99,17 @@ class Truth:
     landed: bool
 
 
+AUTOPILOTS: dict[str, type[Px4Endpoint] | type[ArduCopterEndpoint]] = {
+    "px4": Px4Endpoint,
+    "ardupilot": ArduCopterEndpoint,
+}
+"""The personalities a simulation can give its vehicles (``SimSettings.autopilot``)."""
+
+
 @dataclass(slots=True)
 class _Vehicle:
     spec: VehicleSpec
-    endpoint: Px4Endpoint
+    endpoint: Px4Endpoint | ArduCopterEndpoint
     uplink: LinkEmulator[tuple[bytes, Address]]
     downlink: LinkEmulator[tuple[bytes, Address]]
     last_seq: int = -1
@@ -145,13 +155,14 @@ class Simulation:
             links: list[tuple[str, bool, Address]] = [("offboard", True, spec.offboard_remote)]
             if spec.gcs_remote is not None:
                 links.append(("gcs", False, spec.gcs_remote))
-            endpoint = Px4Endpoint(
+            personality = AUTOPILOTS[settings.autopilot]
+            endpoint = personality(
                 spec.sysid,
                 links,
                 now,
                 position_estimate=settings.position_estimate,
                 signing_key=settings.signing_key,
-                params={**self._airframe_params(spec.model), **settings.params},
+                params={**self._airframe_params(spec.model, settings.autopilot), **settings.params},
                 wall_clock_10us=signing_clock_10us,
                 on_output=functools.partial(self._dirty.add, i),
                 gravity_m_s2=spec.model.gravity_m_s2,
@@ -169,10 +180,14 @@ class Simulation:
         self._publish_views(now)
 
     @staticmethod
-    def _airframe_params(model: VehicleModel) -> dict[str, float]:
+    def _airframe_params(model: VehicleModel, autopilot: str) -> dict[str, float]:
+        """The hover throttle and thrust curve of the airframe, in the autopilot's own parameters
+        (PX4's THR_MDL_FAC and ArduPilot's MOT_THST_EXPO are the same quadratic model)."""
         hover = model.mass_kg * model.gravity_m_s2 / (4 * model.max_rotor_thrust_n)
         f = model.thrust_model_factor
         hover_norm = hover if f < 1e-9 else 2 * hover / ((1 - f) + math.sqrt((1 - f) ** 2 + 4 * f * hover))
+        if autopilot == "ardupilot":
+            return {"MOT_THST_HOVER": hover_norm, "MOT_THST_EXPO": f}
         return {"MPC_THR_HOVER": hover_norm, "THR_MDL_FAC": f}
 
     # -- network side ---------------------------------------------------------------------------
@@ -291,7 +306,7 @@ class Simulation:
             if demand.kind is DemandKind.OFF:
                 loop.clear(i)
                 v.last_seq = -1
-            elif demand.kind is DemandKind.RATES:
+            elif demand.kind is DemandKind.RATES and demand.climb_m_s is None:
                 if demand.setpoint_seq != v.last_seq:
                     loop.set_rates(i, demand.rates_frd_rad_s, demand.thrust_norm, now)
                     v.last_seq = demand.setpoint_seq
@@ -304,12 +319,21 @@ class Simulation:
     def _internal_rates(self, i: int, demand: Demand, gains: PositionGains) -> tuple[FloatArray, float]:
         model = self.vehicles[i].spec.model
         p, vel, q = self._x[i, 0:3], self._x[i, 3:6], self._x[i, 6:10]
-        if demand.kind is DemandKind.ATTITUDE:
-            r, r_d = rotation_from_unit_quaternion(q), rotation_from_unit_quaternion(demand.q_wxyz)
-            error = r_d.T @ r - r.T @ r_d
-            rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
-            rates[2] += demand.rates_frd_rad_s[2]
-            return rates, demand.thrust_norm
+        if demand.kind in (DemandKind.ATTITUDE, DemandKind.RATES):
+            r = rotation_from_unit_quaternion(q)
+            if demand.kind is DemandKind.ATTITUDE:
+                r_d = rotation_from_unit_quaternion(demand.q_wxyz)
+                error = r_d.T @ r - r.T @ r_d
+                rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
+                rates[2] += demand.rates_frd_rad_s[2]
+            else:
+                rates = demand.rates_frd_rad_s
+            if demand.climb_m_s is None:
+                return rates, demand.thrust_norm
+            # The vertical-speed loop: NED a_z = g - (T/m) R33, with a_z = kd (v_z wanted - v_z).
+            accel_down = gains.kd_per_s * (-demand.climb_m_s - vel[2])
+            thrust_n = model.mass_kg * (model.gravity_m_s2 - accel_down) / max(float(r[2, 2]), 0.3)
+            return rates, thrust_norm_for(model, max(0.0, thrust_n))
         if demand.kind is DemandKind.POSITION and demand.target_ned_m is not None:
             accel = gains.kp_per_s2 * (demand.target_ned_m - p) - gains.kd_per_s * vel
         else:  # descend

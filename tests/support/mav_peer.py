@@ -6,9 +6,17 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from vehicle_sim.autopilot.px4 import Px4Endpoint
 from vehicle_sim.sim import OFFBOARD_LINK, Simulation
 
 PEER_ADDR = ("127.0.0.1", 14540)
+
+
+def px4_of(sim: Simulation, vehicle: int = 0) -> Px4Endpoint:
+    """Vehicle ``vehicle``'s endpoint, which the test expects to be PX4's."""
+    endpoint = sim.vehicles[vehicle].endpoint
+    assert isinstance(endpoint, Px4Endpoint), type(endpoint)
+    return endpoint
 
 
 class _Sink:

@@ -4,7 +4,8 @@ MAVSDK (the mavsdk package: MAVSDK's C++ core) connects, sees a PX4, reads and w
 float parameters, and flies its offboard examples' sequence: arm in the boot mode, an initial
 setpoint, offboard start, attitude-rate flight (the vehicle climbs); when the setpoints stop the
 vehicle leaves OFFBOARD on PX4's timing. MAVProxy (headless) sees mode and arm changes and
-decodes the parameters. Signing: a signed peer
+decodes the parameters; it recognises an ArduCopter (vehicle_sim's ArduPilot personality) with
+its mode names, arming and C-cast parameters. Signing: a signed peer
 is obeyed, an unsigned or wrongly signed one ignored.
 """
 
@@ -174,6 +175,48 @@ def test_mavproxy_sees_mode_and_arm_changes(tmp_path: Path) -> None:
     saved = dict(line.split() for line in (tmp_path / "mav.parm").read_text().splitlines() if line.strip())
     assert saved["NAV_RCL_ACT"] == "2" and saved["COM_OBL_RC_ACT"] == "0" and saved["MAV_SYS_ID"] == "1", saved
     assert float(saved["COM_OF_LOSS_T"]) == 1.0
+
+
+def test_mavproxy_recognises_an_arducopter_and_its_modes_arming_and_parameters(tmp_path: Path) -> None:
+    ports = free_udp_ports(4)
+    mavproxy = Path(sys.executable).parent / "mavproxy.py"
+    if not mavproxy.exists():
+        pytest.skip("MAVProxy (mavproxy.py) is not installed in this environment")
+    config = _sim_config(tmp_path, ports, extra="[params]\nARMING_CHECK = 0")
+    config.write_text(config.read_text().replace("[sim]\n", '[sim]\nautopilot = "ardupilot"\n', 1))
+    with started(["-m", "vehicle_sim", "--config", str(config)], tmp_path / "sim.log"):
+        log = tmp_path / "mavproxy.log"
+        with log.open("wb") as out:
+            proxy = subprocess.Popen(
+                [str(mavproxy), f"--master=udpin:127.0.0.1:{ports[3]}", "--non-interactive", "--daemon", "--nowait",
+                 f"--state-basedir={tmp_path}"],
+                stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+            )  # fmt: skip
+            peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
+            try:
+                beat = peer.wait_heartbeat(timeout=10)
+                assert beat is not None and beat.autopilot == 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+                peer.mav.heartbeat_send(6, 8, 0, 0, 0)
+                time.sleep(3.0)
+                peer.mav.command_long_send(1, 1, 176, 0, 1, 20, 0, 0, 0, 0, 0)  # GUIDED_NOGPS
+                time.sleep(1.5)
+                peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+                time.sleep(3.0)
+            finally:
+                peer.close()
+                proxy.terminate()
+                try:
+                    proxy.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proxy.kill()
+                    proxy.wait(timeout=5)
+    text = log.read_text(errors="replace")
+    # ArduCopter's mode names come from MAVProxy's own ArduCopter table (mavutil.mode_mapping_acm).
+    assert "online system 1" in text and "Mode STABILIZE" in text, text
+    assert "Mode GUIDED_NOGPS" in text and "ARMED" in text, text
+    saved = dict(line.split() for line in (tmp_path / "mav.parm").read_text().splitlines() if line.strip())
+    assert float(saved["WPNAV_SPEED_UP"]) == 250.0 and float(saved["SYSID_MYGCS"]) == 255.0  # C-cast
+    assert float(saved["ARMING_CHECK"]) == 0.0
 
 
 def _signed(conn: Any, key: bytes) -> None:

@@ -60,6 +60,9 @@ class Demand:
     yaw_rad: float = 0.0
     descent_m_s: float = 0.0
     setpoint_seq: int = 0
+    climb_m_s: float | None = None
+    """When set (RATES or ATTITUDE), the thrust comes from a vertical-speed loop to this climb rate
+    (m/s, up) instead of ``thrust_norm``: ArduCopter's GUIDED with thrust as a climb rate."""
 
 
 OFF = Demand(DemandKind.OFF)

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
-from tests.support.mav_peer import Harness, MavPeer
+from tests.support.mav_peer import Harness, MavPeer, px4_of
 from vehicle_sim.autopilot.demand import DemandKind
 from vehicle_sim.autopilot.endpoint import float_bytes_as_int, int_as_float_bytes
 from vehicle_sim.autopilot.px4_modes import Mode
@@ -90,9 +90,9 @@ def test_armed_in_the_boot_mode_without_taking_off_it_disarms_itself_after_com_d
     h.run(0.2)
     h.peer.command(ARM, 1, now=h.t)
     h.run(9.5)
-    assert h.sim.vehicles[0].endpoint.armed
+    assert px4_of(h.sim).armed
     h.run(1.0)
-    assert not h.sim.vehicles[0].endpoint.armed
+    assert not px4_of(h.sim).armed
 
 
 def test_exactly_one_ack_per_command_and_set_mode_message_acks_176() -> None:
@@ -125,7 +125,7 @@ def test_commands_for_others_and_from_its_own_id_get_no_ack() -> None:
     h.peer.send(h.peer.codec.command_long_encode(1, 55, ARM, 0, 1, 0, 0, 0, 0, 0, 0), h.t)  # component 55
     h.run(0.3)
     assert h.peer.of_type("COMMAND_ACK") == []
-    counters = h.sim.vehicles[0].endpoint.counters
+    counters = px4_of(h.sim).counters
     assert counters["commands_not_for_us"] == 2 and counters["dropped_own_id"] == 1
 
 
@@ -146,7 +146,7 @@ def test_offboard_loss_failsafe_timing_status_and_resume() -> None:
     h.run(3.0)
     modes = [(hb.custom_mode, hb.system_status) for hb in h.peer.of_type("HEARTBEAT")]
     assert (Mode.HOLD.custom_mode, 5) in modes  # COM_OBL_RC_ACT 0 without RC: NAV_RCL_ACT Return, after a 5 s Hold
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.failsafe_since_s == pytest.approx(stopped - 0.05 + 1.0, abs=0.06)
     h.run(4.0)
     assert h.last_heartbeat().custom_mode == Mode.RTL.custom_mode
@@ -163,7 +163,7 @@ def test_offboard_loss_on_the_ground_does_not_take_off_for_rtl_and_auto_disarms(
     _offboard_armed(h, thrust=0.05)
     h.thrust = None
     h.run(7.0)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.effective is Mode.RTL
     assert any("already landed" in s.text for s in h.peer.of_type("STATUSTEXT"))
     assert h.sim.truth(0).position_ned_m[2] == pytest.approx(0.0, abs=1e-6) and h.sim.truth(0).armed
@@ -179,10 +179,10 @@ def test_without_a_position_estimate_the_failsafe_descends_and_lands() -> None:
     h.run(1.0)
     h.thrust = None
     h.run(2.5)
-    assert h.sim.vehicles[0].endpoint.effective is Mode.DESCEND
+    assert px4_of(h.sim).effective is Mode.DESCEND
     assert h.last_heartbeat().custom_mode == Mode.LAND.custom_mode  # DESCEND is reported as AUTO.LAND
     h.run(15.0)
-    assert h.sim.truth(0).landed and not h.sim.vehicles[0].endpoint.armed  # landed, then auto-disarmed
+    assert h.sim.truth(0).landed and not px4_of(h.sim).armed  # landed, then auto-disarmed
 
 
 def test_disarm_is_refused_in_the_air_but_kill_works() -> None:
@@ -195,7 +195,7 @@ def test_disarm_is_refused_in_the_air_but_kill_works() -> None:
     h.peer.command(ARM, 0, 21196, now=h.t)
     h.run(0.2)
     assert h.acks(ARM)[-1] == ACCEPTED
-    assert not h.sim.vehicles[0].endpoint.armed
+    assert not px4_of(h.sim).armed
     h.run(1.1)
     assert h.last_heartbeat().system_status == mav.MAV_STATE_FLIGHT_TERMINATION
 
@@ -204,15 +204,15 @@ def test_auto_disarm_ten_seconds_after_arming_without_takeoff() -> None:
     h = _harness()
     _offboard_armed(h, thrust=0.1)
     h.run(9.0)
-    assert h.sim.vehicles[0].endpoint.armed
+    assert px4_of(h.sim).armed
     h.run(1.5)
-    assert not h.sim.vehicles[0].endpoint.armed
+    assert not px4_of(h.sim).armed
 
 
 def test_setpoint_mask_rules() -> None:
     h = _harness()
     h.run(0.1)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     h.peer.rates(0, 0, 0.5, 0.5, h.t, mask=128 | 1 | 2)  # yaw rate only: not an offboard signal
     h.run(0.1)
     assert endpoint.counters["setpoints_without_control"] == 1 and endpoint.last_setpoint is None
@@ -290,7 +290,7 @@ def test_params_timesync_ping_and_mission_list() -> None:
     assert values["NAV_RCL_ACT"].param_type == mav.MAV_PARAM_TYPE_INT32
     assert float_bytes_as_int(values["NAV_RCL_ACT"].param_value) == 2  # byte-wise, as PX4 advertises
     assert float_bytes_as_int(values["COM_OBL_RC_ACT"].param_value) == 0
-    assert h.sim.vehicles[0].endpoint.params["COM_OF_LOSS_T"] == 2.5
+    assert px4_of(h.sim).params["COM_OF_LOSS_T"] == 2.5
     assert any(t.ts1 == 123456 and t.tc1 > 0 for t in h.peer.of_type("TIMESYNC"))
     assert any(p.seq == 7 and p.target_system == 245 for p in h.peer.of_type("PING"))
     assert h.peer.of_type("MISSION_COUNT")[0].count == 0
@@ -304,13 +304,13 @@ def test_integer_parameters_travel_bytewise_and_a_mistyped_set_is_answered_with_
     h.run(0.1)
     echo = h.peer.of_type("PARAM_VALUE")[-1]
     assert echo.param_id == "NAV_DLL_ACT" and float_bytes_as_int(echo.param_value) == 3
-    assert h.sim.vehicles[0].endpoint.params["NAV_DLL_ACT"] == 3
+    assert px4_of(h.sim).params["NAV_DLL_ACT"] == 3
     # A C-cast 1.0 is the int 1065353216 byte-wise: PX4 would store those bytes; refuse it instead.
     h.peer.send(c.param_set_encode(1, 1, b"NAV_DLL_ACT", 1.0, mav.MAV_PARAM_TYPE_REAL32), h.t)
     h.run(0.1)
     echo = h.peer.of_type("PARAM_VALUE")[-1]
     assert echo.param_id == "NAV_DLL_ACT" and float_bytes_as_int(echo.param_value) == 3
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.params["NAV_DLL_ACT"] == 3 and endpoint.counters["param_set_type_mismatch"] == 1
     # The byte-wise image of an integer may be a NaN float: still an integer, still taken.
     nan_image = 0x7FC00001
@@ -346,7 +346,7 @@ def test_only_implemented_services_are_advertised_and_the_rest_are_refused_at_on
 def test_first_datagram_fixes_the_partner() -> None:
     h = _harness()
     h.run(1.0)  # the peer's first heartbeat goes out at t = 1 s
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.links[0].partner == ("127.0.0.1", 14540)
     h.sim.receive_datagram(
         0, 0, bytes(h.peer.codec.heartbeat_encode(6, 8, 0, 0, 0).pack(h.peer.codec)), ("127.0.0.1", 40000), h.t
@@ -373,7 +373,7 @@ def test_gcs_loss_does_nothing_by_default_and_lands_when_configured() -> None:
     _offboard_armed(quiet, thrust=0.75)
     quiet.heartbeats = False
     quiet.run(11.0)
-    assert quiet.sim.vehicles[0].endpoint.effective is Mode.OFFBOARD  # NAV_DLL_ACT = 0: disabled
+    assert px4_of(quiet.sim).effective is Mode.OFFBOARD  # NAV_DLL_ACT = 0: disabled
     strict = _harness(NAV_DLL_ACT=3.0)
     strict.thrust = 0.3
     strict.run(0.3)
@@ -386,7 +386,7 @@ def test_gcs_loss_does_nothing_by_default_and_lands_when_configured() -> None:
     _offboard_armed(strict, thrust=0.75)
     strict.heartbeats = False
     strict.run(11.0)
-    assert strict.sim.vehicles[0].endpoint.effective is Mode.LAND
+    assert px4_of(strict.sim).effective is Mode.LAND
     assert any("no connection to the GCS" in s.text for s in strict.peer.of_type("STATUSTEXT"))
 
 
@@ -428,4 +428,4 @@ def test_external_vision_gives_a_position_estimate_only_for_fused_estimator_type
     _stream_odometry(h, 1.0, estimator_type)
     h.thrust = None
     _stream_odometry(h, 1.5, estimator_type)
-    assert h.sim.vehicles[0].endpoint.effective is expected
+    assert px4_of(h.sim).effective is expected

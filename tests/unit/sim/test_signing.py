@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from tests.support.mav_peer import Harness, MavPeer
+from tests.support.mav_peer import Harness, MavPeer, px4_of
 from vehicle_sim.model import preset
 from vehicle_sim.sim import OFFBOARD_LINK, SimSettings, Simulation, VehicleSpec
 
@@ -32,7 +32,7 @@ def test_signed_peer_is_obeyed_and_replies_are_signed() -> None:
     h.run(1.1)
     assert h.acks(mav.MAV_CMD_DO_SET_MODE) == [0]
     assert h.last_heartbeat().custom_mode == 6 << 16
-    raw = h.sim.vehicles[0].endpoint.links[0].codec
+    raw = px4_of(h.sim).links[0].codec
     assert raw.signing.sign_outgoing
 
 
@@ -44,7 +44,7 @@ def test_unsigned_and_wrongly_signed_commands_are_ignored() -> None:
     _sign(other, bytes(32 * [7]))
     other.command(mav.MAV_CMD_DO_SET_MODE, 1, 6, 0, now=h.t)  # signed with the wrong key
     h.run(1.1)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.intended.name == "POSCTL"
     assert endpoint.counters["signing_rejected:unsigned"] == 1
     assert endpoint.counters["signing_rejected:bad_signature"] == 1
@@ -54,7 +54,7 @@ def test_unsigned_and_wrongly_signed_commands_are_ignored() -> None:
 def test_unsigned_heartbeat_is_accepted() -> None:
     h = _signed_harness()
     h.run(1.1)
-    assert h.sim.vehicles[0].endpoint.last_gcs_heartbeat_s == 1.0
+    assert px4_of(h.sim).last_gcs_heartbeat_s == 1.0
 
 
 def test_outgoing_frames_carry_a_signature() -> None:
@@ -68,7 +68,7 @@ def test_setup_signing_is_refused_while_armed_and_clears_the_key_when_disarmed()
     h = _signed_harness()
     _sign(h.peer, KEY)
     h.run(0.1)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     endpoint.armed = True
     h.peer.send(h.peer.codec.setup_signing_encode(1, 1, [0] * 32, 0), h.t)
     h.run(0.1)
@@ -96,7 +96,7 @@ def test_a_forged_far_future_frame_changes_nothing_and_the_next_signed_frame_is_
     h.run(0.1)
     h.peer.send_raw(_forged_far_future(h.peer), h.t)  # same sysid/compid/link as the real peer
     h.run(0.1)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.counters["signing_rejected:bad_signature"] == 1
     assert endpoint.intended.name == "POSCTL"
     h.peer.command(mav.MAV_CMD_DO_SET_MODE, 1, 6, 0, now=h.t)  # the legitimate peer, stamped now
@@ -114,7 +114,7 @@ def test_a_replayed_signed_frame_is_refused() -> None:
     h.peer.send_raw(frame, h.t)
     h.peer.send_raw(frame, h.t)
     h.run(0.1)
-    endpoint = h.sim.vehicles[0].endpoint
+    endpoint = px4_of(h.sim)
     assert endpoint.counters["signing_rejected:replayed"] == 1
     assert h.acks(mav.MAV_CMD_DO_SET_MODE) == [0]
 
