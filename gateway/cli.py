@@ -28,24 +28,10 @@ from typing import Any
 
 import zenoh
 
+from gateway.autopilots import AUTOPILOTS, PX4
 from gateway.commands import COMMAND_NAMES
 from gateway.config import ConfigError, ZenohSettings, load_gateway_config, zenoh_settings
 from gateway.io.zenoh_config import zenoh_config
-
-PX4_MODES = {
-    (1, 0): "MANUAL",
-    (2, 0): "ALTCTL",
-    (3, 0): "POSCTL",
-    (4, 2): "TAKEOFF",
-    (4, 3): "HOLD",
-    (4, 4): "MISSION",
-    (4, 5): "RTL",
-    (4, 6): "LAND",
-    (5, 0): "ACRO",
-    (6, 0): "OFFBOARD",
-    (7, 0): "STABILIZED",
-}
-"""PX4's (main, sub) custom modes by name (px4-conformance §1)."""
 
 
 def _table(path: Path) -> dict[str, Any]:
@@ -63,7 +49,8 @@ def _table(path: Path) -> dict[str, Any]:
 def describe_status(name: str, status: dict[str, Any]) -> str:
     """One vehicle's status for people: state and reason, mode, armed, mocap age, link quality."""
     mode = status.get("mode")
-    mode_name = PX4_MODES.get(tuple(mode), f"{mode[0]}/{mode[1]}") if mode else "-"
+    profile = AUTOPILOTS.get(status.get("autopilot", "px4"), PX4)
+    mode_name = status.get("mode_name") or (profile.mode_name(tuple(mode)) if mode else "-")
     tick = status.get("tick") or {}
     age = tick.get("mocap_age")
     link = status.get("link") or {}

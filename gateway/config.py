@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.autopilots import AUTOPILOTS
 from gateway.commands import SafetySettings
 from gateway.control.controller import CONTROLLER_KINDS
 from gateway.control.errors import TuningRejected
@@ -237,6 +238,7 @@ FLEET_ENTRY_KEYS = {
     "yaw_offset_deg",
     "origin_ned_m",
     "signing_key_file",
+    "autopilot",
     "geofence_min_ned_m",
     "geofence_max_ned_m",
 }
@@ -289,6 +291,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "mav_type",
             "vision_hz",
             "vision_frame",
+            "autopilot",
         },
     )
     z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
@@ -489,6 +492,11 @@ def _vehicle(
         raise ConfigError(file, f"{prefix}.local_port", f"must be a UDP port 1..65535, got {local_port}")
     own_sysid, own_compid, own_type = _identity(file, ml)
     vision_hz, vision_frame = _vision(file, ml)
+    autopilot = pick("autopilot", ml, "mavlink", str, "px4")
+    if autopilot not in AUTOPILOTS:
+        raise ConfigError(
+            file, where("autopilot", "mavlink"), f"must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}"
+        )
     sysid = _typed(file, v, prefix, "sysid", int, index + 1)
     if not 1 <= sysid <= 254:
         raise ConfigError(file, f"{prefix}.sysid", f"must be a MAVLink system id 1..254, got {sysid}")
@@ -519,6 +527,7 @@ def _vehicle(
             own_type=own_type,
             vision_hz=vision_hz,
             vision_frame=vision_frame,
+            autopilot=AUTOPILOTS[autopilot],
         )
         if controller == "mpc":
             design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air

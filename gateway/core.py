@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.autopilots import PX4, AutopilotProfile
 from gateway.commands import SafetySettings, check_path, checked_arguments
 from gateway.control.controller import Controller
 from gateway.control.setpoints import Estimate, Setpoint
@@ -46,7 +47,6 @@ from gateway.mavlink_session import (
     GATEWAY_COMPID,
     GATEWAY_SYSID,
     GATEWAY_TYPE,
-    OFFBOARD,
     ArmedChanged,
     CommandAcked,
     MavlinkSession,
@@ -121,6 +121,8 @@ class GatewaySettings:
     rate of capture time (``[mavlink] vision_hz``; PX4 asks for 30-50 Hz); 0: off."""
     vision_frame: int = mav.MAV_FRAME_LOCAL_FRD
     """ODOMETRY's pose frame (gateway.mavlink_session.VISION_FRAMES)."""
+    autopilot: AutopilotProfile = PX4
+    """The vehicle's autopilot (gateway.autopilots): its modes, streams and required parameters."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -224,6 +226,7 @@ class GatewayCore:
             unsigned_allowed=settings.unsigned_allowed,
             uplink_rate_hz=settings.uplink_rate_hz,
             trim_telemetry=settings.trim_telemetry,
+            autopilot=settings.autopilot,
         )
         self.supervisor = Supervisor(settings.supervisor)
         self.counters: Counter[str] = Counter()
@@ -250,6 +253,7 @@ class GatewayCore:
         self._last_rates = np.zeros(3)
         self._vision_period_s = 1.0 / settings.vision_hz if settings.vision_hz > 0 else math.inf
         self._vision_due_s = -math.inf
+        self._offboard = settings.autopilot.offboard_mode
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -376,9 +380,9 @@ class GatewayCore:
 
     def _drain_session_events(self) -> None:
         while (event := self.session.next_event()) is not None:
-            if isinstance(event, ModeConfirmed) and (event.main, event.sub) == OFFBOARD:
+            if isinstance(event, ModeConfirmed) and (event.main, event.sub) == self._offboard:
                 self._mode_confirmed = True
-            elif isinstance(event, ModeChanged) and (event.main, event.sub) != OFFBOARD:
+            elif isinstance(event, ModeChanged) and (event.main, event.sub) != self._offboard:
                 self._mode_confirmed = False
             elif isinstance(event, CommandAcked) and event.command == 400 and event.result != 0:
                 self._arm_refused = True
@@ -399,8 +403,8 @@ class GatewayCore:
         phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else None
         return Observation(
             now=now,
-            vehicle_connected=self.session.connected,
-            vehicle_offboard=self.session.mode == OFFBOARD,
+            vehicle_connected=self.session.connected and self.session.prepared,
+            vehicle_offboard=self.session.mode == self._offboard,
             vehicle_armed=self.session.armed,
             vehicle_on_ground=self.session.landed_state == ON_GROUND,
             mode_confirmed=self._mode_confirmed,
@@ -525,7 +529,7 @@ class GatewayCore:
         self._repeat = None  # a repeat belongs to its own tick only: never after a kill, a stop, a fault
         if decision.request_offboard:
             self._mode_confirmed = False  # confirmed anew, by a heartbeat after this request
-            self.session.request_mode(*OFFBOARD, now)
+            self.session.request_mode(*self._offboard, now)
         if decision.request_arm:
             self.session.arm(now)
         if decision.request_kill:
@@ -693,8 +697,11 @@ class GatewayCore:
             "state": self.supervisor.state.value,
             "reason": self.supervisor.reason,
             "mode": list(self.session.mode) if self.session.mode else None,
+            "mode_name": self.settings.autopilot.mode_name(self.session.mode) if self.session.mode else None,
+            "autopilot": self.settings.autopilot.name,
             "armed": self.session.armed,
             "connected": self.session.connected,
+            "prepared": self.session.prepared,
             "tick": last,
             "mocap": dict(self.ingest.counters),
             "estimator": dict(self.estimator.counters),

@@ -19,6 +19,11 @@ Theory of operation.
     and are counted (``not_decoded``), but are never unpacked. Their CRC is not checked either:
     on UDP a corrupt datagram is dropped by the kernel's checksum, and an undecoded frame can
     change nothing but liveness.
+  * Autopilot profile (gateway.autopilots, ``[mavlink] autopilot``): which HEARTBEAT.autopilot
+    connects, how custom_mode reads as a mode, the streams to ask for on connect (ArduCopter
+    streams nothing unasked) and the parameters that must hold a value before the vehicle is
+    ``prepared`` (ArduCopter's GUID_OPTIONS thrust bit, ATC_ANGLE_BOOST off): each is read, set if
+    it differs, and confirmed from its PARAM_VALUE echo (``VehicleReady``), again after a reboot.
   * Telemetry trim (``trim_telemetry``, on by default): each stream the vehicle's autopilot sends
     that the session does not use is switched off with SET_MESSAGE_INTERVAL (511, interval -1),
     one command at a time (a 511's ACK does not say which message it was for), once per vehicle
@@ -40,7 +45,9 @@ Theory of operation.
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
   * External vision (``send_vision``): the mocap's pose as ODOMETRY for the autopilot's estimator
     (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; on a
-    paced uplink it rides in the datagram of the next setpoint, or takes a slot nothing else wants.
+    paced uplink it rides in the datagram of the next setpoint, or, while no setpoints stream (on
+    the ground), takes a slot nothing else wants: never one just before a setpoint, whose slot
+    the radio would then refuse.
   * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
     clock (never below the last stamp + 1); a frame in changes state only if it comes from the
     target system with a valid signature and a fresh timestamp (mhg_common.mavlink_signing checks
@@ -63,6 +70,7 @@ Theory of operation.
 from __future__ import annotations
 
 import math
+import struct
 from collections import Counter, deque
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
@@ -70,6 +78,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.autopilots import PX4, AutopilotProfile, RequiredParam
 from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
@@ -83,6 +92,7 @@ HANDLED_MESSAGES = frozenset(
         mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
         mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
         mav.MAVLINK_MSG_ID_STATUSTEXT,
+        mav.MAVLINK_MSG_ID_PARAM_VALUE,
     }
 )
 """The messages the session has a handler for (``_on_<name>``; a test keeps the two equal)."""
@@ -109,6 +119,8 @@ at 60% i.i.d. loss has odds of about 0.6⁸⁴ ≈ 10⁻¹⁹; PX4's normal-link
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 IN_PROGRESS_TIMEOUT_S = 3.0
+PARAM_RETRY_S = 1.0
+"""How long a required parameter's read or write waits for its PARAM_VALUE before it is asked again."""
 RESTART_BACKSTEP_MS = 1000
 """A boot clock this far behind its highest value is a reboot: reordering never reaches 1 s."""
 BOOT_MS_WRAP_GUARD = 1 << 31
@@ -125,6 +137,13 @@ class VehicleConnected:
     """The first autopilot heartbeat arrived."""
 
     sysid: int
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleReady:
+    """The autopilot's required parameters are confirmed (gateway.autopilots): it may be flown."""
+
+    autopilot: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,6 +210,7 @@ class StatusText:
 
 Event = (
     VehicleConnected
+    | VehicleReady
     | VehicleLost
     | VehicleRestarted
     | ModeChanged
@@ -247,6 +267,7 @@ class MavlinkSession:
         uplink_rate_hz: float = 0.0,
         unsigned_allowed: Collection[int] = DEFAULT_UNSIGNED_ALLOWED,
         trim_telemetry: bool = True,
+        autopilot: AutopilotProfile = PX4,
     ) -> None:
         if (own_sysid, own_compid) == (target_sysid, 1) or own_sysid == 255:
             raise ValueError(f"the gateway cannot use sysid/compid {own_sysid}/{own_compid}")
@@ -292,10 +313,19 @@ class MavlinkSession:
         self.attitude_time_s = -math.inf
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
-        self._trim = trim_telemetry
         self._vision: Any | None = None  # the newest external-vision ODOMETRY not yet sent
+        self._last_setpoint_s = -math.inf  # when a setpoint last left (a paced uplink's vision waits for them)
+        self._trim = trim_telemetry
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
-        self._trim_queue: deque[int] = deque()
+        self._interval_queue: deque[tuple[int, float]] = deque()  # (message id, interval in us; -1: off)
+        self._interval_in_flight: tuple[int, float] | None = None
+        self.autopilot = autopilot
+        self._params_wanted: dict[str, RequiredParam] = {}
+        self._next_param_s = math.inf
+        self._now_hint = now
+        self._boot_seen = False
+        self.prepared = not autopilot.required_params
+        """The autopilot's required parameters are confirmed (always, for a profile without any)."""
 
     # -- sans-IO surface ------------------------------------------------------------------------
 
@@ -349,6 +379,7 @@ class MavlinkSession:
     def _take(self, message: Any, name: str, compid: int, now: float) -> None:
         """A message taken from the target system: liveness, its boot clock, its handler."""
         self.last_heard_s = now
+        self._now_hint = now
         boot_ms = getattr(message, "time_boot_ms", None)  # the autopilot's clock, not a camera's
         if boot_ms is not None and compid == 1:
             self._note_boot_ms(int(boot_ms))
@@ -375,19 +406,38 @@ class MavlinkSession:
     def _note_unused_stream(self, msgid: int, now: float) -> None:
         if self._trim and msgid not in self._trim_seen:
             self._trim_seen.add(msgid)
-            self._trim_queue.append(msgid)
+            self._interval_queue.append((msgid, -1.0))
             self._advance_trim(now)
 
     def _advance_trim(self, now: float) -> None:
-        """Send the next stream's SET_MESSAGE_INTERVAL -1 if none is in flight (see the module docstring)."""
+        """Send the next SET_MESSAGE_INTERVAL (a trim, -1, or a stream the profile asks for) if none
+        is in flight (see the module docstring)."""
         if (
-            not self._trim_queue
+            not self._interval_queue
             or not self.connected
             or mav.MAV_CMD_SET_MESSAGE_INTERVAL in self._pending
             or (self.armed and self._frame_period_s > 0)
         ):
             return
-        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(self._trim_queue.popleft()), -1.0), now)
+        self._interval_in_flight = self._interval_queue.popleft()
+        msgid, interval_us = self._interval_in_flight
+        self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msgid), interval_us), now)
+
+    def _vehicle_booted(self, now: float) -> None:
+        """A vehicle first heard, or heard again after a reboot: ask for the streams the profile
+        needs and check its required parameters (its defaults are back)."""
+        for msgid, hz in self.autopilot.requested_streams_hz:
+            self._interval_queue.append((msgid, 1e6 / hz))
+        if self.autopilot.required_params:
+            self.prepared = False
+            self._params_wanted = {p.name: p for p in self.autopilot.required_params}
+            self._request_params(now)
+
+    def _request_params(self, now: float) -> None:
+        for name in self._params_wanted:
+            self._send(self._codec.param_request_read_encode(self.target_sysid, 1, name.encode(), -1), _COMMAND)
+            self.counters["param_reads_sent"] += 1
+        self._next_param_s = now + PARAM_RETRY_S if self._params_wanted else math.inf
 
     def _note_boot_ms(self, boot_ms: int) -> None:
         backstep = self._boot_ms_high - boot_ms
@@ -395,6 +445,7 @@ class MavlinkSession:
             self._events.append(VehicleRestarted(self._boot_ms_high, boot_ms))
             self.counters["vehicle_restarts"] += 1
             self._trim_seen.clear()  # a rebooted autopilot streams its defaults again
+            self._vehicle_booted(self._now_hint)
             self._boot_ms_high = boot_ms
         elif boot_ms > self._boot_ms_high or backstep >= BOOT_MS_WRAP_GUARD:
             self._boot_ms_high = boot_ms
@@ -439,8 +490,8 @@ class MavlinkSession:
             return out
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
-        if not self._queue:  # only vision waits: it may take a free slot
-            if now < self._next_frame_s:
+        if not self._queue:  # only vision waits: it may take a free slot, unless setpoints stream
+            if now < self._next_frame_s or now - self._last_setpoint_s < 2 * self._frame_period_s:
                 return []
             self._next_frame_s = now + self._frame_period_s
             vision, self._vision = self._vision, None
@@ -455,6 +506,8 @@ class MavlinkSession:
         self._queue.remove(first)
         self._next_frame_s = now + self._frame_period_s
         data = self._pack(first[2], now)
+        if first[0] == _SETPOINT:
+            self._last_setpoint_s = now
         if first[0] == _SETPOINT and self._vision is not None:
             # A setpoint's slot carries the newest vision in the same datagram: the radio's budget
             # is datagrams, and vision alone would never find a free slot while setpoints stream.
@@ -469,9 +522,12 @@ class MavlinkSession:
 
     def get_timer(self) -> float:
         """When ``handle_timer`` must next run."""
-        due = [self._next_heartbeat_s, self._next_timesync_s, *(p.deadline_s for p in self._pending.values())]
-        if (self._queue or self._vision is not None) and self._frame_period_s > 0:
+        due = [self._next_heartbeat_s, self._next_timesync_s, self._next_param_s]
+        due += [p.deadline_s for p in self._pending.values()]
+        if self._frame_period_s > 0 and self._queue:
             due.append(self._next_frame_s)
+        elif self._frame_period_s > 0 and self._vision is not None:
+            due.append(max(self._next_frame_s, self._last_setpoint_s + 2 * self._frame_period_s))
         if self.connected:
             due.append(self.last_heard_s + VEHICLE_TIMEOUT_S)
         return min(due)
@@ -502,6 +558,8 @@ class MavlinkSession:
                     self._advance_trim(now)
             else:
                 self._transmit(pending, now)
+        if now >= self._next_param_s:
+            self._request_params(now)  # a read or write of a required parameter went unanswered
         if self.connected and now - self.last_heard_s >= VEHICLE_TIMEOUT_S:
             self.connected = False
             self._events.append(VehicleLost(now - self.last_heard_s))
@@ -597,14 +655,17 @@ class MavlinkSession:
     # -- message handlers -----------------------------------------------------------------------
 
     def _on_heartbeat(self, message: Any, now: float) -> None:
-        if message.get_srcComponent() != 1 or message.autopilot != mav.MAV_AUTOPILOT_PX4:
+        if message.get_srcComponent() != 1 or message.autopilot != self.autopilot.mav_autopilot:
             return
         self.last_heartbeat_s = now
         if not self.connected:
             self.connected = True
             self._events.append(VehicleConnected(message.get_srcSystem()))
+            if not self._boot_seen:
+                self._boot_seen = True
+                self._vehicle_booted(now)
         if message.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            mode = ((message.custom_mode >> 16) & 0xFF, (message.custom_mode >> 24) & 0xFF)
+            mode = self.autopilot.decode_mode(message.custom_mode)
             if mode != self.mode:
                 self.mode = mode
                 self._events.append(ModeChanged(*mode))
@@ -638,7 +699,12 @@ class MavlinkSession:
         self._events.append(CommandAcked(message.command, message.result))
         if message.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
             accepted = message.result == mav.MAV_RESULT_ACCEPTED
-            self.counters["streams_trimmed" if accepted else "stream_trim_refused"] += 1
+            requested = self._interval_in_flight is not None and self._interval_in_flight[1] > 0
+            if requested:
+                self.counters["streams_requested" if accepted else "stream_request_refused"] += 1
+            else:
+                self.counters["streams_trimmed" if accepted else "stream_trim_refused"] += 1
+            self._interval_in_flight = None
             self._advance_trim(now)
 
     def _on_extended_sys_state(self, message: Any, now: float) -> None:
@@ -647,6 +713,33 @@ class MavlinkSession:
     def _on_attitude_quaternion(self, message: Any, now: float) -> None:
         self.q_wxyz = (message.q1, message.q2, message.q3, message.q4)
         self.attitude_time_s = now
+
+    def _on_param_value(self, message: Any, now: float) -> None:
+        """A required parameter's value: confirmed when it is what the profile needs, else set."""
+        required = self._params_wanted.get(str(message.param_id).rstrip("\x00"))
+        if required is None or message.get_srcComponent() != 1:
+            return
+        current = float(message.param_value)
+        is_int = message.param_type != mav.MAV_PARAM_TYPE_REAL32
+        if is_int and self.autopilot.bytewise_params:
+            current = float(struct.unpack("<i", struct.pack("<f", current))[0])
+        wanted = required.wanted(current)
+        if current == wanted:
+            del self._params_wanted[required.name]
+            self.counters[f"param_confirmed:{required.name}"] += 1
+            if not self._params_wanted:
+                self.prepared, self._next_param_s = True, math.inf
+                self._events.append(VehicleReady(self.autopilot.name))
+            return
+        wire = wanted
+        if is_int and self.autopilot.bytewise_params:
+            wire = float(struct.unpack("<f", struct.pack("<i", int(wanted)))[0])
+        set_message = self._codec.param_set_encode(
+            self.target_sysid, 1, required.name.encode(), wire, message.param_type
+        )
+        self._send(set_message, _COMMAND)
+        self.counters[f"param_set:{required.name}"] += 1
+        self._next_param_s = now + PARAM_RETRY_S
 
     def _on_statustext(self, message: Any, now: float) -> None:
         text = message.text if isinstance(message.text, str) else bytes(message.text).decode(errors="replace")

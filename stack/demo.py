@@ -47,6 +47,7 @@ from stack.launch import (
 from vehicle_sim.config import load_config as load_sim_config
 
 SIM_CONFIG = CONFIG_DIR / "sim" / "demo.toml"
+ARDUPILOT_SIM_CONFIG = CONFIG_DIR / "sim" / "demo-ardupilot.toml"
 GATEWAY_CONFIG = CONFIG_DIR / "gateway" / "demo.toml"
 MOCAP_CONFIG = CONFIG_DIR / "mocap" / "sim.toml"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -189,6 +190,15 @@ def on_free_ports(run_dir: Path, demo: DemoStack) -> DemoStack:
     return DemoStack(sim, gateway, mocap, endpoint, demo.router_config, observer)
 
 
+def as_ardupilot(run_dir: Path, demo: DemoStack) -> DemoStack:
+    """``demo`` with an ArduCopter for a vehicle: configs/sim/demo-ardupilot.toml, and the
+    gateway's config copied into run_dir with ``[mavlink] autopilot = "ardupilot"``."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    gateway = run_dir / "gateway.toml"
+    gateway.write_text(_with(demo.gateway.read_text(), demo.gateway, "autopilot", '"ardupilot"'))
+    return DemoStack(ARDUPILOT_SIM_CONFIG, gateway, demo.mocap, demo.endpoint, demo.router_config, demo.observer)
+
+
 def protections(demo: DemoStack) -> dict[str, bool]:
     """What this run was protected by, read back from the configs it used (for summary.json)."""
     gateway = load_gateway_config(demo.gateway)
@@ -302,13 +312,26 @@ def main(argv: list[str] | None = None) -> int:
         help="the secure profile (configs/secure/): signed MAVLink both ways, Zenoh mutual TLS, "
         "user/password and the router's ACL, with a throwaway CA made for this run",
     )
+    parser.add_argument(
+        "--autopilot",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="the vehicle's autopilot: PX4 (the default) or ArduCopter (GUIDED_NOGPS, thrust as thrust)",
+    )
     args = parser.parse_args(argv)
+    if args.secure and args.autopilot != "px4":
+        parser.error("--secure flies the PX4 vehicle only (configs/secure/sim.toml)")
     run_dir = args.runs / time.strftime("%Y%m%d-%H%M%S")
     demo = secure_stack(run_dir) if args.secure else PLAIN
+    if args.autopilot == "ardupilot":
+        demo = as_ardupilot(run_dir, demo)
     if args.free_ports:
         demo = on_free_ports(run_dir, demo)
     profile = "secure profile: signed MAVLink, Zenoh mTLS + user/password + ACL" if args.secure else "plain profile"
-    print(f"demo: Zenoh router, vehicle_sim (paper-16hz radio, 10% loss, 20 ms), mocap (sim), gateway; {profile}")
+    print(
+        f"demo: Zenoh router, vehicle_sim ({args.autopilot}; paper-16hz radio, 10% loss, 20 ms), mocap (sim), "
+        f"gateway; {profile}"
+    )
     summary = fly_mission(run_dir, demo, args.timeout)
     completed = bool(summary.get("mission_completed"))
     plot = subprocess.run(

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.autopilots import ARDUPILOT, PX4, AutopilotProfile
 from gateway.mavlink_session import (
     HANDLED_MESSAGES,
     HOLD,
@@ -23,6 +24,7 @@ from gateway.mavlink_session import (
     StatusText,
     VehicleConnected,
     VehicleLost,
+    VehicleReady,
     VehicleRestarted,
 )
 from mhg_common.mavlink_frames import split_frames
@@ -37,11 +39,17 @@ class Loop:
     """Steps vehicle and session together in 5 ms ticks; the session's setpoint stream is optional."""
 
     def __init__(
-        self, settings: SimSettings | None = None, uplink_rate_hz: float = 0.0, trim_telemetry: bool = True
+        self,
+        settings: SimSettings | None = None,
+        uplink_rate_hz: float = 0.0,
+        trim_telemetry: bool = True,
+        autopilot: AutopilotProfile = PX4,
     ) -> None:
         spec = VehicleSpec("vehicle1", preset("iris"), np.zeros(3), 1, 14580, GATEWAY_ADDR)
         self.sim = Simulation([spec], settings or SimSettings(), 0.0)
-        self.session = MavlinkSession(1, 0.0, uplink_rate_hz=uplink_rate_hz, trim_telemetry=trim_telemetry)
+        self.session = MavlinkSession(
+            1, 0.0, uplink_rate_hz=uplink_rate_hz, trim_telemetry=trim_telemetry, autopilot=autopilot
+        )
         self.received: Counter[int] = Counter()  # frames delivered to the gateway, by message id
         self.t = 0.0
         self.thrust: float | None = None
@@ -412,3 +420,14 @@ def test_only_handled_messages_are_decoded() -> None:
         if name.startswith("_on_")
     }
     assert handlers == HANDLED_MESSAGES
+
+
+def test_an_arducopter_is_prepared_once_then_ready_and_again_after_it_reboots() -> None:
+    loop = Loop(SimSettings(autopilot="ardupilot", params={"GUID_OPTIONS": 1.0}), autopilot=ARDUPILOT)
+    loop.run(1.5)
+    assert loop.of(VehicleReady) == [VehicleReady("ardupilot")] and loop.session.prepared
+    assert loop.sim.vehicles[0].endpoint.params["GUID_OPTIONS"] == 9.0  # bit 3 added, bit 0 kept
+    assert loop.session.counters["streams_requested"] == 2
+    assert loop.received[mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION] > 0  # asked for: ArduCopter streams nothing unasked
+    loop.run(2.0)
+    assert loop.session.counters["param_set:GUID_OPTIONS"] == 1  # once: confirmed, nothing more is sent

@@ -11,6 +11,7 @@ from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.supervisor import State
 from stack.in_memory import StackInMemory, stack
+from tests.support.mav_peer import px4_of
 from vehicle_sim.autopilot.px4_modes import Mode
 from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
@@ -29,7 +30,7 @@ def _indoor_stack(vision_hz: float) -> StackInMemory:
 def test_the_autopilot_has_a_position_estimate_exactly_when_the_gateway_forwards_vision(vision_hz: float) -> None:
     s = _indoor_stack(vision_hz)
     s.run(2.0)
-    endpoint = s.sim.vehicles[0].endpoint
+    endpoint = px4_of(s.sim)
     assert endpoint.position_estimate is (vision_hz > 0)
     assert abs(endpoint.counters["odometry_accepted"] - 2 * vision_hz) <= 3
 
@@ -47,6 +48,6 @@ def test_when_the_gateway_stops_streaming_setpoints_the_indoor_vehicle_holds_on_
     monkeypatch.setattr(s.gateway.controller.law, "update", broken)
     s.run(4.0)
     assert s.gateway.supervisor.state is State.STOPPED  # no setpoints since the fault
-    endpoint = s.sim.vehicles[0].endpoint
+    endpoint = px4_of(s.sim)
     assert endpoint.effective is Mode.HOLD and endpoint.position_estimate
     assert np.linalg.norm(s.sim.truth(0).position_ned_m - hover) < 0.3  # held near where it was

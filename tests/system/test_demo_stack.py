@@ -59,3 +59,14 @@ def test_the_secure_demo_flies_with_every_protection_on(tmp_path: Path) -> None:
     }
     assert summary["phases"]["figure8"]["rms_m"] < 0.02
     assert not [k for k in summary["gateway_link"] if k.startswith("signing_rejected")]
+
+
+@pytest.mark.slow
+def test_the_demo_flies_an_arducopter_to_the_same_standard(tmp_path: Path) -> None:
+    summary = _fly_demo(tmp_path, "--autopilot", "ardupilot")
+    assert summary["phases"]["figure8"]["rms_m"] < 0.02
+    link = summary["gateway_link"]
+    assert link["param_confirmed:GUID_OPTIONS"] == 1 and link["param_confirmed:ATC_ANGLE_BOOST"] == 1
+    assert (
+        link["streams_requested"] == 2
+    )  # ATTITUDE_QUATERNION and EXTENDED_SYS_STATE, which ArduCopter does not stream unasked
