@@ -268,6 +268,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "frame_key",
             "default_frame",
             "shared_clock",
+            "ros_stamps",
             "yaw_offset_deg",
             "origin_ned_m",
             "stale_after_s",
@@ -509,6 +510,7 @@ def _vehicle(
             target_sysid=sysid,
             ingest=IngestSettings(
                 shared_clock=_typed(file, m, "mocap", "shared_clock", bool, True),
+                ros_time_stamps=_ros_stamps(file, m) == "ros_time",
                 stale_after_s=_typed(file, m, "mocap", "stale_after_s", float, 0.05),
                 default_frame_id=FRAME_IDS[default_frame],
             ),
@@ -543,6 +545,15 @@ def _vehicle(
 MAV_TYPES = {"gcs": mav.MAV_TYPE_GCS, "onboard_controller": mav.MAV_TYPE_ONBOARD_CONTROLLER}
 """What the gateway's HEARTBEAT may call it: GCS (PX4 counts those for its data-link loss check,
 NAV_DLL_ACT) or an onboard controller (a companion computer's type; then it does not count)."""
+
+
+def _ros_stamps(file: str, m: Mapping[str, object]) -> str:
+    """``[mocap] ros_stamps``: "ros_time" (the default: ROS headers carry the wall clock's epoch) or
+    "monotonic" (a publisher that stamps ROS forms with the shared monotonic clock)."""
+    value = _typed(file, m, "mocap", "ros_stamps", str, "ros_time")
+    if value not in ("ros_time", "monotonic"):
+        raise ConfigError(file, "mocap.ros_stamps", f'must be "ros_time" or "monotonic", got {value!r}')
+    return str(value)
 
 
 def _vision(file: str, ml: Mapping[str, object]) -> tuple[float, int]:

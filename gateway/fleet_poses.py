@@ -60,6 +60,11 @@ class FleetPoses:
                 self.estimator[i] = PoseEstimator(fleet=group.estimator, row=row)
             self._groups.append(group)
 
+    def set_ros_clock(self, ros_minus_monotonic_ns: int) -> None:
+        """ROS time minus the gateway's clock (see ``FleetIngest.ros_minus_monotonic_ns``), for every group."""
+        for group in self._groups:
+            group.ingest.ros_minus_monotonic_ns = ros_minus_monotonic_ns if group.ingest.settings.ros_time_stamps else 0
+
     def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> None:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:
         gate and filter them all (each rejection is counted on its vehicle's ingest)."""
@@ -77,6 +82,7 @@ class FleetPoses:
                 frame.positions_m[body],
                 frame.q_wxyz[body],
                 frame.valid[body],
+                frame.ros_stamped,
             )
             accepted, _ = group.ingest.receive(samples, now)
             group.estimator.update(

@@ -19,6 +19,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from gateway.frames import FRAME_IDS
 from gateway.pose_wire import PoseRejected, WirePose
+from mhg_geometry.frames import KNOWN_FRAMES
 from mhg_geometry.rotations import FloatArray
 
 FRAME_KEY = "mocap/frame"
@@ -69,6 +70,8 @@ class WireFrame:
     q_wxyz: FloatArray
     valid: NDArray[np.bool_]
     quality: NDArray[np.uint8]
+    ros_stamped: bool = False
+    """The stamp is a ROS header's (NamedPoseArray): ROS time unless configured otherwise."""
 
     def index(self) -> dict[str, int]:
         """Body name → row."""
@@ -85,6 +88,7 @@ class WireFrame:
             bool(self.valid[i]),
             self.host_stamped,
             int(self.quality[i]),
+            self.ros_stamped,
         )
 
 
@@ -108,7 +112,7 @@ def decode_native_frame(data: bytes) -> WireFrame:
     if len(data) < _HEADER.size:
         raise PoseRejected("malformed", f"frame is {len(data)} bytes, shorter than its header")
     version, frame_id, flags, reserved, number, count, reserved2, t_ns = _HEADER.unpack_from(data)
-    if version != 1 or flags & ~0x01 or reserved or reserved2 or frame_id not in (0, 1, 2):
+    if version != 1 or flags & ~0x01 or reserved or reserved2 or frame_id not in KNOWN_FRAMES:
         raise PoseRejected(
             "malformed",
             f"frame header (version {version}, flags 0x{flags:02x}, frame {frame_id}, reserved {reserved}/{reserved2}) "
@@ -170,6 +174,7 @@ def decode_named_pose_array(data: bytes, number: int, default_frame_id: int) -> 
         values[:, 3:],
         np.ones(n, dtype=np.bool_),
         np.full(n, 255, dtype=np.uint8),
+        ros_stamped=True,
     )
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from mhg_geometry.frames import frame_from_ned, ned_from_frame
 from mhg_geometry.rotations import FloatArray, quaternion_multiply
 
-FRAME_IDS = {"ned": 0, "z_up": 1, "y_up": 2}
+FRAME_IDS = {"ned": 0, "z_up": 1, "y_up": 2, "enu": 3}
 """Wire frame ids by label (docs/wire.md): the one map the gateway's decoders and config use."""
 
 

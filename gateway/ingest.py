@@ -32,7 +32,7 @@ import numpy as np
 
 from gateway.frames import MocapAlignment
 from gateway.pose_wire import PoseRejected, WirePose, decode
-from mhg_geometry.frames import NED_TO_FRAME, ned_from_frame
+from mhg_geometry.frames import KNOWN_FRAMES, ned_from_frame
 from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, quaternion_multiply
 
 
@@ -64,6 +64,9 @@ class IngestSettings:
     offset_window: int = 400
     clock_jump_s: float = 0.5
     restart_after: int = 5
+    ros_time_stamps: bool = True
+    """ROS headers (PoseStamped, NamedPoseArray) carry ROS time, the wall clock's epoch, as every ROS
+    node stamps; ``[mocap] ros_stamps = "monotonic"`` says they carry the shared monotonic clock."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -78,6 +81,8 @@ class Samples:
     position_m: FloatArray  # (k, 3)
     q_wxyz: FloatArray  # (k, 4)
     valid: BoolArray  # (k,)
+    ros_stamped: bool = False
+    """The capture time is a ROS header's stamp (see ``FleetIngest.ros_minus_monotonic_ns``)."""
 
     @staticmethod
     def of(row: int, wire: WirePose) -> Samples:
@@ -90,6 +95,7 @@ class Samples:
             np.asarray(wire.position_m, dtype=np.float64).reshape(1, 3),
             np.asarray(wire.q_wxyz, dtype=np.float64).reshape(1, 4),
             np.array([wire.valid]),
+            wire.ros_stamped,
         )
 
 
@@ -124,6 +130,10 @@ class FleetIngest:
         self._rotation = np.stack([a.rotation() for a in alignments])
         self._quaternion = np.stack([a.quaternion() for a in alignments])
         self._origin = np.stack([np.asarray(a.origin_ned_m, dtype=np.float64) for a in alignments])
+        self.ros_minus_monotonic_ns = 0
+        """ROS time (the wall clock's epoch, which ROS headers carry) minus the gateway's clock, kept
+        current by the daemon when ``[mocap] ros_stamps = "ros_time"``; ROS-stamped samples are
+        moved onto the gateway's clock by it. 0 (the default) takes ROS stamps as they are."""
 
     @property
     def count(self) -> int:
@@ -181,6 +191,8 @@ class FleetIngest:
             refuse(~samples.valid, "untracked", lambda j: f"seq {seq} is flagged as not tracked")
 
         capture_ns = samples.capture_time_ns
+        if samples.ros_stamped:
+            capture_ns -= self.ros_minus_monotonic_ns  # a ROS header's stamp, onto the gateway's clock
         capture_s = capture_ns * 1e-9
         offset_now = now - capture_s
         last_ns, has_last = self._last_ns[rows], self._has_last[rows]
@@ -233,7 +245,7 @@ class FleetIngest:
             "stale",
             lambda j: f"seq {seq} is {age[j] * 1e3:.1f} ms old (limit {s.stale_after_s * 1e3:.0f} ms)",
         )
-        if samples.frame_id not in NED_TO_FRAME:
+        if samples.frame_id not in KNOWN_FRAMES:
             refuse(True, "malformed", lambda j: f"seq {seq} has unknown frame id {samples.frame_id}")
 
         if alive.all():

@@ -16,6 +16,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from gateway.frames import FRAME_IDS
+from mhg_geometry.frames import KNOWN_FRAMES
 from mhg_geometry.rotations import FloatArray
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
@@ -45,6 +46,8 @@ class WirePose:
     valid: bool
     host_stamped: bool
     quality: int
+    ros_stamped: bool = False
+    """The stamp is a ROS header's: ROS time (epoch) unless the sender said otherwise ([mocap] ros_stamps)."""
 
 
 def decode_native(data: bytes) -> WirePose:
@@ -54,7 +57,7 @@ def decode_native(data: bytes) -> WirePose:
     version, flags, frame, quality, seq, t_ns, *values = NATIVE.unpack(data)
     if version != 1:
         raise PoseRejected("malformed", f"native pose version {version}, expected 1")
-    if flags & ~0x03 or frame not in (0, 1, 2):
+    if flags & ~0x03 or frame not in KNOWN_FRAMES:
         raise PoseRejected("malformed", f"native pose flags 0x{flags:02x} / frame {frame} not in the v1 layout")
     return WirePose(
         seq, t_ns, np.array(values[:3]), np.array(values[3:]), frame, bool(flags & 1), bool(flags & 2), quality
@@ -96,7 +99,9 @@ def decode_cdr(data: bytes, seq: int, default_frame_id: int) -> WirePose:
     p, q = msg.pose.position, msg.pose.orientation
     frame = FRAME_IDS.get(msg.header.frame_id, default_frame_id)
     t_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-    return WirePose(seq, t_ns, np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z]), frame, True, False, 255)
+    return WirePose(
+        seq, t_ns, np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z]), frame, True, False, 255, ros_stamped=True
+    )
 
 
 def decode(data: bytes, encoding: str, seq: int = 0, default_frame_id: int = 1) -> WirePose:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -19,6 +20,7 @@ from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, acces
 from mocap.errors import MocapConfigError
 from mocap.frame_wire import name_field
 from mocap.frames import WorldFrame
+from mocap.ros_out import ROS_AXES, ROS_STAMPS
 from mocap.sim_source import SimSourceParams
 
 SDK_KINDS = ("vicon", "optitrack", "qualisys", "vrpn", "mock")
@@ -51,6 +53,14 @@ class PublishSettings:
     poses_topic: str = "/poses"
     ros_topic_prefix: str = "mocap"
     ros_domain_id: int = 0
+    ros_frame_id: str = "world"
+    """header.frame_id of the ROS forms."""
+    ros_axes: str = "enu"
+    """The ROS forms' axes (mocap.ros_out.ROS_AXES): REP 103 ENU/FLU, NED/FRD, or the source's."""
+    ros_stamps: str = "ros_time"
+    """The ROS forms' header.stamp: ROS time (epoch) or the capture clock (mocap.ros_out.ROS_STAMPS)."""
+    ros_node_name: str = "mocap"
+    """The node rmw_zenoh's graph shows publishing the rmw_zenoh forms."""
     stats_period_s: float = 1.0
 
 
@@ -91,6 +101,8 @@ class Ros2Settings:
     convention: str = "ros2dds"
     domain_id: int = 0
     frame: WorldFrame = WorldFrame.Z_UP
+    stamps: str = "ros_time"
+    """The drivers' header.stamp: ROS time (epoch), as ROS nodes stamp, or this host's monotonic clock."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,9 +241,17 @@ def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
         poses_topic=p.get("poses_topic", str, "/poses", "must be a ROS topic name"),
         ros_topic_prefix=p.get("ros_topic_prefix", str, "mocap", "must be a string"),
         ros_domain_id=p.get("ros_domain_id", int, 0, "must be an integer"),
+        ros_frame_id=p.get("ros_frame_id", str, "world", "must be a string"),
+        ros_axes=p.choice("ros_axes", ROS_AXES, "enu"),
+        ros_stamps=p.choice("ros_stamps", ROS_STAMPS, "ros_time"),
+        ros_node_name=p.get("ros_node_name", str, "mocap", "must be a ROS node name"),
         stats_period_s=p.get("stats_period_s", float, 1.0, "must be a number of seconds"),
     )
     p.finish()
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", publish.ros_node_name):
+        raise MocapConfigError(file, "publish.ros_node_name", f"must be a ROS node name, got {publish.ros_node_name!r}")
+    if not publish.ros_frame_id:
+        raise MocapConfigError(file, "publish.ros_frame_id", "must not be empty")
 
     s = _Reader(file, _table(file, doc, "source"), "source")
     kind = s.choice("kind", SOURCE_KINDS, "sim")
@@ -301,6 +321,7 @@ def parse_config(doc: Mapping[str, Any], file: str) -> MocapConfig:
         convention=o.choice("convention", ("ros2dds", "rmw_zenoh"), "ros2dds"),
         domain_id=o.get("domain_id", int, 0, "must be an integer"),
         frame=o.frame("frame", WorldFrame.Z_UP),
+        stamps=o.choice("stamps", ROS_STAMPS, "ros_time"),
     )
     o.finish()
     return MocapConfig(file, kind, tuple(bodies), zenoh, publish, sim, seed, replay, sdk, ros2)

@@ -25,6 +25,8 @@ class WorldFrame(IntEnum):
     NED = 0
     Z_UP = 1
     Y_UP = 2
+    ENU = 3
+    """ROS REP 103: world east-north-up, body forward-left-up (ROS consumers' convention)."""
 
     @property
     def label(self) -> str:
@@ -33,7 +35,7 @@ class WorldFrame(IntEnum):
 
     @classmethod
     def from_label(cls, label: str) -> WorldFrame:
-        """Parse 'ned', 'z_up' or 'y_up'."""
+        """Parse 'ned', 'z_up', 'y_up' or 'enu'."""
         try:
             return cls[label.upper()]
         except KeyError:

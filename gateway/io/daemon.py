@@ -69,6 +69,7 @@ from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import timestamp_10us
+from mhg_common.ros_clock import RosClock
 from mhg_geometry.rotations import IntArray
 
 log = logging.getLogger("gateway")
@@ -436,6 +437,8 @@ async def _fly(
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
     next_status = next_summary = next_watchdog = next_round = loop.time()
+    ros_clock = RosClock()  # on the monotonic clock loop.time() reads
+    fleet.poses.set_ros_clock(ros_clock.offset_ns())
     code = 0
     try:
         while not life.at_once.is_set():
@@ -458,6 +461,7 @@ async def _fly(
                     v.step(loop)
                 next_round = now + ROUND_PERIOD_S
             if now >= next_status:
+                fleet.poses.set_ros_clock(ros_clock.offset_ns())  # measured again each second: NTP slews
                 for v in flown:
                     v.status.put(_status_payload(v.core))
                 metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)

@@ -8,6 +8,7 @@ this layer and hand over with ``loop.call_soon_threadsafe``. SIGTERM and SIGINT 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import logging
 import signal
@@ -20,6 +21,7 @@ import numpy as np
 import zenoh
 
 from mhg_common import lockstep
+from mhg_common.ros_clock import RosClock
 from mocap.config import FRAME_ENCODINGS, SDK_KINDS, MocapConfig
 from mocap.errors import PoseDecodeError
 from mocap.frame import MocapFrame, frames_of
@@ -36,11 +38,14 @@ from mocap.io.sdk_bridge import SdkBridge
 from mocap.io.zenoh_session import open_session
 from mocap.pose import PoseSample
 from mocap.replay import ReplayCore, read_log
+from mocap.ros_out import RosEntity, attachment, publisher_gid, ros_axes_frame, ros_stamp_ns
 from mocap.sim_source import SimulatedMocap
 from mocap.wire import (
     CDR_ENCODING,
     JSON_ENCODING,
     NATIVE_ENCODING,
+    POSE_STAMPED_DDS_TYPE,
+    POSE_STAMPED_HASH,
     TRUTH_KEY,
     decode_cdr,
     decode_truth_frame,
@@ -62,14 +67,34 @@ class PosePublisher:
     """Declares the Zenoh publishers of the configured wire form and counts what it sends.
 
     Frame forms put one message per capture; per-body forms split the frame into one message
-    per body. ROS 2 forms carry only tracked bodies: PoseStamped and NamedPoseArray have no
-    validity flag."""
+    per body. ROS 2 forms carry only tracked bodies (PoseStamped and NamedPoseArray have no
+    validity flag), in the ROS output's axes, stamps and frame_id (mocap/ros_out.py); the rmw_zenoh
+    forms also hold rmw_zenoh's liveliness tokens (a node and its publishers) and attach its
+    per-sample attachment, so ROS 2 tools on rmw_zenoh discover and take them.
+    ``ros_minus_monotonic_ns`` is ROS time (the wall clock's epoch) minus the capture clock, read
+    by the caller when it is needed."""
 
-    def __init__(self, session: zenoh.Session, config: MocapConfig) -> None:
-        publish = config.publish
+    def __init__(
+        self, session: zenoh.Session, config: MocapConfig, ros_minus_monotonic_ns: Callable[[], int] = lambda: 0
+    ) -> None:
+        publish = self._settings = config.publish
         self._form = publish.encoding
+        self._ros_minus_monotonic_ns = ros_minus_monotonic_ns
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._frame_publisher: zenoh.Publisher | None = None
+        self._tokens: list[zenoh.LivelinessToken] = []
+        self._gids: dict[str, bytes] = {}  # per publisher (body name, or "" for the frame topic)
+        self._seq: Counter[str] = Counter()
+        rmw = self._form in ("rmw_zenoh", "poses_rmw_zenoh")
+        entity = RosEntity(publish.ros_domain_id, str(session.info.zid()), 0, publish.ros_node_name)
+        if rmw:
+            self._tokens.append(session.liveliness().declare_token(entity.node_token()))
+
+        def advertise(name: str, entity_id: int, topic: str, dds_type: str, type_hash: str) -> None:
+            token = entity.publisher_token(entity_id, "/" + topic.strip("/"), dds_type, type_hash)
+            self._tokens.append(session.liveliness().declare_token(token))
+            self._gids[name] = publisher_gid(token)
+
         if self._form in FRAME_ENCODINGS:
             if self._form == "frame":
                 key, encoding = publish.frame_key, FRAME_ENCODING
@@ -80,9 +105,10 @@ class PosePublisher:
                     publish.poses_topic, publish.ros_domain_id, NAMED_POSE_ARRAY_HASH, NAMED_POSE_ARRAY_DDS_TYPE
                 )
                 encoding = NAMED_POSE_ARRAY_ENCODING
+                advertise("", 1, publish.poses_topic, NAMED_POSE_ARRAY_DDS_TYPE, NAMED_POSE_ARRAY_HASH)
             self._frame_publisher = session.declare_publisher(key, encoding=zenoh.Encoding(encoding))
         prefix = publish.ros_topic_prefix.strip("/")
-        for body in config.bodies if self._frame_publisher is None else ():
+        for index, body in enumerate(config.bodies if self._frame_publisher is None else ()):
             topic = f"{prefix}/{body.name}/pose" if prefix else f"{body.name}/pose"
             if self._form == "native":
                 key, encoding = pose_key(body.name), NATIVE_ENCODING
@@ -92,24 +118,44 @@ class PosePublisher:
                 key, encoding = ros2dds_key(topic), CDR_ENCODING
             else:
                 key, encoding = rmw_zenoh_key(topic, publish.ros_domain_id), CDR_ENCODING
+                advertise(body.name, index + 1, topic, POSE_STAMPED_DDS_TYPE, POSE_STAMPED_HASH)
             self._publishers[body.name] = session.declare_publisher(key, encoding=zenoh.Encoding(encoding))
         self.counters: Counter[str] = Counter()
+
+    def _ros(self, frame: MocapFrame) -> MocapFrame:
+        """The frame as ROS consumers get it: their axes, their clock."""
+        p = self._settings
+        offset = self._ros_minus_monotonic_ns() if p.ros_stamps == "ros_time" else 0
+        return dataclasses.replace(
+            ros_axes_frame(frame, p.ros_axes), capture_time_ns=ros_stamp_ns(frame.capture_time_ns, p.ros_stamps, offset)
+        )
+
+    def _put(self, publisher: zenoh.Publisher, name: str, payload: bytes, stamp_ns: int) -> None:
+        gid = self._gids.get(name)
+        if gid is None:
+            publisher.put(payload)
+            return
+        self._seq[name] += 1
+        publisher.put(payload, attachment=attachment(self._seq[name], stamp_ns, gid))
 
     def publish(self, frame: MocapFrame) -> None:
         """Send one capture in the configured form."""
         if self._frame_publisher is not None:
             if self._form == "frame":
-                payload = encode_frame(frame)
+                self._frame_publisher.put(encode_frame(frame))
                 sent = len(frame)
             else:
-                payload = encode_named_pose_array(frame)
+                ros = self._ros(frame)
+                payload = encode_named_pose_array(ros, frame_id=self._settings.ros_frame_id)
                 sent = int(frame.valid.sum())
                 self.counters["invalid_not_sent_as_ros2"] += len(frame) - sent
-            self._frame_publisher.put(payload)
+                self._put(self._frame_publisher, "", payload, ros.capture_time_ns)
             self.counters["frames_published"] += 1
             self.counters["poses_published"] += sent
             return
-        for sample in frame.samples():
+        ros_form = self._form in ("ros2dds", "rmw_zenoh")
+        samples = (self._ros(frame) if ros_form else frame).samples()
+        for sample in samples:
             if self._form == "native":
                 payload = encode_native(sample)
             elif self._form == "json":
@@ -118,9 +164,15 @@ class PosePublisher:
                 self.counters["invalid_not_sent_as_ros2"] += 1
                 continue
             else:
-                payload = encode_cdr(sample)
-            self._publishers[sample.body].put(payload)
+                payload = encode_cdr(sample, frame_id=self._settings.ros_frame_id)
+            self._put(self._publishers[sample.body], sample.body, payload, sample.capture_time_ns)
             self.counters["poses_published"] += 1
+
+    def close(self) -> None:
+        """Withdraw the liveliness tokens (ROS graph tools see the node go)."""
+        for token in self._tokens:
+            token.undeclare()
+        self._tokens.clear()
 
 
 SourceRunner = Callable[
@@ -237,6 +289,7 @@ async def _run_ros2(
 ) -> None:
     loop = asyncio.get_running_loop()
     gate = PoseGate({b.name: b.name for b in config.bodies}, f"ros2 ({config.ros2.convention})")
+    ros_clock = RosClock()
     seqs: dict[str, int] = {}
 
     def on_pose(body: str, payload: bytes) -> None:
@@ -247,6 +300,8 @@ async def _run_ros2(
             counters["cdr_rejected"] += 1
             log.warning("ros2 input: %s", err)
             return
+        if config.ros2.stamps == "ros_time":  # onto this host's monotonic clock, which the gateway shares
+            sample = dataclasses.replace(sample, capture_time_ns=sample.capture_time_ns - ros_clock.offset_ns())
         if gate.admit(sample):
             publisher.publish(MocapFrame.of_samples([sample]))  # each ROS topic carries one body
 
@@ -331,7 +386,7 @@ async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
         return 0
     counters: Counter[str] = Counter()
     try:
-        publisher = PosePublisher(session, config)
+        publisher = PosePublisher(session, config, RosClock().offset_ns)
 
         def snapshot() -> dict[str, Any]:
             return {"source": config.source, **counters, **publisher.counters}
@@ -347,6 +402,7 @@ async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
             member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
         if member is not None:
             member.close()
+        publisher.close()
         log.info("mocap stopped: %s", json.dumps(snapshot()))
     finally:
         session.close()

@@ -158,7 +158,7 @@ def _tampered() -> list[tuple[str, bytes]]:
     ]
     for label, offset, value in (
         ("version 2", 0, 2),
-        ("frame id 3", 1, 3),
+        ("frame id 4", 1, 4),
         ("header flag bit 1", 2, 2),
         ("reserved header byte", 3, 1),
         ("count 4", 8, 4),

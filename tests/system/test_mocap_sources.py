@@ -94,11 +94,13 @@ def test_ros2_posestamped_input_is_republished_natively(tmp_path: Path, conventi
         with started(["-m", "mocap", "--config", str(config)], tmp_path / "mocap.log") as mocap:
             time.sleep(2.0)
             publisher = session.declare_publisher(key)
+            ros_start = time.time_ns()  # a ROS driver stamps with ROS time: the wall clock's epoch
+            mono_start = time.monotonic_ns()
             for k in range(20):
                 pose = PoseSample(
                     "cf1",
                     0,
-                    1_000_000_000 + k * 10_000_000,
+                    ros_start + k * 10_000_000,
                     np.array([0.1 * k, 1.0, 2.0]),
                     np.array([1.0, 0, 0, 0]),
                     WorldFrame.Z_UP,
@@ -114,7 +116,9 @@ def test_ros2_posestamped_input_is_republished_natively(tmp_path: Path, conventi
     assert [p.seq for p in poses] == list(range(20))
     assert all(p.frame is WorldFrame.Y_UP for p in poses)  # frame_id 'world' is not a label: configured frame
     np.testing.assert_allclose([p.position_m[0] for p in poses], [0.1 * k for k in range(20)])
-    assert poses[3].capture_time_ns == 1_030_000_000
+    # Republished on this host's monotonic clock (the gateway's), the spacing kept to the microsecond.
+    assert abs(poses[3].capture_time_ns - (mono_start + 30_000_000)) < 50_000_000
+    assert np.ptp(np.diff([p.capture_time_ns for p in poses])) < 20_000
     assert collector.stats.get("cdr_rejected") == 1
 
 
@@ -154,3 +158,53 @@ speed = 1.0
     assert '"poses_published": 50' in text
     times = [p.capture_time_ns for p in collector.poses]
     assert times == sorted(times) and len(times) <= 50
+
+
+@pytest.mark.slow
+def test_rmw_zenoh_output_is_discoverable_stamped_on_ros_time_in_enu_with_rmw_zenohs_attachment(
+    tmp_path: Path,
+) -> None:
+    from mocap.ros_out import ADMIN_SPACE  # noqa: PLC0415
+
+    with _router_and_session(tmp_path) as (endpoint, session):
+        config = _ros2_config(tmp_path / "mocap.toml", endpoint, "ros2dds")
+        text = config.read_text().replace("stats_period_s = 0.3", 'stats_period_s = 0.3\nencoding = "rmw_zenoh"')
+        config.write_text(text.replace('frame = "y_up"', 'frame = "z_up"'))
+        got: list[tuple[bytes, bytes | None]] = []
+        out_key = rmw_zenoh_key("/mocap/vehicle1/pose")
+        session.declare_subscriber(
+            out_key,
+            lambda s: got.append((s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment is not None else None)),
+        )
+        with started(["-m", "mocap", "--config", str(config)], tmp_path / "mocap.log") as mocap:
+            time.sleep(2.0)
+            replies = session.liveliness().get(f"{ADMIN_SPACE}/0/**", timeout=3.0)
+            tokens = [str(reply.ok.key_expr) for reply in replies if reply.ok is not None]
+            publisher = session.declare_publisher(ros2dds_key("/vrpn_mocap/cf1/pose"))
+            stamps = []
+            for _ in range(10):
+                stamps.append(time.time_ns())
+                pose = PoseSample(
+                    "cf1", 0, stamps[-1], np.array([1.0, 2.0, 3.0]), np.array([1.0, 0, 0, 0]), WorldFrame.Z_UP
+                )
+                publisher.put(encode_cdr(pose, frame_id="world"))
+                time.sleep(0.02)
+            deadline = time.monotonic() + 5.0
+            while len(got) < 10 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert mocap.poll() is None, (tmp_path / "mocap.log").read_text()
+    node = [t for t in tokens if "/NN/" in t]
+    publishers = [t for t in tokens if "/MP/" in t]
+    assert len(node) == 1 and node[0].endswith("/NN/%/%/mocap"), tokens
+    assert (
+        len(publishers) == 1
+        and "/MP/%/%/mocap/%mocap%vehicle1%pose/geometry_msgs::msg::dds_::PoseStamped_/" in publishers[0]
+    )
+    assert len(got) == 10, (tmp_path / "mocap.log").read_text()
+    from mocap.wire import decode_cdr  # noqa: PLC0415
+
+    first = decode_cdr("vehicle1", got[0][0], 0, WorldFrame.NED)
+    assert abs(first.capture_time_ns - stamps[0]) < 2_000_000  # ROS time in, ROS time out
+    np.testing.assert_allclose(first.position_m, [-2.0, 1.0, 3.0])  # z_up (1, 2, 3) in REP 103 ENU
+    sequence = [int.from_bytes(a[:8], "little") for _, a in got if a is not None]
+    assert sequence == list(range(1, 11)) and all(len(a) == 32 for _, a in got if a is not None)

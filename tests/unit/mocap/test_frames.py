@@ -44,10 +44,13 @@ def test_a_yaw_left_in_z_up_is_a_negative_yaw_in_ned() -> None:
     np.testing.assert_allclose(nose, [0.0, -1.0, 0.0], atol=1e-12)
 
 
-def test_level_body_is_identity_in_every_frame() -> None:
+def test_level_body_is_identity_in_every_frame_that_turns_world_and_body_alike() -> None:
     for frame in WorldFrame:
         _, q = pose_from_ned(np.zeros(3), np.array([1.0, 0, 0, 0]), frame)
-        np.testing.assert_allclose(q, [1.0, 0, 0, 0], atol=1e-12)
+        if frame is WorldFrame.ENU:  # REP 103 turns world and body differently: nose north is yaw +90 deg
+            np.testing.assert_allclose(q, [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-12)
+        else:
+            np.testing.assert_allclose(q, [1.0, 0, 0, 0], atol=1e-12)
 
 
 def test_labels_parse_both_ways() -> None:
