@@ -94,7 +94,7 @@ def test_every_shipped_config_checks_from_the_wheel(installed: Path) -> None:
         *(("mhg-vehicle-sim", "--check-config", str(p)) for p in sorted((configs / "sim").glob("*.toml"))),
         *(("mhg-mocap", "--check-config", str(p)) for p in sorted((configs / "mocap").glob("*.toml"))),
     ]
-    assert len(checks) == 7
+    assert len(checks) == 8  # gateway demo + fleet, sim demo + demo-ardupilot + fleet, mocap ros2 + sim + vicon
     for check in checks:
         result = _run(installed, *check)
         assert result.returncode == 0, f"{check}: {result.stdout}{result.stderr}"
