@@ -12,6 +12,7 @@ is obeyed, an unsigned or wrongly signed one ignored.
 from __future__ import annotations
 
 import asyncio
+import struct
 import subprocess
 import sys
 import threading
@@ -133,7 +134,7 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
     assert beats[-1][1].system_status == 5  # CRITICAL: failsafe active
 
 
-def test_mavproxy_sees_mode_and_arm_changes(tmp_path: Path) -> None:
+def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path: Path) -> None:
     ports = free_udp_ports(4)
     mavproxy = Path(sys.executable).parent / "mavproxy.py"
     if not mavproxy.exists():
@@ -141,9 +142,11 @@ def test_mavproxy_sees_mode_and_arm_changes(tmp_path: Path) -> None:
     with started(["-m", "vehicle_sim", "--config", str(_sim_config(tmp_path, ports))], tmp_path / "sim.log"):
         log = tmp_path / "mavproxy.log"
         with log.open("wb") as out:
+            # MAVProxy sets the INT32 parameter once it has downloaded the list (4 s in), byte-wise as
+            # it does for every PX4, with the type it learnt; the vehicle's echo proves the round trip.
             proxy = subprocess.Popen(
                 [str(mavproxy), f"--master=udpin:127.0.0.1:{ports[3]}", "--non-interactive", "--daemon", "--nowait",
-                 f"--state-basedir={tmp_path}"],
+                 f"--state-basedir={tmp_path}", "--cmd=repeat add 4 param set COM_OBL_RC_ACT 5"],
                 stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
             )  # fmt: skip
             peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
@@ -175,6 +178,12 @@ def test_mavproxy_sees_mode_and_arm_changes(tmp_path: Path) -> None:
     saved = dict(line.split() for line in (tmp_path / "mav.parm").read_text().splitlines() if line.strip())
     assert saved["NAV_RCL_ACT"] == "2" and saved["COM_OBL_RC_ACT"] == "0" and saved["MAV_SYS_ID"] == "1", saved
     assert float(saved["COM_OF_LOSS_T"]) == 1.0
+    echoes = []
+    tlog = mavutil.mavlink_connection(str(tmp_path / "mav.tlog"))
+    while (message := tlog.recv_match(type="PARAM_VALUE")) is not None:
+        if message.param_id == "COM_OBL_RC_ACT" and message.get_srcSystem() == 1:
+            echoes.append(struct.unpack("<i", struct.pack("<f", message.param_value))[0])
+    assert echoes[0] == 0 and 5 in echoes, echoes  # read 0, set 5, echoed 5
 
 
 def test_mavproxy_recognises_an_arducopter_and_its_modes_arming_and_parameters(tmp_path: Path) -> None:
