@@ -211,6 +211,7 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         if not self._addressed_to_me(message.target_system, message.target_component):
             self.counters["setpoints_not_for_us"] += 1
             return
+        self._note_setpoint_source(message, now)
         if self.mode not in GUIDED_MODES:
             self.counters["setpoints_outside_guided"] += 1
             return

@@ -42,6 +42,8 @@ from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import Demand, VehicleView
 
 Address = tuple[str, int]
+SETPOINT_SOURCE_WINDOW_S = 1.0
+"""How long a setpoint's sender counts as streaming (PX4's COM_OF_LOSS_T default)."""
 FTP_NAK, FTP_ERROR_UNKNOWN_COMMAND = 129, 7  # mavlink.io/en/services/ftp.html: opcodes and error codes
 Encoder = Callable[[mav.MAVLink, float], Any]
 
@@ -145,6 +147,7 @@ class MavlinkEndpoint:
         self.view = VehicleView.at_rest(gravity_m_s2)
         self._last_now = now
         self._next_heartbeat_s = now
+        self._setpoint_heard_s: dict[tuple[int, int], float] = {}
         self._encoders = self._make_encoders()
 
     # -- what a personality supplies ----------------------------------------------------------
@@ -293,6 +296,27 @@ class MavlinkEndpoint:
 
     def _addressed_to_me(self, target_system: int, target_component: int, any_component: bool = False) -> bool:
         return target_system in (0, self.sysid) and (any_component or target_component in (0, 1))
+
+    # -- who streams setpoints ----------------------------------------------------------------
+
+    def _note_setpoint_source(self, message: Any, now: float) -> None:
+        """A setpoint addressed to this vehicle came from (sysid, compid): remembered for
+        SETPOINT_SOURCE_WINDOW_S, and two or more senders within it are counted
+        (``setpoint_sources_concurrent``, once per setpoint that finds company), so a test of
+        several gateways can measure "at most one streamer" where it matters: at the vehicle."""
+        source = (message.get_srcSystem(), message.get_srcComponent())
+        self._setpoint_heard_s[source] = now
+        recent = self.setpoint_sources(now)
+        if len(recent) > 1:
+            self.counters["setpoint_sources_concurrent"] += 1
+        self.counters["setpoint_sources_max"] = max(self.counters["setpoint_sources_max"], len(recent))
+
+    def setpoint_sources(self, now: float) -> list[tuple[int, int]]:
+        """(sysid, compid) of every sender of a setpoint to this vehicle in the last
+        SETPOINT_SOURCE_WINDOW_S, oldest first; older ones are forgotten."""
+        for source in [s for s, t in self._setpoint_heard_s.items() if now - t > SETPOINT_SOURCE_WINDOW_S]:
+            del self._setpoint_heard_s[source]
+        return sorted(self._setpoint_heard_s, key=self._setpoint_heard_s.__getitem__)
 
     # -- commands -------------------------------------------------------------------------------
 

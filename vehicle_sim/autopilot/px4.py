@@ -194,6 +194,7 @@ class Px4Endpoint(MavlinkEndpoint):
         ):
             self.counters["setpoints_not_for_us"] += 1
             return
+        self._note_setpoint_source(message, now)
         values = [*message.q, message.body_roll_rate, message.body_pitch_rate, message.body_yaw_rate, message.thrust]
         if not all(math.isfinite(v) for v in values):
             self.counters["setpoints_non_finite"] += 1
@@ -231,6 +232,7 @@ class Px4Endpoint(MavlinkEndpoint):
     def _on_set_position_target_local_ned(self, link_index: int, message: Any, now: float) -> None:
         if not self._addressed_to_me(message.target_system, message.target_component):
             return
+        self._note_setpoint_source(message, now)
         ignore_position, ignore_velocity, ignore_accel = 0b111, 0b111000, 0b111000000
         mask = message.type_mask
         if (

@@ -163,6 +163,7 @@ def _link_report(sim: Simulation, vehicle: int) -> dict[str, Any]:
         "uplink": {"profile": _profile_dict(v.uplink.profile), "counters": dict(v.uplink.counters)},
         "downlink": {"profile": _profile_dict(v.downlink.profile), "counters": dict(v.downlink.counters)},
         "endpoint": dict(v.endpoint.counters),
+        "setpoint_sources": [list(source) for source in v.endpoint.setpoint_sources(sim.time_s)],
     }
 
 

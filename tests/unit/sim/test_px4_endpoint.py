@@ -429,3 +429,19 @@ def test_external_vision_gives_a_position_estimate_only_for_fused_estimator_type
     h.thrust = None
     _stream_odometry(h, 1.5, estimator_type)
     assert px4_of(h.sim).effective is expected
+
+
+def test_the_vehicle_reports_who_streamed_setpoints_in_the_last_second_and_counts_overlaps() -> None:
+    h = _harness()
+    other = MavPeer(h.sim, sysid=200, compid=191)  # a second gateway
+    endpoint = px4_of(h.sim)
+    h.thrust = 0.3
+    h.run(1.0)
+    assert endpoint.setpoint_sources(h.t) == [(245, 190)]
+    assert endpoint.counters["setpoint_sources_concurrent"] == 0
+    other.rates(0.0, 0.0, 0.0, 0.3, h.t)
+    h.run(0.1)
+    assert set(endpoint.setpoint_sources(h.t)) == {(245, 190), (200, 191)}
+    assert endpoint.counters["setpoint_sources_concurrent"] > 0 and endpoint.counters["setpoint_sources_max"] == 2
+    h.run(1.1)  # the second one said nothing more: forgotten after a second
+    assert endpoint.setpoint_sources(h.t) == [(245, 190)]
