@@ -180,9 +180,12 @@ def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path
     assert float(saved["COM_OF_LOSS_T"]) == 1.0
     echoes = []
     tlog = mavutil.mavlink_connection(str(tmp_path / "mav.tlog"))
-    while (message := tlog.recv_match(type="PARAM_VALUE")) is not None:
-        if message.param_id == "COM_OBL_RC_ACT" and message.get_srcSystem() == 1:
-            echoes.append(struct.unpack("<i", struct.pack("<f", message.param_value))[0])
+    try:
+        while (message := tlog.recv_match(type="PARAM_VALUE")) is not None:
+            if message.param_id == "COM_OBL_RC_ACT" and message.get_srcSystem() == 1:
+                echoes.append(struct.unpack("<i", struct.pack("<f", message.param_value))[0])
+    finally:
+        tlog.close()
     assert echoes[0] == 0 and 5 in echoes, echoes  # read 0, set 5, echoed 5
 
 
