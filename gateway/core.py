@@ -253,6 +253,7 @@ class GatewayCore:
         self._last_rates = np.zeros(3)
         self._vision_period_s = 1.0 / settings.vision_hz if settings.vision_hz > 0 else math.inf
         self._vision_due_s = -math.inf
+        self._vision_sent_capture_s = -math.inf
         self._offboard = settings.autopilot.offboard_mode
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -268,21 +269,28 @@ class GatewayCore:
         if self.tick_due(now):
             self._tick(now)
 
-    def forward_vision(self) -> None:
+    def forward_vision(self, on_schedule: bool = False) -> bool:
         """Hand the newest accepted pose to the autopilot as external vision when one is due: on
         the capture clock, every ``1 / vision_hz`` on average, so a 200 Hz mocap forwards 30 Hz
-        evenly. Only poses the ingest gate and the filter took are forwarded, so the autopilot
-        never sees an outlier the gateway refused, and an occlusion stops the stream (PX4's EV
-        timeout then tells its estimator)."""
+        evenly (``on_schedule``: the caller, a fleet, keeps that schedule for all its vehicles;
+        the core then only checks that it has a pose it has not forwarded). Only poses the
+        ingest gate and the filter took are forwarded, so the autopilot never sees an outlier the
+        gateway refused, and an occlusion stops the stream (PX4's EV timeout then tells its
+        estimator). True when a pose was queued: the caller sends it now."""
         if self._vision_period_s == math.inf or not self.estimator.initialised:
-            return
+            return False
         capture = self.estimator.last_capture_s
-        if capture < self._vision_due_s:
-            return
-        period, late = self._vision_period_s, capture - self._vision_due_s
-        self._vision_due_s = (self._vision_due_s if late < period else capture) + period  # no burst after a gap
+        if capture <= self._vision_sent_capture_s:
+            return False
+        if not on_schedule:
+            if capture < self._vision_due_s:
+                return False
+            period, late = self._vision_period_s, capture - self._vision_due_s
+            self._vision_due_s = (self._vision_due_s if late < period else capture) + period  # no burst after a gap
+        self._vision_sent_capture_s = capture
         fleet, row = self.estimator.fleet, self.estimator.row
         self.session.send_vision(fleet.measured_ned_m[row], fleet.q_wxyz[row], capture, self.settings.vision_frame)
+        return True
 
     def receive_datagram(self, data: bytes, now: float) -> bool:
         """MAVLink from the vehicle; True if a frame of it was taken from the vehicle (signed, when

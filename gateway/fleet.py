@@ -18,6 +18,7 @@ ran in time is run by the core's timer alone (``ticks_on_timer``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 
@@ -73,21 +74,30 @@ class GatewayFleet:
             )
             for i, s in enumerate(settings)
         ]
+        periods = [1.0 / s.vision_hz for s in settings if s.vision_hz > 0]
+        self._vision_period_s = min(periods) if periods else math.inf
+        self._vision_due_s = -math.inf  # on the mocap's capture clock, one schedule for the fleet
         slots = -(-len(self.cores) // TICK_BATCH)
         for i, core in enumerate(self.cores):
             core.shift_ticks((i % slots) / slots)
 
     def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:
-        gate and filter them all, then run the ticks this made due together. Returns the vehicles
-        that ticked (their setpoints wait to be sent)."""
+        gate and filter them all, hand the autopilots their external vision when it is due, then
+        run the ticks this made due together. Returns the vehicles with something to send now
+        (a tick's setpoint, a vision pose). Vision is due by one schedule for the fleet on the
+        frame's capture time (a frame has one), so most frames cost no call per vehicle."""
         self.poses.receive_frame(frame, vehicles, body_rows, now)
         listed = vehicles.tolist()
-        for i in listed:
-            self.cores[i].forward_vision()
+        sending = set()
+        capture_s = frame.capture_time_ns * 1e-9
+        if capture_s >= self._vision_due_s:
+            period, late = self._vision_period_s, capture_s - self._vision_due_s
+            self._vision_due_s = (self._vision_due_s if late < period else capture_s) + period
+            sending = {i for i in listed if self.cores[i].forward_vision(on_schedule=True)}
         due = [i for i in listed if self.cores[i].tick_due(now)]
         tick_together([self.cores[i] for i in due], now)
-        return due
+        return due + sorted(sending.difference(due))
 
 
 def tick_together(cores: Sequence[GatewayCore], now: float) -> None:

@@ -313,7 +313,7 @@ class MavlinkSession:
         self.attitude_time_s = -math.inf
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
-        self._vision: Any | None = None  # the newest external-vision ODOMETRY not yet sent
+        self._vision: tuple[int, int, list[float], list[float]] | None = None  # the newest vision pose not yet sent
         self._last_setpoint_s = -math.inf  # when a setpoint last left (a paced uplink's vision waits for them)
         self._trim = trim_telemetry
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
@@ -485,17 +485,17 @@ class MavlinkSession:
             chosen, self._queue = self._queue, []
             out = [self._pack(message, now) for _, _, message in chosen]
             if self._vision is not None:
-                out.append(self._pack(self._vision, now))
-                self._vision = None
+                vision, self._vision = self._vision, None
+                out.append(self._pack(self._vision_message(vision), now))
             return out
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
-        if not self._queue:  # only vision waits: it may take a free slot, unless setpoints stream
+        if self._vision is not None and not self._queue:  # only vision waits: a free slot, unless setpoints stream
             if now < self._next_frame_s or now - self._last_setpoint_s < 2 * self._frame_period_s:
                 return []
             self._next_frame_s = now + self._frame_period_s
             vision, self._vision = self._vision, None
-            return [self._pack(vision, now)]
+            return [self._pack(self._vision_message(vision), now)]
         first = min(self._queue)
         if first[0] != _SETPOINT:
             for entry in [e for e in self._queue if e[0] == _SETPOINT]:
@@ -511,8 +511,8 @@ class MavlinkSession:
         if first[0] == _SETPOINT and self._vision is not None:
             # A setpoint's slot carries the newest vision in the same datagram: the radio's budget
             # is datagrams, and vision alone would never find a free slot while setpoints stream.
-            data += self._pack(self._vision, now)
-            self._vision = None
+            vision, self._vision = self._vision, None
+            data += self._pack(self._vision_message(vision), now)
             self.counters["vision_with_setpoint"] += 1
         return [data]
 
@@ -595,12 +595,8 @@ class MavlinkSession:
         waits to be sent: a newer pose replaces one not yet sent (``vision_replaced``)."""
         if self._vision is not None:
             self.counters["vision_replaced"] += 1
-        nan3 = (math.nan, math.nan, math.nan)
-        self._vision = self._codec.odometry_encode(
-            max(0, int((capture_s - self._boot_s) * 1e6)), frame, mav.MAV_FRAME_BODY_FRD,
-            float(position_m[0]), float(position_m[1]), float(position_m[2]), [float(c) for c in q_wxyz],
-            *nan3, *nan3, _NAN_COVARIANCE, _NAN_COVARIANCE, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 0,
-        )  # fmt: skip
+        # Kept as numbers and encoded when it leaves: a pose replaced before then costs no encoding.
+        self._vision = (max(0, int((capture_s - self._boot_s) * 1e6)), frame, position_m.tolist(), q_wxyz.tolist())
         self.counters["vision_queued"] += 1
 
     def request_mode(self, main: int, sub: int, now: float) -> None:
@@ -642,6 +638,15 @@ class MavlinkSession:
     def _send(self, message: Any, priority: int) -> None:
         self._queue.append((priority, self._order, message))
         self._order += 1
+
+    def _vision_message(self, vision: tuple[int, int, list[float], list[float]]) -> Any:
+        """A waiting vision pose (see ``send_vision``) as ODOMETRY."""
+        time_usec, frame, p, q = vision
+        nan3 = (math.nan, math.nan, math.nan)
+        return self._codec.odometry_encode(
+            time_usec, frame, mav.MAV_FRAME_BODY_FRD, *p, q, *nan3, *nan3, _NAN_COVARIANCE, _NAN_COVARIANCE,
+            0, mav.MAV_ESTIMATOR_TYPE_VISION, 0,
+        )  # fmt: skip
 
     def _pack(self, message: Any, now: float | None) -> bytes:
         if now is not None and message.get_msgId() == mav.MAVLINK_MSG_ID_TIMESYNC:

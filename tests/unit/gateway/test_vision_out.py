@@ -11,6 +11,8 @@ from pymavlink.dialects.v20 import common as mav
 from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewayCore, GatewaySettings
+from gateway.fleet import GatewayFleet
+from gateway.frame_wire import WireFrame
 from gateway.ingest import Measurement
 from gateway.mavlink_session import MavlinkSession
 
@@ -64,3 +66,20 @@ def test_a_200_hz_mocap_is_forwarded_at_the_configured_rate_of_capture_time(hz: 
         core.forward_vision()
     forwarded = core.session.counters["vision_queued"]
     assert abs(forwarded - 2 * expected) <= 1
+
+
+def test_a_fleet_names_the_vehicles_whose_vision_is_due_so_the_daemon_sends_it_at_the_rate_set() -> None:
+    settings = GatewaySettings(shipped_vehicle("iris"), default_tuning(), vision_hz=30.0)
+    fleet = GatewayFleet([settings, settings], 0.0)
+    named: list[int] = []  # vehicles named because a vision pose was queued on this frame
+    for k in range(200):  # 1 s of frames at 200 Hz: the vehicles stay disconnected, so nothing ticks
+        t = 0.005 * k
+        positions, q = np.array([[0.0, 0, 1], [1.0, 0, 1]]), np.array([[1.0, 0, 0, 0]] * 2)
+        valid, quality = np.ones(2, dtype=bool), np.full(2, 255, dtype=np.uint8)
+        frame = WireFrame(k, round(t * 1e9), 1, False, ("a", "b"), positions, q, valid, quality)
+        before = [core.session.counters["vision_queued"] for core in fleet.cores]
+        sent = fleet.receive_frame(frame, np.array([0, 1]), np.array([0, 1]), t + 0.002)
+        queued = [i for i, core in enumerate(fleet.cores) if core.session.counters["vision_queued"] > before[i]]
+        assert set(queued) <= set(sent)  # a vehicle with vision to send is named, ticking or not
+        named += queued
+    assert 29 <= named.count(0) <= 31 and 29 <= named.count(1) <= 31
