@@ -17,6 +17,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -134,43 +136,55 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
     assert beats[-1][1].system_status == 5  # CRITICAL: failsafe active
 
 
-def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path: Path) -> None:
-    ports = free_udp_ports(4)
+@contextmanager
+def _mavproxy(tmp_path: Path, port: int, *options: str) -> Iterator[None]:
+    """MAVProxy headless on the GCS link (its log, tlog and saved parameters in ``tmp_path``),
+    stopped by its PID on the way out."""
     mavproxy = Path(sys.executable).parent / "mavproxy.py"
     if not mavproxy.exists():
         pytest.skip("MAVProxy (mavproxy.py) is not installed in this environment")
-    with started(["-m", "vehicle_sim", "--config", str(_sim_config(tmp_path, ports))], tmp_path / "sim.log"):
-        log = tmp_path / "mavproxy.log"
-        with log.open("wb") as out:
-            # MAVProxy sets the INT32 parameter once it has downloaded the list (4 s in), byte-wise as
-            # it does for every PX4, with the type it learnt; the vehicle's echo proves the round trip.
-            proxy = subprocess.Popen(
-                [str(mavproxy), f"--master=udpin:127.0.0.1:{ports[3]}", "--non-interactive", "--daemon", "--nowait",
-                 f"--state-basedir={tmp_path}", "--cmd=repeat add 4 param set COM_OBL_RC_ACT 5"],
-                stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-            )  # fmt: skip
-            peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
+    with (tmp_path / "mavproxy.log").open("wb") as out:
+        proxy = subprocess.Popen(
+            [str(mavproxy), f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--daemon", "--nowait",
+             f"--state-basedir={tmp_path}", *options],
+            stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+        )  # fmt: skip
+        try:
+            yield
+        finally:
+            proxy.terminate()
             try:
-                assert peer.wait_heartbeat(timeout=10) is not None
-                peer.mav.heartbeat_send(6, 8, 0, 0, 0)
-                time.sleep(3.0)
-                peer.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
-                for _ in range(30):
-                    peer.mav.set_attitude_target_send(0, 1, 1, 128, [0.0] * 4, 0, 0, 0, 0.3)
-                    time.sleep(0.05)
-                peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-                for _ in range(30):
-                    peer.mav.set_attitude_target_send(0, 1, 1, 128, [0.0] * 4, 0, 0, 0, 0.3)
-                    time.sleep(0.05)
-                time.sleep(2.0)
-            finally:
-                peer.close()
-                proxy.terminate()
-                try:
-                    proxy.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proxy.kill()
-                    proxy.wait(timeout=5)
+                proxy.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proxy.kill()
+                proxy.wait(timeout=5)
+
+
+def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path: Path) -> None:
+    ports = free_udp_ports(4)
+    # MAVProxy sets the INT32 parameter once it has downloaded the list (4 s in), byte-wise as it
+    # does for every PX4, with the type it learnt; the vehicle's echo proves the round trip.
+    with (
+        started(["-m", "vehicle_sim", "--config", str(_sim_config(tmp_path, ports))], tmp_path / "sim.log"),
+        _mavproxy(tmp_path, ports[3], "--cmd=repeat add 4 param set COM_OBL_RC_ACT 5"),
+    ):
+        peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
+        try:
+            assert peer.wait_heartbeat(timeout=10) is not None
+            peer.mav.heartbeat_send(6, 8, 0, 0, 0)
+            time.sleep(3.0)
+            peer.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+            for _ in range(30):
+                peer.mav.set_attitude_target_send(0, 1, 1, 128, [0.0] * 4, 0, 0, 0, 0.3)
+                time.sleep(0.05)
+            peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            for _ in range(30):
+                peer.mav.set_attitude_target_send(0, 1, 1, 128, [0.0] * 4, 0, 0, 0, 0.3)
+                time.sleep(0.05)
+            time.sleep(2.0)
+        finally:
+            peer.close()
+    log = tmp_path / "mavproxy.log"
     text = log.read_text(errors="replace")
     assert "online system 1" in text, text
     assert "Mode OFFBOARD" in text and "ARMED" in text, text
@@ -191,37 +205,22 @@ def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path
 
 def test_mavproxy_recognises_an_arducopter_and_its_modes_arming_and_parameters(tmp_path: Path) -> None:
     ports = free_udp_ports(4)
-    mavproxy = Path(sys.executable).parent / "mavproxy.py"
-    if not mavproxy.exists():
-        pytest.skip("MAVProxy (mavproxy.py) is not installed in this environment")
     config = _sim_config(tmp_path, ports, extra="[params]\nARMING_CHECK = 0")
     config.write_text(config.read_text().replace("[sim]\n", '[sim]\nautopilot = "ardupilot"\n', 1))
-    with started(["-m", "vehicle_sim", "--config", str(config)], tmp_path / "sim.log"):
-        log = tmp_path / "mavproxy.log"
-        with log.open("wb") as out:
-            proxy = subprocess.Popen(
-                [str(mavproxy), f"--master=udpin:127.0.0.1:{ports[3]}", "--non-interactive", "--daemon", "--nowait",
-                 f"--state-basedir={tmp_path}"],
-                stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-            )  # fmt: skip
-            peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
-            try:
-                beat = peer.wait_heartbeat(timeout=10)
-                assert beat is not None and beat.autopilot == 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
-                peer.mav.heartbeat_send(6, 8, 0, 0, 0)
-                time.sleep(3.0)
-                peer.mav.command_long_send(1, 1, 176, 0, 1, 20, 0, 0, 0, 0, 0)  # GUIDED_NOGPS
-                time.sleep(1.5)
-                peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-                time.sleep(3.0)
-            finally:
-                peer.close()
-                proxy.terminate()
-                try:
-                    proxy.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proxy.kill()
-                    proxy.wait(timeout=5)
+    with started(["-m", "vehicle_sim", "--config", str(config)], tmp_path / "sim.log"), _mavproxy(tmp_path, ports[3]):
+        peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports[1]}", source_system=245, source_component=190)
+        try:
+            beat = peer.wait_heartbeat(timeout=10)
+            assert beat is not None and beat.autopilot == 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+            peer.mav.heartbeat_send(6, 8, 0, 0, 0)
+            time.sleep(3.0)
+            peer.mav.command_long_send(1, 1, 176, 0, 1, 20, 0, 0, 0, 0, 0)  # GUIDED_NOGPS
+            time.sleep(1.5)
+            peer.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+            time.sleep(3.0)
+        finally:
+            peer.close()
+    log = tmp_path / "mavproxy.log"
     text = log.read_text(errors="replace")
     # ArduCopter's mode names come from MAVProxy's own ArduCopter table (mavutil.mode_mapping_acm).
     assert "online system 1" in text and "Mode STABILIZE" in text, text

@@ -43,7 +43,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from mhg_geometry.rotations import euler_from_quaternion, yaw_from_quaternion
 from vehicle_sim.autopilot import telemetry
-from vehicle_sim.autopilot.demand import OFF, Demand, DemandKind, VehicleView
+from vehicle_sim.autopilot.demand import OFF, Demand, DemandKind, VehicleView, return_to_home
 from vehicle_sim.autopilot.endpoint import Address, Encoder, MavlinkEndpoint, ParamEncoding
 from vehicle_sim.model import FloatArray
 
@@ -155,7 +155,6 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         self.mode = CopterMode.STABILIZE
         self.mode_entered_s = now
         self.anchor_ned_m: FloatArray | None = None
-        self.home_ned_m = np.zeros(3)
         self.landed_since_s: float | None = now
         self.target: Demand | None = None
         self.target_s = -math.inf
@@ -414,17 +413,10 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         return target
 
     def _rtl_demand(self, yaw: float, land_speed: float) -> Demand:
-        p, home = self.view.position_ned_m, self.home_ned_m
-        altitude = home[2] - max(self.params["RTL_ALT"] / 100, home[2] - p[2])
-        if self._rtl_phase == "climb" and p[2] <= altitude + 0.5:
-            self._rtl_phase = "return"
-        if self._rtl_phase == "return" and np.linalg.norm(p[:2] - home[:2]) < 0.5:
-            self._rtl_phase = "land"
-        if self._rtl_phase == "climb":
-            return Demand(DemandKind.POSITION, target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw)
-        if self._rtl_phase == "return":
-            return Demand(DemandKind.POSITION, target_ned_m=np.array([home[0], home[1], altitude]), yaw_rad=yaw)
-        return Demand(DemandKind.DESCEND, target_ned_m=home, yaw_rad=yaw, descent_m_s=land_speed)
+        self._rtl_phase, demand = return_to_home(
+            self._rtl_phase, self.view.position_ned_m, self.home_ned_m, self.params["RTL_ALT"] / 100, yaw, land_speed
+        )
+        return demand
 
     # -- output ---------------------------------------------------------------------------------
 
@@ -446,24 +438,14 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         )
 
     def _make_encoders(self) -> dict[int, Encoder]:
-        def when_positioned(encode: Encoder) -> Encoder:
-            return lambda codec, now: encode(codec, now) if self.position_estimate else None
-
         return {
             **super()._make_encoders(),
-            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: when_positioned(
-                lambda codec, now: telemetry.local_position(codec, self.view, self._boot_ms(now))
-            ),
-            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: when_positioned(
-                lambda codec, now: telemetry.global_position(codec, self.view, self.home_ned_m, self._boot_ms(now))
-            ),
             mav.MAVLINK_MSG_ID_SYS_STATUS: lambda codec, now: telemetry.sys_status(
                 codec, self.position_estimate, self._arm_refusal(forced=False) is None
             ),
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda codec, now: telemetry.extended_sys_state(
                 codec, self._landed_state()
             ),
-            mav.MAVLINK_MSG_ID_HOME_POSITION: lambda codec, now: telemetry.home_position(codec, self.home_ned_m),
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
         }
 

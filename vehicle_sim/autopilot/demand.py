@@ -67,3 +67,22 @@ class Demand:
 
 OFF = Demand(DemandKind.OFF)
 """Motors stopped (one shared instance: a demand is never changed)."""
+
+
+def return_to_home(
+    phase: str, position_ned_m: FloatArray, home_ned_m: FloatArray, return_alt_m: float, yaw_rad: float, land_m_s: float
+) -> tuple[str, Demand]:
+    """A return to home as PX4's RTL and ArduCopter's RTL fly it: climb to ``return_alt_m`` above
+    home (or stay higher), fly there, land on it. Returns the phase it is in now ("climb",
+    "return" or "land") and what to fly."""
+    p, home = position_ned_m, home_ned_m
+    altitude = home[2] - max(return_alt_m, home[2] - p[2])
+    if phase == "climb" and p[2] <= altitude + 0.5:
+        phase = "return"
+    if phase == "return" and np.linalg.norm(p[:2] - home[:2]) < 0.5:
+        phase = "land"
+    if phase == "climb":
+        return phase, Demand(DemandKind.POSITION, target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw_rad)
+    if phase == "return":
+        return phase, Demand(DemandKind.POSITION, target_ned_m=np.array([home[0], home[1], altitude]), yaw_rad=yaw_rad)
+    return phase, Demand(DemandKind.DESCEND, target_ned_m=home, yaw_rad=yaw_rad, descent_m_s=land_m_s)

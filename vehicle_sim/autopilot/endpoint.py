@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import math
 import struct
+from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, ClassVar
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from mhg_common.mavlink_frames import split_frames
@@ -97,7 +99,7 @@ class _Outgoing:
     address: Address
 
 
-class MavlinkEndpoint:
+class MavlinkEndpoint(ABC):
     """One vehicle's MAVLink endpoint; subclasses are the autopilot personalities."""
 
     default_params: ClassVar[dict[str, float]] = {}
@@ -145,6 +147,7 @@ class MavlinkEndpoint:
             self.set_signing_key(signing_key)
         self.armed = False
         self.view = VehicleView.at_rest(gravity_m_s2)
+        self.home_ned_m = np.zeros(3)
         self._last_now = now
         self._next_heartbeat_s = now
         self._setpoint_heard_s: dict[tuple[int, int], float] = {}
@@ -152,17 +155,22 @@ class MavlinkEndpoint:
 
     # -- what a personality supplies ----------------------------------------------------------
 
+    @abstractmethod
     def heartbeat(self, codec: mav.MAVLink) -> Any:
         """This vehicle's HEARTBEAT now."""
-        raise NotImplementedError
 
+    @abstractmethod
     def update_vehicle(self, view: VehicleView, now: float) -> None:
         """The estimator's view after a physics step (truth here)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def demand(self, now: float) -> Demand:
         """What the onboard controllers must fly now."""
-        raise NotImplementedError
+
+    @property
+    @abstractmethod
+    def position_estimate(self) -> bool:
+        """Whether the autopilot's estimator has a local position (the position streams need one)."""
 
     def _vehicle_command(self, link_index: int, message: Any, command: int, p: list[float], now: float) -> bool:
         """Handle a command the endpoint does not (ACK it); False: unsupported."""
@@ -174,7 +182,21 @@ class MavlinkEndpoint:
 
     def _make_encoders(self) -> dict[int, Encoder]:
         """Message id -> encoder (None when there is nothing to say); built once per endpoint."""
+
+        def when_positioned(encode: Encoder) -> Encoder:
+            return lambda codec, now: encode(codec, now) if self.position_estimate else None
+
         return {
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: when_positioned(
+                lambda codec, now: telemetry.local_position(codec, self.view, self._boot_ms(now))
+            ),
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: when_positioned(
+                lambda codec, now: telemetry.global_position(codec, self.view, self.home_ned_m, self._boot_ms(now))
+            ),
+            mav.MAVLINK_MSG_ID_ODOMETRY: when_positioned(
+                lambda codec, now: telemetry.odometry(codec, self.view, self._boot_us(now))
+            ),
+            mav.MAVLINK_MSG_ID_HOME_POSITION: lambda codec, now: telemetry.home_position(codec, self.home_ned_m),
             mav.MAVLINK_MSG_ID_HEARTBEAT: lambda codec, now: self.heartbeat(codec),
             mav.MAVLINK_MSG_ID_ATTITUDE: lambda codec, now: telemetry.attitude(codec, self.view, self._boot_ms(now)),
             mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: lambda codec, now: telemetry.attitude_quaternion(

@@ -30,7 +30,7 @@ from pymavlink.dialects.v20 import common as mav
 from mhg_geometry.rotations import yaw_from_quaternion
 from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import OFF as _OFF
-from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView
+from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView, return_to_home
 from vehicle_sim.autopilot.endpoint import Address, Encoder, MavlinkEndpoint, ParamEncoding
 from vehicle_sim.autopilot.px4_modes import FALLBACK_CHAIN, Mode, mode_from_numbers
 from vehicle_sim.model import FloatArray
@@ -147,7 +147,6 @@ class Px4Endpoint(MavlinkEndpoint):
         self._setpoint_seq = 0
         self.mode_entered_s = now
         self.mode_anchor: FloatArray | None = None
-        self.home_ned_m = np.zeros(3)
         self.last_gcs_heartbeat_s = -math.inf
         self._rtl_phase = "climb"
         super().__init__(sysid, links, now, **endpoint)
@@ -485,19 +484,13 @@ class Px4Endpoint(MavlinkEndpoint):
         return Demand(DemandKind.DESCEND, target_ned_m=None, yaw_rad=yaw, descent_m_s=land_speed)
 
     def _rtl_demand(self, yaw: float, land_speed: float) -> Demand:
-        p, home = self.view.position_ned_m, self.home_ned_m
-        altitude = home[2] - max(self.params["RTL_RETURN_ALT"], home[2] - p[2])
-        if self._rtl_phase == "climb" and p[2] <= altitude + 0.5:
-            self._rtl_phase = "return"
-        if self._rtl_phase == "return" and np.linalg.norm(p[:2] - home[:2]) < 0.5:
-            self._rtl_phase = "land"
+        p = self.view.position_ned_m
         if self._rtl_phase == "idle":
             return Demand(DemandKind.DESCEND, target_ned_m=p.copy(), yaw_rad=yaw, descent_m_s=land_speed)
-        if self._rtl_phase == "climb":
-            return Demand(DemandKind.POSITION, target_ned_m=np.array([p[0], p[1], altitude]), yaw_rad=yaw)
-        if self._rtl_phase == "return":
-            return Demand(DemandKind.POSITION, target_ned_m=np.array([home[0], home[1], altitude]), yaw_rad=yaw)
-        return Demand(DemandKind.DESCEND, target_ned_m=home, yaw_rad=yaw, descent_m_s=land_speed)
+        self._rtl_phase, demand = return_to_home(
+            self._rtl_phase, p, self.home_ned_m, self.params["RTL_RETURN_ALT"], yaw, land_speed
+        )
+        return demand
 
     # -- output ---------------------------------------------------------------------------------
 
@@ -538,26 +531,13 @@ class Px4Endpoint(MavlinkEndpoint):
         return int(mav.MAV_STATE_CRITICAL if self.failsafe_since_s is not None else mav.MAV_STATE_ACTIVE)
 
     def _make_encoders(self) -> dict[int, Encoder]:
-        def when_positioned(encode: Encoder) -> Encoder:
-            return lambda codec, now: encode(codec, now) if self.position_estimate else None
-
         return {
             **super()._make_encoders(),
             mav.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._attitude_target,
-            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: when_positioned(
-                lambda codec, now: telemetry.local_position(codec, self.view, self._boot_ms(now))
-            ),
-            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: when_positioned(
-                lambda codec, now: telemetry.global_position(codec, self.view, self.home_ned_m, self._boot_ms(now))
-            ),
-            mav.MAVLINK_MSG_ID_ODOMETRY: when_positioned(
-                lambda codec, now: telemetry.odometry(codec, self.view, self._boot_us(now))
-            ),
             mav.MAVLINK_MSG_ID_SYS_STATUS: lambda codec, now: telemetry.sys_status(
                 codec, self.position_estimate, self._arm_refusal(now) is None
             ),
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
-            mav.MAVLINK_MSG_ID_HOME_POSITION: lambda codec, now: telemetry.home_position(codec, self.home_ned_m),
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
         }
 
