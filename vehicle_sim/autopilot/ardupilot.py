@@ -84,7 +84,6 @@ THRUST_AS_THRUST = 8
 ARMING_CHECK_ALL, ARMING_CHECK_GPS, ARMING_CHECK_RC = 1, 8, 64
 EXTERNAL_NAV = 6
 """EK3_SRC1_POSXY for external navigation (vision, mocap)."""
-EV_TIMEOUT_S = 0.5
 MASK_ROLL_RATE_IGNORE, MASK_PITCH_RATE_IGNORE, MASK_YAW_RATE_IGNORE = 1, 2, 4
 MASK_THROTTLE_IGNORE, MASK_ATTITUDE_IGNORE = 64, 128
 
@@ -145,13 +144,10 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         sysid: int,
         links: list[tuple[str, bool, Address]],
         now: float,
-        position_estimate: bool = True,
         **endpoint: Any,
     ) -> None:
-        """``position_estimate``: the vehicle has its own (GPS-like) position; without it only
-        external vision (VISO_TYPE, EK3_SRC1_POSXY) gives one. ``endpoint``: MavlinkEndpoint's."""
-        self.has_own_position = position_estimate
-        self.external_vision_s = -math.inf
+        """``endpoint``: MavlinkEndpoint's (``position_estimate`` among them: without its own
+        position, the vehicle has one only from fused external vision, VISO_TYPE and EK3_SRC1_POSXY)."""
         self.mode = CopterMode.STABILIZE
         self.mode_entered_s = now
         self.anchor_ned_m: FloatArray | None = None
@@ -254,11 +250,6 @@ class ArduCopterEndpoint(MavlinkEndpoint):
         self.counters["odometry_accepted"] += 1
         if int(self.params["VISO_TYPE"]) == 1 and int(self.params["EK3_SRC1_POSXY"]) == EXTERNAL_NAV:
             self.external_vision_s = now
-
-    @property
-    def position_estimate(self) -> bool:
-        """The EKF has a position: the simulator's own (GPS-like) or fresh external navigation."""
-        return self.has_own_position or self._last_now - self.external_vision_s < EV_TIMEOUT_S
 
     # -- modes and arming ---------------------------------------------------------------------
 

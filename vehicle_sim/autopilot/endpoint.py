@@ -44,6 +44,8 @@ from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import Demand, VehicleView
 
 Address = tuple[str, int]
+EXTERNAL_VISION_TIMEOUT_S = 0.5
+"""How long a fused external-vision position keeps the estimate (EKF2's and EKF3's fusion timeouts)."""
 SETPOINT_SOURCE_WINDOW_S = 1.0
 """How long a setpoint's sender counts as streaming (PX4's COM_OF_LOSS_T default)."""
 FTP_NAK, FTP_ERROR_UNKNOWN_COMMAND = 129, 7  # mavlink.io/en/services/ftp.html: opcodes and error codes
@@ -126,14 +128,19 @@ class MavlinkEndpoint(ABC):
         wall_clock_10us: Callable[[], int] | None = None,
         on_output: Callable[[], None] | None = None,
         gravity_m_s2: float = 9.80665,
+        position_estimate: bool = True,
     ) -> None:
         """``on_output`` is called whenever a frame is queued for ``datagrams_to_send``, so the
         caller can schedule the send without polling every endpoint; ``gravity_m_s2`` is what the
-        accelerometer reads at rest before the first physics step."""
+        accelerometer reads at rest before the first physics step; ``position_estimate``: the
+        vehicle has its own (GPS-like) position; without it only fused external vision gives one."""
         if not 1 <= sysid <= 254:
             raise ValueError(f"sysid must be 1..254, got {sysid}")
         self.sysid = sysid
         self.boot_s = now
+        self.has_own_position = position_estimate
+        self.external_vision_s = -math.inf
+        """When the estimator last fused an external-vision position (the personality says when)."""
         self.params = dict(self.default_params)
         self.params[self.sysid_param] = float(sysid)
         self.params.update(params or {})
@@ -168,9 +175,10 @@ class MavlinkEndpoint(ABC):
         """What the onboard controllers must fly now."""
 
     @property
-    @abstractmethod
     def position_estimate(self) -> bool:
-        """Whether the autopilot's estimator has a local position (the position streams need one)."""
+        """The estimator has a local position (the position streams need one): the simulator's own
+        (GPS-like), or external vision fused less than ``EXTERNAL_VISION_TIMEOUT_S`` ago."""
+        return self.has_own_position or self._last_now - self.external_vision_s < EXTERNAL_VISION_TIMEOUT_S
 
     def _vehicle_command(self, link_index: int, message: Any, command: int, p: list[float], now: float) -> bool:
         """Handle a command the endpoint does not (ACK it); False: unsupported."""

@@ -72,7 +72,6 @@ INT_PARAMS = frozenset(
 )
 EV_ESTIMATOR_TYPES = frozenset((0, 1, 2, 3))  # UNKNOWN, NAIVE, VISION, VIO: EKF2 fuses these; MOCAP (6) it does not
 EV_POSE_FRAMES = frozenset((1, 4, 20, 21))  # LOCAL_NED, LOCAL_ENU, LOCAL_FRD, LOCAL_FLU
-EV_TIMEOUT_S = 0.5
 
 ONBOARD_STREAMS_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_ATTITUDE: 100.0,
@@ -128,13 +127,10 @@ class Px4Endpoint(MavlinkEndpoint):
         sysid: int,
         links: list[tuple[str, bool, Address]],
         now: float,
-        position_estimate: bool = True,
         **endpoint: Any,
     ) -> None:
-        """``position_estimate``: the vehicle has its own (GPS-like) position; without it, only
-        fused external vision (ODOMETRY, EKF2_EV_CTRL) gives one. ``endpoint``: MavlinkEndpoint's."""
-        self.has_own_position = position_estimate
-        self.external_vision_s = -math.inf
+        """``endpoint``: MavlinkEndpoint's (``position_estimate`` among them: without its own
+        position, the vehicle has one only from fused external vision, ODOMETRY with EKF2_EV_CTRL)."""
         self.armed_s = 0.0
         self.took_off = False
         self.landed_since_s: float | None = now
@@ -264,15 +260,6 @@ class Px4Endpoint(MavlinkEndpoint):
 
     def _on_att_pos_mocap(self, link_index: int, message: Any, now: float) -> None:
         self.counters["att_pos_mocap_not_fused"] += 1  # EKF2 does not subscribe to vehicle_mocap_odometry
-
-    @property
-    def position_estimate(self) -> bool:
-        """A local position estimate exists: the simulator's own (GPS-like) or fused external vision."""
-        return self.has_own_position or self._ev_fresh
-
-    @property
-    def _ev_fresh(self) -> bool:
-        return self._last_now - self.external_vision_s < EV_TIMEOUT_S
 
     # -- commander --------------------------------------------------------------------------------
 
