@@ -1,7 +1,10 @@
 """``mhg-cli COMMAND`` (or ``python -m gateway.cli``): operate a running gateway over Zenoh.
 
 Commands: arm, start (or takeoff), hold, resume, land, estop, goto X Y Z [--speed], trajectory
-figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``); status (the next
+figure8|circle [--laps N] [--speed F] (sent to ``gateway/<vehicle>/cmd``, which the vehicle's
+owner answers; with ``--gateway ID`` to that gateway's ``gateway/<vehicle>/cmd/<ID>``); claim and
+release (a fleet shared by several gateways, docs/scale-out.md: ``claim --gateway ID`` makes a
+standby take a vehicle nobody owns, ``release`` hands the owner's vehicle to a standby); status (the next
 ``gateway/<vehicle>/status``, for people, or ``--json``; ``--watch`` keeps printing); health
 (exit 0 once the daemon publishes, i.e. it runs and has joined Zenoh; ``--vehicles`` also needs
 every vehicle connected and none STOPPED: what compose healthchecks and systemd use).
@@ -152,12 +155,13 @@ def _command(session: zenoh.Session, name: str, args: argparse.Namespace) -> int
         request.update(position_ned_m=[float(v) for v in args.args], speed_m_s=args.speed or 0.5)
     elif args.command == "trajectory":
         request.update(name=args.args[0] if args.args else "figure8", laps=args.laps, speed=args.speed or 1.0)
-    for reply in session.get(f"gateway/{name}/cmd", payload=json.dumps(request), timeout=args.timeout):
+    key = f"gateway/{name}/cmd" if args.gateway is None else f"gateway/{name}/cmd/{args.gateway}"
+    for reply in session.get(key, payload=json.dumps(request), timeout=args.timeout):
         if reply.ok is not None:
             answer = json.loads(reply.ok.payload.to_bytes())
             print(json.dumps(answer))
             return 0 if "accepted" in answer else 1  # refused: the reply says why
-    print(f"mhg-cli: no gateway for {name} answered", file=sys.stderr)
+    print(f"mhg-cli: no gateway answered on {key}", file=sys.stderr)
     return 2
 
 
@@ -173,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, help="a gateway.toml: its vehicles and its [zenoh] table")
     parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="a Zenoh router endpoint")
     parser.add_argument("--zenoh-config", type=Path, help="a TOML file whose [zenoh] table has the credentials")
+    parser.add_argument("--gateway", help="send the command to this gateway id (a standby), not to the owner")
     parser.add_argument("--timeout", type=float, default=3.0)
     parser.add_argument("--json", action="store_true", help="status: JSON lines instead of text")
     parser.add_argument("--watch", action="store_true", help="status: keep printing")

@@ -30,7 +30,20 @@ from mhg_geometry.rotations import FloatArray
 MAX_COORDINATE_M = 1000.0
 """No lab is larger: a coordinate beyond this is a typo or an attack, refused before any maths."""
 SAMPLE_HZ = 20.0
-COMMAND_NAMES = ("arm", "start", "takeoff", "hold", "resume", "land", "estop", "goto", "trajectory")
+OWNERSHIP_COMMANDS = ("claim", "release")
+"""Answered by the gateway's ownership rule (gateway/ownership.py), not the vehicle's core."""
+COMMAND_NAMES = (
+    "arm",
+    "start",
+    "takeoff",
+    "hold",
+    "resume",
+    "land",
+    "estop",
+    "goto",
+    "trajectory",
+    *OWNERSHIP_COMMANDS,
+)
 MAX_COMMAND_BYTES = 4096
 """A command is a small JSON object; anything larger is refused before it is parsed."""
 

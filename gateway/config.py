@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.resources
 import math
+import socket
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,7 @@ from gateway.frame_wire import NAME_BYTES as FRAME_NAME_BYTES
 from gateway.frames import FRAME_IDS, MocapAlignment
 from gateway.ingest import IngestSettings
 from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID, VISION_FRAMES
+from gateway.ownership import OwnershipSettings, Role, valid_gateway_id
 from mhg_common.mavlink_signing import parse_key_file
 from mhg_common.zenoh_access import ACCESS_KEYS, AccessError, ZenohAccess, access_from_table
 
@@ -159,6 +161,9 @@ class ZenohSettings:
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     multicast_scouting: bool = False
     access: ZenohAccess = field(default_factory=ZenohAccess)
+    lease_s: float | None = None
+    """Zenoh's transport lease: how long the routers wait for this session before they drop it and
+    its tokens (None: Zenoh's 10 s). Shared fleets set it short (docs/scale-out.md)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -173,6 +178,17 @@ class VehicleConfig:
     provisioning_link_trusted: bool = False
     """Whether this vehicle's link may carry SETUP_SIGNING (the key in the clear): a USB or wired
     bench link, never a radio (docs/security.md)."""
+    role: Role = Role.PRIMARY
+    """Whether this gateway claims the vehicle when it starts (primary) or only takes it over from
+    a failed owner (standby): gateway/ownership.py."""
+
+
+@dataclass(frozen=True, slots=True)
+class OwnershipConfig:
+    """``[ownership]``: this gateway's id among the gateways sharing a fleet, and the rule's timings."""
+
+    gateway_id: str
+    settings: OwnershipSettings = field(default_factory=OwnershipSettings)
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,6 +216,7 @@ class GatewayProcessConfig:
     service: ServiceSettings = ServiceSettings()
     frame_key: str = FRAME_KEY
     """Where whole mocap frames arrive (every body of a capture in one sample); "" for none."""
+    ownership: OwnershipConfig = field(default_factory=lambda: OwnershipConfig(default_gateway_id()))
 
 
 def _typed(file: str, table: Mapping[str, object], prefix: str, name: str, kind: type, default: object) -> Any:
@@ -241,6 +258,7 @@ FLEET_ENTRY_KEYS = {
     "autopilot",
     "geofence_min_ned_m",
     "geofence_max_ned_m",
+    "role",
 }
 """What one ``[[vehicles]]`` entry may set; everything else is shared by the whole fleet. A
 vehicle's own fence corners replace the ``[safety]`` ones for it (each vehicle of a fleet kept to
@@ -250,7 +268,10 @@ its own slot); the margins stay shared."""
 def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProcessConfig:
     """Validate a parsed gateway.toml: one ``[vehicle]`` or a fleet of ``[[vehicles]]``."""
     _known(
-        file, doc, "", {"vehicle", "vehicles", "control", "mocap", "mavlink", "zenoh", "mission", "safety", "service"}
+        file,
+        doc,
+        "",
+        {"vehicle", "vehicles", "control", "mocap", "mavlink", "zenoh", "mission", "safety", "service", "ownership"},
     )
     if "vehicle" in doc and "vehicles" in doc:
         raise ConfigError(file, "vehicles", "give either [vehicle] (one) or [[vehicles]] (a fleet), not both")
@@ -295,7 +316,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
             "autopilot",
         },
     )
-    z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", *ACCESS_KEYS})
+    z = _known(file, doc.get("zenoh", {}), "zenoh", {"mode", "connect", "multicast_scouting", "lease_s", *ACCESS_KEYS})
     mission_keys = {"autostart", "altitude_m", "laps", "exit_when_landed", "step_test"}
     mi = _known(file, doc.get("mission", {}), "mission", mission_keys)
     sa = _known(
@@ -306,7 +327,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
     )
     fence = _safety(file, sa)
     if fleet is None:
-        single = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid"})
+        single = _known(file, doc.get("vehicle", {}), "vehicle", {"name", "preset", "sysid", "role"})
         vehicles: tuple[VehicleConfig, ...] = (_vehicle(file, "vehicle", single, 0, c, m, ml, mi, fence),)
     else:
         vehicles = tuple(
@@ -357,7 +378,30 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
         autostart=_typed(file, mi, "mission", "autostart", bool, False),
         exit_when_landed=_typed(file, mi, "mission", "exit_when_landed", bool, False),
         service=_service(file, doc.get("service", {})),
+        ownership=_ownership(file, doc.get("ownership", {})),
     )
+
+
+def default_gateway_id() -> str:
+    """The host's name as one key chunk (characters a key may not hold become '-')."""
+    name = "".join(c if c.isascii() and (c.isalnum() or c in "-_.") else "-" for c in socket.gethostname())
+    return name[:64] or "gateway"
+
+
+def _ownership(file: str, table: object) -> OwnershipConfig:
+    o = _known(file, table, "ownership", {"gateway_id", "settle_s", "grace_s"})
+    gateway_id = _typed(file, o, "ownership", "gateway_id", str, default_gateway_id())
+    if not valid_gateway_id(gateway_id):
+        raise ConfigError(
+            file, "ownership.gateway_id", f"must be 1..64 letters, digits, '-', '_' or '.', got {gateway_id!r}"
+        )
+    default = OwnershipSettings()
+    settle = _typed(file, o, "ownership", "settle_s", float, default.settle_s)
+    grace = _typed(file, o, "ownership", "grace_s", float, default.grace_s)
+    for name, value in (("settle_s", settle), ("grace_s", grace)):
+        if not 0.0 <= value <= 2.0:
+            raise ConfigError(file, f"ownership.{name}", f"must lie in 0..2 s, got {value}")
+    return OwnershipConfig(gateway_id, OwnershipSettings(settle, grace))
 
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
@@ -397,6 +441,7 @@ def describe(config: GatewayProcessConfig) -> dict[str, Any]:
                 "controller": v.settings.controller,
                 "rate_hz": v.settings.tuning.rate_hz,
                 "signing": v.settings.signing_key is not None,
+                "role": v.role.value,
                 "geofence_ned_m": [
                     v.settings.safety.geofence_min_ned_m.tolist(),
                     v.settings.safety.geofence_max_ned_m.tolist(),
@@ -409,6 +454,12 @@ def describe(config: GatewayProcessConfig) -> dict[str, Any]:
             "connect": list(config.zenoh.connect),
             "tls": config.zenoh.access.root_ca_certificate is not None,
             "user": config.zenoh.access.user,
+            "lease_s": config.zenoh.lease_s,
+        },
+        "ownership": {
+            "gateway_id": config.ownership.gateway_id,
+            "settle_s": config.ownership.settings.settle_s,
+            "grace_s": config.ownership.settings.grace_s,
         },
         "autostart": config.autostart,
         "exit_when_landed": config.exit_when_landed,
@@ -539,7 +590,10 @@ def _vehicle(
         _typed(file, m, "mocap", "key", str, f"mocap/{body}/pose") if prefix == "vehicle" else f"mocap/{body}/pose"
     )
     trusted = _typed(file, ml, "mavlink", "provisioning_link_trusted", bool, False)
-    return VehicleConfig(name, body, key, local_port, settings, trusted)
+    role = _typed(file, v, prefix, "role", str, Role.PRIMARY.value)
+    if role not in tuple(Role):
+        raise ConfigError(file, f"{prefix}.role", f"must be primary or standby, got {role!r}")
+    return VehicleConfig(name, body, key, local_port, settings, trusted, Role(role))
 
 
 MAV_TYPES = {"gcs": mav.MAV_TYPE_GCS, "onboard_controller": mav.MAV_TYPE_ONBOARD_CONTROLLER}
@@ -656,7 +710,10 @@ def zenoh_settings(file: str, z: Mapping[str, object]) -> ZenohSettings:
             raise ConfigError(file, f"zenoh.{key}", f"{path} does not exist (make certs makes a local set)")
     if access.private_key is not None:
         _private_file(file, "zenoh.private_key", Path(access.private_key))
-    return ZenohSettings(mode, connect, _typed(file, z, "zenoh", "multicast_scouting", bool, False), access)
+    lease_s = _typed(file, z, "zenoh", "lease_s", float, None)
+    if lease_s is not None and not 0.1 <= lease_s <= 60.0:
+        raise ConfigError(file, "zenoh.lease_s", f"must lie in 0.1..60 s, got {lease_s}")
+    return ZenohSettings(mode, connect, _typed(file, z, "zenoh", "multicast_scouting", bool, False), access, lease_s)
 
 
 def _private_file(file: str, key: str, path: Path) -> bytes:

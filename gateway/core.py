@@ -255,6 +255,9 @@ class GatewayCore:
         self._vision_due_s = -math.inf
         self._vision_sent_capture_s = -math.inf
         self._offboard = settings.autopilot.offboard_mode
+        self.flies = True
+        """Whether this gateway owns the vehicle (gateway/ownership.py); a standby sends it no
+        setpoints and no external vision, only what any ground station may (heartbeats, stream requests)."""
 
     # -- inputs ---------------------------------------------------------------------------------
 
@@ -277,7 +280,7 @@ class GatewayCore:
         ingest gate and the filter took are forwarded, so the autopilot never sees an outlier the
         gateway refused, and an occlusion stops the stream (PX4's EV timeout then tells its
         estimator). True when a pose was queued: the caller sends it now."""
-        if self._vision_period_s == math.inf or not self.estimator.initialised:
+        if self._vision_period_s == math.inf or not self.estimator.initialised or not self.flies:
             return False
         capture = self.estimator.last_capture_s
         if capture <= self._vision_sent_capture_s:
@@ -333,6 +336,20 @@ class GatewayCore:
         if self.session.armed:
             self.session.disarm(now)
         return False
+
+    def set_owner(self, flies: bool, now: float, why: str, take_over: bool = False) -> None:
+        """Ownership changed (gateway/ownership.py). Lost: nothing more is streamed, from this
+        tick (a setpoint's pending repeat included). Won with ``take_over`` (the last owner went):
+        a vehicle in the air is flown on from a hold at its present position; the command's
+        verdict says whether it was (one on the ground waits for the operator)."""
+        self.flies = flies
+        if not flies:
+            self._repeat = None
+            self.session.drop_setpoints()
+            if self.supervisor.relinquish(now, why):
+                self.counters["ownership_lost_in_flight"] += 1
+        elif take_over:
+            self.command(Command.TAKE_OVER.value, None, now)
 
     def set_safety(self, safety: SafetySettings) -> None:
         """A new fence and command margins (SIGHUP; the caller checks that it only tightens)."""

@@ -566,6 +566,17 @@ class MavlinkSession:
 
     # -- requests -------------------------------------------------------------------------------
 
+    def drop_setpoints(self) -> int:
+        """Forget the setpoints and the vision pose not yet sent (this gateway no longer owns the
+        vehicle: nothing it decided as owner may leave after that); returns how many."""
+        dropped = [e for e in self._queue if e[0] == _SETPOINT]
+        for entry in dropped:
+            self._queue.remove(entry)
+        count = len(dropped) + (self._vision is not None)
+        self._vision = None
+        self.counters["setpoints_dropped_not_owner"] += count
+        return count
+
     def send_rates(self, rates_frd_rad_s: tuple[float, float, float], thrust_norm: float, now: float) -> None:
         """One SET_ATTITUDE_TARGET: body rates and normalised thrust, attitude ignored."""
         if not all(math.isfinite(v) for v in (*rates_frd_rad_s, thrust_norm)):

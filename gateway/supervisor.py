@@ -19,9 +19,11 @@ Theory of operation (docs/gateway.md draws it):
                  is streamed to a vehicle that is gone; a restarted one flies again on 'start')
   any state        --estop--> STOPPED (kill); --internal fault--> STOPPED (stream stops)
   ENGAGING     --land--> LANDING (a shutdown lands a vehicle it was taking over)
-  CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway)-->
+  CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway),
+                 or take_over (this gateway became its owner: gateway/ownership.py)-->
                  ENGAGING: stream a hold at the present position from hover thrust (no thrust
                  jump), request OFFBOARD, and once it is confirmed -> HOLD (5 s timeout: STOPPED)
+  any streaming state --relinquish (another gateway owns the vehicle)--> STOPPED
 
 Commands. Each queued command gets a ``Verdict`` in the Decision of the tick that takes it:
 accepted (it changed what the supervisor does) or refused with the reason; nothing is
@@ -82,6 +84,8 @@ class Command(StrEnum):
     TRACK = "track"
     LAND = "land"
     ESTOP = "estop"
+    TAKE_OVER = "take_over"
+    """This gateway became the vehicle's owner (gateway/ownership.py): fly it from a hold if it is in the air."""
 
 
 STREAMING = {
@@ -184,6 +188,14 @@ class Supervisor:
             return True
         return False
 
+    def relinquish(self, now: float, why: str) -> bool:
+        """Another gateway owns the vehicle now (gateway/ownership.py): stop streaming at once, as
+        STOPPED does; True if this one was streaming. It flies again on TAKE_OVER or start."""
+        if self.state in STREAMING:
+            self._go(State.STOPPED, now, f"ownership lost: {why}")
+            return True
+        return False
+
     def fault(self, now: float, why: str) -> None:
         """An internal fault (exception, NaN, overrun): stop streaming at once."""
         self._go(State.STOPPED, now, f"internal fault: {why}")
@@ -253,6 +265,13 @@ class Supervisor:
                 self._go(State.CONNECTED, now, "disarmed on the ground")
             elif Command.START in commands:
                 self._took(Command.START, State.TAKEOFF, now, "take-off")
+        elif self.state in (State.CONNECTED, State.STOPPED, State.LANDED) and Command.TAKE_OVER in commands:
+            if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
+                self._refused(Command.TAKE_OVER, "take-over: no vehicle or no fresh mocap estimate; not flown")
+            elif o.vehicle_armed and not o.vehicle_on_ground:
+                self._took(Command.TAKE_OVER, State.ENGAGING, now, "taking over a flying vehicle from its last owner")
+            else:
+                self._refused(Command.TAKE_OVER, "take-over: the vehicle is on the ground; nothing to fly")
         elif self.state in (State.CONNECTED, State.STOPPED, State.LANDED) and Command.START in commands:
             if not (o.vehicle_connected and o.mocap_age_s < s.mocap_fresh_s and o.estimate_ok):
                 self._refused(Command.START, "start refused: no vehicle or no fresh mocap estimate")

@@ -95,9 +95,13 @@ def zenoh_entries(
     listen: Sequence[str] = (),
     multicast_scouting: bool = False,
     access: ZenohAccess | None = None,
+    lease_s: float | None = None,
 ) -> list[tuple[str, str]]:
-    """(config path, JSON value) pairs for ``zenoh.Config.insert_json5``."""
+    """(config path, JSON value) pairs for ``zenoh.Config.insert_json5``. ``lease_s``: the transport
+    lease this session announces (the peer drops it after that long unheard); None keeps Zenoh's."""
     entries = [("mode", json.dumps(mode)), ("scouting/multicast/enabled", json.dumps(multicast_scouting))]
+    if lease_s is not None:
+        entries.append(("transport/link/tx/lease", json.dumps(round(lease_s * 1000))))
     if connect:
         entries.append(("connect/endpoints", json.dumps(list(connect))))
     if listen:

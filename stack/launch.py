@@ -130,6 +130,12 @@ class TruthRecorder:
             for t, p in zip(self.times, self.positions, strict=True):
                 f.write(json.dumps({"t": t, "p": list(p)}) + "\n")
 
+    def between(self, start: float, end: float) -> np.ndarray:
+        """The true positions recorded from ``start`` to ``end`` (sim time), an (n, 3) array."""
+        with self._lock:
+            i, j = bisect.bisect_left(self.times, start), bisect.bisect_right(self.times, end)
+            return np.array(self.positions[i:j], dtype=float).reshape(-1, 3)
+
     def at(self, t: float) -> np.ndarray | None:
         """The true position recorded nearest after ``t`` (within 50 ms), or None."""
         with self._lock:

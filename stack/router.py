@@ -4,7 +4,10 @@ Plain (the local stack): listens on ``--listen`` endpoints (default tcp/127.0.0.
 scouting off. Secure (docs/security.md): ``--config FILE.json5`` takes a whole Zenoh router config
 in Zenoh's own format — TLS, the user/password dictionary and the ACL (configs/secure/router.json5)
 — with its file paths taken relative to that file; ``--listen`` then overrides its endpoints.
-Runs until SIGTERM or SIGINT. Zenoh's own log (RUST_LOG, default ``warn``) reports refused
+A mesh of routers (docs/scale-out.md): ``--connect`` the other routers' endpoints (repeatable);
+``--lease-s`` the lease this router announces (its clients drop it, and move to their next router,
+after that long unheard; Zenoh's default is 10 s). Runs until SIGTERM or SIGINT.
+Zenoh's own log (RUST_LOG, default ``warn``) reports refused
 connections; ``--log-acl`` logs every ACL decision (Zenoh logs them at trace level: "... is
 unauthorized to Put (ingress) on gateway/vehicle1/cmd"), which is verbose: one line a message.
 """
@@ -35,8 +38,14 @@ PATH_KEYS = (
 ACL_LOG = "zenoh::net::routing::interceptor::access_control"
 
 
-def router_config(config_file: Path | None, listen: list[str] | None) -> zenoh.Config:
-    """The router's zenoh.Config: from ``config_file`` (mode forced to router) or the plain defaults."""
+def router_config(
+    config_file: Path | None,
+    listen: list[str] | None,
+    connect: list[str] | None = None,
+    lease_s: float | None = None,
+) -> zenoh.Config:
+    """The router's zenoh.Config: from ``config_file`` (mode forced to router) or the plain defaults;
+    ``connect`` and ``lease_s`` override the file's."""
     if config_file is None:
         config = zenoh.Config()
         config.insert_json5("scouting/multicast/enabled", "false")
@@ -50,6 +59,10 @@ def router_config(config_file: Path | None, listen: list[str] | None) -> zenoh.C
         if listen:
             config.insert_json5("listen/endpoints", json.dumps(listen))
     config.insert_json5("mode", json.dumps("router"))
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(connect))
+    if lease_s is not None:
+        config.insert_json5("transport/link/tx/lease", json.dumps(round(lease_s * 1000)))
     return config
 
 
@@ -59,14 +72,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=importlib.metadata.version("mpc-hil-gateway"))
     parser.add_argument("--listen", action="append", help=f"endpoint to listen on (default {DEFAULT_LISTEN})")
     parser.add_argument("--config", type=Path, help="a Zenoh router config (JSON5), e.g. configs/secure/router.json5")
+    parser.add_argument("--connect", action="append", help="another router of the mesh (repeatable)")
+    parser.add_argument("--lease-s", type=float, help="the transport lease this router announces, s")
     parser.add_argument("--log-acl", action="store_true", help="log every ACL decision, denials included")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     zenoh.init_log_from_env_or(f"warn,{ACL_LOG}=trace" if args.log_acl else "warn")
     try:
-        config = router_config(args.config, args.listen)
+        if args.lease_s is not None and not 0.1 <= args.lease_s <= 60.0:
+            raise ValueError(f"--lease-s must lie in 0.1..60, got {args.lease_s}")
+        config = router_config(args.config, args.listen, args.connect, args.lease_s)
     except (zenoh.ZError, OSError, ValueError) as err:
-        print(f"stack.router: cannot use {args.config}: {err}", file=sys.stderr)
+        print(f"stack.router: cannot use {args.config or 'the command line'}: {err}", file=sys.stderr)
         return 2
     endpoints = json.loads(config.get_json("listen/endpoints"))
     stop = threading.Event()

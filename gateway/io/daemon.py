@@ -16,7 +16,13 @@ pose-to-setpoint latency is measured at the socket into a fixed-size histogram.
 
 Zenoh: status at ``[service] status_hz`` on ``gateway/<vehicle>/status``; JSON commands on
 ``gateway/<vehicle>/cmd`` (gateway/commands.py), each answered with the verdict of the tick that
-takes it; a liveliness token ``gateway/<vehicle>/alive``.
+takes it. Ownership (gateway/ownership.py, docs/scale-out.md): several gateways may share a
+vehicle; the one that owns it holds the token ``gateway/<vehicle>/alive/<gateway id>/<claim>``,
+answers ``gateway/<vehicle>/cmd`` and publishes its status; a standby streams nothing to the
+vehicle, publishes its status on ``gateway/<vehicle>/standby/<gateway id>`` and takes over when
+the owner's token goes. Every gateway answers ``gateway/<vehicle>/cmd/<gateway id>`` (claim and
+release there, the rest only while it owns the vehicle). An owner that hears no Zenoh router
+stops streaming at once (checked every ``ROUND_PERIOD_S``).
 
 Lifecycle (docs/operations.md):
   * SIGTERM or SIGINT: a vehicle in the air (supervisor.IN_AIR) is landed, 20 s at most; one on
@@ -52,7 +58,7 @@ import orjson
 import zenoh
 
 from gateway.autostart import Autostart
-from gateway.commands import SafetySettings, parse_command
+from gateway.commands import OWNERSHIP_COMMANDS, SafetySettings, parse_command
 from gateway.config import ConfigError, GatewayProcessConfig, VehicleConfig, describe, load_gateway_config
 from gateway.core import GatewayCore
 from gateway.fleet import GatewayFleet
@@ -65,6 +71,7 @@ from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
+from gateway.ownership import Lost, Ownership, Took, parse_token_key
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.mavlink_frames import FrameHeader, split_frames
@@ -79,6 +86,8 @@ GROUND_DISARM_WAIT_S = 1.0
 """How long a shutdown waits for a grounded vehicle to report itself disarmed."""
 SUMMARY_PERIOD_S = 5.0
 COMMAND_REPLY_TIMEOUT_S = 2.0
+ZENOH_DEFAULT_LEASE_S = 10.0
+"""Zenoh's transport lease when ``[zenoh] lease_s`` is not set."""
 ROUND_PERIOD_S = 0.05
 """How often the loop goes over every vehicle (autostart, shutdown progress, exit_when_landed)."""
 
@@ -144,6 +153,21 @@ class SharedPort(asyncio.DatagramProtocol):
             port.datagram_received(data if whole else b"".join(data[f.start : f.end] for f in mine), addr)
 
 
+@dataclass
+class _Liveness:
+    """When the loop last went round, and how long a stall may last before this gateway must
+    assume the routers dropped its tokens: its Zenoh lease less one keep-alive interval (Zenoh
+    sends one every quarter lease, so the routers last heard it at most that long before the stall)."""
+
+    round_s: float
+    limit_s: float
+
+    def stalled_s(self, now: float) -> float:
+        """How long since the last round, when that is past the limit; else 0."""
+        gap = now - self.round_s
+        return gap if gap > self.limit_s else 0.0
+
+
 @dataclass(eq=False)
 class _Flown:
     """One vehicle in this process: its core, socket, Zenoh declarations, log and latency."""
@@ -160,7 +184,17 @@ class _Flown:
     replies: dict[int, asyncio.Future[dict[str, str]]] = field(default_factory=dict)
     autostart: Autostart = field(default_factory=Autostart)
     status: Any = None
+    standby_status: Any = None
+    ownership: Ownership | None = None
     token: Any = None
+    """The liveliness token this gateway holds for the vehicle (while it claims or owns it)."""
+    token_key: str | None = None
+    owner_queryable: Any = None
+    """``gateway/<vehicle>/cmd``, declared while this gateway owns the vehicle."""
+    ownership_timer: asyncio.TimerHandle | None = None
+    liveness: _Liveness | None = None
+    """Shared by every vehicle of the process; while the loop is stalled past it, nothing is sent
+    (the next round decides whether this gateway still owns its vehicles)."""
     timer: asyncio.TimerHandle | None = None
     timer_due_s: float = math.inf
 
@@ -178,10 +212,13 @@ class _Flown:
             future = self.replies.pop(reply[0], None)
             if future is not None and not future.done():
                 future.set_result(reply[1])
+            elif reply[1].get("accepted", reply[1].get("refused")) == "take_over":
+                log.info("ownership: take-over %s", reply[1], extra={"vehicle": self.config.name})
         records = []
         while (record := self.core.next_record()) is not None:
             records.append(record)
-        out = self.core.datagrams_to_send(now)
+        stalled = self.liveness is not None and self.liveness.stalled_s(now) > 0.0
+        out = [] if stalled else self.core.datagrams_to_send(now)
         sent_s = None
         if out and self.port.vehicle_addr is not None:
             for data in out:
@@ -398,10 +435,31 @@ async def _fly(
             done: asyncio.Future[dict[str, str]] = loop.create_future()
 
             def apply() -> None:
+                ownership = cast(Ownership, v.ownership)
                 try:
                     name, args = parse_command(body)
-                    v.replies[v.core.command(name, args, loop.time())] = done
-                    v.step(loop)  # an estop is taken at once: its kill leaves now
+                    if name in OWNERSHIP_COMMANDS:
+                        now = loop.time()
+                        why = ownership.claim(now, wall_ms()) if name == "claim" else ownership.release(now)
+                        done.set_result(
+                            {"accepted": name, "detail": ownership.standing.value}
+                            if why is None
+                            else {"refused": name, "reason": why}
+                        )
+                        settle_ownership(v)
+                    elif not ownership.flies:
+                        v.core.counters["command_not_owner"] += 1
+                        owner = ownership.owner_id or "no gateway"
+                        done.set_result(
+                            {
+                                "refused": name,
+                                "reason": f"{ownership.gateway_id} is {ownership.standing.value} for "
+                                f"{v.config.name}; {owner} owns it",
+                            }
+                        )
+                    else:
+                        v.replies[v.core.command(name, args, loop.time())] = done
+                        v.step(loop)  # an estop is taken at once: its kill leaves now
                 except ValueError as err:
                     v.core.counters["command_malformed"] += 1
                     done.set_result({"refused": "?", "reason": str(err)})
@@ -418,12 +476,71 @@ async def _fly(
 
         return answer
 
+    def on_token(v: _Flown) -> Callable[[zenoh.Sample], None]:
+        def receive(sample: zenoh.Sample) -> None:
+            loop.call_soon_threadsafe(token_changed, v, str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        return receive
+
+    def token_changed(v: _Flown, key: str, present: bool) -> None:
+        ownership = cast(Ownership, v.ownership)
+        claim = parse_token_key(v.config.name, key)
+        if claim is None:
+            v.core.counters["ownership_stray_tokens"] += 1
+            for_vehicle(log, v.config.name).warning("ownership: %s is no claim (not obeyed)", key)
+            return
+        (ownership.token_put if present else ownership.token_gone)(claim, loop.time())
+        settle_ownership(v)
+
+    routers = {"heard": True}
+
+    def settle_ownership(v: _Flown) -> None:
+        """Advance v's ownership rule and do what it says: the token, the owner's queryable, the core."""
+        ownership = cast(Ownership, v.ownership)
+        now = loop.time()
+        ownership.step(now, wall_ms(), routers["heard"])
+        key = None if ownership.mine is None else ownership.mine.key(v.config.name)
+        if key != v.token_key:
+            if v.token is not None:
+                v.token.undeclare()
+            v.token = None if key is None else session.liveliness().declare_token(key)
+            v.token_key = key
+        for event in ownership.take_events():
+            vlog = for_vehicle(log, v.config.name)
+            if isinstance(event, Took):
+                vlog.info("ownership: %s (%s)", event.why, key)
+                v.owner_queryable = session.declare_queryable(f"gateway/{v.config.name}/cmd", on_command(v))
+                v.core.set_owner(True, now, event.why, take_over=event.from_owner)
+            elif isinstance(event, Lost):
+                vlog.warning("ownership lost: %s; streaming stopped", event.why)
+                if v.owner_queryable is not None:
+                    v.owner_queryable.undeclare()
+                    v.owner_queryable = None
+                v.core.set_owner(False, now, event.why)
+        if v.ownership_timer is not None:
+            v.ownership_timer.cancel()
+            v.ownership_timer = None
+        due = ownership.next_deadline(now)
+        if math.isfinite(due):
+            v.ownership_timer = loop.call_at(due, settle_ownership, v)
+        v.step(loop)
+
+    gateway_id = config.ownership.gateway_id
+    lease_s = config.zenoh.lease_s if config.zenoh.lease_s is not None else ZENOH_DEFAULT_LEASE_S
+    liveness = _Liveness(loop.time(), 0.75 * lease_s)
     for v in flown:
+        v.liveness = liveness
         prefix = f"gateway/{v.config.name}"
+        v.ownership = Ownership(v.config.name, gateway_id, v.config.role, config.ownership.settings, loop.time())
+        v.core.set_owner(False, loop.time(), "not claimed yet")
         session.declare_subscriber(v.config.pose_key, on_pose(v))
         v.status = session.declare_publisher(f"{prefix}/status", encoding=zenoh.Encoding.APPLICATION_JSON)
-        session.declare_queryable(f"{prefix}/cmd", on_command(v))
-        v.token = session.liveliness().declare_token(f"{prefix}/alive")
+        v.standby_status = session.declare_publisher(
+            f"{prefix}/standby/{gateway_id}", encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        session.declare_queryable(f"{prefix}/cmd/{gateway_id}", on_command(v))
+        session.liveliness().declare_subscriber(f"{prefix}/alive/**", on_token(v), history=True)
+        settle_ownership(v)
     if config.frame_key:
         fanout = FrameFanout(
             [v.config.body for v in flown],
@@ -444,10 +561,18 @@ async def _fly(
         while not life.at_once.is_set():
             now = loop.time()
             if now >= next_round or wake.is_set():
-                # The rounds over every vehicle: a signal's landing, autostart, what nothing else
-                # sent. Each vehicle's own traffic is handled by its own timer (_Flown.step).
+                # The rounds over every vehicle: ownership (an owner that hears no router stops
+                # now), a signal's landing, autostart, what nothing else sent. Each vehicle's own
+                # traffic is handled by its own timer (_Flown.step).
+                routers["heard"] = _routers_heard(session, config.zenoh.mode)
+                if stall_s := liveness.stalled_s(now):
+                    log.warning("the loop stalled %.2f s (past 3/4 of the Zenoh lease): yielding what it owns", stall_s)
+                    for v in flown:
+                        cast(Ownership, v.ownership).stalled(now, stall_s)
+                liveness.round_s = now
                 for v in flown:
-                    if config.autostart and life.shutdown_s is None:
+                    settle_ownership(v)
+                    if config.autostart and life.shutdown_s is None and cast(Ownership, v.ownership).flies:
                         state = v.core.supervisor.state
                         if (why := v.autostart.observe(state, now)) is not None:
                             log.warning(
@@ -463,7 +588,7 @@ async def _fly(
             if now >= next_status:
                 fleet.poses.set_ros_clock(ros_clock.offset_ns())  # measured again each second: NTP slews
                 for v in flown:
-                    v.status.put(_status_payload(v.core))
+                    _publish_status(v)
                 metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)
                 next_status = now + 1.0 / life.status_hz
             if watchdog is not None and now >= next_watchdog:
@@ -494,13 +619,35 @@ async def _fly(
         notify("STOPPING=1")
         for v in flown:
             v.stop_timer()
+            if v.ownership_timer is not None:
+                v.ownership_timer.cancel()
             v.flush(loop.time())
-            v.status.put(_status_payload(v.core))
-            v.token.undeclare()
+            _publish_status(v)
+            if v.token is not None:
+                v.token.undeclare()
         if member is not None:
             member.close()
         session.close()
     return code
+
+
+def wall_ms() -> int:
+    """The wall clock in milliseconds: what an ownership claim is numbered from."""
+    return time.time_ns() // 1_000_000
+
+
+def _routers_heard(session: zenoh.Session, mode: str) -> bool:
+    """Whether the session holds a connection to any Zenoh router now (a peer: or to any peer);
+    Zenoh drops one after the router's lease unheard, and a client then tries its next endpoint."""
+    if list(session.info.routers_zid()):
+        return True
+    return mode == "peer" and bool(list(session.info.peers_zid()))
+
+
+def _publish_status(v: _Flown) -> None:
+    """The owner's status on gateway/<vehicle>/status; a standby's on its standby key."""
+    ownership = cast(Ownership, v.ownership)
+    (v.status if ownership.flies else v.standby_status).put(_status_payload(v.core, ownership))
 
 
 def _stood_down(v: _Flown, since_signal_s: float) -> bool:
@@ -616,11 +763,13 @@ def _comparable(described: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _status_payload(core: GatewayCore) -> bytes:
+def _status_payload(core: GatewayCore, ownership: Ownership) -> bytes:
     """The status JSON, by orjson: a fleet publishes ten a second per vehicle, and orjson encodes
     it in a fraction of the json module's time. Counter keys that are enums (the estimator's outcomes) are written
     as their values, as json writes them."""
-    return orjson.dumps(core.status(), option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
+    status = core.status()
+    status["ownership"] = ownership.status()
+    return orjson.dumps(status, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
 
 
 def _write_summary(v: _Flown) -> None:

@@ -125,3 +125,31 @@ def test_poses_come_only_from_mocap_and_mocap_cannot_publish_gateway_keys(profil
     log = (profile.directory / "router.log").read_text()
     assert "is unauthorized to Put (ingress) on mocap/vehicle1/pose" in log
     assert "is unauthorized to Put (ingress) on gateway/vehicle1/status" in log
+
+
+def test_gateways_see_each_others_ownership_tokens_and_the_operator_reaches_each_gateway(profile: _Profile) -> None:
+    """What a fleet shared by several gateways needs of the ACL (docs/scale-out.md): a gateway's
+    token reaches the other gateway's liveliness subscriber, before and after it subscribes, and
+    the operator's command reaches one gateway by its own key."""
+    owner, standby, operator = profile.session("gateway"), profile.session("gateway"), profile.session("operator")
+    try:
+        early = owner.liveliness().declare_token("gateway/vehicle1/alive/gw-a/1")
+        time.sleep(WAIT_S)
+        seen: list[str] = []
+        standby.liveliness().declare_subscriber(
+            "gateway/vehicle1/alive/**", lambda s: seen.append(f"{s.kind} {s.key_expr}"), history=True
+        )
+        standby.declare_queryable("gateway/vehicle1/cmd/gw-b", lambda q: q.reply(q.key_expr, b'{"refused": "hold"}'))
+        time.sleep(WAIT_S)
+        early.undeclare()
+        time.sleep(WAIT_S)
+        replies = [
+            r.ok.payload.to_bytes()
+            for r in operator.get("gateway/vehicle1/cmd/gw-b", payload=b'{"command": "hold"}', timeout=2.0)
+            if r.ok
+        ]
+    finally:
+        for session in (owner, standby, operator):
+            session.close()
+    assert seen == ["SampleKind.PUT gateway/vehicle1/alive/gw-a/1", "SampleKind.DELETE gateway/vehicle1/alive/gw-a/1"]
+    assert replies == [b'{"refused": "hold"}']

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import struct
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -25,7 +23,8 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from stack.launch import ROOT, free_udp_ports, started
+from stack.launch import free_udp_ports, started
+from tests.support.mavproxy import mavproxy
 
 pytestmark = pytest.mark.slow
 OFFBOARD_MODE = 6 << 16
@@ -138,26 +137,9 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
 
 @contextmanager
 def _mavproxy(tmp_path: Path, port: int, *options: str) -> Iterator[None]:
-    """MAVProxy headless on the GCS link (its log, tlog and saved parameters in ``tmp_path``),
-    stopped by its PID on the way out."""
-    mavproxy = Path(sys.executable).parent / "mavproxy.py"
-    if not mavproxy.exists():
-        pytest.skip("MAVProxy (mavproxy.py) is not installed in this environment")
-    with (tmp_path / "mavproxy.log").open("wb") as out:
-        proxy = subprocess.Popen(
-            [str(mavproxy), f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--daemon", "--nowait",
-             f"--state-basedir={tmp_path}", *options],
-            stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-        )  # fmt: skip
-        try:
-            yield
-        finally:
-            proxy.terminate()
-            try:
-                proxy.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proxy.kill()
-                proxy.wait(timeout=5)
+    """MAVProxy headless on the GCS link."""
+    with mavproxy(tmp_path, f"udpin:127.0.0.1:{port}", *options):
+        yield
 
 
 def test_mavproxy_sees_mode_and_arm_changes_and_round_trips_a_parameter(tmp_path: Path) -> None:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import struct
 from abc import ABC, abstractmethod
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
@@ -46,6 +46,8 @@ from vehicle_sim.autopilot.demand import Demand, VehicleView
 Address = tuple[str, int]
 EXTERNAL_VISION_TIMEOUT_S = 0.5
 """How long a fused external-vision position keeps the estimate (EKF2's and EKF3's fusion timeouts)."""
+SETPOINT_HANDOVERS_KEPT = 64
+"""How many changes of setpoint sender the endpoint remembers (the link report lists them)."""
 SETPOINT_SOURCE_WINDOW_S = 1.0
 """How long a setpoint's sender counts as streaming (PX4's COM_OF_LOSS_T default)."""
 FTP_NAK, FTP_ERROR_UNKNOWN_COMMAND = 129, 7  # mavlink.io/en/services/ftp.html: opcodes and error codes
@@ -158,6 +160,12 @@ class MavlinkEndpoint(ABC):
         self._last_now = now
         self._next_heartbeat_s = now
         self._setpoint_heard_s: dict[tuple[int, int], float] = {}
+        self._last_setpoint_source: tuple[int, int] | None = None
+        self._last_setpoint_s = -math.inf
+        self.setpoint_handovers: deque[tuple[float, tuple[int, int], tuple[int, int], float]] = deque(
+            maxlen=SETPOINT_HANDOVERS_KEPT
+        )
+        """(when, from, to, the gap since the previous setpoint) for each change of sender, newest last."""
         self._encoders = self._make_encoders()
 
     # -- what a personality supplies ----------------------------------------------------------
@@ -333,8 +341,15 @@ class MavlinkEndpoint(ABC):
         """A setpoint addressed to this vehicle came from (sysid, compid): remembered for
         SETPOINT_SOURCE_WINDOW_S, and two or more senders within it are counted
         (``setpoint_sources_concurrent``, once per setpoint that finds company), so a test of
-        several gateways can measure "at most one streamer" where it matters: at the vehicle."""
+        several gateways can measure "at most one streamer" where it matters: at the vehicle.
+        ``setpoint_source_switches`` counts setpoints whose sender is not the previous one's: a
+        clean handover from one gateway to another is one switch, two streamers at once make
+        one every few setpoints."""
         source = (message.get_srcSystem(), message.get_srcComponent())
+        if self._last_setpoint_source is not None and source != self._last_setpoint_source:
+            self.counters["setpoint_source_switches"] += 1
+            self.setpoint_handovers.append((now, self._last_setpoint_source, source, now - self._last_setpoint_s))
+        self._last_setpoint_source, self._last_setpoint_s = source, now
         self._setpoint_heard_s[source] = now
         recent = self.setpoint_sources(now)
         if len(recent) > 1:

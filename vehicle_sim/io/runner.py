@@ -164,6 +164,11 @@ def _link_report(sim: Simulation, vehicle: int) -> dict[str, Any]:
         "downlink": {"profile": _profile_dict(v.downlink.profile), "counters": dict(v.downlink.counters)},
         "endpoint": dict(v.endpoint.counters),
         "setpoint_sources": [list(source) for source in v.endpoint.setpoint_sources(sim.time_s)],
+        "setpoint_handovers": [
+            {"t": t, "from": list(old), "to": list(new), "gap_s": gap}
+            for t, old, new, gap in v.endpoint.setpoint_handovers
+        ],
+        "time_s": sim.time_s,
     }
 
 

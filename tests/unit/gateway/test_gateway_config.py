@@ -63,6 +63,12 @@ def test_demo_config_loads_with_defaults_that_fly() -> None:
         ("[mavlink]\nsystem_id = 1\n", "vehicle.sysid", "the gateway's own mavlink.system_id"),
         ('[[vehicles]]\nname = "a"\nsysid = 0\n', "vehicles[0].sysid", "1..254"),
         ("laps = ", "-", "not valid TOML"),
+        ('[ownership]\ngateway_id = "host/a"\n', "ownership.gateway_id", "letters, digits"),
+        ("[ownership]\ngrace_s = 5\n", "ownership.grace_s", "must lie in 0..2 s"),
+        ("[ownership]\nlease = 1\n", "ownership.lease", "unknown key"),
+        ('[vehicle]\nrole = "spare"\n', "vehicle.role", "must be primary or standby"),
+        ('[[vehicles]]\nname = "a"\nrole = "backup"\n', "vehicles[0].role", "must be primary or standby"),
+        ("[zenoh]\nlease_s = 0.01\n", "zenoh.lease_s", "must lie in 0.1..60 s"),
     ],
 )
 def test_bad_configs_name_file_key_and_rule(tmp_path: Path, text: str, key: str, rule: str) -> None:
@@ -193,3 +199,22 @@ def test_per_body_keys_alone_allow_a_long_body_name(tmp_path: Path) -> None:
     path.write_text('[mocap]\nframe_key = ""\nbody = "a-body-name-longer-than-twenty-bytes"\n')
     config = load_gateway_config(path)
     assert config.frame_key == "" and config.vehicles[0].pose_key == "mocap/a-body-name-longer-than-twenty-bytes/pose"
+
+
+def test_a_shared_fleet_config_gives_each_vehicle_its_role_and_the_gateway_its_id_and_lease(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text(
+        '[ownership]\ngateway_id = "lab-host-2"\ngrace_s = 0.2\n[zenoh]\nlease_s = 0.4\n'
+        '[[vehicles]]\nname = "a"\n[[vehicles]]\nname = "b"\nrole = "standby"\n'
+    )
+    config = load_gateway_config(path)
+    assert [v.role.value for v in config.vehicles] == ["primary", "standby"]
+    assert config.ownership.gateway_id == "lab-host-2" and config.ownership.settings.grace_s == 0.2
+    assert config.zenoh.lease_s == 0.4
+
+
+def test_the_default_gateway_id_is_the_host_name_as_one_key_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text("")
+    gateway_id = load_gateway_config(path).ownership.gateway_id
+    assert gateway_id and "/" not in gateway_id and len(gateway_id) <= 64

@@ -443,5 +443,13 @@ def test_the_vehicle_reports_who_streamed_setpoints_in_the_last_second_and_count
     h.run(0.1)
     assert set(endpoint.setpoint_sources(h.t)) == {(245, 190), (200, 191)}
     assert endpoint.counters["setpoint_sources_concurrent"] > 0 and endpoint.counters["setpoint_sources_max"] == 2
+    assert endpoint.counters["setpoint_source_switches"] == 2  # to the other and back
     h.run(1.1)  # the second one said nothing more: forgotten after a second
     assert endpoint.setpoint_sources(h.t) == [(245, 190)]
+    h.thrust = None  # a clean handover: one stops, the other streams
+    for _ in range(10):
+        other.rates(0.0, 0.0, 0.0, 0.3, h.t)
+        h.run(0.05)
+    assert endpoint.counters["setpoint_source_switches"] == 3
+    handover = endpoint.setpoint_handovers[-1]
+    assert handover[1:3] == ((245, 190), (200, 191)) and 0.0 < handover[3] < 0.1  # the harness stopped just before

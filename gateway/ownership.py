@@ -1,0 +1,281 @@
+"""Who flies a vehicle when several gateways may: one owner per vehicle, the rest on standby. Pure.
+
+Gateways on several hosts meet on Zenoh (docs/scale-out.md). The owner of a vehicle holds the
+liveliness token ``gateway/<vehicle>/alive/<gateway id>/<claim>``; every gateway that may fly the
+vehicle watches ``gateway/<vehicle>/alive/**``. Zenoh removes a token when its holder's session
+ends, or when the router that carried it hears nothing from that session for its lease, so the
+standbys see an owner's death (a closed connection: milliseconds; a hung or cut-off host: one
+lease) without a protocol of ours. What this module adds is the ownership rule:
+
+* **Claims are ordered.** ``claim`` is a number no smaller than the wall clock in milliseconds
+  and larger than every claim this gateway has seen for the vehicle: a later claim outranks an
+  earlier one, and equal claims are ordered by gateway id (the smaller id wins). A gateway whose
+  token is outranked yields at once; so a returning old owner (its session back after a partition
+  or a freeze, its token re-declared by Zenoh) never takes a vehicle back: its claim is older.
+* **A primary claims a free vehicle when it starts**: after ``settle_s`` of listening (what Zenoh
+  delivers of the tokens already held), if no other gateway holds one. A standby never claims at
+  start: it takes over only when it has seen the vehicle's owner go (every token gone, and still
+  gone ``grace_s`` later: a client moving to its next router re-declares its token within
+  milliseconds, and that is no death), or when told (``claim``).
+* **Claiming takes ``settle_s``**: the new owner streams nothing until its token has been out
+  that long without a better claim appearing (two standbys seeing the same death both claim; one
+  yields before either streams).
+* **An owner that hears no router is cut off** and yields at once (``routers_heard`` False): it
+  can no longer prove it holds the vehicle, and its routers will drop its token within its lease,
+  after which a standby claims. Its lease must therefore be longer than the routers' by more than
+  how often the caller reports routers (docs/scale-out.md gives the figures). Back on Zenoh it is
+  a standby.
+* **``release``** yields on purpose: the operator's way to hand a vehicle to a standby (the standby
+  sees the token go and takes over, as from a death).
+
+The caller (gateway/io/daemon.py) declares and undeclares the token as ``token_claim`` says, feeds
+the tokens Zenoh reports, and acts on ``take_events``: ``Took`` (start flying: take over a vehicle
+in the air from a hold) and ``Lost`` (stop streaming now).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+TOKEN_PREFIX = "gateway/{vehicle}/alive"
+"""The vehicle's liveliness tokens live below this key (DESIGN.md §2)."""
+
+
+class Role(StrEnum):
+    """What a gateway's config says it is for a vehicle."""
+
+    PRIMARY = "primary"
+    STANDBY = "standby"
+
+
+class Standing(StrEnum):
+    """Where this gateway stands for one vehicle now."""
+
+    STARTING = "starting"
+    """Listening for tokens already held, ``settle_s`` after joining Zenoh."""
+    STANDBY = "standby"
+    CLAIMING = "claiming"
+    OWNER = "owner"
+    CUT_OFF = "cut_off"
+    """No router heard: nothing claimed, nothing flown, until one is back."""
+
+
+@dataclass(frozen=True, slots=True)
+class Claim:
+    """One token: who holds the vehicle, and since which claim."""
+
+    gateway_id: str
+    claim: int
+
+    def outranks(self, other: Claim) -> bool:
+        """A later claim wins; equal claims go to the smaller gateway id."""
+        return (self.claim, other.gateway_id) > (other.claim, self.gateway_id)
+
+    def key(self, vehicle: str) -> str:
+        return f"{TOKEN_PREFIX.format(vehicle=vehicle)}/{self.gateway_id}/{self.claim}"
+
+
+def parse_token_key(vehicle: str, key: str) -> Claim | None:
+    """The claim a token's key names, or None for a key that is not one (a stray, an old gateway's
+    bare ``gateway/<vehicle>/alive``): those are counted by the caller, never obeyed."""
+    prefix = TOKEN_PREFIX.format(vehicle=vehicle) + "/"
+    if not key.startswith(prefix):
+        return None
+    parts = key[len(prefix) :].split("/")
+    if len(parts) != 2 or not parts[0] or not parts[1].isdigit():
+        return None
+    return Claim(parts[0], int(parts[1]))
+
+
+def valid_gateway_id(text: str) -> bool:
+    """A gateway id is one key chunk: letters, digits, '-', '_' and '.', 1..64 of them."""
+    return 0 < len(text) <= 64 and all(c.isalnum() or c in "-_." for c in text) and text.isascii()
+
+
+@dataclass(frozen=True, slots=True)
+class Took:
+    """This gateway now owns the vehicle. ``from_owner``: a standby's takeover from an owner that
+    went (fly a vehicle in the air on from a hold); otherwise a claim at start or on command (a
+    vehicle in the air waits for the operator's start, as after a gateway restart)."""
+
+    why: str
+    from_owner: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Lost:
+    """This gateway no longer owns the vehicle: stop streaming to it now."""
+
+    why: str
+
+
+Event = Took | Lost
+
+
+@dataclass(frozen=True, slots=True)
+class OwnershipSettings:
+    """``settle_s``: listening before a primary's first claim, and a claim's wait before it flies;
+    ``grace_s``: how long an owner's tokens must stay gone before a standby takes over."""
+
+    settle_s: float = 0.05
+    grace_s: float = 0.1
+
+
+class Ownership:
+    """One vehicle's ownership as this gateway sees it (see the module docstring). Time is passed in:
+    ``now`` is the caller's monotonic clock, ``wall_ms`` the wall clock a claim is numbered from."""
+
+    def __init__(self, vehicle: str, gateway_id: str, role: Role, settings: OwnershipSettings, now: float) -> None:
+        if not valid_gateway_id(gateway_id):
+            raise ValueError(f"gateway id {gateway_id!r} is not one key chunk (letters, digits, '-', '_', '.')")
+        self.vehicle, self.gateway_id, self.role, self.settings = vehicle, gateway_id, role, settings
+        self.standing = Standing.STARTING
+        self.since_s = now
+        self.mine: Claim | None = None
+        """The claim this gateway's token carries (None: it holds no token)."""
+        self.others: dict[str, Claim] = {}
+        """Other gateways' live tokens, by gateway id."""
+        self.highest_seen = 0
+        self._vanished_s: float | None = None
+        """When the last other token went (a standby's cue), None while one is live or none went."""
+        self._events: list[Event] = []
+        self.owner_id: str | None = None
+        """Who holds the vehicle as far as this gateway knows (itself included)."""
+        self._took_over = False
+        """Whether the claim out now was a standby's (the Took event says so)."""
+
+    # -- inputs -----------------------------------------------------------------------------------
+
+    def token_put(self, claim: Claim, now: float) -> None:
+        """Zenoh reports a token (another gateway's, or this one's own after a reconnection)."""
+        self.highest_seen = max(self.highest_seen, claim.claim)
+        if claim.gateway_id == self.gateway_id:
+            return
+        self.others[claim.gateway_id] = claim
+        self._vanished_s = None
+        if self.mine is not None and claim.outranks(self.mine):
+            self._yield(f"outranked by {claim.gateway_id}'s claim {claim.claim}", now)
+        self._update_owner()
+
+    def token_gone(self, claim: Claim, now: float) -> None:
+        """Zenoh reports a token gone (its holder's session ended or its lease ran out)."""
+        if claim.gateway_id == self.gateway_id or self.others.get(claim.gateway_id) != claim:
+            return
+        del self.others[claim.gateway_id]
+        if not self.others:
+            self._vanished_s = now
+        self._update_owner()
+
+    def claim(self, now: float, wall_ms: int) -> str | None:
+        """The operator's ``claim``: None if taken (the claim is out), else why it is refused."""
+        if self.standing in (Standing.OWNER, Standing.CLAIMING):
+            return f"already {self.standing.value}"
+        if self.standing is Standing.CUT_OFF:
+            return "cut off from every Zenoh router"
+        if self.others:
+            holder = max(self.others.values(), key=lambda c: (c.claim, c.gateway_id))
+            return f"{holder.gateway_id} owns {self.vehicle}: release it there first"
+        self._claim(now, wall_ms)
+        return None
+
+    def release(self, now: float) -> str | None:
+        """The operator's ``release``: None if released (a standby may take over), else why not."""
+        if self.mine is None:
+            return f"not the owner of {self.vehicle} (standing: {self.standing.value})"
+        self._yield("released", now)
+        return None
+
+    def stalled(self, now: float, gap_s: float) -> None:
+        """The caller's loop did not run for ``gap_s``, long enough that the routers may have
+        dropped this gateway's token (a frozen process, a paused VM): an owner yields, since a
+        standby may already fly the vehicle; Zenoh re-declaring the old token on resumption must
+        not make two streamers."""
+        if self.mine is not None:
+            self._yield(f"the gateway stalled {gap_s:.2f} s, past its Zenoh lease", now)
+
+    def step(self, now: float, wall_ms: int, routers_heard: bool) -> None:
+        """Advance the rule: cut-off, a primary's first claim, a standby's takeover, a claim settled."""
+        if not routers_heard:
+            if self.standing is not Standing.CUT_OFF:
+                if self.mine is not None:
+                    self._yield("cut off from every Zenoh router", now)
+                self._go(Standing.CUT_OFF, now)
+                self.others.clear()
+                self._vanished_s = None
+                self._update_owner()
+            return
+        s = self.settings
+        if self.standing is Standing.CUT_OFF:
+            self._go(Standing.STANDBY, now)
+        elif self.standing is Standing.STARTING and now - self.since_s >= s.settle_s:
+            if self.role is Role.PRIMARY and not self.others:
+                self._claim(now, wall_ms)
+            else:
+                self._go(Standing.STANDBY, now)
+        elif self.standing is Standing.STANDBY and self._vanished_s is not None and not self.others:
+            if now - self._vanished_s >= s.grace_s:
+                self._claim(now, wall_ms)
+        elif self.standing is Standing.CLAIMING and now - self.since_s >= s.settle_s:
+            self._go(Standing.OWNER, now)
+            self._events.append(Took("took over", True) if self._took_over else Took("claimed"))
+
+    # -- outputs ----------------------------------------------------------------------------------
+
+    @property
+    def flies(self) -> bool:
+        """Whether this gateway may stream to the vehicle now."""
+        return self.standing is Standing.OWNER
+
+    def take_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def next_deadline(self, now: float) -> float:
+        """When ``step`` has something to do without new input (inf: nothing)."""
+        s = self.settings
+        if self.standing in (Standing.STARTING, Standing.CLAIMING):
+            return self.since_s + s.settle_s
+        if self.standing is Standing.STANDBY and self._vanished_s is not None and not self.others:
+            return self._vanished_s + s.grace_s
+        return math.inf
+
+    def status(self) -> dict[str, object]:
+        """For the status JSON and metrics."""
+        return {
+            "gateway": self.gateway_id,
+            "role": self.role.value,
+            "standing": self.standing.value,
+            "owner": self.owner_id,
+            "claim": None if self.mine is None else self.mine.claim,
+        }
+
+    # -- the rule ---------------------------------------------------------------------------------
+
+    def _claim(self, now: float, wall_ms: int) -> None:
+        self._took_over = self.standing is Standing.STANDBY and self._vanished_s is not None
+        self.mine = Claim(self.gateway_id, max(wall_ms, self.highest_seen + 1))
+        self.highest_seen = self.mine.claim
+        self._vanished_s = None
+        self._go(Standing.CLAIMING, now)
+        self._update_owner()
+
+    def _yield(self, why: str, now: float) -> None:
+        was_owner = self.standing is Standing.OWNER
+        self.mine = None
+        self._go(Standing.STANDBY, now)
+        if was_owner:
+            self._events.append(Lost(why))
+        self._update_owner()
+
+    def _go(self, standing: Standing, now: float) -> None:
+        self.standing, self.since_s = standing, now
+
+    def _update_owner(self) -> None:
+        claims = list(self.others.values()) + ([self.mine] if self.mine is not None else [])
+        best = None
+        for c in claims:
+            if best is None or c.outranks(best):
+                best = c
+        self.owner_id = None if best is None else best.gateway_id
