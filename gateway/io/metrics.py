@@ -36,6 +36,8 @@ class VehicleSnapshot:
     latency_buckets: list[int]
     latency_count: int
     latency_sum_s: float
+    owned: bool = True
+    """Whether this gateway owns the vehicle (a standby's is 0: docs/scale-out.md)."""
 
 
 def snapshot(name: str, core: GatewayCore, latency: LatencyHistogram, latency_sum_s: float) -> VehicleSnapshot:
@@ -51,6 +53,7 @@ def snapshot(name: str, core: GatewayCore, latency: LatencyHistogram, latency_su
         latency.cumulative(LATENCY_EDGES_S),
         latency.count,
         latency_sum_s,
+        core.flies,
     )
 
 
@@ -80,6 +83,9 @@ class GatewayMetrics(Collector):
         armed = GaugeMetricFamily(
             "mhg_gateway_vehicle_armed", "armed, from the vehicle's heartbeat", labels=["vehicle"]
         )
+        owned = GaugeMetricFamily(
+            "mhg_gateway_vehicle_owned", "1 while this gateway owns the vehicle (docs/scale-out.md)", labels=["vehicle"]
+        )
         ticks = CounterMetricFamily("mhg_gateway_ticks", "control ticks run", labels=["vehicle"])
         sent = CounterMetricFamily("mhg_gateway_setpoints_sent", "SET_ATTITUDE_TARGET frames sent", labels=["vehicle"])
         mocap = CounterMetricFamily(
@@ -101,6 +107,7 @@ class GatewayMetrics(Collector):
                 state.add_metric([v.name, s.value], 1.0 if s.value == v.state else 0.0)
             connected.add_metric([v.name], float(v.connected))
             armed.add_metric([v.name], float(v.armed))
+            owned.add_metric([v.name], float(v.owned))
             ticks.add_metric([v.name], v.gateway.get("ticks", 0))
             sent.add_metric([v.name], v.link.get("setpoints_sent", 0))
             for outcome, n in v.mocap.items():
@@ -111,7 +118,7 @@ class GatewayMetrics(Collector):
                 events.add_metric([v.name, event], n)
             buckets = [(f"{edge:g}", n) for edge, n in zip(LATENCY_EDGES_S, v.latency_buckets, strict=True)]
             latency.add_metric([v.name], [*buckets, ("+Inf", v.latency_count)], v.latency_sum_s)
-        yield from (state, connected, armed, ticks, sent, mocap, link, events, latency)
+        yield from (state, connected, armed, owned, ticks, sent, mocap, link, events, latency)
 
 
 def serve(metrics: Collector, host: str, port: int) -> None:

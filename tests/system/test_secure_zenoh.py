@@ -153,3 +153,47 @@ def test_gateways_see_each_others_ownership_tokens_and_the_operator_reaches_each
             session.close()
     assert seen == ["SampleKind.PUT gateway/vehicle1/alive/gw-a/1", "SampleKind.DELETE gateway/vehicle1/alive/gw-a/1"]
     assert replies == [b'{"refused": "hold"}']
+
+
+def test_two_secure_routers_mesh_as_the_router_principal_and_carry_tokens_and_poses(profile: _Profile) -> None:
+    """A second router of the secure profile connects to the first as the `router` principal (its
+    certificate and password): a gateway's token and mocap's poses cross the mesh; a router without
+    the mesh password is refused, and nothing crosses."""
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    certs = profile.directory / "certs"
+    base = ["-m", "stack.router", "--config", str(profile.directory / "router.json5"), "--listen", endpoint]
+    mesh = [*base, "--connect", profile.endpoint, "--mesh-password-file", str(certs / "router.password")]
+    with started(mesh, profile.directory / "router2.log"):
+        far = zenoh_client(endpoint, wait_s=10.0, access=profile.access("gateway"))
+        near_gateway, near_mocap = profile.session("gateway"), profile.session("mocap")
+        try:
+            seen: list[str] = []
+            far.liveliness().declare_subscriber(
+                "gateway/vehicle9/alive/**", lambda s: seen.append(str(s.key_expr)), history=True
+            )
+            poses = _collect(far, "mocap/vehicle9/pose")
+            time.sleep(WAIT_S)
+            token = near_gateway.liveliness().declare_token("gateway/vehicle9/alive/gw-a/1")
+            time.sleep(WAIT_S)
+            near_mocap.put("mocap/vehicle9/pose", b"x")
+            time.sleep(WAIT_S)
+            token.undeclare()
+            time.sleep(WAIT_S)
+        finally:
+            for session in (far, near_gateway, near_mocap):
+                session.close()
+    assert seen == ["gateway/vehicle9/alive/gw-a/1", "gateway/vehicle9/alive/gw-a/1"]  # PUT, then DELETE
+    assert poses == [b"x"]
+    intruder = f"tls/127.0.0.1:{free_tcp_port()}"
+    with started([*base[:-1], intruder, "--connect", profile.endpoint], profile.directory / "router3.log"):
+        far = zenoh_client(intruder, wait_s=10.0, access=profile.access("gateway"))
+        near_mocap = profile.session("mocap")
+        try:
+            poses = _collect(far, "mocap/vehicle9/pose")
+            time.sleep(2 * WAIT_S)
+            near_mocap.put("mocap/vehicle9/pose", b"y")
+            time.sleep(WAIT_S)
+        finally:
+            far.close()
+            near_mocap.close()
+    assert poses == [], "a router without the mesh password joined the mesh"

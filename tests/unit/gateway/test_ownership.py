@@ -20,6 +20,11 @@ SETTINGS = OwnershipSettings(settle_s=0.05, grace_s=0.1)
 WALL = 1_000_000
 
 
+def standing(o: Ownership) -> Standing:
+    """Read afresh (a method call may change it; mypy would keep the last narrowed value)."""
+    return o.standing
+
+
 def started(gateway_id: str, role: Role, others: tuple[Claim, ...] = ()) -> Ownership:
     """A gateway that joined at t = 0, heard ``others`` at once, and stepped past its settle time."""
     o = Ownership("vehicle1", gateway_id, role, SETTINGS, 0.0)
@@ -35,7 +40,7 @@ def test_a_primary_claims_a_free_vehicle_and_flies_only_once_its_claim_settled()
     o.step(0.01, WALL, True)
     assert o.standing is Standing.STARTING and o.mine is None
     o.step(0.06, WALL + 60, True)
-    assert o.standing is Standing.CLAIMING and not o.flies
+    assert standing(o) is Standing.CLAIMING and not o.flies
     assert o.mine == Claim("gw-a", WALL + 60)
     o.step(0.12, WALL + 120, True)
     assert o.flies and o.take_events() == [Took("claimed")]
@@ -61,7 +66,7 @@ def test_a_standby_takes_over_when_the_owner_goes_and_stays_gone_for_the_grace()
     assert o.standing is Standing.STANDBY, "within the grace: the owner may be moving to its next router"
     assert o.next_deadline(1.05) == pytest.approx(1.1)
     o.step(1.1, WALL + 1100, True)
-    assert o.standing is Standing.CLAIMING and o.mine is not None and o.mine.claim > owner.claim
+    assert standing(o) is Standing.CLAIMING and o.mine is not None and o.mine.claim > owner.claim
     o.step(1.16, WALL + 1160, True)
     assert o.flies and o.take_events() == [Took("took over", from_owner=True)]
 
