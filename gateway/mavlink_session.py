@@ -574,7 +574,8 @@ class MavlinkSession:
             self._queue.remove(entry)
         count = len(dropped) + (self._vision is not None)
         self._vision = None
-        self.counters["setpoints_dropped_not_owner"] += count
+        if count:
+            self.counters["setpoints_dropped_not_owner"] += count
         return count
 
     def send_rates(self, rates_frd_rad_s: tuple[float, float, float], thrust_norm: float, now: float) -> None:

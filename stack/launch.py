@@ -66,6 +66,28 @@ def started(args: list[str], log_path: Path, stop_timeout_s: float = 10.0) -> It
                     process.wait(timeout=5.0)
 
 
+def free_udp_run(count: int, attempts: int = 50) -> int:
+    """The first of ``count`` consecutive UDP ports free on 127.0.0.1 right now (vehicle_sim numbers
+    a fleet's ports from a base: vehicle i on base + i)."""
+    for _ in range(attempts):
+        base = free_udp_ports(1)[0]
+        if base + count > 65536:
+            continue
+        sockets = []
+        try:
+            for port in range(base, base + count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sockets.append(s)
+                s.bind(("127.0.0.1", port))
+            return base
+        except OSError:
+            continue  # one of them is taken: another base
+        finally:
+            for s in sockets:
+                s.close()
+    raise OSError(f"no run of {count} free UDP ports found in {attempts} attempts")
+
+
 def free_udp_ports(count: int) -> list[int]:
     """``count`` distinct UDP ports free on 127.0.0.1 right now."""
     sockets = []

@@ -19,7 +19,7 @@ from typing import Any
 
 import zenoh
 
-from stack.launch import ROOT, free_tcp_port, free_udp_ports, started
+from stack.launch import ROOT, free_tcp_port, free_udp_ports, free_udp_run, started
 
 ROUTER_LEASE_S = 0.3
 """The routers' lease: a gateway cut off from its routers knows it within this (docs/scale-out.md)."""
@@ -90,21 +90,29 @@ class VehicleLink:
     gateways: tuple[int, ...]
 
     @classmethod
-    def free(cls, gateways: int) -> VehicleLink:
-        ports = free_udp_ports(4 + gateways)
-        return cls(ports[0], ports[1], ports[2], ports[3], tuple(ports[4:]))
+    def free(cls, gateways: int, vehicles: int = 1) -> VehicleLink:
+        """Free ports; vehicle i uses ``offboard + i`` and ``to_router + i`` (vehicle_sim's numbering)."""
+        offboard, to_router = free_udp_run(vehicles), free_udp_run(vehicles)
+        while to_router < offboard + vehicles and offboard < to_router + vehicles:  # the runs overlap
+            to_router = free_udp_run(vehicles)
+        taken = set(range(offboard, offboard + vehicles)) | set(range(to_router, to_router + vehicles))
+        rest = [p for p in free_udp_ports(2 + gateways + len(taken)) if p not in taken][: 2 + gateways]
+        return cls(offboard, to_router, rest[0], rest[1], tuple(rest[2:]))
 
 
-def write_sim_config(path: Path, link: VehicleLink, routers: list[str], seed: int = 5) -> Path:
+def write_sim_config(path: Path, link: VehicleLink, routers: list[str], seed: int = 5, vehicles: int = 1) -> Path:
+    """vehicle_sim with ``vehicles`` PX4s, 2 m apart; one vehicle also has a GCS link (a fleet none:
+    its GCS ports would be numbered from a base too)."""
+    gcs = f"gcs_port = {link.gcs}\ngcs_remote_port = {link.gcs_remote}" if vehicles == 1 else "gcs_link = false"
     path.write_text(
         f"""
 [sim]
 seed = {seed}
+vehicles = {vehicles}
 [mavlink]
 offboard_port = {link.offboard}
 offboard_remote_port = {link.to_router}
-gcs_port = {link.gcs}
-gcs_remote_port = {link.gcs_remote}
+{gcs}
 [zenoh]
 mode = "client"
 connect = {json.dumps(routers)}
@@ -113,8 +121,9 @@ connect = {json.dumps(routers)}
     return path
 
 
-def write_mocap_config(path: Path, routers: list[str]) -> Path:
-    path.write_text(f'[zenoh]\nmode = "client"\nconnect = {json.dumps(routers)}\n[[bodies]]\nname = "vehicle1"\n')
+def write_mocap_config(path: Path, routers: list[str], vehicles: int = 1) -> Path:
+    bodies = "".join(f'[[bodies]]\nname = "vehicle{i + 1}"\n' for i in range(vehicles))
+    path.write_text(f'[zenoh]\nmode = "client"\nconnect = {json.dumps(routers)}\n{bodies}')
     return path
 
 
@@ -127,12 +136,21 @@ def write_gateway_config(
     routers: list[str],
     autostart: bool,
     lease_s: float = GATEWAY_LEASE_S,
+    vehicles: int = 1,
 ) -> Path:
-    """One gateway of the shared fleet: its id, MAVLink component, role for vehicle1, its routers."""
+    """One gateway of the shared fleet: its id, MAVLink component, its routers, and ``role`` for
+    vehicle1; with ``vehicles`` > 1 a fleet on one shared port, the roles alternating (vehicle2 gets
+    the other role, and so on), so two gateways each own half and stand by for the rest."""
+    other = "standby" if role == "primary" else "primary"
+    if vehicles == 1:
+        table = f'[vehicle]\nrole = "{role}"\n'
+    else:
+        table = "".join(
+            f'[[vehicles]]\nname = "vehicle{i + 1}"\nlocal_port = {port}\nrole = "{role if i % 2 == 0 else other}"\n'
+            for i in range(vehicles)
+        )
     path.write_text(
-        f"""
-[vehicle]
-role = "{role}"
+        f"""{table}
 [mavlink]
 local_port = {port}
 component_id = {component_id}
@@ -150,13 +168,16 @@ laps = 20
 
 
 @contextmanager
-def vehicle_behind_router(directory: Path, link: VehicleLink, sim_config: Path) -> Iterator[None]:
-    """vehicle_sim and MAVProxy fanning its offboard link out to every gateway port."""
+def vehicle_behind_router(directory: Path, link: VehicleLink, sim_config: Path, vehicles: int = 1) -> Iterator[None]:
+    """vehicle_sim and, per vehicle, MAVProxy fanning its offboard link (vehicle i sends to
+    ``link.to_router + i``) out to every gateway port."""
     outs = [f"--out=udp:127.0.0.1:{port}" for port in link.gateways]
-    with (
-        started(["-m", "vehicle_sim", "--config", str(sim_config)], directory / "sim.log"),
-        mavproxy(directory, f"udpin:127.0.0.1:{link.to_router}", *outs),
-    ):
+    with ExitStack() as stack:
+        stack.enter_context(started(["-m", "vehicle_sim", "--config", str(sim_config)], directory / "sim.log"))
+        for i in range(vehicles):
+            state = directory / f"mavproxy{i + 1}"
+            state.mkdir(exist_ok=True)
+            stack.enter_context(mavproxy(state, f"udpin:127.0.0.1:{link.to_router + i}", *outs))
         yield
 
 

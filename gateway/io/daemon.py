@@ -71,7 +71,7 @@ from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
-from gateway.ownership import Lost, Ownership, Took, parse_token_key
+from gateway.ownership import Lost, Ownership, Role, Took, parse_token_key
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.mavlink_frames import FrameHeader, split_frames
@@ -495,17 +495,20 @@ async def _fly(
     routers = {"heard": True}
 
     def settle_ownership(v: _Flown) -> None:
-        """Advance v's ownership rule and do what it says: the token, the owner's queryable, the core."""
+        """Advance v's ownership rule and do what it says: the token, the owner's queryable, the
+        core; wake again at the rule's next deadline. Cheap when nothing changed (every round)."""
         ownership = cast(Ownership, v.ownership)
         now = loop.time()
         ownership.step(now, wall_ms(), routers["heard"])
         key = None if ownership.mine is None else ownership.mine.key(v.config.name)
-        if key != v.token_key:
+        changed = key != v.token_key
+        if changed:
             if v.token is not None:
                 v.token.undeclare()
             v.token = None if key is None else session.liveliness().declare_token(key)
             v.token_key = key
         for event in ownership.take_events():
+            changed = True
             vlog = for_vehicle(log, v.config.name)
             if isinstance(event, Took):
                 vlog.info("ownership: %s (%s)", event.why, key)
@@ -517,15 +520,25 @@ async def _fly(
                     v.owner_queryable.undeclare()
                     v.owner_queryable = None
                 v.core.set_owner(False, now, event.why)
-        if v.ownership_timer is not None:
+        due = ownership.next_deadline(now)
+        if v.ownership_timer is not None and (changed or v.ownership_timer.when() != due):
             v.ownership_timer.cancel()
             v.ownership_timer = None
-        due = ownership.next_deadline(now)
-        if math.isfinite(due):
+        if math.isfinite(due) and v.ownership_timer is None:
             v.ownership_timer = loop.call_at(due, settle_ownership, v)
-        v.step(loop)
+        if changed:
+            v.step(loop)  # a takeover's first setpoint, or nothing more after a loss, at once
 
     gateway_id = config.ownership.gateway_id
+    if any(v.config.role is Role.STANDBY for v in flown):
+        if len(config.zenoh.connect) < 2:
+            log.warning("a standby with one Zenoh router: its death separates this gateway (docs/scale-out.md)")
+        if config.zenoh.lease_s is None:
+            log.warning(
+                "a standby on Zenoh's %.0f s lease: a cut-off owner's vehicle is taken over that late "
+                "(set [zenoh] lease_s, docs/scale-out.md)",
+                ZENOH_DEFAULT_LEASE_S,
+            )
     lease_s = config.zenoh.lease_s if config.zenoh.lease_s is not None else ZENOH_DEFAULT_LEASE_S
     liveness = _Liveness(loop.time(), 0.75 * lease_s)
     for v in flown:

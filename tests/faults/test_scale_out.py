@@ -144,3 +144,61 @@ def test_one_owner_at_a_time_through_owner_death_router_death_and_a_partition(tm
     assert frozen["endpoint"]["setpoint_source_switches"] == 3, "the resumed A streamed beside B"
     assert frozen["setpoint_sources"] == [[GATEWAY_SYSID, B[1]]]
     assert "ownership lost: the gateway stalled" in (tmp_path / "gateway_a2.log").read_text()
+
+
+def test_two_gateways_each_own_half_a_fleet_and_the_survivor_takes_the_other_half(tmp_path: Path) -> None:
+    """A fleet of two split between two gateways on one shared port each (vehicles told apart by
+    system id): A owns vehicle1 and stands by for vehicle2, B the reverse. A dies: B takes vehicle1
+    over and vehicle2 never notices; A comes back a standby for both."""
+    require_mavproxy()
+    link = VehicleLink.free(gateways=2, vehicles=2)
+    logs = [tmp_path / n for n in ("gateway_a.log", "gateway_b.log", "gateway_a2.log", "sim.log")]
+    with router_mesh(tmp_path) as mesh:
+        routers = list(mesh.endpoints)
+        sim = write_sim_config(tmp_path / "sim.toml", link, routers[1:], vehicles=2)
+        mocap = write_mocap_config(tmp_path / "mocap.toml", routers[:2], vehicles=2)
+        cfg_a = write_gateway_config(
+            tmp_path / "a.toml", *A, "primary", link.gateways[0], routers[:2], autostart=True, vehicles=2
+        )
+        cfg_b = write_gateway_config(
+            tmp_path / "b.toml", *B, "standby", link.gateways[1], routers[1:], autostart=True, vehicles=2
+        )
+        session = zenoh_client(routers[2], wait_s=1.0)
+        one, two = OwnershipWatch(session, "vehicle1"), OwnershipWatch(session, "vehicle2")
+        try:
+            with (
+                vehicle_behind_router(tmp_path, link, sim, vehicles=2),
+                started(["-m", "mocap", "--config", str(mocap)], tmp_path / "mocap.log"),
+                started(["-m", "gateway", "--config", str(cfg_b)], tmp_path / "gateway_b.log"),
+            ):
+                with started(["-m", "gateway", "--config", str(cfg_a)], tmp_path / "gateway_a.log") as gateway_a:
+                    _wait(lambda: one.owned_by("gw-a", "tracking"), 60.0, "A flies vehicle1", logs)
+                    _wait(lambda: two.owned_by("gw-b", "tracking"), 60.0, "B flies vehicle2", logs)
+                    assert one.command("hold")["accepted"] == "hold"
+                    assert two.command("hold")["accepted"] == "hold"
+                    _wait(
+                        lambda: one.stands_by("gw-b", "gw-a") and two.stands_by("gw-a", "gw-b"),
+                        10.0,
+                        "both stand by",
+                        logs,
+                    )
+                    gateway_a.send_signal(signal.SIGKILL)
+                    gateway_a.wait(timeout=5)
+                _wait(lambda: one.owned_by("gw-b", "hold"), 10.0, "B took vehicle1 over", logs)
+                cfg_a.write_text(cfg_a.read_text().replace("autostart = true", "autostart = false"))
+                with started(["-m", "gateway", "--config", str(cfg_a)], tmp_path / "gateway_a2.log"):
+                    _wait(
+                        lambda: one.stands_by("gw-a", "gw-b") and two.stands_by("gw-a", "gw-b"),
+                        15.0,
+                        "A is back as a standby for both",
+                        logs,
+                    )
+                    time.sleep(2.0)
+                    assert one.owned_by("gw-b", "hold") and two.owned_by("gw-b", "hold")
+                    first, second = one.link(), two.link()
+        finally:
+            session.close()
+    assert first["endpoint"]["setpoint_source_switches"] == 1, first["endpoint"]
+    assert first["setpoint_sources"] == [[GATEWAY_SYSID, B[1]]]
+    assert second["endpoint"].get("setpoint_source_switches", 0) == 0, second["endpoint"]
+    assert second["setpoint_sources"] == [[GATEWAY_SYSID, B[1]]]
