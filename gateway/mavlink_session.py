@@ -44,10 +44,11 @@ Theory of operation.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
   * External vision (``send_vision``): the mocap's pose as ODOMETRY for the autopilot's estimator
-    (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; on a
-    paced uplink it rides in the datagram of the next setpoint, or, while no setpoints stream (on
-    the ground), takes a slot nothing else wants: never one just before a setpoint, whose slot
-    the radio would then refuse.
+    (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; while
+    setpoints stream it rides in the datagram of the next setpoint (paced or not: a radio the
+    gateway was not told about spends a slot per datagram too), and only while none stream (on
+    the ground) does it go alone; on a paced uplink then in a slot nothing else wants, never one
+    just before a setpoint, whose slot the radio would then refuse.
   * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
     clock (never below the last stamp + 1); a frame in changes state only if it comes from the
     target system with a valid signature and a fresh timestamp (mhg_common.mavlink_signing checks
@@ -116,6 +117,10 @@ pull a vehicle out of its failsafe back into OFFBOARD before the gateway has see
 frames a second (ATTITUDE_QUATERNION 50, EXTENDED_SYS_STATE 5, HEARTBEAT 1), so 1.5 s of silence
 at 60% i.i.d. loss has odds of about 0.6⁸⁴ ≈ 10⁻¹⁹; PX4's normal-link streams (~36 frames/s),
 0.6⁵⁴ ≈ 10⁻¹²."""
+VISION_ALONE_AFTER_S = 0.1
+"""On an unpaced uplink, how long vision waits for a setpoint's datagram before it goes alone: a
+radio whose rate the gateway was not told (a link turned to 16 Hz mid-flight) spends a slot on
+every datagram, and vision in its own datagrams would take the setpoints' slots."""
 COMMAND_TIMEOUT_S = 0.5
 COMMAND_RETRIES = 3
 IN_PROGRESS_TIMEOUT_S = 3.0
@@ -314,7 +319,7 @@ class MavlinkSession:
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
         self._vision: tuple[int, int, list[float], list[float]] | None = None  # the newest vision pose not yet sent
-        self._last_setpoint_s = -math.inf  # when a setpoint last left (a paced uplink's vision waits for them)
+        self._last_setpoint_s = -math.inf  # when a setpoint last left (vision waits for the next one)
         self._trim = trim_telemetry
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
         self._interval_queue: deque[tuple[int, float]] = deque()  # (message id, interval in us; -1: off)
@@ -484,9 +489,18 @@ class MavlinkSession:
         if self._frame_period_s == 0.0:
             chosen, self._queue = self._queue, []
             out = [self._pack(message, now) for _, _, message in chosen]
+            setpoints = [i for i, entry in enumerate(chosen) if entry[0] == _SETPOINT]
+            if setpoints and now is not None:
+                self._last_setpoint_s = now
             if self._vision is not None:
-                vision, self._vision = self._vision, None
-                out.append(self._pack(self._vision_message(vision), now))
+                if setpoints:  # in the last setpoint's datagram, as on a paced uplink
+                    vision, self._vision = self._vision, None
+                    out[setpoints[-1]] += self._pack(self._vision_message(vision), now)
+                    self.counters["vision_with_setpoint"] += 1
+                elif now is None or now - self._last_setpoint_s >= VISION_ALONE_AFTER_S:
+                    vision, self._vision = self._vision, None
+                    out.append(self._pack(self._vision_message(vision), now))
+                # else: setpoints stream; it rides with the next one (get_timer wakes for it otherwise)
             return out
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
@@ -528,6 +542,8 @@ class MavlinkSession:
             due.append(self._next_frame_s)
         elif self._frame_period_s > 0 and self._vision is not None:
             due.append(max(self._next_frame_s, self._last_setpoint_s + 2 * self._frame_period_s))
+        elif self._vision is not None:
+            due.append(self._last_setpoint_s + VISION_ALONE_AFTER_S)
         if self.connected:
             due.append(self.last_heard_s + VEHICLE_TIMEOUT_S)
         return min(due)

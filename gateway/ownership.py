@@ -20,17 +20,25 @@ lease) without a protocol of ours. What this module adds is the ownership rule:
 * **Claiming takes ``settle_s``**: the new owner streams nothing until its token has been out
   that long without a better claim appearing (two standbys seeing the same death both claim; one
   yields before either streams).
-* **An owner that hears no router is cut off** and yields at once (``routers_heard`` False): it
-  can no longer prove it holds the vehicle, and its routers will drop its token within its lease,
-  after which a standby claims. Its lease must therefore be longer than the routers' by more than
-  how often the caller reports routers (docs/scale-out.md gives the figures). Back on Zenoh it is
-  a standby.
+* **Standbys show themselves**: a gateway standing by holds the token
+  ``gateway/<vehicle>/alive/<gateway id>/standby``, so the owner knows whether anyone could take
+  the vehicle over.
+* **An owner that hears no router for ``grace_s`` is cut off** (a client moving to its next
+  router hears none for a few milliseconds) and, if it knows a standby, yields at once: it can no
+  longer prove it holds the vehicle, and its routers will drop its token within its lease, after
+  which the standby claims. Its lease must therefore be longer than the routers' lease plus
+  ``grace_s`` plus how often the caller reports routers (docs/scale-out.md gives the figures).
+  Back on Zenoh it is a standby. An owner that knows no standby flies on (there is nobody to
+  split the vehicle with; a lone gateway rides out a router restart as it always did), and a
+  standby never claims a vehicle whose owner it did not see go, so none appears behind it. A
+  standby counts as known for ``STANDBY_MEMORY_S`` after its token went: a partition takes the
+  other side's tokens from this gateway's view a moment before it knows it is cut off.
 * **``release``** yields on purpose: the operator's way to hand a vehicle to a standby (the standby
   sees the token go and takes over, as from a death).
 
-The caller (gateway/io/daemon.py) declares and undeclares the token as ``token_claim`` says, feeds
-the tokens Zenoh reports, and acts on ``take_events``: ``Took`` (start flying: take over a vehicle
-in the air from a hold) and ``Lost`` (stop streaming now).
+The caller (gateway/io/daemon.py) declares and undeclares the tokens as ``mine`` and
+``standby_token`` say, feeds the tokens Zenoh reports, and acts on ``take_events``: ``Took``
+(start flying: take over a vehicle in the air from a hold) and ``Lost`` (stop streaming now).
 """
 
 from __future__ import annotations
@@ -41,6 +49,10 @@ from enum import StrEnum
 
 TOKEN_PREFIX = "gateway/{vehicle}/alive"
 """The vehicle's liveliness tokens live below this key (DESIGN.md §2)."""
+STANDBY_MEMORY_S = 5.0
+"""How long a standby counts as known after its token went: a partition removes the other side's
+tokens from this gateway's view a moment before it knows it is cut off, and the standby is still
+there (the safe side: an owner that yields for nothing leaves the vehicle to its failsafe)."""
 
 
 class Role(StrEnum):
@@ -77,16 +89,31 @@ class Claim:
         return f"{TOKEN_PREFIX.format(vehicle=vehicle)}/{self.gateway_id}/{self.claim}"
 
 
-def parse_token_key(vehicle: str, key: str) -> Claim | None:
-    """The claim a token's key names, or None for a key that is not one (a stray, an old gateway's
-    bare ``gateway/<vehicle>/alive``): those are counted by the caller, never obeyed."""
+@dataclass(frozen=True, slots=True)
+class Standby:
+    """One token: a gateway standing by for the vehicle."""
+
+    gateway_id: str
+
+    def key(self, vehicle: str) -> str:
+        return f"{TOKEN_PREFIX.format(vehicle=vehicle)}/{self.gateway_id}/{STANDBY_CHUNK}"
+
+
+STANDBY_CHUNK = "standby"
+
+
+def parse_token_key(vehicle: str, key: str) -> Claim | Standby | None:
+    """The claim or standby a token's key names, or None for a key that is neither (a stray, an
+    old gateway's bare ``gateway/<vehicle>/alive``): those are counted by the caller, never obeyed."""
     prefix = TOKEN_PREFIX.format(vehicle=vehicle) + "/"
     if not key.startswith(prefix):
         return None
     parts = key[len(prefix) :].split("/")
-    if len(parts) != 2 or not parts[0] or not parts[1].isdigit():
+    if len(parts) != 2 or not valid_gateway_id(parts[0]):
         return None
-    return Claim(parts[0], int(parts[1]))
+    if parts[1] == STANDBY_CHUNK:
+        return Standby(parts[0])
+    return Claim(parts[0], int(parts[1])) if parts[1].isdigit() else None
 
 
 def valid_gateway_id(text: str) -> bool:
@@ -117,7 +144,8 @@ Event = Took | Lost
 @dataclass(frozen=True, slots=True)
 class OwnershipSettings:
     """``settle_s``: listening before a primary's first claim, and a claim's wait before it flies;
-    ``grace_s``: how long an owner's tokens must stay gone before a standby takes over."""
+    ``grace_s``: how long an owner's tokens must stay gone before a standby takes over, and how
+    long no router may be heard before a gateway counts itself cut off."""
 
     settle_s: float = 0.05
     grace_s: float = 0.1
@@ -136,7 +164,15 @@ class Ownership:
         self.mine: Claim | None = None
         """The claim this gateway's token carries (None: it holds no token)."""
         self.others: dict[str, Claim] = {}
-        """Other gateways' live tokens, by gateway id."""
+        """Other gateways' live claims, by gateway id."""
+        self.standbys: set[str] = set()
+        """Other gateways standing by for the vehicle (their standby tokens), as last heard."""
+        self._standby_gone_s = -math.inf
+        """When a standby's token last went."""
+        self.cut_off_flying = False
+        """Cut off from every router, flying on: no standby was known to take over."""
+        self._unheard_since_s: float | None = None
+        """Since when no router has been heard (None: one is)."""
         self.highest_seen = 0
         self._vanished_s: float | None = None
         """When the last other token went (a standby's cue), None while one is live or none went."""
@@ -148,8 +184,12 @@ class Ownership:
 
     # -- inputs -----------------------------------------------------------------------------------
 
-    def token_put(self, claim: Claim, now: float) -> None:
+    def token_put(self, claim: Claim | Standby, now: float) -> None:
         """Zenoh reports a token (another gateway's, or this one's own after a reconnection)."""
+        if isinstance(claim, Standby):
+            if claim.gateway_id != self.gateway_id:
+                self.standbys.add(claim.gateway_id)
+            return
         self.highest_seen = max(self.highest_seen, claim.claim)
         if claim.gateway_id == self.gateway_id:
             return
@@ -159,8 +199,13 @@ class Ownership:
             self._yield(f"outranked by {claim.gateway_id}'s claim {claim.claim}", now)
         self._update_owner()
 
-    def token_gone(self, claim: Claim, now: float) -> None:
+    def token_gone(self, claim: Claim | Standby, now: float) -> None:
         """Zenoh reports a token gone (its holder's session ended or its lease ran out)."""
+        if isinstance(claim, Standby):
+            if claim.gateway_id in self.standbys:
+                self.standbys.discard(claim.gateway_id)
+                self._standby_gone_s = now
+            return
         if claim.gateway_id == self.gateway_id or self.others.get(claim.gateway_id) != claim:
             return
         del self.others[claim.gateway_id]
@@ -192,20 +237,30 @@ class Ownership:
         dropped this gateway's token (a frozen process, a paused VM): an owner yields, since a
         standby may already fly the vehicle; Zenoh re-declaring the old token on resumption must
         not make two streamers."""
-        if self.mine is not None:
+        if self.mine is not None and self._standby_known(now):
             self._yield(f"the gateway stalled {gap_s:.2f} s, past its Zenoh lease", now)
 
     def step(self, now: float, wall_ms: int, routers_heard: bool) -> None:
         """Advance the rule: cut-off, a primary's first claim, a standby's takeover, a claim settled."""
         if not routers_heard:
+            if self._unheard_since_s is None:
+                self._unheard_since_s = now
+            if now - self._unheard_since_s < self.settings.grace_s:
+                return  # a client moving to its next router (milliseconds) is not cut off
+            if self.standing is Standing.OWNER and not self._standby_known(now):
+                self.cut_off_flying = True  # nobody could take over: fly on (see the module docstring)
+                return
             if self.standing is not Standing.CUT_OFF:
                 if self.mine is not None:
                     self._yield("cut off from every Zenoh router", now)
                 self._go(Standing.CUT_OFF, now)
                 self.others.clear()
+                self.standbys.clear()
                 self._vanished_s = None
                 self._update_owner()
             return
+        self.cut_off_flying = False
+        self._unheard_since_s = None
         s = self.settings
         if self.standing is Standing.CUT_OFF:
             self._go(Standing.STANDBY, now)
@@ -222,6 +277,11 @@ class Ownership:
             self._events.append(Took("took over", True) if self._took_over else Took("claimed"))
 
     # -- outputs ----------------------------------------------------------------------------------
+
+    @property
+    def standby_token(self) -> Standby | None:
+        """The standby token this gateway should hold now (while it stands by)."""
+        return Standby(self.gateway_id) if self.standing is Standing.STANDBY else None
 
     @property
     def flies(self) -> bool:
@@ -249,9 +309,14 @@ class Ownership:
             "standing": self.standing.value,
             "owner": self.owner_id,
             "claim": None if self.mine is None else self.mine.claim,
+            "standbys": sorted(self.standbys),
+            "cut_off": self.cut_off_flying or self.standing is Standing.CUT_OFF,
         }
 
     # -- the rule ---------------------------------------------------------------------------------
+
+    def _standby_known(self, now: float) -> bool:
+        return bool(self.standbys) or now - self._standby_gone_s < STANDBY_MEMORY_S
 
     def _claim(self, now: float, wall_ms: int) -> None:
         self._took_over = self.standing is Standing.STANDBY and self._vanished_s is not None

@@ -21,8 +21,9 @@ vehicle; the one that owns it holds the token ``gateway/<vehicle>/alive/<gateway
 answers ``gateway/<vehicle>/cmd`` and publishes its status; a standby streams nothing to the
 vehicle, publishes its status on ``gateway/<vehicle>/standby/<gateway id>`` and takes over when
 the owner's token goes. Every gateway answers ``gateway/<vehicle>/cmd/<gateway id>`` (claim and
-release there, the rest only while it owns the vehicle). An owner that hears no Zenoh router
-stops streaming at once (checked every ``ROUND_PERIOD_S``).
+release there, the rest only while it owns the vehicle), and a standby holds
+``gateway/<vehicle>/alive/<gateway id>/standby``. An owner that hears no Zenoh router stops
+streaming at once if it knew a standby (checked every ``ROUND_PERIOD_S``); alone, it flies on.
 
 Lifecycle (docs/operations.md):
   * SIGTERM or SIGINT: a vehicle in the air (supervisor.IN_AIR) is landed, 20 s at most; one on
@@ -189,6 +190,9 @@ class _Flown:
     token: Any = None
     """The liveliness token this gateway holds for the vehicle (while it claims or owns it)."""
     token_key: str | None = None
+    standby_token: Any = None
+    """The token that shows this gateway standing by for the vehicle (gateway/ownership.py)."""
+    standby_token_key: str | None = None
     owner_queryable: Any = None
     """``gateway/<vehicle>/cmd``, declared while this gateway owns the vehicle."""
     ownership_timer: asyncio.TimerHandle | None = None
@@ -489,7 +493,10 @@ async def _fly(
             v.core.counters["ownership_stray_tokens"] += 1
             for_vehicle(log, v.config.name).warning("ownership: %s is no claim (not obeyed)", key)
             return
+        standbys = set(ownership.standbys)
         (ownership.token_put if present else ownership.token_gone)(claim, loop.time())
+        if ownership.standbys != standbys:
+            for_vehicle(log, v.config.name).info("ownership: standing by now: %s", sorted(ownership.standbys) or "none")
         settle_ownership(v)
 
     routers = {"heard": True}
@@ -499,7 +506,14 @@ async def _fly(
         core; wake again at the rule's next deadline. Cheap when nothing changed (every round)."""
         ownership = cast(Ownership, v.ownership)
         now = loop.time()
+        flying_on = ownership.cut_off_flying
         ownership.step(now, wall_ms(), routers["heard"])
+        if ownership.cut_off_flying != flying_on:
+            vlog = for_vehicle(log, v.config.name)
+            if flying_on:
+                vlog.info("ownership: Zenoh routers heard again")
+            else:
+                vlog.warning("ownership: cut off from every Zenoh router; no standby known, so flying on")
         key = None if ownership.mine is None else ownership.mine.key(v.config.name)
         changed = key != v.token_key
         if changed:
@@ -507,6 +521,13 @@ async def _fly(
                 v.token.undeclare()
             v.token = None if key is None else session.liveliness().declare_token(key)
             v.token_key = key
+        standby = ownership.standby_token
+        standby_key = None if standby is None else standby.key(v.config.name)
+        if standby_key != v.standby_token_key:
+            if v.standby_token is not None:
+                v.standby_token.undeclare()
+            v.standby_token = None if standby_key is None else session.liveliness().declare_token(standby_key)
+            v.standby_token_key = standby_key
         for event in ownership.take_events():
             changed = True
             vlog = for_vehicle(log, v.config.name)
@@ -636,8 +657,9 @@ async def _fly(
                 v.ownership_timer.cancel()
             v.flush(loop.time())
             _publish_status(v)
-            if v.token is not None:
-                v.token.undeclare()
+            for token in (v.token, v.standby_token):
+                if token is not None:
+                    token.undeclare()
         if member is not None:
             member.close()
         session.close()

@@ -10,6 +10,7 @@ from gateway.ownership import (
     Ownership,
     OwnershipSettings,
     Role,
+    Standby,
     Standing,
     Took,
     parse_token_key,
@@ -97,12 +98,19 @@ def test_two_standbys_claiming_one_death_settle_on_one_owner_before_either_flies
 
 def test_an_owner_cut_off_from_every_router_yields_at_once_and_comes_back_a_standby() -> None:
     o = started("gw-a", Role.PRIMARY)
-    assert o.flies
+    o.token_put(Standby("gw-b"), 0.5)
+    assert o.flies and o.standbys == {"gw-b"}
     o.take_events()
     o.step(1.0, WALL + 1000, False)
+    o.step(1.05, WALL + 1050, True)
+    assert o.flies, "a client moving to its next router hears none for a moment: not cut off"
+    o.step(1.1, WALL + 1100, False)
+    o.step(1.15, WALL + 1150, False)
+    assert o.flies
+    o.step(1.21, WALL + 1210, False)
     assert not o.flies and o.standing is Standing.CUT_OFF and o.mine is None
     assert o.take_events() == [Lost("cut off from every Zenoh router")]
-    o.step(1.05, WALL + 1050, True)
+    o.step(1.25, WALL + 1250, True)
     assert o.standing is Standing.STANDBY
     o.step(10.0, WALL + 10_000, True)
     assert o.mine is None, "back on Zenoh, it does not claim by itself"
@@ -148,6 +156,7 @@ def test_release_hands_the_vehicle_to_a_standby_and_claim_takes_it_back_when_fre
 
 def test_token_keys_parse_and_strays_are_not_claims() -> None:
     assert parse_token_key("vehicle1", "gateway/vehicle1/alive/gw-a/17") == Claim("gw-a", 17)
+    assert parse_token_key("vehicle1", "gateway/vehicle1/alive/gw-b/standby") == Standby("gw-b")
     assert Claim("gw-a", 17).key("vehicle1") == "gateway/vehicle1/alive/gw-a/17"
     for stray in (
         "gateway/vehicle1/alive",
@@ -167,8 +176,46 @@ def test_gateway_ids_are_one_key_chunk() -> None:
         Ownership("vehicle1", "a/b", Role.PRIMARY, SETTINGS, 0.0)
 
 
+def test_a_lone_owner_cut_off_flies_on_and_says_so() -> None:
+    """Nobody could take over (no standby token seen, or it went): a router restart must not
+    orphan the vehicle. A standby that appears meanwhile never claims: it did not see the owner go."""
+    o = started("gw-a", Role.PRIMARY)
+    o.token_put(Standby("gw-b"), 0.5)
+    o.token_gone(Standby("gw-b"), 0.6)  # it went for good
+    o.take_events()
+    o.step(10.0, WALL + 10_000, False)
+    o.step(10.2, WALL + 10_200, False)
+    assert o.flies and o.status()["cut_off"] is True and o.take_events() == []
+    o.step(11.0, WALL + 11_000, True)
+    assert o.flies and o.status()["cut_off"] is False
+    o.stalled(12.0, 2.5)
+    assert o.flies, "a stall with nobody to take over yields nothing"
+
+
+def test_a_standby_whose_token_the_partition_took_a_moment_earlier_still_counts() -> None:
+    """Zenoh drops the far side's tokens from this gateway's view as the routers' session ends,
+    just before the gateway knows it is cut off: the standby is still there."""
+    o = started("gw-a", Role.PRIMARY)
+    o.token_put(Standby("gw-b"), 0.5)
+    o.take_events()
+    o.token_gone(Standby("gw-b"), 3.0)
+    o.step(3.05, WALL + 3050, False)
+    o.step(3.2, WALL + 3200, False)
+    assert not o.flies and o.take_events() == [Lost("cut off from every Zenoh router")]
+
+
+def test_a_standby_shows_itself_by_a_token_while_it_stands_by() -> None:
+    o = started("gw-b", Role.STANDBY, (Claim("gw-a", WALL),))
+    assert o.standby_token == Standby("gw-b")
+    assert Standby("gw-b").key("vehicle1") == "gateway/vehicle1/alive/gw-b/standby"
+    o.token_gone(Claim("gw-a", WALL), 1.0)
+    o.step(1.2, WALL + 1200, True)
+    assert o.standing is Standing.CLAIMING and o.standby_token is None
+
+
 def test_an_owner_whose_process_stalled_past_its_lease_yields_and_a_standby_does_nothing() -> None:
     owner, standby = started("gw-a", Role.PRIMARY), started("gw-b", Role.STANDBY, (Claim("gw-a", WALL),))
+    owner.token_put(Standby("gw-b"), 0.5)
     owner.take_events()
     owner.stalled(3.0, 2.5)
     standby.stalled(3.0, 2.5)

@@ -57,6 +57,26 @@ def test_only_the_newest_vision_waits_and_on_a_paced_uplink_it_rides_with_a_setp
     assert _frames(session.datagrams_to_send(0.47)) == [["ODOMETRY"]]
 
 
+def test_on_an_unpaced_uplink_vision_still_rides_with_setpoints_and_goes_alone_only_without_them() -> None:
+    """A radio the gateway was not told about (the fault matrix turns one to 16 Hz mid-flight)
+    spends a slot per datagram: vision in datagrams of its own would take the setpoints' slots."""
+    session = MavlinkSession(1, 0.0)
+    session.datagrams_to_send(0.0)  # the first heartbeat and timesync leave
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    session.send_rates((0.0, 0.0, 0.0), 0.5, 0.3)
+    session.datagrams_to_send(0.3)
+    session.send_vision(np.array([1.0, 0.0, 0.0]), q, 0.31)
+    assert session.datagrams_to_send(0.32) == [], "it waits for the next setpoint"
+    session.send_rates((0.0, 0.0, 0.0), 0.5, 0.36)
+    assert _frames(session.datagrams_to_send(0.36)) == [["SET_ATTITUDE_TARGET", "ODOMETRY"]]
+    session.send_vision(np.array([2.0, 0.0, 0.0]), q, 0.37)
+    session.handle_timer(0.37)  # the heartbeat and timesync due leave alone, the vision still waits
+    assert _frames(session.datagrams_to_send(0.37)) == [["HEARTBEAT"], ["TIMESYNC"]]
+    assert session.get_timer() == pytest.approx(0.46)  # the setpoints stopped: it goes alone then
+    assert session.datagrams_to_send(0.4) == []
+    assert _frames(session.datagrams_to_send(0.46)) == [["ODOMETRY"]]
+
+
 @pytest.mark.parametrize(("hz", "expected"), [(30.0, 30), (50.0, 50), (0.0, 0)])
 def test_a_200_hz_mocap_is_forwarded_at_the_configured_rate_of_capture_time(hz: float, expected: int) -> None:
     core = GatewayCore(GatewaySettings(shipped_vehicle("iris"), default_tuning(), vision_hz=hz), 0.0)
