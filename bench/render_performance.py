@@ -19,6 +19,8 @@ COMMANDS = {
     "scale": "python bench/scale.py",
     "pose_path": "python bench/pose_path.py",
     "fleet_figure8": "python bench/fleet_figure8.py",
+    "qp_solvers": "python bench/qp_solvers.py",
+    "failover": "python bench/failover.py",
 }
 
 NOTES = {
@@ -75,6 +77,20 @@ NOTES = {
         "vehicle, then the fleet. The issue asks for 100 vehicles (10 x 10); the grid flown here is what "
         "one gateway process keeps at rate on this 2-core machine today (see scale above).\n\n"
         "![The fleet's true paths and the per-vehicle RMS](fleet_figure8.png)"
+    ),
+    "qp_solvers": (
+        "The constrained MPC's QP (gateway/control/constraints.py: N = 12, 33 moves, 110 limits on "
+        "thrust, a 25 degree tilt and the tilt rate) at each tick of a closed loop on the prediction "
+        "model: a 2 m step from hover, then a 6x figure-8, the limits active in most ticks. Matrices "
+        "set up once, warm-started where the API allows. DAQP is the reference the others are measured "
+        "against; the closed form's matvec is the baseline. The goal: median <= 0.5 ms, p99 <= 2 ms."
+    ),
+    "failover": (
+        "Three meshed Zenoh routers, vehicle_sim behind MAVProxy, mocap at 200 Hz and two gateways "
+        "holding a hovering vehicle (docs/scale-out.md): the owner SIGKILLed N times, each time "
+        "restarted to stand by. takeover_s is from the kill to the new owner's first setpoint at the "
+        "vehicle (vehicle_sim's record of handovers), setpoint_gap_s the silence between the two owners' "
+        "setpoints, excursion_m the vehicle's largest distance from where it was over 3 s."
     ),
 }
 
