@@ -177,14 +177,15 @@ def _proxsuite(h_mat: FloatArray, c: HorizonConstraints) -> Solve:
     qp.settings.eps_abs = 1e-8
     qp.settings.verbose = False
     lower = np.full(c.rows, -INFINITY)
-    started = [False]
+    started = False
 
     def solve(q: FloatArray, h: FloatArray) -> FloatArray | None:
-        if started[0]:
+        nonlocal started
+        if started:
             qp.update(H=None, g=q, A=None, b=None, C=None, l=None, u=h)
         else:
             qp.init(h_mat, q, None, None, c.g, lower, h)
-            started[0] = True
+            started = True
         qp.solve()
         qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED

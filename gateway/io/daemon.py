@@ -162,6 +162,8 @@ class _Liveness:
 
     round_s: float
     limit_s: float
+    routers_heard: bool = True
+    """Whether the last round found a Zenoh router connected (what the ownership rule steps on)."""
 
     def stalled_s(self, now: float) -> float:
         """How long since the last round, when that is past the limit; else 0."""
@@ -499,15 +501,13 @@ async def _fly(
             for_vehicle(log, v.config.name).info("ownership: standing by now: %s", sorted(ownership.standbys) or "none")
         settle_ownership(v)
 
-    routers = {"heard": True}
-
     def settle_ownership(v: _Flown) -> None:
         """Advance v's ownership rule and do what it says: the token, the owner's queryable, the
         core; wake again at the rule's next deadline. Cheap when nothing changed (every round)."""
         ownership = cast(Ownership, v.ownership)
         now = loop.time()
         flying_on = ownership.cut_off_flying
-        ownership.step(now, wall_ms(), routers["heard"])
+        ownership.step(now, wall_ms(), liveness.routers_heard)
         if ownership.cut_off_flying != flying_on:
             vlog = for_vehicle(log, v.config.name)
             if flying_on:
@@ -598,7 +598,7 @@ async def _fly(
                 # The rounds over every vehicle: ownership (an owner that hears no router stops
                 # now), a signal's landing, autostart, what nothing else sent. Each vehicle's own
                 # traffic is handled by its own timer (_Flown.step).
-                routers["heard"] = _routers_heard(session, config.zenoh.mode)
+                liveness.routers_heard = _routers_heard(session, config.zenoh.mode)
                 if stall_s := liveness.stalled_s(now):
                     log.warning("the loop stalled %.2f s (past 3/4 of the Zenoh lease): yielding what it owns", stall_s)
                     for v in flown:
