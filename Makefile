@@ -73,11 +73,12 @@ bench: $(STAMP)
 	$(PY) bench/fleet_figure8.py > runs/bench/fleet_figure8.jsonl
 	$(PY) -m pip install --quiet -e '.[test,qp-bench]'
 	$(PY) bench/qp_solvers.py > runs/bench/qp_solvers.jsonl
+	$(PY) bench/constrained.py > runs/bench/constrained.jsonl
 	$(PY) bench/failover.py > runs/bench/failover.jsonl
 	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
 	    runs/bench/tracking.jsonl runs/bench/error_budget.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl \
 	    runs/bench/pose_path.jsonl runs/bench/fleet_figure8.jsonl runs/bench/qp_solvers.jsonl \
-	    runs/bench/failover.jsonl > docs/performance.md
+	    runs/bench/constrained.jsonl runs/bench/failover.jsonl > docs/performance.md
 	$(PY) bench/faults.py --lockstep > runs/bench/faults.jsonl
 	$(PY) bench/render_reliability.py runs/bench/faults.jsonl > docs/reliability.md
 

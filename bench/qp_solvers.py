@@ -1,20 +1,21 @@
 """Benchmark QP solvers on the constrained MPC's problem: which one the constrained variant should use.
 
 The problem (gateway/control/constraints.py): the default tuning's horizon (N = 12, 33 moves) on
-the iris, the closed form's cost 1/2 (U - U*)^T H (U - U*), and 110 limits (thrust, a 25 degree
-tilt, the tuning's tilt rate) as G U <= h(x0). The problems are the ticks of a closed loop on the
+the iris, the closed form's cost 1/2 (U - U*)^T H (U - U*), and 143 limits (the thrust floor and
+ceiling, a 25 degree tilt, the tuning's tilt rate) as G U <= h(x0). The problems are the ticks of a closed loop on the
 prediction model itself: a 2 m step from hover (the unconstrained law tilts far past 25 degrees),
 then a 6x-speed figure-8, each tick flying the reference solver's first move. Every solver then
 solves the same sequence, warm-started from its previous answer where its API allows, with the
-matrices set up once (only q and h change from tick to tick).
+matrices set up once (only q and h change from tick to tick); DAQP twice, cold (``daqp.solve``) and
+through its warm workspace (``daqp-warm``, what the constrained MPC flies).
 
 Prints JSON Lines per solver: solve_us_median, solve_us_p99, distance_to_daqp_ppm (the largest
 distance of its U from DAQP's, the reference: an active-set method, exact on the active set it
 finds, relative to |U*|, in parts per million), failures (no solution, or a limit exceeded by more
 than 1e-4 of its scale), and ratio_median_over_closed_form (its median over the closed form's
 matvec, timed in the same run: the baseline). Goal (issue 14): median <= 0.5 ms, p99 <= 2 ms.
-Solvers not installed are named on stderr and left out (``pip install daqp osqp proxsuite piqp
-clarabel``).
+Solvers not installed are named on stderr and left out (``pip install -e '.[qp-bench]'``; DAQP is
+a dependency of the gateway).
 Run: python bench/qp_solvers.py [--repeats 3]
 """
 
@@ -130,11 +131,11 @@ def _closed_loop_problems(
 
 
 def _version(name: str) -> str:
-    return importlib.metadata.version(name)
+    return importlib.metadata.version(name.split("-", maxsplit=1)[0])
 
 
 def _daqp(h_mat: FloatArray, c: HorizonConstraints) -> Solve:
-    """DAQP: a dual active-set method for small dense QPs; its Python call sets up each time."""
+    """DAQP: a dual active-set method for small dense QPs; ``daqp.solve`` sets up each time (cold)."""
     daqp = importlib.import_module("daqp")
 
     lower = np.full(c.rows, -INFINITY)
@@ -143,6 +144,27 @@ def _daqp(h_mat: FloatArray, c: HorizonConstraints) -> Solve:
 
     def solve(q: FloatArray, h: FloatArray) -> FloatArray | None:
         x, _, exitflag, _ = daqp.solve(h_c, q, g_c, h, lower)
+        return np.asarray(x) if exitflag == 1 else None
+
+    return solve
+
+
+def _daqp_warm(h_mat: FloatArray, c: HorizonConstraints) -> Solve:
+    """DAQP through its workspace (``daqp.Model``), set up once: each solve starts from the last
+    active set. What the constrained MPC flies (gateway/control/constrained.py)."""
+    daqp = importlib.import_module("daqp")
+    model = daqp.Model()
+    lower = np.full(c.rows, -INFINITY)
+    started = False
+
+    def solve(q: FloatArray, h: FloatArray) -> FloatArray | None:
+        nonlocal started
+        if started:
+            model.update(f=q, bupper=h)
+        else:
+            model.setup(h_mat, q, c.g, h, lower)
+            started = True
+        x, _, exitflag, _ = model.solve()
         return np.asarray(x) if exitflag == 1 else None
 
     return solve
@@ -229,6 +251,7 @@ def _clarabel(h_mat: FloatArray, c: HorizonConstraints) -> Solve:
 
 SOLVERS: dict[str, Callable[[FloatArray, HorizonConstraints], Solve]] = {
     "daqp": _daqp,
+    "daqp-warm": _daqp_warm,
     "osqp": _osqp,
     "proxsuite": _proxsuite,
     "piqp": _piqp,

@@ -20,6 +20,7 @@ COMMANDS = {
     "pose_path": "python bench/pose_path.py",
     "fleet_figure8": "python bench/fleet_figure8.py",
     "qp_solvers": "python bench/qp_solvers.py",
+    "constrained": "python bench/constrained.py",
     "failover": "python bench/failover.py",
 }
 
@@ -79,11 +80,23 @@ NOTES = {
         "![The fleet's true paths and the per-vehicle RMS](fleet_figure8.png)"
     ),
     "qp_solvers": (
-        "The constrained MPC's QP (gateway/control/constraints.py: N = 12, 33 moves, 110 limits on "
-        "thrust, a 25 degree tilt and the tilt rate) at each tick of a closed loop on the prediction "
-        "model: a 2 m step from hover, then a 6x figure-8, the limits active in most ticks. Matrices "
-        "set up once, warm-started where the API allows. DAQP is the reference the others are measured "
-        "against; the closed form's matvec is the baseline. The goal: median <= 0.5 ms, p99 <= 2 ms."
+        "The constrained MPC's QP (gateway/control/constraints.py: N = 12, 33 moves, 143 limits on "
+        "the thrust floor and ceiling, a 25 degree tilt and the tilt rate) at each tick of a closed loop "
+        "on the prediction model: a 2 m step from hover, then a 6x figure-8, the limits active in most "
+        "ticks. Matrices set up once, warm-started where the API allows. DAQP (cold) is the reference "
+        "the others are measured against; daqp-warm is its workspace starting from the last active set, "
+        "what the gateway flies; the closed form's matvec is the baseline. The goal: median <= 0.5 ms, "
+        "p99 <= 2 ms."
+    ),
+    "constrained": (
+        'controller = "mpc-constrained" beside the closed form ("mpc") in memory (vehicle_sim\'s '
+        "physics, rate loop and motors; the lab mocap; an ideal link; the true mass), the tuning's 45 degree "
+        "tilt limit: step_2m is the fastest goto a command takes (2 m in 1 s, minimum jerk: about 50 degrees "
+        "of tilt asked), figure8_6x the paper's figure-8 at 6x. The constrained law keeps the limit and "
+        "so trails a reference that asks for more: its max error is the larger, by design; it settles "
+        "sooner after the step (no overshoot from a tilt past 60 degrees). qp_* count the flight's ticks "
+        "by outcome (take-off included); tick_us are the ticks replayed through a fresh law of each kind, "
+        "qp_us their difference (the QP stage)."
     ),
     "failover": (
         "Three meshed Zenoh routers, vehicle_sim behind MAVProxy, mocap at 200 Hz and two gateways "

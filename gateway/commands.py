@@ -99,8 +99,8 @@ def checked_arguments(name: str, args: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"trajectory name must be figure8 or circle, got {kind!r}")
     if not (isinstance(laps, int) and not isinstance(laps, bool) and 1 <= laps <= 20):
         raise ValueError(f"trajectory laps must be 1..20, got {laps!r}")
-    if not (is_number(speed) and 0.1 <= speed <= 4.0):
-        raise ValueError(f"trajectory speed must lie in 0.1..4, got {speed!r}")
+    if not (is_number(speed) and 0.1 <= speed <= 8.0):
+        raise ValueError(f"trajectory speed must lie in 0.1..8, got {speed!r}")
     return {"name": kind, "laps": laps, "speed": float(speed)}
 
 

@@ -23,6 +23,8 @@ from pymavlink.dialects.v20 import common as mav
 
 from gateway.autopilots import AUTOPILOTS
 from gateway.commands import SafetySettings
+from gateway.control.constrained import ConstrainedMoves
+from gateway.control.constraints import Limits
 from gateway.control.controller import CONTROLLER_KINDS
 from gateway.control.errors import TuningRejected
 from gateway.control.tuning import design, preset
@@ -278,7 +280,7 @@ def gateway_from_document(doc: Mapping[str, object], file: str) -> GatewayProces
     fleet = doc.get("vehicles")
     if fleet is not None and not (isinstance(fleet, list) and fleet and all(isinstance(e, Mapping) for e in fleet)):
         raise ConfigError(file, "vehicles", "must be an array of tables ([[vehicles]]), at least one")
-    c = _known(file, doc.get("control", {}), "control", {"controller", "tuning", "rate_hz"})
+    c = _known(file, doc.get("control", {}), "control", {"controller", "tuning", "rate_hz", "max_tilt_deg"})
     m = _known(
         file,
         doc.get("mocap", {}),
@@ -515,6 +517,10 @@ def _vehicle(
     except KeyError as err:
         raise ConfigError(file, "control.tuning", str(err).strip('"')) from None
     tuning = replace(tuning, rate_hz=_typed(file, c, "control", "rate_hz", float, tuning.rate_hz))
+    max_tilt_deg = _typed(file, c, "control", "max_tilt_deg", float, math.degrees(tuning.max_tilt_rad))
+    if not 5.0 <= max_tilt_deg <= 80.0:
+        raise ConfigError(file, "control.max_tilt_deg", f"must lie in 5..80 degrees, got {max_tilt_deg}")
+    tuning = replace(tuning, max_tilt_rad=math.radians(max_tilt_deg))
     origin = (
         _vector(file, v, prefix, "origin_ned_m", [0.0, 0.0, 0.0])
         if "origin_ned_m" in v
@@ -582,8 +588,13 @@ def _vehicle(
             vision_frame=vision_frame,
             autopilot=AUTOPILOTS[autopilot],
         )
-        if controller == "mpc":
-            design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
+        if controller in ("mpc", "mpc-constrained"):
+            checked = design(vehicle, tuning)  # refuse an unfit tuning now, not when the vehicle is in the air
+        if controller == "mpc-constrained":
+            try:
+                ConstrainedMoves(checked, Limits.of(checked, tuning.max_tilt_rad), 1)
+            except ValueError as err:
+                raise ConfigError(file, "control.max_tilt_deg", str(err)) from None
     except TuningRejected as err:
         raise ConfigError(file, "control.tuning", str(err)) from None
     key = _typed(file, v, prefix, "key", str, "") or (

@@ -580,6 +580,8 @@ class GatewayCore:
     def _control(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
         if not isinstance(out, Setpoint):
             raise ValueError(f"Σ is singular: {out.reason}")
+        if out.qp is not None:  # the constrained MPC: where this tick's moves came from
+            self.counters[f"qp:{out.qp.name.lower()}"] += 1
         now, latency = due.now, due.latency_s
         self._last_rates = out.body_rates_frd_rad_s
         self._note_rates(now + latency, out.body_rates_frd_rad_s)

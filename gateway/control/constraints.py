@@ -7,10 +7,13 @@ F(k+i) affine in U. The thrust vector that realises a force is t = m g e3 - (F -
 drag term neglected; b the bias the law adds to F, which no thrust pays for), so with the
 vertical thrust t_v = m g - (F_z - b_z):
 
-* thrust: ``thrust_min_n <= t_v <= thrust_max_n cos(tilt_max)`` (the vertical share the largest
-  tilt leaves of the largest thrust: a conservative bound on |t|);
+* thrust floor: ``thrust_min_n <= t_v``;
 * tilt: ``|F_x - b_x|, |F_y - b_y| <= tan(tilt_max) / sqrt(2) t_v`` (a square inside the cone
   of half-angle tilt_max, so any corner it allows is within the limit);
+* thrust ceiling: ``t_v + kappa |F_a - b_a| <= thrust_max_n`` for a = x, y, kappa = (1 - cos) /
+  (sin / sqrt(2)) of tilt_max: with the square above, the convex hull of the level thrust
+  (0, 0, T) and the square's corners at |t| = T, so every thrust it allows is within |t| <= T and
+  a level vehicle keeps all of it (a flat t_v <= T cos(tilt_max) would give away 29% at 45°);
 * tilt rate: ``|Ḟ_x|, |Ḟ_y| <= tilt_rate_max t_v``, Ḟ = u - beta F the model's force rate (a
   small-angle bound: t sin(theta) changes at t_v theta' near level).
 
@@ -97,6 +100,7 @@ def build_constraints(design: ControlDesign, limits: Limits) -> HorizonConstrain
     pred = prediction_matrices(model, horizon)
     moves = INPUT_DIM * (horizon - 1)
     tan_box = math.tan(limits.tilt_max_rad) / math.sqrt(2.0)
+    kappa = (1.0 - math.cos(limits.tilt_max_rad)) / (math.sin(limits.tilt_max_rad) / math.sqrt(2.0))
     rate = limits.tilt_rate_max_rad_s
     rows_g: list[FloatArray] = []
     rows_h0: list[float] = []
@@ -120,16 +124,16 @@ def build_constraints(design: ControlDesign, limits: Limits) -> HorizonConstrain
     ez = np.array([0.0, 0.0, 1.0])
     mg = mass * g0
     for step in range(1, horizon):
-        # t_v = mg - F_z + b_z within [thrust_min, thrust_max cos(tilt)]: F_z - b_z <= mg - thrust_min, and
-        # -(F_z - b_z) <= thrust_max cos(tilt) - mg.
+        # t_v = mg - F_z + b_z >= thrust_min: F_z - b_z <= mg - thrust_min.
         add(ez, zero3, step, mg - limits.thrust_min_n, ez)
-        add(-ez, zero3, step, limits.thrust_max_n * math.cos(limits.tilt_max_rad) - mg, -ez)
         for axis in (0, 1):
             e = np.zeros(3)
             e[axis] = 1.0
             for sign in (1.0, -1.0):
                 # sign (F_a - b_a) <= tan_box (mg - F_z + b_z)
                 add(sign * e + tan_box * ez, zero3, step, tan_box * mg, sign * e + tan_box * ez)
+                # mg - (F_z - b_z) + kappa sign (F_a - b_a) <= thrust_max
+                add(kappa * sign * e - ez, zero3, step, limits.thrust_max_n - mg, kappa * sign * e - ez)
     for step in range(horizon - 1):
         for axis in (0, 1):
             e = np.zeros(3)

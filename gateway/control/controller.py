@@ -24,6 +24,8 @@ import numpy as np
 
 from gateway.control import law_kernel
 from gateway.control.cascade import CascadeGains, FleetCascade
+from gateway.control.constrained import ConstrainedMoves, QpOutcome
+from gateway.control.constraints import Limits
 from gateway.control.setpoints import (
     Estimate,
     FleetEstimate,
@@ -41,12 +43,17 @@ from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
 
 class FleetController:
-    """MPC + Σ for ``count`` vehicles sharing one vehicle model and tuning, checked here."""
+    """MPC + Σ for ``count`` vehicles sharing one vehicle model and tuning, checked here. With
+    ``constrained`` the moves keep the limits of gateway.control.constraints (thrust, the tuning's
+    ``max_tilt_rad``, its tilt rate) over the horizon, through the QP of gateway.control.constrained."""
 
-    def __init__(self, vehicle: VehicleParams, tuning: Tuning, count: int) -> None:
+    def __init__(self, vehicle: VehicleParams, tuning: Tuning, count: int, *, constrained: bool = False) -> None:
         if count < 1:
             raise ValueError(f"count must be at least 1, got {count}")
         self._design: ControlDesign = design(vehicle, tuning)
+        self._qp = (
+            ConstrainedMoves(self._design, Limits.of(self._design, tuning.max_tilt_rad), count) if constrained else None
+        )
         self._count = count
         curve = vehicle.thrust_curve
         self._thrust_min_n = curve.thrust_n(tuning.thrust_norm_min)
@@ -115,6 +122,8 @@ class FleetController:
         self._bias_n[selected] = 0.0
         self._observer[selected] = 0.0
         self._yaw.reset(selected)
+        if self._qp is not None:
+            self._qp.reset(selected)
 
     def update(
         self,
@@ -148,38 +157,38 @@ class FleetController:
         thrust_rate, rates_xy = np.empty(count), np.empty((count, 2))
         singular, drag_factor = np.empty(count, dtype=np.bool_), np.empty(count)
         thrust_before = self._thrust_n[picked]
-        law_kernel.mpc_rows(
-            picked,
-            np.ascontiguousarray(estimate.position_ned_m, dtype=np.float64),
-            np.ascontiguousarray(estimate.velocity_ned_m_s, dtype=np.float64),
-            q,
-            times,
+        position = np.ascontiguousarray(estimate.position_ned_m, dtype=np.float64)
+        velocity = np.ascontiguousarray(estimate.velocity_ned_m_s, dtype=np.float64)
+        window_arrays = (
             np.ascontiguousarray(window.position_ned_m),
             np.ascontiguousarray(window.velocity_ned_m_s),
             np.ascontiguousarray(window.acceleration_ned_m_s2),
             np.ascontiguousarray(window.jerk_ned_m_s3),
-            np.ascontiguousarray(window.yaw_rad),
-            np.ascontiguousarray(window.yaw_rate_rad_s),
-            self._thrust_n,
-            self._bias_n,
-            self._observer,
-            self._last_time_s,
-            self._yaw.integral_rad_s,
-            self._design.law.gain,
-            self._constants,
-            rates,
-            rate_accel,
-            u,
-            u_dot,
-            force,
-            thrust_cmd,
-            thrust_norm,
-            saturated,
-            thrust_rate,
-            rates_xy,
-            singular,
-            drag_factor,
         )
+        yaw_arrays = (np.ascontiguousarray(window.yaw_rad), np.ascontiguousarray(window.yaw_rate_rad_s))
+        state = (self._thrust_n, self._bias_n, self._observer, self._last_time_s)
+        outputs = (rates, rate_accel, u, u_dot, force, thrust_cmd, thrust_norm, saturated, thrust_rate)
+        outputs_rest = (rates_xy, singular, drag_factor)
+        qp: IntArray | None = None
+        if self._qp is None:
+            law_kernel.mpc_rows(
+                picked, position, velocity, q, times, *window_arrays, *yaw_arrays, *state,
+                self._yaw.integral_rad_s, self._design.law.gain, self._constants, *outputs, *outputs_rest,
+            )  # fmt: skip
+        else:  # the same tick in two halves, the QP's moves between them
+            z = np.empty((count, self._design.law.gain.shape[1]))
+            work = np.empty((count, law_kernel.WORK))
+            law_kernel.prepare_rows(
+                picked, position, velocity, q, times, *window_arrays, *state, self._constants, z, work
+            )
+            forces = work[:, law_kernel.WORK_FORCE : law_kernel.WORK_FORCE + 3]
+            bias = forces - work[:, law_kernel.WORK_F0 : law_kernel.WORK_F0 + 3]
+            moves, qp = self._qp.moves(picked, z, bias)
+            limited = qp == QpOutcome.SOLVED
+            law_kernel.finish_rows(
+                picked, velocity, q, times, *yaw_arrays, np.ascontiguousarray(moves), limited, work, *state,
+                self._yaw.integral_rad_s, self._constants, *outputs, *outputs_rest,
+            )  # fmt: skip
         return FleetSetpoints(
             time_s=now,
             body_rates_frd_rad_s=rates,
@@ -191,10 +200,11 @@ class FleetController:
             force_n=force,
             saturated=saturated,
             sigma=SigmaBatch(thrust_rate, rates_xy, singular, thrust_before, drag_factor),
+            qp=qp,
         )
 
 
-CONTROLLER_KINDS = ("mpc", "cascade")
+CONTROLLER_KINDS = ("mpc", "mpc-constrained", "cascade")
 """The control laws a gateway config may choose (``[control] controller``)."""
 
 
@@ -239,6 +249,8 @@ def fleet_law(kind: str, vehicle: VehicleParams, tuning: Tuning, count: int) -> 
     """
     if kind == "mpc":
         return FleetController(vehicle, tuning, count)
+    if kind == "mpc-constrained":
+        return FleetController(vehicle, tuning, count, constrained=True)
     if kind == "cascade":
         return FleetCascade(vehicle, CascadeGains(rate_hz=tuning.rate_hz), count)
     raise ValueError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
@@ -310,4 +322,5 @@ def setpoint_of(out: FleetSetpoints, j: int) -> Setpoint | SigmaSingular:
         u_dot_n_s2=out.u_dot_n_s2[j],
         force_n=out.force_n[j],
         saturated=bool(out.saturated[j]),
+        qp=None if out.qp is None else QpOutcome(int(out.qp[j])),
     )

@@ -1,5 +1,8 @@
 """The MPC tick's arithmetic after the reference preview, compiled: one loop over the vehicles due
-(``mpc_rows``); beside it the figure-8's preview window (``figure_eight_rows``).
+(``mpc_rows``), or the same tick in two halves with the moves chosen between them (``prepare_rows``,
+``finish_rows``: the constrained MPC's QP, gateway.control.constrained); beside it the figure-8's
+preview window (``figure_eight_rows``). All three tick entry points run the same row helpers
+(``_prepare_row``, ``_finish_row``), so the closed form and the constrained law share every line.
 
 Why compiled: a tick is a few hundred small numpy operations (Σ three times, the force state,
 the rotation exponential, the yaw loop, the clamps), each costing a microsecond or more of numpy's
@@ -145,17 +148,243 @@ def figure_eight_rows(
             jerk[i, n, 0], jerk[i, n, 1], jerk[i, n, 2] = a * w**3 * s1, -8.0 * a * w**3 * c2, 0.0
 
 
-_T = numba.float64[:, :, ::1]
-_B = numba.boolean[::1]
+# The half-tick hand-over (``prepare_rows`` -> ``finish_rows``): per row, what the first half
+# derived that the second needs. Columns of the (B, WORK) array.
+WORK_DT, WORK_BIAS, WORK_OBSERVED, WORK_TAKEN, WORK_F0, WORK_FORCE, WORK_SECOND_REF = 0, 1, 4, 7, 8, 11, 14
+WORK = 17
+SCRATCH = 9
 
 
-# rows, p, v, q, now; the reference window: position, velocity, acceleration, jerk, yaw, yaw rate
-_INPUTS = (numba.int64[::1], _M, _M, _M, _V, _T, _T, _T, _T, _M, _M)
-_STATE = (_V, _M, _M, _V, _V, _M, _V)  # thrust, bias, observer, last time, yaw integral; gain, constants
+@numba.njit(cache=True)
+def _rotation(q: np.ndarray, r: np.ndarray) -> None:
+    """r = R(q) for a quaternion [w, x, y, z] of any non-zero norm."""
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+    r[0, 0] = qw * qw + qx * qx - qy * qy - qz * qz
+    r[0, 1] = 2.0 * (qx * qy - qw * qz)
+    r[0, 2] = 2.0 * (qx * qz + qw * qy)
+    r[1, 0] = 2.0 * (qx * qy + qw * qz)
+    r[1, 1] = qw * qw - qx * qx + qy * qy - qz * qz
+    r[1, 2] = 2.0 * (qy * qz - qw * qx)
+    r[2, 0] = 2.0 * (qx * qz - qw * qy)
+    r[2, 1] = 2.0 * (qy * qz + qw * qx)
+    r[2, 2] = qw * qw - qx * qx - qy * qy + qz * qz
+
+
+@numba.njit(cache=True)
+def _prepare_row(
+    j: int,
+    i: int,
+    r: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    now: np.ndarray,
+    pos_ref: np.ndarray,
+    vel_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    jerk_ref: np.ndarray,
+    thrust_state: np.ndarray,
+    bias_state: np.ndarray,
+    observer_state: np.ndarray,
+    last_time: np.ndarray,
+    k: np.ndarray,
+    z: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """The tick up to the MPC for input row j (state row i, attitude r): the force state F + b, the
+    offset-free parts' candidates, and the MPC's stacked input z = [x0, X_d, U_d[:N-1]]. Reads the
+    law's state, edits none of it (``_finish_row`` commits)."""
+    period, mass, c, beta = k[PERIOD], k[MASS], k[DRAG], k[BETA]
+    mg = mass * k[GRAVITY]
+    g_c = k[GRAVITY] * c
+    horizon = pos_ref.shape[1]
+    p, v = position[j], velocity[j]
+    t_now, last = now[j], last_time[i]
+    dt = min(max(t_now - last, 0.0), 4.0 * period) if math.isfinite(last) else period
+    work[WORK_DT] = dt
+    f0 = work[WORK_F0 : WORK_F0 + 3]
+    # Offset-free: the force bias integrates the position error (anti-windup in _finish_row).
+    for a in range(3):
+        b = bias_state[i, a] + k[BIAS_GAIN] * (p[a] - pos_ref[j, 0, a]) * dt
+        work[WORK_BIAS + a] = min(max(b, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
+    _force(r, v, thrust_state[i], mg, c, f0)
+    # The disturbance observer: the velocity the model predicted from the last tick (its v,
+    # the mean of its F and this one's, b̂, drag) against the one measured; the innovation moves
+    # b̂ by 1 - exp(-dt/tau) of the force that explains it; not across a gap of 4 periods
+    # or more (the model's mean force no longer describes it: the next tick starts afresh).
+    tau = k[OBSERVER_TAU]
+    if tau > 0.0 and math.isfinite(last) and 0.0 < t_now - last < 4.0 * period:
+        # The mean of the innovations so far until that weighs less than the fading memory
+        # (the best estimate of a constant in white noise): a fresh engagement learns a mass
+        # error from its first innovations instead of over several time constants.
+        taken = observer_state[i, 9] + 1.0
+        blend = max(1.0 - math.exp(-dt / tau), 1.0 / taken)
+        for a in range(3):
+            b_hat, v_before, f_before = observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a]
+            drift = 0.5 * (f_before + f0[a]) + b_hat - mg * c * 0.5 * (v_before + v[a])
+            innovation = v[a] - (v_before + dt / mass * drift)
+            b_hat += blend * mass / dt * innovation
+            work[WORK_OBSERVED + a] = min(max(b_hat, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
+    else:
+        taken = observer_state[i, 9]
+        for a in range(3):
+            work[WORK_OBSERVED + a] = observer_state[i, a]
+    work[WORK_TAKEN] = taken
+    for a in range(3):
+        work[WORK_FORCE + a] = f0[a] + work[WORK_BIAS + a] + work[WORK_OBSERVED + a]
+    # z for the MPC's moves, with the feedforward of eq. 18: F_d = m a_d + m g c̄ v_d,
+    # u_d = F_d' + beta F_d (from the jerk).
+    for a in range(3):
+        z[a], z[3 + a], z[6 + a] = p[a], v[a], work[WORK_FORCE + a]
+    n = 9
+    for s in range(horizon):
+        for a in range(3):
+            z[n + a] = pos_ref[j, s, a]
+            z[n + 3 + a] = vel_ref[j, s, a]
+            z[n + 6 + a] = mass * (acc_ref[j, s, a] + g_c * vel_ref[j, s, a])
+        n += 9
+    for s in range(horizon - 1):
+        for a in range(3):
+            force_d = mass * (acc_ref[j, s, a] + g_c * vel_ref[j, s, a])
+            z[n + a] = mass * (jerk_ref[j, s, a] + g_c * acc_ref[j, s, a]) + beta * force_d
+        n += 3
+    # u_d(k+1): the second move when N = 2 (it moves no state, so its optimum is its reference).
+    for a in range(3):
+        force_d = mass * (acc_ref[j, 1, a] + g_c * vel_ref[j, 1, a])
+        work[WORK_SECOND_REF + a] = mass * (jerk_ref[j, 1, a] + g_c * acc_ref[j, 1, a]) + beta * force_d
+
+
+@numba.njit(cache=True)
+def _finish_row(
+    j: int,
+    i: int,
+    r: np.ndarray,
+    velocity: np.ndarray,
+    now: np.ndarray,
+    yaw_ref: np.ndarray,
+    yaw_rate_ref: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    limited: bool,
+    work: np.ndarray,
+    thrust_state: np.ndarray,
+    bias_state: np.ndarray,
+    observer_state: np.ndarray,
+    last_time: np.ndarray,
+    yaw_integral: np.ndarray,
+    k: np.ndarray,
+    scratch: np.ndarray,
+    rates_out: np.ndarray,
+    rate_accel_out: np.ndarray,
+    u_out: np.ndarray,
+    u_dot_out: np.ndarray,
+    force_out: np.ndarray,
+    thrust_cmd_out: np.ndarray,
+    thrust_norm_out: np.ndarray,
+    saturated_out: np.ndarray,
+    thrust_rate_out: np.ndarray,
+    rates_xy_out: np.ndarray,
+    singular_out: np.ndarray,
+    drag_factor_out: np.ndarray,
+) -> None:
+    """The tick after the MPC for input row j (state row i): the MPC's first two moves ``first``
+    and ``second`` through Σ, the yaw loop, Ω̇_d and the thrust integrator; commits the state.
+    ``limited``: the moves were held to limits (the constrained MPC's QP), which, like Σ's clamps,
+    counts as saturated and freezes the position integral.
+    ``scratch`` (SCRATCH, 3) is working memory, allocated once per call of the kernel."""
+    period, mass, c = k[PERIOD], k[MASS], k[DRAG]
+    mg = mass * k[GRAVITY]
+    v = velocity[j]
+    t_now, last, dt = now[j], last_time[i], work[WORK_DT]
+    thrust = thrust_state[i]
+    f0 = work[WORK_F0 : WORK_F0 + 3]
+    force = work[WORK_FORCE : WORK_FORCE + 3]
+    r_h, u, u_dot, accel = scratch[0:3], scratch[3], scratch[4], scratch[5]
+    f_h, v_h, u_h = scratch[6], scratch[7], scratch[8]
+    for a in range(3):
+        u[a] = first[a]
+        u_dot[a] = (second[a] - first[a]) / period
+    thrust_rate, ox, oy, singular, s_drag = _sigma(r, v, thrust, force, u, k)
+    ok = not singular
+    roll = math.atan2(r[2, 1], r[2, 2])
+    pitch = -math.asin(min(max(r[2, 0], -1.0), 1.0))
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    # The yaw PI on the wrapped error; psi' to Ω_z through the ZYX kinematics.
+    error = (yaw_ref[j, 0] - yaw + math.pi) % (2.0 * math.pi) - math.pi
+    integral = yaw_integral[i] + k[YAW_KI] * error * (dt if ok else 0.0)
+    integral = min(max(integral, -k[YAW_LIMIT]), k[YAW_LIMIT])
+    yaw_integral[i] = integral
+    yaw_rate = yaw_rate_ref[j, 0] + k[YAW_KP] * error + integral
+    tx = min(max(ox, -k[MAX_TILT_RATE]), k[MAX_TILT_RATE])
+    ty = min(max(oy, -k[MAX_TILT_RATE]), k[MAX_TILT_RATE])
+    cos_roll = math.cos(roll)
+    if abs(cos_roll) >= MIN_COS_ROLL:
+        yaw_rate = (yaw_rate * math.cos(pitch) - math.sin(roll) * ty) / cos_roll
+    tz = min(max(yaw_rate, -k[MAX_YAW_RATE]), k[MAX_YAW_RATE])
+    if not ok:
+        tx, ty, tz = 0.0, 0.0, 0.0
+    # Ω̇_d: Σ a small step ahead and behind along the predicted motion, differenced; the
+    # force of the motion and of Σ is F + b on each side, as in the solve above.
+    for a in range(3):
+        accel[a] = (force[a] - mg * c * v[a]) / mass
+    h = k[SIGMA_STEP]
+    ahead_x, ahead_y, behind_x, behind_y, either_singular = 0.0, 0.0, 0.0, 0.0, False
+    for side in range(2):
+        step = h if side == 0 else -h
+        _turned(r, tx * step, ty * step, tz * step, r_h)
+        for a in range(3):
+            v_h[a] = v[a] + accel[a] * step
+            u_h[a] = u[a] + u_dot[a] * step
+        t_h = thrust + thrust_rate * step
+        _force(r_h, v_h, t_h, mg, c, f_h)
+        for a in range(3):
+            f_h[a] += force[a] - f0[a]
+        _, hx, hy, side_singular, _ = _sigma(r_h, v_h, t_h, f_h, u_h, k)
+        either_singular = either_singular or side_singular
+        if side == 0:
+            ahead_x, ahead_y = hx, hy
+        else:
+            behind_x, behind_y = hx, hy
+    feedforward = ok and not either_singular
+    rate_accel_out[j, 0] = (ahead_x - behind_x) / (2.0 * h) if feedforward else 0.0
+    rate_accel_out[j, 1] = (ahead_y - behind_y) / (2.0 * h) if feedforward else 0.0
+    rate_accel_out[j, 2] = 0.0
+    # The thrust integrator over the hold, clamped; the setpoint is the ramp's mean.
+    unclamped = thrust + thrust_rate * period
+    thrust_next = min(max(unclamped, k[THRUST_MIN]), k[THRUST_MAX])
+    saturated = ok and (limited or thrust_next != unclamped or tx != ox or ty != oy)
+    thrust_cmd = 0.5 * (thrust + thrust_next) if ok else 0.0
+    thrust_cmd_out[j] = thrust_cmd
+    thrust_norm_out[j] = _normalised(thrust_cmd, k[MAX_THRUST], k[CURVE_FACTOR]) if ok else 0.0
+    thrust_state[i] = thrust_next if ok else thrust
+    if ok and not saturated:
+        for a in range(3):
+            bias_state[i, a] = work[WORK_BIAS + a]
+    if ok:  # the observer's model holds when saturated too: F is what the vehicle was sent
+        for a in range(3):
+            observer_state[i, a] = work[WORK_OBSERVED + a]
+            observer_state[i, 3 + a], observer_state[i, 6 + a] = v[a], f0[a]
+        observer_state[i, 9] = work[WORK_TAKEN]
+    last_time[i] = t_now if ok else last
+    rates_out[j, 0], rates_out[j, 1], rates_out[j, 2] = tx, ty, tz
+    for a in range(3):
+        u_out[j, a], u_dot_out[j, a], force_out[j, a] = u[a], u_dot[a], force[a]
+    saturated_out[j] = saturated
+    thrust_rate_out[j] = thrust_rate
+    rates_xy_out[j, 0], rates_xy_out[j, 1] = ox, oy
+    singular_out[j] = singular
+    drag_factor_out[j] = s_drag
+
+
+# rows, p, v, q, now; the reference window: position, velocity, acceleration, jerk (yaw, yaw rate)
+_INPUTS = (numba.int64[::1], _M, _M, _M, _V, _T, _T, _T, _T)
+_YAW = (_M, _M)
+_STATE = (_V, _M, _M, _V)  # thrust, bias, observer, last time (the yaw integral is the finish's alone)
 _OUTPUTS = (_M, _M, _M, _M, _M, _V, _V, _B, _V, _M, _B, _V)
 
 
-@numba.njit(numba.void(*_INPUTS, *_STATE, *_OUTPUTS), cache=True)
+@numba.njit(numba.void(*_INPUTS, *_YAW, *_STATE, _V, _M, _V, *_OUTPUTS), cache=True)
 def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outputs
     rows: np.ndarray,
     position: np.ndarray,
@@ -188,167 +417,116 @@ def mpc_rows(  # the arrays of one tick: inputs, the law's state (edited), outpu
     singular_out: np.ndarray,
     drag_factor_out: np.ndarray,
 ) -> None:
-    """One MPC tick for the vehicles ``rows`` (state rows), inputs j = 0..len(rows)-1 in order, the
-    reference previewed over the horizon (B, N, 3) / (B, N); docs/control.md and
-    ``FleetController.update`` say what each step is."""
-    period, mass, c, beta = k[PERIOD], k[MASS], k[DRAG], k[BETA]
-    mg = mass * k[GRAVITY]
-    g_c = k[GRAVITY] * c
-    horizon = pos_ref.shape[1]
+    """One closed-form MPC tick for the vehicles ``rows`` (state rows), inputs j = 0..len(rows)-1 in
+    order, the reference previewed over the horizon (B, N, 3) / (B, N): ``_prepare_row``, the
+    first two moves as gain @ z, ``_finish_row``; docs/control.md and ``FleetController.update``
+    say what each step is."""
     moves = gain.shape[0]
     z = np.empty(gain.shape[1])
     r = np.empty((3, 3))
-    r_h = np.empty((3, 3))
-    f0 = np.empty(3)
-    f_h = np.empty(3)
-    force = np.empty(3)
-    bias = np.empty(3)
-    observed = np.empty(3)
-    u = np.empty(3)
-    u_dot = np.empty(3)
-    v_h = np.empty(3)
-    u_h = np.empty(3)
-    accel = np.empty(3)
+    work = np.empty(WORK)
+    first = np.empty(3)
+    second = np.empty(3)
+    scratch = np.empty((SCRATCH, 3))
     for j in range(rows.shape[0]):
         i = rows[j]
-        p, v = position[j], velocity[j]
-        qw, qx, qy, qz = q_wxyz[j, 0], q_wxyz[j, 1], q_wxyz[j, 2], q_wxyz[j, 3]
-        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
-        r[0, 0] = qw * qw + qx * qx - qy * qy - qz * qz
-        r[0, 1] = 2.0 * (qx * qy - qw * qz)
-        r[0, 2] = 2.0 * (qx * qz + qw * qy)
-        r[1, 0] = 2.0 * (qx * qy + qw * qz)
-        r[1, 1] = qw * qw - qx * qx + qy * qy - qz * qz
-        r[1, 2] = 2.0 * (qy * qz - qw * qx)
-        r[2, 0] = 2.0 * (qx * qz - qw * qy)
-        r[2, 1] = 2.0 * (qy * qz + qw * qx)
-        r[2, 2] = qw * qw - qx * qx - qy * qy + qz * qz
-        t_now, last = now[j], last_time[i]
-        dt = min(max(t_now - last, 0.0), 4.0 * period) if math.isfinite(last) else period
-        thrust = thrust_state[i]
-        # Offset-free: the force bias integrates the position error (anti-windup below).
+        _rotation(q_wxyz[j], r)
+        _prepare_row(
+            j, i, r, position, velocity, now, pos_ref, vel_ref, acc_ref, jerk_ref,
+            thrust_state, bias_state, observer_state, last_time, k, z, work,
+        )  # fmt: skip
         for a in range(3):
-            b = bias_state[i, a] + k[BIAS_GAIN] * (p[a] - pos_ref[j, 0, a]) * dt
-            bias[a] = min(max(b, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
-        _force(r, v, thrust, mg, c, f0)
-        # The disturbance observer: the velocity the model predicted from the last tick (its v,
-        # the mean of its F and this one's, b̂, drag) against the one measured; the innovation moves
-        # b̂ by 1 - exp(-dt/tau) of the force that explains it; not across a gap of 4 periods
-        # or more (the model's mean force no longer describes it: the next tick starts afresh).
-        tau = k[OBSERVER_TAU]
-        if tau > 0.0 and math.isfinite(last) and 0.0 < t_now - last < 4.0 * period:
-            # The mean of the innovations so far until that weighs less than the fading memory
-            # (the best estimate of a constant in white noise): a fresh engagement learns a mass
-            # error from its first innovations instead of over several time constants.
-            taken = observer_state[i, 9] + 1.0
-            blend = max(1.0 - math.exp(-dt / tau), 1.0 / taken)
-            for a in range(3):
-                b_hat, v_before, f_before = observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a]
-                drift = 0.5 * (f_before + f0[a]) + b_hat - mg * c * 0.5 * (v_before + v[a])
-                innovation = v[a] - (v_before + dt / mass * drift)
-                b_hat += blend * mass / dt * innovation
-                observed[a] = min(max(b_hat, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
-        else:
-            taken = observer_state[i, 9]
-            for a in range(3):
-                observed[a] = observer_state[i, a]
-        for a in range(3):
-            force[a] = f0[a] + bias[a] + observed[a]
-        # The MPC's first two moves: gain @ [x0, X_d, U_d[:N-1]], with the feedforward of eq. 18:
-        # F_d = m a_d + m g c̄ v_d, u_d = F_d' + beta F_d (from the jerk).
-        for a in range(3):
-            z[a], z[3 + a], z[6 + a] = p[a], v[a], force[a]
-        n = 9
-        for s in range(horizon):
-            for a in range(3):
-                z[n + a] = pos_ref[j, s, a]
-                z[n + 3 + a] = vel_ref[j, s, a]
-                z[n + 6 + a] = mass * (acc_ref[j, s, a] + g_c * vel_ref[j, s, a])
-            n += 9
-        for s in range(horizon - 1):
-            for a in range(3):
-                force_d = mass * (acc_ref[j, s, a] + g_c * vel_ref[j, s, a])
-                z[n + a] = mass * (jerk_ref[j, s, a] + g_c * acc_ref[j, s, a]) + beta * force_d
-            n += 3
-        for a in range(3):
-            first, second = 0.0, 0.0
+            acc_first, acc_second = 0.0, 0.0
             for m in range(z.shape[0]):
-                first += gain[a, m] * z[m]
+                acc_first += gain[a, m] * z[m]
             if moves > 3:
                 for m in range(z.shape[0]):
-                    second += gain[3 + a, m] * z[m]
-            else:  # N = 2: the second input moves no state; its optimum is its reference
-                force_d = mass * (acc_ref[j, 1, a] + g_c * vel_ref[j, 1, a])
-                second = mass * (jerk_ref[j, 1, a] + g_c * acc_ref[j, 1, a]) + beta * force_d
-            u[a] = first
-            u_dot[a] = (second - first) / period
-        thrust_rate, ox, oy, singular, s_drag = _sigma(r, v, thrust, force, u, k)
-        ok = not singular
-        roll = math.atan2(r[2, 1], r[2, 2])
-        pitch = -math.asin(min(max(r[2, 0], -1.0), 1.0))
-        yaw = math.atan2(r[1, 0], r[0, 0])
-        # The yaw PI on the wrapped error; psi' to Ω_z through the ZYX kinematics.
-        error = (yaw_ref[j, 0] - yaw + math.pi) % (2.0 * math.pi) - math.pi
-        integral = yaw_integral[i] + k[YAW_KI] * error * (dt if ok else 0.0)
-        integral = min(max(integral, -k[YAW_LIMIT]), k[YAW_LIMIT])
-        yaw_integral[i] = integral
-        yaw_rate = yaw_rate_ref[j, 0] + k[YAW_KP] * error + integral
-        tx = min(max(ox, -k[MAX_TILT_RATE]), k[MAX_TILT_RATE])
-        ty = min(max(oy, -k[MAX_TILT_RATE]), k[MAX_TILT_RATE])
-        cos_roll = math.cos(roll)
-        if abs(cos_roll) >= MIN_COS_ROLL:
-            yaw_rate = (yaw_rate * math.cos(pitch) - math.sin(roll) * ty) / cos_roll
-        tz = min(max(yaw_rate, -k[MAX_YAW_RATE]), k[MAX_YAW_RATE])
-        if not ok:
-            tx, ty, tz = 0.0, 0.0, 0.0
-        # Ω̇_d: Σ a small step ahead and behind along the predicted motion, differenced; the
-        # force of the motion and of Σ is F + b on each side, as in the solve above.
-        for a in range(3):
-            accel[a] = (force[a] - mg * c * v[a]) / mass
-        h = k[SIGMA_STEP]
-        ahead_x, ahead_y, behind_x, behind_y, either_singular = 0.0, 0.0, 0.0, 0.0, False
-        for side in range(2):
-            step = h if side == 0 else -h
-            _turned(r, tx * step, ty * step, tz * step, r_h)
-            for a in range(3):
-                v_h[a] = v[a] + accel[a] * step
-                u_h[a] = u[a] + u_dot[a] * step
-            t_h = thrust + thrust_rate * step
-            _force(r_h, v_h, t_h, mg, c, f_h)
-            for a in range(3):
-                f_h[a] += force[a] - f0[a]
-            _, hx, hy, side_singular, _ = _sigma(r_h, v_h, t_h, f_h, u_h, k)
-            either_singular = either_singular or side_singular
-            if side == 0:
-                ahead_x, ahead_y = hx, hy
+                    acc_second += gain[3 + a, m] * z[m]
             else:
-                behind_x, behind_y = hx, hy
-        feedforward = ok and not either_singular
-        rate_accel_out[j, 0] = (ahead_x - behind_x) / (2.0 * h) if feedforward else 0.0
-        rate_accel_out[j, 1] = (ahead_y - behind_y) / (2.0 * h) if feedforward else 0.0
-        rate_accel_out[j, 2] = 0.0
-        # The thrust integrator over the hold, clamped; the setpoint is the ramp's mean.
-        unclamped = thrust + thrust_rate * period
-        thrust_next = min(max(unclamped, k[THRUST_MIN]), k[THRUST_MAX])
-        saturated = ok and (thrust_next != unclamped or tx != ox or ty != oy)
-        thrust_cmd = 0.5 * (thrust + thrust_next) if ok else 0.0
-        thrust_cmd_out[j] = thrust_cmd
-        thrust_norm_out[j] = _normalised(thrust_cmd, k[MAX_THRUST], k[CURVE_FACTOR]) if ok else 0.0
-        thrust_state[i] = thrust_next if ok else thrust
-        if ok and not saturated:
-            for a in range(3):
-                bias_state[i, a] = bias[a]
-        if ok:  # the observer's model holds when saturated too: F is what the vehicle was sent
-            for a in range(3):
-                observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a] = observed[a], v[a], f0[a]
-            observer_state[i, 9] = taken
-        last_time[i] = t_now if ok else last
-        rates_out[j, 0], rates_out[j, 1], rates_out[j, 2] = tx, ty, tz
+                acc_second = work[WORK_SECOND_REF + a]
+            first[a], second[a] = acc_first, acc_second
+        _finish_row(
+            j, i, r, velocity, now, yaw_ref, yaw_rate_ref, first, second, False, work,
+            thrust_state, bias_state, observer_state, last_time, yaw_integral, k, scratch,
+            rates_out, rate_accel_out, u_out, u_dot_out, force_out, thrust_cmd_out, thrust_norm_out,
+            saturated_out, thrust_rate_out, rates_xy_out, singular_out, drag_factor_out,
+        )  # fmt: skip
+
+
+@numba.njit(numba.void(*_INPUTS, *_STATE, _V, _M, _M), cache=True)
+def prepare_rows(
+    rows: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    q_wxyz: np.ndarray,
+    now: np.ndarray,
+    pos_ref: np.ndarray,
+    vel_ref: np.ndarray,
+    acc_ref: np.ndarray,
+    jerk_ref: np.ndarray,
+    thrust_state: np.ndarray,
+    bias_state: np.ndarray,
+    observer_state: np.ndarray,
+    last_time: np.ndarray,
+    k: np.ndarray,
+    z_out: np.ndarray,
+    work_out: np.ndarray,
+) -> None:
+    """The first half of a tick whose moves come from elsewhere (the constrained MPC's QP): z (B,
+    9 + 9N + 3(N-1)) and the hand-over (B, WORK) per row, the law's state untouched."""
+    r = np.empty((3, 3))
+    for j in range(rows.shape[0]):
+        _rotation(q_wxyz[j], r)
+        _prepare_row(
+            j, rows[j], r, position, velocity, now, pos_ref, vel_ref, acc_ref, jerk_ref,
+            thrust_state, bias_state, observer_state, last_time, k, z_out[j], work_out[j],
+        )  # fmt: skip
+
+
+@numba.njit(numba.void(numba.int64[::1], _M, _M, _V, *_YAW, _M, _B, _M, *_STATE, _V, _V, *_OUTPUTS), cache=True)
+def finish_rows(
+    rows: np.ndarray,
+    velocity: np.ndarray,
+    q_wxyz: np.ndarray,
+    now: np.ndarray,
+    yaw_ref: np.ndarray,
+    yaw_rate_ref: np.ndarray,
+    moves: np.ndarray,
+    limited: np.ndarray,
+    work: np.ndarray,
+    thrust_state: np.ndarray,
+    bias_state: np.ndarray,
+    observer_state: np.ndarray,
+    last_time: np.ndarray,
+    yaw_integral: np.ndarray,
+    k: np.ndarray,
+    rates_out: np.ndarray,
+    rate_accel_out: np.ndarray,
+    u_out: np.ndarray,
+    u_dot_out: np.ndarray,
+    force_out: np.ndarray,
+    thrust_cmd_out: np.ndarray,
+    thrust_norm_out: np.ndarray,
+    saturated_out: np.ndarray,
+    thrust_rate_out: np.ndarray,
+    rates_xy_out: np.ndarray,
+    singular_out: np.ndarray,
+    drag_factor_out: np.ndarray,
+) -> None:
+    """The second half after ``prepare_rows``: each row's move sequence (B, 3(N-1)) through Σ and
+    the rest, committing the state as ``mpc_rows`` does; ``limited`` (B,) marks the rows whose
+    moves a limit held (saturated, as a clamp is)."""
+    r = np.empty((3, 3))
+    second = np.empty(3)
+    scratch = np.empty((SCRATCH, 3))
+    for j in range(rows.shape[0]):
+        _rotation(q_wxyz[j], r)
+        row_work = work[j]
         for a in range(3):
-            u_out[j, a], u_dot_out[j, a], force_out[j, a] = u[a], u_dot[a], force[a]
-        saturated_out[j] = saturated
-        thrust_rate_out[j] = thrust_rate
-        rates_xy_out[j, 0], rates_xy_out[j, 1] = ox, oy
-        singular_out[j] = singular
-        drag_factor_out[j] = s_drag
+            second[a] = moves[j, 3 + a] if moves.shape[1] > 3 else row_work[WORK_SECOND_REF + a]
+        _finish_row(
+            j, rows[j], r, velocity, now, yaw_ref, yaw_rate_ref, moves[j, :3], second, limited[j], row_work,
+            thrust_state, bias_state, observer_state, last_time, yaw_integral, k, scratch,
+            rates_out, rate_accel_out, u_out, u_dot_out, force_out, thrust_cmd_out, thrust_norm_out,
+            saturated_out, thrust_rate_out, rates_xy_out, singular_out, drag_factor_out,
+        )  # fmt: skip

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gateway.control.constrained import QpOutcome
 from gateway.control.sigma import SigmaBatch
-from mhg_geometry.rotations import BoolArray, FloatArray
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -50,6 +51,8 @@ class Setpoint:
     u_dot_n_s2: FloatArray
     force_n: FloatArray
     saturated: bool
+    qp: QpOutcome | None = None
+    """Where the constrained MPC's moves came from (None for the other laws)."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -57,7 +60,8 @@ class FleetSetpoints:
     """Setpoints of B vehicles, the fields of ``Setpoint`` stacked. For the MPC, rows where
     ``sigma.singular`` is set hold zeros and must not be sent (``sigma.singular_reason(i)`` says
     why); the cascade has no Σ and leaves ``sigma`` None. ``time_s`` is the tick's time, one for
-    all rows or one per row."""
+    all rows or one per row. ``qp`` holds the constrained MPC's ``QpOutcome`` per row (None for
+    the other laws)."""
 
     time_s: float | FloatArray
     body_rates_frd_rad_s: FloatArray
@@ -69,6 +73,7 @@ class FleetSetpoints:
     force_n: FloatArray
     saturated: BoolArray
     sigma: SigmaBatch | None
+    qp: IntArray | None = None
 
 
 def check_fleet_inputs(estimate: FleetEstimate, references: int, count: int) -> None:

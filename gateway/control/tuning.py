@@ -46,6 +46,8 @@ class Tuning:
         (after a reset, the plain mean of the innovations until that weighs less);
       * ``position_integral_per_s2``: the position error integrated (per unit mass), frozen while
         the thrust or the tilt rate saturates.
+    ``max_tilt_rad`` limits the tilt of the constrained variant's plan (``controller =
+    "mpc-constrained"``, gateway.control.constraints); the closed form knows no tilt limit.
     """
 
     name: str
@@ -62,6 +64,7 @@ class Tuning:
     yaw_integral_limit_rad_s: float = 0.5
     max_tilt_rate_rad_s: float = 6.0
     max_yaw_rate_rad_s: float = 3.0
+    max_tilt_rad: float = 0.7853981633974483  # 45 degrees, PX4's MPC_TILTMAX_AIR default
     thrust_norm_min: float = 0.05
     thrust_norm_max: float = 0.95
     max_spectral_radius: float = 0.999

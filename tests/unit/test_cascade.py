@@ -111,7 +111,7 @@ def test_reset_clears_the_integrals_as_px4_does_on_engagement() -> None:
 def test_bad_gains_and_estimates_are_refused() -> None:
     with pytest.raises(ValueError, match="thrust limits"):
         CascadeGains(thrust_norm_min=0.9, thrust_norm_max=0.5)
-    with pytest.raises(ValueError, match="controller must be one of mpc, cascade"):
+    with pytest.raises(ValueError, match="controller must be one of mpc, mpc-constrained, cascade"):
         Controller(VEHICLE, default_tuning(), "pid")
     fleet = FleetCascade(VEHICLE, CascadeGains(), 1)
     nan = FleetEstimate(np.full((1, 3), np.nan), np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]))

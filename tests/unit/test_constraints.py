@@ -13,6 +13,7 @@ from gateway.control.tuning import default_tuning, design
 
 DESIGN = design(shipped_vehicle("iris"), default_tuning())
 LIMITS = Limits.of(DESIGN, math.radians(25.0))
+KAPPA = (1.0 - math.cos(LIMITS.tilt_max_rad)) / (math.sin(LIMITS.tilt_max_rad) / math.sqrt(2.0))
 
 
 def _direct_slacks(x0: np.ndarray, moves: np.ndarray, bias: np.ndarray) -> np.ndarray:
@@ -28,9 +29,10 @@ def _direct_slacks(x0: np.ndarray, moves: np.ndarray, bias: np.ndarray) -> np.nd
     for step in range(1, horizon):
         f = states[step][6:9] - bias
         vertical = mg - f[2]
-        out += [LIMITS.thrust_min_n - vertical, vertical - LIMITS.thrust_max_n * math.cos(LIMITS.tilt_max_rad)]
+        out += [LIMITS.thrust_min_n - vertical]
         for axis in (0, 1):
-            out += [f[axis] - tan_box * vertical, -f[axis] - tan_box * vertical]
+            for sign in (1.0, -1.0):
+                out += [sign * f[axis] - tan_box * vertical, vertical + KAPPA * sign * f[axis] - LIMITS.thrust_max_n]
     for step in range(horizon - 1):
         f_dot = moves[step] - beta * states[step][6:9]
         vertical = mg - (states[step][8] - bias[2])
@@ -60,6 +62,31 @@ def test_hover_is_inside_and_a_two_metre_step_of_the_closed_form_is_not() -> Non
     x_ref[:, 0] = 2.0  # two metres north, at rest
     step = DESIGN.law.solve(hover, x_ref, np.zeros((horizon, 3)))[: horizon - 1]
     assert c.violation(step, hover, np.zeros(3)) > 0.0, "the closed form's answer to a 2 m step tilts past 25 degrees"
+
+
+def test_every_thrust_the_rows_allow_is_within_the_largest_and_the_tilt() -> None:
+    """The geometry the rows stand for (the rows themselves are checked against the rollout above):
+    the ceiling's facets and the tilt square lie inside the ball |t| <= T and the tilt cone; the
+    square's corners reach the ball."""
+    mg, t_max = DESIGN.vehicle.mass_kg * DESIGN.vehicle.gravity_m_s2, LIMITS.thrust_max_n
+    tan_box = math.tan(LIMITS.tilt_max_rad) / math.sqrt(2.0)
+    rng = np.random.default_rng(7)
+    allowed = 0
+    for _ in range(4000):
+        thrust = rng.uniform([-t_max, -t_max, 0.0], [t_max, t_max, t_max])
+        f = np.array([-thrust[0], -thrust[1], mg - thrust[2]])
+        vertical = thrust[2]
+        inside = vertical >= LIMITS.thrust_min_n and all(
+            s * f[a] <= tan_box * vertical and vertical + KAPPA * s * f[a] <= t_max for a in (0, 1) for s in (1, -1)
+        )
+        if inside:
+            allowed += 1
+            assert np.linalg.norm(thrust) <= t_max * (1 + 1e-12)
+            assert math.atan2(math.hypot(thrust[0], thrust[1]), thrust[2]) <= LIMITS.tilt_max_rad + 1e-12
+    assert allowed > 100
+    corner = t_max * np.array([math.sin(LIMITS.tilt_max_rad) / math.sqrt(2.0)] * 2 + [math.cos(LIMITS.tilt_max_rad)])
+    assert np.linalg.norm(corner) == pytest.approx(t_max)
+    assert corner[2] + KAPPA * corner[0] == pytest.approx(t_max)  # the facet passes through the corner
 
 
 def test_limits_refuse_what_no_vehicle_can_fly() -> None:
