@@ -49,6 +49,7 @@ _emit = emitter("constrained", digits=6)
 ROOT = Path(__file__).resolve().parent.parent
 CONTROLLERS = ("mpc", "mpc-constrained")
 SETTLED_M = 0.05
+REPLAYS = 3
 
 
 @dataclass
@@ -120,8 +121,8 @@ def _settle_s(flight: Flight) -> float:
 
 def tick_timing(tuning: Tuning) -> dict[str, list[float]]:
     """A tick's cost (µs) for each law along the 6x figure-8: the constrained law's ticks in memory
-    recorded (estimates, references, clocks) and replayed through a fresh law of each kind, so the
-    difference is the QP stage's."""
+    recorded (estimates, references, clocks) and replayed REPLAYS times through a fresh law of each
+    kind, each tick's least time kept; the difference is the QP stage's."""
     s = _stack("mpc-constrained", tuning)
     law = s.gateway.controller.law
     recorded: list[tuple[Any, ...]] = []
@@ -137,12 +138,16 @@ def tick_timing(tuning: Tuning) -> dict[str, list[float]]:
     s.run(12.0)
     out: dict[str, list[float]] = {}
     for controller in CONTROLLERS:
-        replay = fleet_law(controller, shipped_vehicle("iris"), tuning, 1)
-        times = out.setdefault(controller, [])
-        for args in recorded:
-            start = time.perf_counter_ns()
-            replay.update(*args)
-            times.append((time.perf_counter_ns() - start) / 1e3)
+        passes = []
+        for _ in range(REPLAYS):
+            replay = fleet_law(controller, shipped_vehicle("iris"), tuning, 1)
+            times = []
+            for args in recorded:
+                start = time.perf_counter_ns()
+                replay.update(*args)
+                times.append((time.perf_counter_ns() - start) / 1e3)
+            passes.append(times)
+        out[controller] = np.min(passes, axis=0).tolist()  # each tick's least: what the machine's noise left
     return out
 
 

@@ -95,7 +95,8 @@ NOTES = {
         "of tilt asked), figure8_6x the paper's figure-8 at 6x. The constrained law keeps the limit and "
         "so trails a reference that asks for more: its max error is the larger, by design; it settles "
         "sooner after the step (no overshoot from a tilt past 60 degrees). qp_* count the flight's ticks "
-        "by outcome (take-off included); tick_us are the ticks replayed through a fresh law of each kind, "
+        "by outcome (take-off included); tick_us are the ticks replayed three times through a fresh law "
+        "of each kind (each tick's least time), "
         "qp_us their difference (the QP stage)."
     ),
     "failover": (

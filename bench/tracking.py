@@ -12,12 +12,17 @@ Then one real-process run (``--real``, on by default): router, vehicle_sim, moca
 as separate processes flying the paper's mission on the lossy profile, against the same mission
 in memory, as a check that the virtual-time loop and the real stack agree.
 
+Each case is flown ``--seeds`` times (default 3), each seed its own radio losses and mocap noise:
+one realisation of 20% loss moves the RMS by a few millimetres (8-10 mm over four seeds at
+paper-16hz-loss20-30ms), so one run says little.
+
 Prints JSON Lines (DESIGN.md section 7):
-  rms_m, max_m                 case <controller>/<profile>/<speed>, e.g. mpc/paper-16hz-loss20-30ms/1x
+  rms_m (the median over the seeds), rms_m_spread (the largest minus the smallest), max_m (the
+  largest over all)            case <controller>/<profile>/<speed>, e.g. mpc/paper-16hz-loss20-30ms/1x
   ratio_rms_mpc_over_cascade   case <profile>/<speed> (below 1: the MPC tracks better)
   rms_m                        cases check/in-memory and check/real-process (the paper's mission)
   ratio_real_over_in_memory    case check
-Run: python bench/tracking.py [--no-real | --check-only] [--laps N]
+Run: python bench/tracking.py [--no-real | --check-only] [--laps N] [--seeds N]
 """
 
 from __future__ import annotations
@@ -77,9 +82,11 @@ def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mi
     return stack(settings, sim)
 
 
-def fly_figure_eight(controller: str, link: tuple[LinkProfile, LinkProfile], speed: float, laps: int) -> np.ndarray:
+def fly_figure_eight(
+    controller: str, link: tuple[LinkProfile, LinkProfile], speed: float, laps: int, seed: int = 7
+) -> np.ndarray:
     """Take off, fly ``laps`` figure-8s at ``speed`` by command; the tick errors over the laps (m)."""
-    return _stack(controller, link, seed=7).figure_eight_errors(laps, speed)
+    return _stack(controller, link, seed=seed).figure_eight_errors(laps, speed)
 
 
 def fly_paper_mission_in_memory(link: tuple[LinkProfile, LinkProfile]) -> np.ndarray:
@@ -123,17 +130,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-real", action="store_true", help="skip the real-process check")
     parser.add_argument("--check-only", action="store_true", help="only the real-process check and its in-memory twin")
     parser.add_argument("--laps", type=int, default=2, help="figure-8 laps per case")
+    parser.add_argument("--seeds", type=int, default=3, help="runs per case, each its own radio and mocap noise")
     args = parser.parse_args(argv)
-    context = {"vehicle": "iris", "mass_error": MASS_ERROR, "rate_hz": 16.0, "laps": args.laps}
+    context = {"vehicle": "iris", "mass_error": MASS_ERROR, "rate_hz": 16.0, "laps": args.laps, "seeds": args.seeds}
+    seeds = range(7, 7 + args.seeds)
     for speed in () if args.check_only else (1, 4):
         for name, link in profiles().items():
             rms: dict[str, float] = {}
             for controller in ("mpc", "cascade"):
-                errors = fly_figure_eight(controller, link, float(speed), args.laps)
+                runs = [fly_figure_eight(controller, link, float(speed), args.laps, seed) for seed in seeds]
+                each = [float(np.sqrt(np.mean(errors**2))) for errors in runs]
                 case = f"{controller}/{name}/{speed}x"
-                rms[controller] = float(np.sqrt(np.mean(errors**2)))
-                _emit(case, "rms_m", rms[controller], "m", ticks=int(errors.size), **context)
-                _emit(case, "max_m", float(np.max(errors)), "m", ticks=int(errors.size), **context)
+                rms[controller] = float(np.median(each))
+                _emit(case, "rms_m", rms[controller], "m", ticks=int(runs[0].size), **context)
+                _emit(case, "rms_m_spread", max(each) - min(each), "m", **context)
+                _emit(case, "max_m", float(max(np.max(errors) for errors in runs)), "m", **context)
             _emit(f"{name}/{speed}x", "ratio_rms_mpc_over_cascade", rms["mpc"] / rms["cascade"], "ratio", **context)
     if not args.no_real:
         link = profiles()[LOSSY]

@@ -155,7 +155,7 @@ WORK = 17
 SCRATCH = 9
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _rotation(q: np.ndarray, r: np.ndarray) -> None:
     """r = R(q) for a quaternion [w, x, y, z] of any non-zero norm."""
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
@@ -172,7 +172,7 @@ def _rotation(q: np.ndarray, r: np.ndarray) -> None:
     r[2, 2] = qw * qw - qx * qx - qy * qy + qz * qz
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _prepare_row(
     j: int,
     i: int,
@@ -255,7 +255,7 @@ def _prepare_row(
         work[WORK_SECOND_REF + a] = mass * (jerk_ref[j, 1, a] + g_c * acc_ref[j, 1, a]) + beta * force_d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _finish_row(
     j: int,
     i: int,
