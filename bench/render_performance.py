@@ -27,7 +27,8 @@ COMMANDS = {
 NOTES = {
     "tracking": (
         "The paper's figure-8 flown in memory on a virtual clock (deterministic: same seeds for both "
-        "controllers), the vehicle 10% heavier than the gateway believes, default mocap noise. "
+        "controllers), the vehicle 10% heavier than the gateway believes, default mocap noise. Each case "
+        "is the median of three radio seeds (rms_m_spread: the largest minus the smallest). "
         "ratio_rms_mpc_over_cascade below 1 means the MPC tracks better. The cascade is PX4's "
         "structure and default gains run off-board at the same 16 Hz (docs/control.md); its P-PID "
         "lags a moving reference and, unlike the MPC, has no preview of it. check/* flies the paper's "

@@ -12,9 +12,9 @@ Then one real-process run (``--real``, on by default): router, vehicle_sim, moca
 as separate processes flying the paper's mission on the lossy profile, against the same mission
 in memory, as a check that the virtual-time loop and the real stack agree.
 
-Each case is flown ``--seeds`` times (default 3), each seed its own radio losses and mocap noise:
-one realisation of 20% loss moves the RMS by a few millimetres (8-10 mm over four seeds at
-paper-16hz-loss20-30ms), so one run says little.
+Each case is flown ``--seeds`` times (default 3), each seed its own radio losses (the mocap noise is
+stack/in_memory.py's seed in every run, so the ideal link's runs agree): one realisation of 20% loss
+moves the RMS by millimetres (7-11 mm over the seeds at paper-16hz-loss20-30ms), so one run says little.
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_m (the median over the seeds), rms_m_spread (the largest minus the smallest), max_m (the

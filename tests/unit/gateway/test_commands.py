@@ -49,6 +49,13 @@ def test_goto_arguments_are_finite_numbers_not_bools(args: dict[str, object], wh
         checked_arguments("goto", args)
 
 
+@pytest.mark.parametrize("speed", [0.05, 8.5, True, float("nan")])
+def test_trajectory_speed_lies_in_0_1_to_8(speed: object) -> None:
+    with pytest.raises(ValueError, match="trajectory speed must lie in 0.1..8"):
+        checked_arguments("trajectory", {"speed": speed})
+    assert checked_arguments("trajectory", {"speed": 8})["speed"] == 8.0
+
+
 def test_trajectory_laps_are_not_bools() -> None:
     with pytest.raises(ValueError, match="laps"):
         checked_arguments("trajectory", {"laps": True})
