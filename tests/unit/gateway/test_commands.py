@@ -3,6 +3,8 @@ finite numbers and not bools, and a path is checked whole against the shrunk fen
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -51,7 +53,7 @@ def test_goto_arguments_are_finite_numbers_not_bools(args: dict[str, object], wh
 
 @pytest.mark.parametrize("speed", [0.05, 8.5, True, float("nan")])
 def test_trajectory_speed_lies_in_0_1_to_8(speed: object) -> None:
-    with pytest.raises(ValueError, match="trajectory speed must lie in 0.1..8"):
+    with pytest.raises(ValueError, match=re.escape("trajectory speed must lie in 0.1..8")):
         checked_arguments("trajectory", {"speed": speed})
     assert checked_arguments("trajectory", {"speed": 8})["speed"] == 8.0
 
