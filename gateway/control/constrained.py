@@ -84,14 +84,14 @@ class ConstrainedMoves:
     def moves(self, rows: IntArray, z: FloatArray, bias_n: FloatArray) -> tuple[FloatArray, IntArray]:
         """The move sequences (B, 3(N-1)) for vehicles ``rows`` from their MPC inputs z (B, 9 + 9N +
         3(N-1)) and force biases b (B, 3), and each one's ``QpOutcome`` (B,)."""
+        c = self.constraints
         free = z @ self._gain.T
+        bounds = c.h0 + z[:, :9] @ c.h_x.T + bias_n @ c.h_b.T  # (B, rows): every vehicle's h at once
+        breaking = np.flatnonzero(np.max(free @ self._g.T - bounds, axis=1) > 0.0)
         out = free.copy()
         outcome = np.full(len(rows), QpOutcome.FREE, dtype=np.int64)
-        for j, i in enumerate(rows.tolist()):
-            h = self.constraints.bounds(z[j, :9], bias_n[j])
-            if float(np.max(self._g @ free[j] - h)) <= 0.0:
-                continue
-            solved, outcome[j] = self._solve(i, -self._hessian @ free[j], h)
+        for j in breaking.tolist():
+            solved, outcome[j] = self._solve(int(rows[j]), -self._hessian @ free[j], bounds[j])
             if solved is not None:
                 out[j] = solved
         return out, outcome

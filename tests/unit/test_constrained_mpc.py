@@ -126,3 +126,21 @@ def test_limits_without_a_hover_are_refused() -> None:
     assert Limits.of(weak, TUNING.max_tilt_rad).thrust_max_n < VEHICLE.hover_thrust_n
     with pytest.raises(ValueError, match="no hover"):
         ConstrainedMoves(weak, Limits.of(weak, TUNING.max_tilt_rad), 1)
+
+
+def test_in_a_fleet_only_the_vehicles_past_a_limit_are_solved() -> None:
+    """Rows are independent: the one asked for a 2 m jump is held to the limits, the two hovering
+    ones fly their closed form, row for row as a fleet of one would."""
+    hover = np.array([0.0, 0.0, -1.0])
+    references = [Hold(hover), Hold(hover + np.array([2.0, 0.0, 0.0])), Hold(hover)]
+    estimate = FleetEstimate(np.tile(hover, (3, 1)), np.zeros((3, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))
+    fleet = FleetController(VEHICLE, TUNING, 3, constrained=True)
+    out = fleet.update(estimate, references, 0.0)
+    assert out.qp is not None and out.qp.tolist() == [QpOutcome.FREE, QpOutcome.SOLVED, QpOutcome.FREE]
+    for j in range(3):
+        alone = FleetController(VEHICLE, TUNING, 1, constrained=True)
+        one = FleetEstimate(estimate.position_ned_m[j : j + 1], estimate.velocity_ned_m_s[j : j + 1],
+                            estimate.q_wxyz_body_to_ned[j : j + 1])  # fmt: skip
+        single = alone.update(one, references[j : j + 1], 0.0)
+        np.testing.assert_allclose(out.u_n_s[j], single.u_n_s[0], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(out.body_rates_frd_rad_s[j], single.body_rates_frd_rad_s[0], rtol=1e-9, atol=1e-9)
