@@ -29,7 +29,8 @@ Theory of operation.
     one command at a time (a 511's ACK does not say which message it was for), once per vehicle
     boot: PX4's onboard link sends ~340 frames/s of which the gateway reads ~56, which at a fleet
     is most of the gateway's and the vehicle's MAVLink work. Trims wait while the vehicle is
-    armed on a paced uplink, where a command would take a setpoint's slot. Off when the link is
+    armed on a paced uplink: flight does not need them, and each would ride in a setpoint's
+    datagram and be lost with it. Off when the link is
     shared with other consumers (a MAVLink router), since stream rates are per link.
   * Commands: COMMAND_LONG with NaN in unused params; the ACK must come from the target and echo
     the command. Without one within 0.5 s the command is sent again, 3 retries (MAVSDK's timing);
@@ -47,8 +48,11 @@ Theory of operation.
     (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; while
     setpoints stream it rides in the datagram of the next setpoint (paced or not: a radio the
     gateway was not told about spends a slot per datagram too), and only while none stream (on
-    the ground) does it go alone; on a paced uplink then in a slot nothing else wants, never one
-    just before a setpoint, whose slot the radio would then refuse.
+    the ground) does it go alone.
+  * Pacing (``uplink_rate_hz``, a radio whose budget is datagrams a second, as the paper's 16 Hz):
+    one datagram per slot. A setpoint leaves at once and carries every frame queued since it
+    (commands, heartbeats, TIMESYNC, vision), so no frame takes a setpoint's slot; without
+    setpoints (on the ground) the queued frames share a free slot.
   * Signing (optional, a 32-byte key): every frame out is signed, stamped from the injected wall
     clock (never below the last stamp + 1); a frame in changes state only if it comes from the
     target system with a valid signature and a fresh timestamp (mhg_common.mavlink_signing checks
@@ -238,6 +242,10 @@ class _Pending:
 _COMMAND, _HEARTBEAT, _SETPOINT = 0, 1, 2
 """Uplink priorities when the session paces its frames (lowest first); external vision is below
 them all and kept apart (``send_vision``): the newest one only, never queued behind another."""
+RIDER_WAIT_PERIODS = 4
+"""On a paced uplink, how many periods other frames wait for a setpoint whose slot is free (one a full
+period after the last datagram) before they take a slot of their own, the setpoints queued then
+dropped: setpoints sent faster than the radio's rate never leave a slot free."""
 VISION_FRAMES = {"local_frd": mav.MAV_FRAME_LOCAL_FRD, "local_ned": mav.MAV_FRAME_LOCAL_NED}
 """ODOMETRY pose frames for the mocap's pose: FRD (a world frame of arbitrary heading: a mocap's
 axes, unless aligned to north) or NED. PX4 takes both (mavlink_receiver.cpp; px4-conformance.md 5.2)."""
@@ -320,6 +328,7 @@ class MavlinkSession:
         self._wanted_mode: tuple[int, int] | None = None
         self._vision: tuple[int, int, list[float], list[float]] | None = None  # the newest vision pose not yet sent
         self._last_setpoint_s = -math.inf  # when a setpoint last left (vision waits for the next one)
+        self._riders_since_s: float | None = None  # since when other frames wait for a setpoint's datagram
         self._trim = trim_telemetry
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
         self._interval_queue: deque[tuple[int, float]] = deque()  # (message id, interval in us; -1: off)
@@ -480,10 +489,12 @@ class MavlinkSession:
     def datagrams_to_send(self, now: float | None = None) -> list[bytes]:
         """Frames to send to the vehicle, oldest first, packed (sequence, signature) as they leave.
 
-        With an uplink rate (a radio that carries the first frame of each slot and drops the rest),
-        setpoints still leave at once, but a command or heartbeat waits until a full period has
-        passed since the last frame, so it is first in its slot; setpoints queued meanwhile are
-        dropped here (counted), since the radio would drop them anyway. ``now`` is required then."""
+        With an uplink rate (a radio that carries the first datagram of each slot and drops the
+        rest), everything leaves in one datagram per slot: a setpoint at once, carrying every frame
+        queued since (commands, heartbeats, TIMESYNC; counted as ``frames_with_setpoint``) and the
+        newest vision pose; while setpoints stream, other frames wait for the next setpoint (at most
+        a period), and only when none has left for two periods do they go, together, in a free
+        slot. ``now`` is required then."""
         if not self._queue and self._vision is None:
             return []
         if self._frame_period_s == 0.0:
@@ -504,30 +515,44 @@ class MavlinkSession:
             return out
         if now is None:
             raise ValueError("a rate-limited session needs now to pace its frames")
-        if self._vision is not None and not self._queue:  # only vision waits: a free slot, unless setpoints stream
-            if now < self._next_frame_s or now - self._last_setpoint_s < 2 * self._frame_period_s:
-                return []
-            self._next_frame_s = now + self._frame_period_s
-            vision, self._vision = self._vision, None
-            return [self._pack(self._vision_message(vision), now)]
-        first = min(self._queue)
-        if first[0] != _SETPOINT:
-            for entry in [e for e in self._queue if e[0] == _SETPOINT]:
-                self._queue.remove(entry)
-                self.counters["setpoints_displaced"] += 1
-            if now < self._next_frame_s:
-                return []
-        self._queue.remove(first)
-        self._next_frame_s = now + self._frame_period_s
-        data = self._pack(first[2], now)
-        if first[0] == _SETPOINT:
+        waiting = [entry for entry in self._queue if entry[0] == _SETPOINT]
+        riders = sorted(entry for entry in self._queue if entry[0] != _SETPOINT)
+        free = now >= self._next_frame_s  # a full period since the last datagram: first in its slot
+        if riders and self._riders_since_s is None:
+            self._riders_since_s = now
+        waited = 0.0 if self._riders_since_s is None else now - self._riders_since_s
+        starving = bool(riders) and waited >= RIDER_WAIT_PERIODS * self._frame_period_s
+        sent_setpoint = bool(waiting) and not starving
+        if sent_setpoint:
+            carried = riders if free else []  # in a shared slot the radio would drop them with the setpoint
+            data = b"".join(self._pack(message, now) for _, _, message in carried)
+            if len(waiting) > 1:
+                self.counters["setpoints_displaced"] += len(waiting) - 1  # a newer one took their slot
+            data += self._pack(waiting[-1][2], now)
+            if carried:
+                self.counters["frames_with_setpoint"] += len(carried)
+            self._queue = [] if carried else riders
             self._last_setpoint_s = now
-        if first[0] == _SETPOINT and self._vision is not None:
-            # A setpoint's slot carries the newest vision in the same datagram: the radio's budget
-            # is datagrams, and vision alone would never find a free slot while setpoints stream.
+        else:
+            if waiting:  # the others waited too long for a setpoint in a free slot: they take the slot
+                for entry in waiting:
+                    self._queue.remove(entry)
+                self.counters["setpoints_displaced"] += len(waiting)
+            elif not starving and now - self._last_setpoint_s < 2 * self._frame_period_s:
+                return []  # setpoints may still stream: wait for the next one's datagram
+            if not free:
+                return []
+            carried = riders
+            data = b"".join(self._pack(message, now) for _, _, message in carried)
+            self._queue = []
+        if carried:
+            self._riders_since_s = None
+        self._next_frame_s = now + self._frame_period_s
+        if self._vision is not None and (sent_setpoint or carried or not riders):
             vision, self._vision = self._vision, None
             data += self._pack(self._vision_message(vision), now)
-            self.counters["vision_with_setpoint"] += 1
+            if sent_setpoint:
+                self.counters["vision_with_setpoint"] += 1
         return [data]
 
     def next_event(self) -> Event | None:
@@ -538,10 +563,13 @@ class MavlinkSession:
         """When ``handle_timer`` must next run."""
         due = [self._next_heartbeat_s, self._next_timesync_s, self._next_param_s]
         due += [p.deadline_s for p in self._pending.values()]
-        if self._frame_period_s > 0 and self._queue:
+        if self._frame_period_s > 0 and any(entry[0] == _SETPOINT for entry in self._queue):
             due.append(self._next_frame_s)
-        elif self._frame_period_s > 0 and self._vision is not None:
-            due.append(max(self._next_frame_s, self._last_setpoint_s + 2 * self._frame_period_s))
+        elif self._frame_period_s > 0 and (self._queue or self._vision is not None):
+            wait = self._last_setpoint_s + 2 * self._frame_period_s  # for the setpoints' stream to stop
+            if self._queue and self._riders_since_s is not None:
+                wait = min(wait, self._riders_since_s + RIDER_WAIT_PERIODS * self._frame_period_s)
+            due.append(max(self._next_frame_s, wait))
         elif self._vision is not None:
             due.append(self._last_setpoint_s + VISION_ALONE_AFTER_S)
         if self.connected:

@@ -49,12 +49,12 @@ def test_only_the_newest_vision_waits_and_on_a_paced_uplink_it_rides_with_a_setp
     assert _frames(out) == [["SET_ATTITUDE_TARGET", "ODOMETRY"]]  # one datagram: one radio slot
     (odometry,) = [m for m in mav.MAVLink(None).parse_buffer(out[0]) or [] if m.get_type() == "ODOMETRY"]
     assert odometry.x == 2.0
-    # Alone, vision takes a free slot, and never one a command needs.
+    # Without a setpoint for two periods, what waits shares a free slot: the command, then vision.
     session.send_vision(np.array([3.0, 0.0, 0.0]), q, 0.35)
     session.arm(0.35)
-    assert _frames(session.datagrams_to_send(0.4)) == [["COMMAND_LONG"]]
-    assert session.datagrams_to_send(0.41) == []  # the slot is still the command's
-    assert _frames(session.datagrams_to_send(0.47)) == [["ODOMETRY"]]
+    assert session.datagrams_to_send(0.4) == [], "setpoints may still stream: it waits for the next one"
+    assert _frames(session.datagrams_to_send(0.43)) == [["COMMAND_LONG", "ODOMETRY"]]
+    assert session.datagrams_to_send(0.47) == []
 
 
 def test_on_an_unpaced_uplink_vision_still_rides_with_setpoints_and_goes_alone_only_without_them() -> None:
@@ -103,3 +103,28 @@ def test_a_fleet_names_the_vehicles_whose_vision_is_due_so_the_daemon_sends_it_a
         assert set(queued) <= set(sent)  # a vehicle with vision to send is named, ticking or not
         named += queued
     assert 29 <= named.count(0) <= 31 and 29 <= named.count(1) <= 31
+
+
+def test_on_a_paced_uplink_every_frame_rides_in_a_setpoint_s_datagram() -> None:
+    """One datagram per slot: a heartbeat, a command or a TIMESYNC due while setpoints stream goes in
+    the next setpoint's datagram instead of a slot of its own (which would cost that setpoint)."""
+    session = MavlinkSession(1, 0.0, uplink_rate_hz=16.0)
+    session.handle_timer(0.0)
+    assert _frames(session.datagrams_to_send(0.0)) == [["HEARTBEAT", "TIMESYNC"]]  # no setpoints yet: one free slot
+    sent: list[list[str]] = []
+    t = 0.0
+    while t < 3.0:
+        t = round(t + 0.0625, 6)
+        if t >= session.get_timer():
+            session.handle_timer(t)
+        if abs(t - 1.5) < 1e-9:
+            session.arm(t)
+        session.send_rates((0.0, 0.0, 0.0), 0.5, t)
+        out = session.datagrams_to_send(t)
+        assert len(out) == 1, out  # one datagram a tick: the radio's one slot
+        sent += _frames(out)
+    assert all(frames[-1] == "SET_ATTITUDE_TARGET" for frames in sent)
+    riders = [name for frames in sent for name in frames[:-1]]
+    assert riders.count("HEARTBEAT") == 3 and "COMMAND_LONG" in riders, riders
+    assert session.counters["frames_with_setpoint"] == len(riders)
+    assert session.counters["setpoints_displaced"] == 0
