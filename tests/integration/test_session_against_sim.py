@@ -222,7 +222,7 @@ def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_g
         loop.run(1.5)
         counters = loop.sim.vehicles[0].uplink.counters
         if paced:
-            assert loop.session.counters["setpoints_displaced"] > 0  # 20 Hz setpoints leave no slot free: commands take one
+            assert loop.session.counters["setpoints_displaced"] > 0  # 20 Hz leaves no slot free: commands take one
             c = loop.session.counters
             trims = c["streams_trimmed"] + c["stream_trim_refused"]
             assert loop.session.armed and c["commands_sent"] == 2 + trims  # no retry needed
