@@ -14,7 +14,8 @@ in memory, as a check that the virtual-time loop and the real stack agree.
 
 Each case is flown ``--seeds`` times (default 3), each seed its own radio losses (the mocap noise is
 stack/in_memory.py's seed in every run, so the ideal link's runs agree): one realisation of 20% loss
-moves the RMS by millimetres (7-11 mm over the seeds at paper-16hz-loss20-30ms), so one run says little.
+moves the RMS by up to a millimetre at paper-16hz-loss20-30ms (by 4.5 mm while heartbeats and
+commands took setpoints' slots), so one run says less than three.
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_m (the median over the seeds), rms_m_spread (the largest minus the smallest), max_m (the
