@@ -6,7 +6,7 @@ limit of gateway.control.constraints (G U* <= h), it is the constrained optimum 
 runs (``QpOutcome.FREE``, most ticks of a gentle flight). Otherwise DAQP minimises
 1/2 (U - U*)^T H (U - U*) subject to G U <= h(x0, b). DAQP was chosen by bench/qp_solvers.py (a
 dual active-set method, exact on its active set); its workspace keeps the last active set, so the
-next tick starts from it: about 10 µs a solve here against 55 µs from scratch.
+next tick starts from it: 12 µs a solve (median) against 62 µs from scratch (bench/qp_solvers.py).
 
 When DAQP finds no solution the tick flies the closed form's moves instead, whose excess Σ's
 clamps cut as they do for the unconstrained law, and says why:
@@ -65,7 +65,7 @@ class ConstrainedMoves:
         if hover.min() <= 0.0:
             raise ValueError(
                 f"the limits leave the vehicle no hover (a limit row's margin at hover is {hover.min():.3g}): "
-                f"raise thrust_max cos(tilt_max) above the weight ({limits})"
+                f"the thrust range must hold the weight, thrust_min < m g < thrust_max ({limits})"
             )
         self._gain = np.ascontiguousarray(design.law.gain)
         self._hessian = np.ascontiguousarray(design.law.hessian)
