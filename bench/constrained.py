@@ -5,7 +5,7 @@ rate loop and motors, the simulated lab mocap, the gateway's estimator and law; 
 true mass), each by ``controller = "mpc"`` and ``"mpc-constrained"`` with the same seeds:
   * step_2m: from a hover at (0, 0, -1), a goto 2 m north at the fastest speed a goto takes
     (3 m/s: a minimum-jerk move in 1 s, whose reference asks for ~11 m/s² and so ~50° of tilt);
-  * figure8_6x: the paper's figure-8 at 6x speed (the reference asks for ~39° of tilt), 2 laps.
+  * figure8_6x: the paper's figure-8 at 6x speed (the closed form tilts past 40° to follow it), 2 laps.
 Then what the QP costs: the constrained law's ticks along the figure-8 replayed through a fresh law of
 each kind, each tick timed; the difference is the QP stage (the goal: 0.5 ms median, 2 ms p99).
 
