@@ -38,8 +38,9 @@ Theory of operation.
   * Modes are confirmed from HEARTBEAT.custom_mode, not from the ACK (some PX4 versions ACK
     twice): ``ModeConfirmed`` when the requested mode is reported, ``ModeChanged`` whenever the
     reported mode changes.
-  * Link latency: a TIMESYNC request (tc1 = 0) every TIMESYNC_PERIOD_S; the vehicle's reply echoes
-    ts1, and the round trip from the moment the request left to the reply's arrival gives
+  * Link latency: a TIMESYNC request (tc1 = 0) every TIMESYNC_PROBE_PERIOD_S until RTT_WINDOW
+    round trips are measured, then every TIMESYNC_PERIOD_S; the vehicle's reply echoes ts1, and
+    the round trip from the moment the request left to the reply's arrival gives
     ``one_way_latency_s`` (half the median of the last RTT_WINDOW round trips), which the
     gateway's look-ahead uses when ``link_latency_s = "auto"``. PX4 answers on every link.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
@@ -111,6 +112,12 @@ NOT_STREAMS = frozenset({mav.MAVLINK_MSG_ID_COMMAND_LONG, mav.MAVLINK_MSG_ID_COM
 HEARTBEAT_PERIOD_S = 1.0
 TIMESYNC_PERIOD_S = 2.0
 """Every 2 s: one frame in 32 of the paper's 16 Hz radio, enough to follow a link's latency."""
+TIMESYNC_PROBE_PERIOD_S = 0.25
+"""Until RTT_WINDOW round trips are in. Before the first, the look-ahead flies the fallback latency;
+at 40% loss both ways only a round trip in three comes back, and with a 2 s cadence the fault
+matrix's loss_40_50ms flew 2 of 10 figure-8s (and one CI run) on too short a latency for
+seconds, oscillating to 15-23 cm RMS (29-34 cm with link_latency_s = 0.02 throughout; 11-20 mm
+with these probes). The probes ride in setpoint datagrams, so a paced radio pays no slot for them."""
 RTT_WINDOW = 5
 VEHICLE_TIMEOUT_S = 1.5
 """Silence after which the vehicle is lost. Above PX4's COM_OF_LOSS_T (1 s) so that, when the
@@ -587,7 +594,8 @@ class MavlinkSession:
         if now >= self._next_timesync_s:
             ts1 = max(1, int((now - self._boot_s) * 1e9))
             self._send(self._codec.timesync_encode(0, ts1), _HEARTBEAT)
-            self._next_timesync_s = max(self._next_timesync_s + TIMESYNC_PERIOD_S, now)
+            period = TIMESYNC_PERIOD_S if len(self._round_trips) == RTT_WINDOW else TIMESYNC_PROBE_PERIOD_S
+            self._next_timesync_s = now + period
             while len(self._timesync_sent) > RTT_WINDOW:  # requests that were never answered
                 del self._timesync_sent[min(self._timesync_sent)]
         for command, pending in list(self._pending.items()):
