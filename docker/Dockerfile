@@ -10,14 +10,15 @@ COPY docker/wheelhouse /tmp/wheelhouse
 RUN python3 -m venv /opt/mhg \
     && /opt/mhg/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheelhouse mpc-hil-gateway \
     && rm -rf /tmp/wheelhouse \
-    && NUMBA_CACHE_DIR=/opt/mhg/numba-cache /opt/mhg/bin/python -c "import vehicle_sim.physics_kernels, gateway.control.law_kernel" \
+    && NUMBA_CACHE_DIR=/opt/mhg/numba-cache /opt/mhg/bin/python -c "import vehicle_sim.physics_kernels, gateway.control.law_kernel, gateway.attitude_filter" \
     && chmod -R a+rwX /opt/mhg/numba-cache \
     && useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin mhg \
     && mkdir -p /var/log/mhg \
     && chown mhg /var/log/mhg
 
-# The compiled kernels (vehicle_sim physics, the MPC tick), compiled above as root, load from here for
-# any user (numba probes that it may write there, even to load; each container writes only its own copy).
+# The compiled kernels (vehicle_sim physics, the MPC tick, the attitude filter), compiled above as
+# root, load from here for any user (numba probes that it may write there, even to load; each
+# container writes only its own copy).
 ENV PATH=/opt/mhg/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     NUMBA_CACHE_DIR=/opt/mhg/numba-cache

@@ -33,12 +33,10 @@ from gateway.control.trajectory import Reference
 from gateway.control.tuning import Tuning
 from gateway.control.vehicle import VehicleParams
 from gateway.estimator import (
-    COMMAND_HISTORY,
     MAX_MODEL_EXTRAPOLATION_S,
     EstimatorSettings,
     PoseEstimator,
     held_segments,
-    hold_from,
 )
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
@@ -237,7 +235,6 @@ class GatewayCore:
         self._mode_confirmed = False
         self._arm_refused = False
         self._vehicle_restarted = False
-        self._rate_history: deque[tuple[float, FloatArray]] = deque(maxlen=COMMAND_HISTORY)
         self._repeat: tuple[float, tuple[float, float, float], float] | None = None
         self._reference: Reference | None = None
         self._mission: Mission | None = None
@@ -613,14 +610,15 @@ class GatewayCore:
 
     def _note_rates(self, effective_s: float, rates_frd_rad_s: FloatArray) -> None:
         """The body rates the vehicle flies from ``effective_s`` (send time + link latency) on."""
-        hold_from(self._rate_history, effective_s, rates_frd_rad_s)
+        self.estimator.set_rates(rates_frd_rad_s, effective_s)
 
     def _predicted_estimate(self, t_act: float) -> Estimate:
         """Position and velocity from the filter and an attitude, all at t_act.
 
-        The attitude is the newest pose's turned by the rates commanded since, each from the moment
-        it reached the vehicle (send time + link latency) until the next did: over a delayed link
-        the vehicle still flies the setpoints in flight. When the pose itself is older than
+        The attitude is the newest pose's, filtered (gateway/estimator.py), turned by the rates
+        commanded since, each from the moment it reached the vehicle (send time + link latency)
+        until the next did: over a delayed link the vehicle still flies the setpoints in flight.
+        When the pose itself is older than
         ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the controller's own rates would feed
         them back into the estimate; the vehicle's own attitude telemetry takes over then, rotated
         by the yaw offset between the two frames learnt while both were fresh.
@@ -634,7 +632,7 @@ class GatewayCore:
         if self._now - t_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
             q = estimate.q_wxyz_body_to_ned
             horizon = min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S)
-            for duration, rates in held_segments(self._rate_history, t_pose, horizon):
+            for duration, rates in held_segments(self.estimator.rate_history(), t_pose, horizon):
                 q = quaternion_multiply(q, quaternion_from_rotation_vector(rates * duration))  # turned in body axes
         else:
             assert telemetry is not None

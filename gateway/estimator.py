@@ -5,7 +5,14 @@ Mocap gives no velocity (the paper "estimates v"), so each axis runs the same tw
 ``position_noise_m``. All axes share one covariance, since their noises are equal. A measurement
 whose innovation is both beyond the chi-square gate and larger than ``gate_floor_m`` is an outlier:
 counted and skipped. ``reset_after`` outliers in a row mean the body really moved (or the filter
-is wrong), so the filter restarts at the measurement. Attitude is the newest accepted pose's.
+is wrong), so the filter restarts at the measurement.
+
+Attitude is the newest accepted pose's, smoothed by a complementary filter: the previous filtered
+attitude turned by the body rates the controller commanded (``set_rates``, each from the moment it
+reaches the vehicle) over the capture interval, pulled towards the pose with a time constant of
+``attitude_time_constant_s``. The mocap's attitude noise otherwise goes straight into the law's
+acceleration state (2.0 mm of the figure-8's error, bench/error_budget.py); a short constant keeps
+the filter's own model error small when a setpoint was lost and the vehicle flew other rates.
 
 The controller's expected acceleration (``set_acceleration``) shapes the extrapolation past the
 newest pose, so a gap in the poses is bridged on the model. Each expected acceleration takes
@@ -27,9 +34,10 @@ from enum import StrEnum
 
 import numpy as np
 
+from gateway.attitude_filter import filter_rows
 from gateway.control.setpoints import Estimate
 from gateway.ingest import Measurement
-from mhg_geometry.rotations import FloatArray, IntArray
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
 MAX_MODEL_EXTRAPOLATION_S = 0.25
 """Beyond this the prediction coasts at constant velocity: the expected acceleration is the
@@ -41,6 +49,10 @@ CHI2_3DOF_999 = 16.27
 
 COMMAND_HISTORY = 32
 """Commands kept for the extrapolation: two seconds at 16 Hz, far beyond any usable link latency."""
+
+ATTITUDE_FILTER_MAX_GAP_S = 0.1
+"""A longer gap between a body's poses restarts its attitude filter at the pose: the commanded
+rates over a gap that long say too little about where the vehicle turned."""
 
 
 def hold_from(history: deque[tuple[float, FloatArray]], effective_s: float, value: FloatArray) -> None:
@@ -85,6 +97,12 @@ class EstimatorSettings:
     less lag (0.1 lagged the 4x figure-8 by twice as much). At 0.3 against 1.0 the noise's share of
     the 1x figure-8 halves and the 4x figure-8 improves too (bench/tracking.py: 24 -> 16 mm)."""
     position_noise_m: float = 0.0005
+    attitude_time_constant_s: float = 0.01
+    """The attitude filter's pull towards the pose (0: the pose's attitude as it is). At 200 Hz
+    mocap, 10 ms halves the attitude noise the law sees; longer trusts the commanded rates for
+    longer, which a lost setpoint makes wrong (bench/tracking.py, median of 3 seeds, against the
+    raw pose: ideal 4.1 -> 3.8 mm, 20% loss + 30 ms 6.2 -> 5.8 mm; at 50 ms the lossy case got
+    worse, 6.8 mm, and the ideal one no better, 3.7 mm)."""
     gate_floor_m: float = 0.01
     reset_after: int = 5
     initial_velocity_std_m_s: float = 1.0
@@ -135,7 +153,13 @@ class FleetEstimator:
         self.measured_ned_m = np.zeros((count, 3))
         """Its position as measured (unfiltered)."""
         self.q_wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (count, 1))
-        """Its attitude."""
+        """Its attitude as measured."""
+        self.q_filtered = np.tile([1.0, 0.0, 0.0, 0.0], (count, 1))
+        """Its attitude through the complementary filter, at its capture time."""
+        self.rate_times = np.full((count, COMMAND_HISTORY), -np.inf)
+        """When each commanded body rate takes effect, oldest first (-inf: none yet)."""
+        self.rate_values = np.zeros((count, COMMAND_HISTORY, 3))
+        """The commanded body rates (FRD, rad/s), beside ``rate_times``."""
         self._streak = np.zeros(count, dtype=np.int64)
         self.commands: list[deque[tuple[float, FloatArray]]] = [deque(maxlen=COMMAND_HISTORY) for _ in range(count)]
 
@@ -187,7 +211,7 @@ class FleetEstimator:
         fused = live & ~gated
         if fused.all():  # every row fused: the common case, in a handful of scatters
             self._state[rows] = after
-            self._take(rows, capture_s, position_ned_m, q_wxyz, arrival_s)
+            self._take(rows, capture_s, position_ned_m, q_wxyz, arrival_s, dt < ATTITUDE_FILTER_MAX_GAP_S)
             self._accepted[rows] += 1
             return np.full(len(rows), _ACCEPTED), distance
         code = np.where(started, _INITIALISED, np.where(live, _ACCEPTED, _OUTLIER))  # not live: out of order
@@ -203,7 +227,8 @@ class FleetEstimator:
         taken = fused | fresh
         kept = rows[taken]
         self._state[kept] = after[taken]
-        self._take(kept, capture_s[taken], position_ned_m[taken], q_wxyz[taken], arrival_s)
+        smooth = fused[taken] & (dt[taken] < ATTITUDE_FILTER_MAX_GAP_S)
+        self._take(kept, capture_s[taken], position_ned_m[taken], q_wxyz[taken], arrival_s, smooth)
         self._accepted[rows[fused]] += 1
         for j in np.flatnonzero(~fused):
             self._counters[int(rows[j])][
@@ -212,9 +237,27 @@ class FleetEstimator:
         return code, distance
 
     def _take(
-        self, rows: IntArray, capture_s: FloatArray, position_ned_m: FloatArray, q_wxyz: FloatArray, arrival_s: float
+        self,
+        rows: IntArray,
+        capture_s: FloatArray,
+        position_ned_m: FloatArray,
+        q_wxyz: FloatArray,
+        arrival_s: float,
+        smooth: BoolArray,
     ) -> None:
-        """These rows' measurements are now their newest poses."""
+        """These rows' measurements are now their newest poses; the ``smooth`` ones follow on from
+        the previous through the attitude filter, the others restart it at the pose."""
+        filter_rows(
+            np.ascontiguousarray(rows, dtype=np.int64),
+            np.ascontiguousarray(capture_s, dtype=np.float64),
+            self.capture_s,
+            self.q_filtered,
+            np.ascontiguousarray(q_wxyz, dtype=np.float64),
+            self.rate_times,
+            self.rate_values,
+            np.ascontiguousarray(smooth, dtype=np.bool_),
+            self.settings.attitude_time_constant_s,
+        )
         self.capture_s[rows] = capture_s
         self.arrival_s[rows] = arrival_s
         self.measured_ned_m[rows] = position_ned_m
@@ -235,7 +278,20 @@ class FleetEstimator:
             position += accel * duration * (dt - elapsed - 0.5 * duration)  # then coasts to t
             velocity += accel * duration
             elapsed += duration
-        return Estimate(position, velocity, self.q_wxyz[row].copy())
+        return Estimate(position, velocity, self.q_filtered[row].copy())
+
+    def set_rates(self, row: int, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
+        """Body ``row`` flies these commanded rates from ``effective_s`` on (never before the newest
+        entry's time, so the history stays in time order when the measured latency shrinks)."""
+        times, values = self.rate_times[row], self.rate_values[row]
+        times[:-1], values[:-1] = times[1:], values[1:]
+        times[-1] = max(effective_s, times[-2])
+        values[-1] = rates_frd_rad_s
+
+    def rate_history(self, row: int) -> list[tuple[float, FloatArray]]:
+        """Body ``row``'s commanded rates as (effective time, rates), oldest first, for ``held_segments``."""
+        known = np.isfinite(self.rate_times[row])
+        return list(zip(self.rate_times[row, known].tolist(), self.rate_values[row, known], strict=True))
 
 
 class PoseEstimator:
@@ -255,6 +311,15 @@ class PoseEstimator:
     def counters(self) -> Counter[str]:
         """Outcomes counted by name."""
         return self.fleet.counters(self.row)
+
+    def set_rates(self, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
+        """The body rates commanded from ``effective_s`` on (the attitude filter's model, and the
+        look-ahead's: ``rate_history``)."""
+        self.fleet.set_rates(self.row, rates_frd_rad_s, effective_s)
+
+    def rate_history(self) -> list[tuple[float, FloatArray]]:
+        """The commanded rates as (effective time, rates), oldest first."""
+        return self.fleet.rate_history(self.row)
 
     def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
         """The acceleration the controller expects (its force state / m) from ``effective_s`` on

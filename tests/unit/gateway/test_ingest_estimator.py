@@ -14,7 +14,13 @@ from gateway.estimator import EstimatorSettings, PoseEstimator, held_segments
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
-from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_euler, rotation_from_quaternion
+from mhg_geometry.rotations import (
+    quaternion_from_rotation,
+    quaternion_from_rotation_vector,
+    quaternion_multiply,
+    rotation_from_euler,
+    rotation_from_quaternion,
+)
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
 
@@ -205,3 +211,68 @@ def test_the_extrapolation_integrates_the_accelerations_in_flight() -> None:
     assert ahead is not None
     # +1 for 0.1 s, then -1 for 0.1 s: v back to 0, x = 0.5*0.01 + 0.1*0.1 - 0.5*0.01 = 0.01
     assert ahead.velocity_ned_m_s[0] == pytest.approx(0.0) and ahead.position_ned_m[0] == pytest.approx(0.01)
+
+
+def _attitude_run(
+    est: PoseEstimator, omega: np.ndarray, commanded: np.ndarray, noise_rad: float, steps: int = 400
+) -> tuple[np.ndarray, np.ndarray]:
+    """A body turning at ``omega`` (body axes) seen at 200 Hz with ``noise_rad`` of attitude noise,
+    ``commanded`` told to the filter: the angle errors (rad) of the raw poses and of the filter."""
+    rng = np.random.default_rng(3)
+    est.set_rates(commanded, effective_s=-1.0)
+    raw, filtered = [], []
+    for k in range(steps):
+        t = k / 200
+        truth = quaternion_from_rotation_vector(omega * t)
+        q = quaternion_multiply(truth, quaternion_from_rotation_vector(rng.normal(0.0, noise_rad, 3)))
+        est.update(Measurement(0, t, t, np.zeros(3), q))
+        estimate = est.predict(t)
+        assert estimate is not None
+        if k >= 100:
+            raw.append(_angle(q, truth))
+            filtered.append(_angle(estimate.q_wxyz_body_to_ned, truth))
+    return np.array(raw), np.array(filtered)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle of the rotation between two attitudes (rad), accurate near zero."""
+    d = quaternion_multiply(a * np.array([1.0, -1.0, -1.0, -1.0]), b)
+    return 2.0 * math.atan2(float(np.linalg.norm(d[1:])), abs(float(d[0])))
+
+
+def test_the_attitude_filter_halves_the_noise_and_follows_the_commanded_turn_without_lag() -> None:
+    omega = np.array([0.0, 0.5, 0.2])  # a steady turn, as the figure-8's rates are for tens of ms
+    raw, filtered = _attitude_run(PoseEstimator(), omega, omega, math.radians(0.2))
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    # alpha = 1 - exp(-5 ms / 10 ms): the noise's rms falls by sqrt(alpha / (2 - alpha)) = 0.49
+    assert rms(filtered) < 0.6 * rms(raw)
+    _, lagging = _attitude_run(PoseEstimator(), omega, np.zeros(3), 0.0)  # exact poses, no rates told
+    keep = math.exp(-0.005 / 0.01)  # each pose's step keeps this share of the filter's lag
+    lag_s = 0.005 * keep / (1.0 - keep)  # a first-order filter's steady lag behind a ramp, in time
+    assert lagging.mean() == pytest.approx(float(np.linalg.norm(omega)) * lag_s, rel=0.01)
+    _, exact = _attitude_run(PoseEstimator(), omega, omega, 0.0)
+    assert exact.max() < 1e-6  # with the right rates the filter adds no error of its own
+
+
+def test_the_attitude_filter_restarts_at_the_pose_after_a_gap_or_a_reset_and_can_be_off() -> None:
+    est = PoseEstimator()
+    level, tilted = np.array([1.0, 0.0, 0.0, 0.0]), quaternion_from_rotation_vector(np.array([0.3, 0.0, 0.0]))
+    est.update(Measurement(0, 0.0, 0.0, np.zeros(3), level))
+    est.update(Measurement(0, 0.005, 0.005, np.zeros(3), tilted))
+    pulled = est.predict(0.005)
+    assert pulled is not None and 0.05 < _angle(pulled.q_wxyz_body_to_ned, level) < 0.25  # part of the way
+    est.update(Measurement(0, 0.2, 0.2, np.zeros(3), level))  # 195 ms later: the filter restarts there
+    restarted = est.predict(0.2)
+    assert restarted is not None and _angle(restarted.q_wxyz_body_to_ned, level) < 1e-9
+    off = PoseEstimator(EstimatorSettings(attitude_time_constant_s=0.0))
+    off.update(Measurement(0, 0.0, 0.0, np.zeros(3), level))
+    off.update(Measurement(0, 0.005, 0.005, np.zeros(3), tilted))
+    raw = off.predict(0.005)
+    assert raw is not None and _angle(raw.q_wxyz_body_to_ned, tilted) < 1e-9
+
+
+def test_commanded_rates_are_held_from_their_effective_times_in_order() -> None:
+    est = PoseEstimator()
+    est.set_rates(np.array([1.0, 0.0, 0.0]), effective_s=1.0)
+    est.set_rates(np.array([2.0, 0.0, 0.0]), effective_s=0.5)  # the latency shrank: held from 1.0, not before
+    assert [(t, float(v[0])) for t, v in est.rate_history()] == [(1.0, 1.0), (1.0, 2.0)]
