@@ -15,10 +15,10 @@ link and the true mass; each next row adds one impairment to the previous:
   +radio          the 16 Hz radio's 20% loss and 30 ms latency (bench/tracking.py's lossy case)
 
 (The law alone, on the reference plant with the true state, is tests/integration/test_closed_loop.py:
-about 0.5 mm.) Each row is flown three times: with the defaults (the position integral, the
-estimator's acceleration noise 0.3), with the disturbance observer instead of the integral, and with
-the estimator's acceleration noise as it was before this bench (1.0), so the budget shows what each
-buys. Same seeds everywhere.
+about 0.5 mm.) Each row is flown four times: with the defaults (the position integral, the
+estimator's acceleration noise 0.3, its 10 ms attitude filter), with the disturbance observer
+instead of the integral, with the estimator's acceleration noise as it was before this bench (1.0),
+and with the pose's attitude unfiltered, so the budget shows what each buys. Same seeds everywhere.
 
 Then the vehicle is engaged afresh at hover (the controller reset to the believed hover thrust, as
 taking over a flying vehicle does; the lab mocap, an ideal link) with no disturbance, a 10% mass
@@ -26,7 +26,7 @@ error, a 10% weaker thrust curve, or a side push of a tenth of the weight, for t
 observer: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
 
 Prints JSON Lines (DESIGN.md section 7):
-  rms_mm, max_mm   case <law>/<row>, law "default", "observer" or "before"
+  rms_mm, max_mm   case <law>/<row>, law "default", "observer", "before" or "raw-attitude"
   rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance>
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
@@ -90,6 +90,7 @@ def _laws() -> dict[str, tuple[Tuning, EstimatorSettings]]:
         "default": (default_tuning(), EstimatorSettings()),
         "observer": (observer, EstimatorSettings()),
         "before": (default_tuning(), EstimatorSettings(accel_noise_m_s2=1.0)),
+        "raw-attitude": (default_tuning(), EstimatorSettings(attitude_time_constant_s=0.0)),
     }
 
 
