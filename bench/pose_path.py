@@ -11,6 +11,10 @@ Prints JSON Lines (DESIGN.md section 7), one record per figure, medians over ``-
                                 one quaternion's yaw by yaw_from_quaternion, and by the generic
                                 euler_from_rotation(rotation_from_quaternion(q)) it replaced
   ingest_us                     a whole row through PoseIngest.receive_wire (checks, clock, to_ned)
+  estimator_us                  n = 1, 100: one FleetEstimator.update of a frame's n rows (the
+                                position filter and the attitude filter, commanded rates held)
+  baseline_us_estimator_raw_attitude, ratio_estimator_over_raw_attitude
+                                the same with the attitude filter off (attitude_time_constant_s 0)
 Run: python bench/pose_path.py [--repeats N]
 """
 
@@ -23,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from gateway.estimator import EstimatorSettings, FleetEstimator
 from gateway.frame_wire import decode_native_frame
 from gateway.frames import MocapAlignment, to_ned
 from gateway.ingest import IngestSettings, PoseIngest
@@ -101,7 +106,28 @@ def main(argv: list[str] | None = None) -> int:
         return ingest.receive_wire(moved, 1000.0 + k * 0.005)
 
     _emit("one pose", "ingest_us", _median_us(take, args.repeats), "us", **context)
+
+    for n in (1, 100):
+        filtered, raw = (_median_us(_estimator_update(n, tau), args.repeats) for tau in (0.01, 0.0))
+        _emit(f"n={n}", "estimator_us", filtered, "us", **context)
+        _emit(f"n={n}", "baseline_us_estimator_raw_attitude", raw, "us", **context)
+        _emit(f"n={n}", "ratio_estimator_over_raw_attitude", filtered / raw, "", **context)
     return 0
+
+
+def _estimator_update(n: int, tau: float) -> Callable[[], object]:
+    """One update of n hovering bodies, each a pose 5 ms after the last, commanded rates held."""
+    estimator = FleetEstimator(EstimatorSettings(attitude_time_constant_s=tau), n)
+    rows, position, q = np.arange(n), np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    for row in rows:
+        estimator.set_rates(int(row), np.array([0.1, -0.2, 0.05]), 0.0)
+    clock = iter(range(1, 10**9))
+
+    def update() -> object:
+        t = next(clock) * 0.005
+        return estimator.update(rows, np.full(n, t), position, q, t)
+
+    return update
 
 
 if __name__ == "__main__":
