@@ -618,10 +618,10 @@ class GatewayCore:
         The attitude is the newest pose's, filtered (gateway/estimator.py), turned by the rates
         commanded since, each from the moment it reached the vehicle (send time + link latency)
         until the next did: over a delayed link the vehicle still flies the setpoints in flight.
-        When the pose itself is older than
-        ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the controller's own rates would feed
-        them back into the estimate; the vehicle's own attitude telemetry takes over then, rotated
-        by the yaw offset between the two frames learnt while both were fresh.
+        When the pose itself is older than ATTITUDE_FROM_POSE_S (a mocap gap), turning it by the
+        controller's own rates would feed them back into the estimate; the vehicle's own attitude
+        telemetry takes over then, rotated by the yaw offset between the two frames learnt while
+        both were fresh.
         """
         estimate = self.estimator.predict(t_act)
         if estimate is None:

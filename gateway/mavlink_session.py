@@ -116,8 +116,8 @@ TIMESYNC_PROBE_PERIOD_S = 0.25
 """Until RTT_WINDOW round trips are in. Before the first, the look-ahead flies the fallback latency;
 at 40% loss both ways only a round trip in three comes back, and with a 2 s cadence the fault
 matrix's loss_40_50ms flew 2 of 10 figure-8s (and one CI run) on too short a latency for
-seconds, oscillating to 15-23 cm RMS (29-34 cm with link_latency_s = 0.02 throughout; 11-20 mm
-with these probes). The probes ride in setpoint datagrams, so a paced radio pays no slot for them."""
+seconds, oscillating to 15-23 cm RMS (22-34 cm with link_latency_s = 0.02 throughout; 9-21 mm
+over 14 runs with these probes). The probes ride in setpoint datagrams, so a paced radio pays no slot for them."""
 RTT_WINDOW = 5
 VEHICLE_TIMEOUT_S = 1.5
 """Silence after which the vehicle is lost. Above PX4's COM_OF_LOSS_T (1 s) so that, when the
