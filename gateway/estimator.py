@@ -100,9 +100,9 @@ class EstimatorSettings:
     attitude_time_constant_s: float = 0.01
     """The attitude filter's pull towards the pose (0: the pose's attitude as it is). At 200 Hz
     mocap, 10 ms halves the attitude noise the law sees; longer trusts the commanded rates for
-    longer, which a lost setpoint makes wrong (bench/tracking.py, median of 3 seeds, against the
-    raw pose: ideal 4.1 -> 3.8 mm, 20% loss + 30 ms 6.2 -> 5.8 mm; at 50 ms the lossy case got
-    worse, 6.8 mm, and the ideal one no better, 3.7 mm)."""
+    longer, which a lost setpoint makes wrong. bench/error_budget.py flies it against 0 (its
+    'raw-attitude' rows); in a one-off sweep, 50 ms made the lossy figure-8 worse than the raw pose
+    and the ideal one no better than 10 ms."""
     gate_floor_m: float = 0.01
     reset_after: int = 5
     initial_velocity_std_m_s: float = 1.0
