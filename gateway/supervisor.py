@@ -121,7 +121,7 @@ class Observation:
 
 
 ACTIVE = (State.ARMING, State.ARMED, *IN_AIR)
-"""States that command the vehicle: a vehicle restart ends every one of them."""
+"""States that command the vehicle: a vehicle restart ends every one of them (and LANDED)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,7 +231,10 @@ class Supervisor:
                 self.state, Output.NOTHING, request_kill=o.vehicle_armed, reason=self.reason, verdicts=verdicts
             )
         self._answers = {}
-        if o.vehicle_restarted and self.state in ACTIVE:
+        if o.vehicle_restarted and self.state in (*ACTIVE, State.LANDED):
+            # LANDED too: the restarted autopilot's first HEARTBEAT (disarmed) can arrive before its
+            # first boot-clock message, and a DESCENDING vehicle seen disarmed is taken as landed.
+            # Either way the vehicle is a new boot the gateway has never flown: let go of it.
             self._go(State.STOPPED, o.now, "the vehicle restarted (its boot clock went back): on the ground")
         decision = self._advance(o, commands)
         verdicts = tuple(

@@ -169,6 +169,19 @@ def test_a_vehicle_restart_stops_the_stream_and_start_flies_it_again(descending:
     assert sup.step(_obs(2.7)).state is State.ARMING
 
 
+def test_a_restart_seen_after_its_heartbeat_landed_a_descent_still_stops() -> None:
+    """The new autopilot's HEARTBEAT (disarmed) can come before its first boot-clock message: the
+    descent ends LANDED on the disarm, then the restart says what really happened."""
+    sup = _flying()
+    sup.step(_airborne(2.0, mocap_age_s=0.8))
+    assert sup.step(_airborne(2.6, mocap_age_s=1.4)).state is State.DESCENDING
+    assert sup.step(_airborne(2.7, mocap_age_s=1.5, vehicle_armed=False)).state is State.LANDED
+    restarted = sup.step(_obs(2.75, vehicle_restarted=True))
+    assert restarted.state is State.STOPPED and "restarted" in restarted.reason
+    sup.command("start")
+    assert sup.step(_obs(2.8)).state is State.ARMING
+
+
 def test_a_restart_seen_on_the_ground_changes_nothing() -> None:
     sup = Supervisor()
     sup.step(_obs(0.0))
