@@ -108,8 +108,24 @@ class FleetController:
     @property
     def force_bias_n(self) -> FloatArray:
         """The force bias b (B, 3), NED newtons, that makes tracking offset-free: the position
-        integral's plus the disturbance observer's b̂ (a copy)."""
-        return self._bias_n + self._observer[:, :3]
+        integral's plus the disturbance observer's b̂ at the last tick's thrust vector (a copy)."""
+        weight = np.array([0.0, 0.0, self._design.vehicle.mass_kg * self._design.vehicle.gravity_m_s2])
+        thrust_vector = self._observer[:, 6:9] - weight
+        b_hat: FloatArray = np.clip(
+            self._observer[:, 10:11] * thrust_vector + self._observer[:, :3], -self._bias_limit_n, self._bias_limit_n
+        )
+        return self._bias_n + b_hat
+
+    @property
+    def observer_scale(self) -> FloatArray:
+        """The disturbance observer's thrust scale σ (B,): the share of the thrust the vehicle makes
+        beyond (or, negative, short of) what the model says (a copy)."""
+        return self._observer[:, 10].copy()
+
+    @property
+    def observer_additive_n(self) -> FloatArray:
+        """The disturbance observer's additive force (B, 3), NED newtons: what σ does not explain (a copy)."""
+        return self._observer[:, :3].copy()
 
     def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;

@@ -33,9 +33,10 @@ PERIOD, MASS, DRAG, BETA, GRAVITY, THRUST_MIN, THRUST_MAX, BIAS_LIMIT, BIAS_GAIN
 MAX_TILT_RATE, MAX_YAW_RATE, YAW_KP, YAW_KI, YAW_LIMIT, SIGMA_STEP, MAX_THRUST, CURVE_FACTOR = range(9, 17)
 OBSERVER_TAU = 17
 CONSTANTS = 18
-OBSERVED = 10
-"""Columns of the observer's state per vehicle: b̂ (3), the previous tick's v (3) and F (3), and
-how many innovations it has taken since it was reset."""
+OBSERVED = 11
+"""Columns of the observer's state per vehicle: the additive part of b̂ (3), the previous tick's v
+(3) and F (3), how many innovations it has taken since it was reset, and the thrust-scale part σ:
+b̂ = σ (F − m g e3) + the additive part, at the tick's own F."""
 
 _V = numba.float64[::1]
 _M = numba.float64[:, ::1]
@@ -151,7 +152,8 @@ def figure_eight_rows(
 # The half-tick hand-over (``prepare_rows`` -> ``finish_rows``): per row, what the first half
 # derived that the second needs. Columns of the (B, WORK) array.
 WORK_DT, WORK_BIAS, WORK_OBSERVED, WORK_TAKEN, WORK_F0, WORK_FORCE, WORK_SECOND_REF = 0, 1, 4, 7, 8, 11, 14
-WORK = 17
+WORK_SCALE, WORK_ADDED = 17, 18
+WORK = 21
 SCRATCH = 9
 
 
@@ -220,16 +222,34 @@ def _prepare_row(
         # error from its first innovations instead of over several time constants.
         taken = observer_state[i, 9] + 1.0
         blend = max(1.0 - math.exp(-dt / tau), 1.0 / taken)
+        scale = observer_state[i, 10]
+        thrust_mean = work[WORK_ADDED : WORK_ADDED + 3]  # the mean thrust vector F − m g e3 (scratch)
+        norm2 = 0.0
         for a in range(3):
-            b_hat, v_before, f_before = observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a]
-            drift = 0.5 * (f_before + f0[a]) + b_hat - mg * c * 0.5 * (v_before + v[a])
+            thrust_mean[a] = 0.5 * (observer_state[i, 6 + a] + f0[a]) - (mg if a == 2 else 0.0)
+            norm2 += thrust_mean[a] * thrust_mean[a]
+        moved = work[WORK_OBSERVED : WORK_OBSERVED + 3]  # the innovation's force (scratch)
+        along = 0.0
+        for a in range(3):
+            added, v_before, f_before = observer_state[i, a], observer_state[i, 3 + a], observer_state[i, 6 + a]
+            drift = 0.5 * (f_before + f0[a]) + scale * thrust_mean[a] + added - mg * c * 0.5 * (v_before + v[a])
             innovation = v[a] - (v_before + dt / mass * drift)
-            b_hat += blend * mass / dt * innovation
-            work[WORK_OBSERVED + a] = min(max(b_hat, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
+            moved[a] = blend * mass / dt * innovation
+            along += moved[a] * thrust_mean[a]
+        along = along / norm2 if norm2 > 0.0 else 0.0  # the share a thrust scale explains
+        limit = k[BIAS_LIMIT] / mg
+        work[WORK_SCALE] = min(max(scale + along, -limit), limit)
+        for a in range(3):
+            added = observer_state[i, a] + moved[a] - along * thrust_mean[a]
+            work[WORK_ADDED + a] = min(max(added, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
     else:
         taken = observer_state[i, 9]
+        work[WORK_SCALE] = observer_state[i, 10]
         for a in range(3):
-            work[WORK_OBSERVED + a] = observer_state[i, a]
+            work[WORK_ADDED + a] = observer_state[i, a]
+    for a in range(3):  # b̂ at this tick's thrust vector
+        b_hat = work[WORK_SCALE] * (f0[a] - (mg if a == 2 else 0.0)) + work[WORK_ADDED + a]
+        work[WORK_OBSERVED + a] = min(max(b_hat, -k[BIAS_LIMIT]), k[BIAS_LIMIT])
     work[WORK_TAKEN] = taken
     for a in range(3):
         work[WORK_FORCE + a] = f0[a] + work[WORK_BIAS + a] + work[WORK_OBSERVED + a]
@@ -363,9 +383,10 @@ def _finish_row(
             bias_state[i, a] = work[WORK_BIAS + a]
     if ok:  # the observer's model holds when saturated too: F is what the vehicle was sent
         for a in range(3):
-            observer_state[i, a] = work[WORK_OBSERVED + a]
+            observer_state[i, a] = work[WORK_ADDED + a]
             observer_state[i, 3 + a], observer_state[i, 6 + a] = v[a], f0[a]
         observer_state[i, 9] = work[WORK_TAKEN]
+        observer_state[i, 10] = work[WORK_SCALE]
     last_time[i] = t_now if ok else last
     rates_out[j, 0], rates_out[j, 1], rates_out[j, 2] = tx, ty, tz
     for a in range(3):

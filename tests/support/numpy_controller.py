@@ -106,27 +106,36 @@ def update(
     )
     f0 = force_state(r, velocity, thrust, params)
     # The disturbance observer: the velocity predicted from the last tick against the one measured.
+    # b̂ = σ (F − m g e3) + an additive part: a mass or thrust-curve error scales with the thrust.
     observer = self._observer[picked]
-    b_hat = observer[:, :3]
+    added, scale = observer[:, :3], observer[:, 10]
+    weight = np.array([0.0, 0.0, params.mass_kg * params.gravity_m_s2])
     tau = tuning.disturbance_time_constant_s
     elapsed = now - last_time
     fresh = np.isfinite(last_time) & (elapsed > 0.0) & (elapsed < 4 * period)
     if tau > 0.0:
         step = np.where(fresh, elapsed, 1.0)[:, None]
+        thrust_mean = 0.5 * (observer[:, 6:9] + f0) - weight
         drift = (
             0.5 * (observer[:, 6:9] + f0)
-            + b_hat
+            + scale[:, None] * thrust_mean
+            + added
             - params.mass_kg * params.gravity_m_s2 * params.drag_cbar_s_per_m * 0.5 * (observer[:, 3:6] + velocity)
         )
         innovation = velocity - (observer[:, 3:6] + step / params.mass_kg * drift)
         taken = observer[:, 9] + fresh
         blend = np.maximum(1.0 - np.exp(-step / tau), 1.0 / np.maximum(taken, 1.0)[:, None])
-        moved = np.clip(
-            b_hat + blend * params.mass_kg / step * innovation,
-            -self._bias_limit_n,
-            self._bias_limit_n,
+        moved = blend * params.mass_kg / step * innovation
+        norm2 = np.einsum("ij,ij->i", thrust_mean, thrust_mean)
+        along = np.where(norm2 > 0.0, np.einsum("ij,ij->i", moved, thrust_mean) / np.where(norm2 > 0, norm2, 1.0), 0.0)
+        limit = self._bias_limit_n / (params.mass_kg * params.gravity_m_s2)
+        scale = np.where(fresh, np.clip(scale + along, -limit, limit), scale)
+        added = np.where(
+            fresh[:, None],
+            np.clip(added + moved - along[:, None] * thrust_mean, -self._bias_limit_n, self._bias_limit_n),
+            added,
         )
-        b_hat = np.where(fresh[:, None], moved, b_hat)
+    b_hat = np.clip(scale[:, None] * (f0 - weight) + added, -self._bias_limit_n, self._bias_limit_n)
     force = f0 + bias + b_hat
     sequence = self._design.law.solve_batch(np.concatenate((position, velocity, force), axis=1), x_ref, u_ref)
     u, u_dot = sequence[:, 0], (sequence[:, 1] - sequence[:, 0]) / period
@@ -150,8 +159,9 @@ def update(
     saturated = ok & ((thrust_next != unclamped) | np.any(tilt != sigma.rates_xy_rad_s, axis=1))
     self._thrust_n[picked] = np.where(ok, thrust_next, thrust)
     self._bias_n[picked] = np.where((saturated | ~ok)[:, None], bias_before, bias)  # anti-windup
-    count = observer[:, 9:] + (fresh & (tau > 0.0))[:, None]
-    self._observer[picked] = np.where(ok[:, None], np.concatenate((b_hat, velocity, f0, count), axis=1), observer)
+    count = observer[:, 9:10] + (fresh & (tau > 0.0))[:, None]
+    committed = np.concatenate((added, velocity, f0, count, scale[:, None]), axis=1)
+    self._observer[picked] = np.where(ok[:, None], committed, observer)
     self._last_time_s[picked] = np.where(ok, now, last_time)
     return FleetSetpoints(
         time_s=now,
