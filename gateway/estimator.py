@@ -1,8 +1,10 @@
-"""Position and velocity from mocap poses: a constant-velocity Kalman filter with outlier gating. Pure.
+"""Position and velocity from mocap poses: a Kalman filter on the commanded acceleration, with outlier gating. Pure.
 
 Mocap gives no velocity (the paper "estimates v"), so each axis runs the same two-state filter
-[p, v] driven by white acceleration of density ``accel_noise_m_s2``², with measurement noise
-``position_noise_m``. All axes share one covariance, since their noises are equal. A measurement
+[p, v]: its prediction between two poses integrates the acceleration the controller expects (below,
+``predict_on_commands``), and white acceleration of density ``accel_noise_m_s2``² covers what that
+model misses, with measurement noise ``position_noise_m``. All axes share one covariance, since
+their noises are equal. A measurement
 whose innovation is both beyond the chi-square gate and larger than ``gate_floor_m`` is an outlier:
 counted and skipped. ``reset_after`` outliers in a row mean the body really moved (or the filter
 is wrong), so the filter restarts at the measurement.
@@ -14,20 +16,23 @@ reaches the vehicle) over the capture interval, pulled towards the pose with a t
 acceleration state (2.0 mm of the figure-8's error, bench/error_budget.py); a short constant keeps
 the filter's own model error small when a setpoint was lost and the vehicle flew other rates.
 
-The controller's expected acceleration (``set_acceleration``) shapes the extrapolation past the
-newest pose, so a gap in the poses is bridged on the model. Each expected acceleration takes
-effect when its setpoint reaches the vehicle (its send time + the link latency), and is held
-until the next one does: over a delayed link the vehicle is still flying the setpoints already
-in flight, and the extrapolation integrates exactly those (``held_segments``). ``predict(t)``
-extrapolates to the moment a setpoint will act (pose age + link latency + half the hold
-interval), the quantity the controller should see.
+The controller's expected acceleration (``set_acceleration``: its force state, disturbance
+estimate included, over the mass) drives the filter's prediction from pose to pose and shapes the
+extrapolation past the newest pose, so a gap in the poses is bridged on the model. Each expected
+acceleration takes effect when its setpoint reaches the vehicle (its send time + the link latency),
+and is held until the next one does: over a delayed link the vehicle is still flying the setpoints
+already in flight, and prediction and extrapolation integrate exactly those
+(gateway/held_motion.py). With the manoeuvre in the model, the white acceleration need only cover
+the model's error, so the velocity the controller sees carries less of the mocap's noise without
+lagging a manoeuvre. ``predict(t)`` extrapolates to the moment a setpoint will act (pose age + link
+latency + half the hold interval), the quantity the controller should see.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -36,30 +41,27 @@ import numpy as np
 
 from gateway.attitude_filter import filter_rows
 from gateway.control.setpoints import Estimate
+from gateway.held_motion import held_motion
 from gateway.ingest import Measurement
 from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
 MAX_MODEL_EXTRAPOLATION_S = 0.25
 """Beyond this the prediction coasts at constant velocity: the expected acceleration is the
-controller's own, and feeding it back for long would let the estimate chase itself."""
+controller's own, and feeding it back for long would let the estimate chase itself. The filter's
+prediction, too, holds the newest expected acceleration no longer than this after it took effect
+(the controller stopped: descending, idle, or a fault)."""
 
 CHI2_3DOF_999 = 16.27
 """99.9% quantile of chi-square with 3 degrees of freedom."""
 
 
 COMMAND_HISTORY = 32
-"""Commands kept for the extrapolation: two seconds at 16 Hz, far beyond any usable link latency."""
+"""Commands kept per body (rates, expected accelerations): two seconds at 16 Hz, far beyond any
+usable link latency."""
 
 ATTITUDE_FILTER_MAX_GAP_S = 0.1
 """A longer gap between a body's poses restarts its attitude filter at the pose: the commanded
 rates over a gap that long say too little about where the vehicle turned."""
-
-
-def hold_from(history: deque[tuple[float, FloatArray]], effective_s: float, value: FloatArray) -> None:
-    """Append ``value``, held from ``effective_s`` on; never before the newest entry's time, so the
-    history stays in time order when the measured latency shrinks."""
-    last = history[-1][0] if history else -math.inf
-    history.append((max(effective_s, last), np.array(value, dtype=float)))
 
 
 def _effective(entry: tuple[float, FloatArray]) -> float:
@@ -90,12 +92,16 @@ def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: fl
 class EstimatorSettings:
     """Filter noises and gating."""
 
-    accel_noise_m_s2: float = 0.3
-    """The white acceleration the constant-velocity model allows (density, m/s² per √Hz). Lower
-    smooths the velocity the controller sees (at 1.0 the lab system's 0.2 mm of position noise made
-    ~4 mm of hover error through it; bench/error_budget.py); higher follows harder manoeuvres with
-    less lag (0.1 lagged the 4x figure-8 by twice as much). At 0.3 against 1.0 the noise's share of
-    the 1x figure-8 halves and the 4x figure-8 improves too (bench/tracking.py: 24 -> 16 mm)."""
+    accel_noise_m_s2: float = 0.1
+    """The white acceleration the model allows besides the commanded one (density, m/s² per √Hz).
+    Lower smooths the velocity the controller sees (at 1.0 the lab system's 0.2 mm of position
+    noise made ~4 mm of hover error through it; bench/error_budget.py); higher follows what the
+    model misses with less lag. On the commanded acceleration 0.1 suffices; a constant-velocity
+    filter (``predict_on_commands`` off) needs 0.3, since 0.1 lagged its 4x figure-8 by twice as
+    much."""
+    predict_on_commands: bool = True
+    """Whether the prediction from pose to pose integrates the held expected accelerations (off:
+    a constant-velocity model, which the controller's loop never enters)."""
     position_noise_m: float = 0.0005
     attitude_time_constant_s: float = 0.01
     """The attitude filter's pull towards the pose (0: the pose's attitude as it is). At 200 Hz
@@ -160,8 +166,11 @@ class FleetEstimator:
         """When each commanded body rate takes effect, oldest first (-inf: none yet)."""
         self.rate_values = np.zeros((count, COMMAND_HISTORY, 3))
         """The commanded body rates (FRD, rad/s), beside ``rate_times``."""
+        self.accel_times = np.full((count, COMMAND_HISTORY), -np.inf)
+        """When each expected acceleration takes effect, oldest first (-inf: none yet)."""
+        self.accel_values = np.zeros((count, COMMAND_HISTORY, 3))
+        """The expected accelerations (NED, m/s²), beside ``accel_times``."""
         self._streak = np.zeros(count, dtype=np.int64)
-        self.commands: list[deque[tuple[float, FloatArray]]] = [deque(maxlen=COMMAND_HISTORY) for _ in range(count)]
 
     @property
     def count(self) -> int:
@@ -196,6 +205,23 @@ class FleetEstimator:
         b = p01 + dt * (p11 + noise * dt / 2)
         c = p11 + noise * dt
         predicted = state[:, 0:3] + state[:, 3:6] * dt[:, None]
+        if s.predict_on_commands:
+            moved_p, moved_v = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+            before = self.capture_s[rows]
+            held_until = self.accel_times[rows, -1] + MAX_MODEL_EXTRAPOLATION_S
+            window_end = np.where(live, np.minimum(capture_s, held_until), before)
+            held_motion(
+                np.ascontiguousarray(rows, dtype=np.int64),
+                before,
+                np.ascontiguousarray(window_end, dtype=np.float64),
+                np.ascontiguousarray(capture_s, dtype=np.float64),
+                self.accel_times,
+                self.accel_values,
+                moved_p,
+                moved_v,
+            )
+            predicted += moved_p
+            state[:, 3:6] += moved_v
         innovation = position_ned_m - predicted
         variance = np.where(live, a + s.position_noise_m**2, 1.0)
         squared = np.einsum("ij,ij->i", innovation, innovation)
@@ -270,28 +296,43 @@ class FleetEstimator:
         if not self.initialised[row]:
             return None
         t_pose = float(self.capture_s[row])
-        dt = t - t_pose
-        lead = min(dt, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
-        position, velocity = self.position[row] + self.velocity[row] * dt, self.velocity[row].copy()
-        elapsed = 0.0
-        for duration, accel in held_segments(self.commands[row], t_pose, t_pose + lead):
-            position += accel * duration * (dt - elapsed - 0.5 * duration)  # then coasts to t
-            velocity += accel * duration
-            elapsed += duration
-        return Estimate(position, velocity, self.q_filtered[row].copy())
+        lead = min(t - t_pose, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
+        moved_p, moved_v = np.empty((1, 3)), np.empty((1, 3))
+        held_motion(
+            np.array([row]),
+            np.array([t_pose]),
+            np.array([t_pose + lead]),
+            np.array([float(t)]),
+            self.accel_times,
+            self.accel_values,
+            moved_p,
+            moved_v,
+        )
+        position = self.position[row] + self.velocity[row] * (t - t_pose) + moved_p[0]
+        return Estimate(position, self.velocity[row] + moved_v[0], self.q_filtered[row].copy())
 
     def set_rates(self, row: int, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
         """Body ``row`` flies these commanded rates from ``effective_s`` on (never before the newest
         entry's time, so the history stays in time order when the measured latency shrinks)."""
-        times, values = self.rate_times[row], self.rate_values[row]
-        times[:-1], values[:-1] = times[1:], values[1:]
-        times[-1] = max(effective_s, times[-2])
-        values[-1] = rates_frd_rad_s
+        _hold(self.rate_times[row], self.rate_values[row], rates_frd_rad_s, effective_s)
+
+    def set_acceleration(self, row: int, accel_ned_m_s2: FloatArray, effective_s: float) -> None:
+        """Body ``row`` is expected to accelerate so from ``effective_s`` on (in time order, as
+        ``set_rates``); a non-finite value is not taken."""
+        if np.all(np.isfinite(accel_ned_m_s2)):
+            _hold(self.accel_times[row], self.accel_values[row], accel_ned_m_s2, effective_s)
 
     def rate_history(self, row: int) -> list[tuple[float, FloatArray]]:
         """Body ``row``'s commanded rates as (effective time, rates), oldest first, for ``held_segments``."""
         known = np.isfinite(self.rate_times[row])
         return list(zip(self.rate_times[row, known].tolist(), self.rate_values[row, known], strict=True))
+
+
+def _hold(times: FloatArray, values: FloatArray, value: FloatArray, effective_s: float) -> None:
+    """Append ``value`` to a history held from ``effective_s`` on, dropping the oldest entry."""
+    times[:-1], values[:-1] = times[1:], values[1:]
+    times[-1] = max(effective_s, times[-2])
+    values[-1] = value
 
 
 class PoseEstimator:
@@ -323,11 +364,9 @@ class PoseEstimator:
 
     def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
         """The acceleration the controller expects (its force state / m) from ``effective_s`` on
-        (when its setpoint reaches the vehicle; by default at once). It shapes only the
-        extrapolation past the newest pose (``predict``), so gaps and the look-ahead follow the
-        model; the filter's own update stays a constant-velocity one, free of the control loop."""
-        if np.all(np.isfinite(accel_ned_m_s2)):
-            hold_from(self.fleet.commands[self.row], effective_s, accel_ned_m_s2)
+        (when its setpoint reaches the vehicle; by default at once): the filter's prediction from
+        pose to pose and the extrapolation past the newest (``predict``) follow it."""
+        self.fleet.set_acceleration(self.row, accel_ned_m_s2, effective_s)
 
     @property
     def initialised(self) -> bool:

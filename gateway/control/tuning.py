@@ -15,8 +15,10 @@ Presets:
     the mass: at 16 Hz it is stable only for roughly 0.025-0.15 kg and is refused elsewhere.
   * ``default``: positive definite weights on position, velocity, F/m and u/m, so the closed loop
     is the same for every mass; stable with margin for every shipped vehicle preset; offset-free
-    by the position integral. The disturbance observer (``disturbance_time_constant_s``) is
-    faster but not yet the default: over a link of 100 ms it is unstable (docs/control.md).
+    by the disturbance observer (τ = 0.3 s), which learns a mass or thrust-curve error as a scale
+    on the thrust, so the bias it feeds the law turns and grows with the thrust (docs/control.md).
+    The position integral (``position_integral_per_s2``, the default before, at 2.0) is left off:
+    its pole is slow (a time constant of about 4 s).
 """
 
 from __future__ import annotations
@@ -43,7 +45,9 @@ class Tuning:
     of the weight, from either or both of
       * ``disturbance_time_constant_s`` τ, the disturbance observer: b̂ from the velocity the model
         predicted against the one measured at each tick, a fading memory of time constant τ
-        (after a reset, the plain mean of the innovations until that weighs less);
+        (after a reset, the plain mean of the innovations until that weighs less). Each
+        innovation's share along the thrust moves a thrust scale σ, the rest an additive force:
+        b̂ = σ (F − m g e3) + the additive part, at each tick's own thrust vector;
       * ``position_integral_per_s2``: the position error integrated (per unit mass), frozen while
         the thrust or the tilt rate saturates.
     ``max_tilt_rad`` limits the tilt of the constrained variant's plan (``controller =
@@ -134,7 +138,7 @@ def default_tuning(rate_hz: float = 16.0) -> Tuning:
         p=0.02 * np.eye(3),
         discretisation=Discretisation.ZOH,
         weights_per_unit_mass=True,
-        position_integral_per_s2=2.0,
+        disturbance_time_constant_s=0.3,
     )
 
 

@@ -1,8 +1,8 @@
 """Offset-free control through the whole stack in memory (mocap noise, the estimator, vehicle_sim's
 rate loop and motors): a vehicle holding at hover is engaged afresh (the controller reset to the
 believed hover thrust, as taking over a flying vehicle does) with an unmodelled disturbance acting,
-and the disturbance observer takes it out within seconds, while the vehicle holds (its mission
-clock stopped), where the default's position integral takes tens of seconds."""
+and the default's disturbance observer takes it out within seconds, while the vehicle holds (its
+mission clock stopped), where the position integral it replaced takes tens of seconds."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 
 WEIGHT_N = 1.5 * 9.80665
-OBSERVER = replace(default_tuning(), disturbance_time_constant_s=0.3, position_integral_per_s2=0.0)
+INTEGRAL = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
 
 
 def _engaged_at_hover(disturbance: str, tuning: Tuning) -> tuple[float, float]:
@@ -39,12 +39,12 @@ def _engaged_at_hover(disturbance: str, tuning: Tuning) -> tuple[float, float]:
 @pytest.mark.slow
 @pytest.mark.parametrize("disturbance", ["mass", "thrust", "side"])
 def test_the_observer_takes_out_a_tenth_of_the_weight_within_seconds_of_engaging(disturbance: str) -> None:
-    rms, largest = _engaged_at_hover(disturbance, OBSERVER)
-    assert rms <= 0.003  # measured 2.4 mm (the issue's goal is 2 mm; the hover noise floor is 2.3 mm)
-    assert largest <= 0.06  # measured 34-40 mm: the sag before the first innovations (goal: 1 cm)
+    rms, largest = _engaged_at_hover(disturbance, default_tuning())
+    assert rms < 0.002  # the issue's goal; measured 1.1 mm (the hover noise floor without a disturbance)
+    assert largest <= 0.06  # measured 33-40 mm: the sag before the first innovations (goal: 1 cm)
 
 
 @pytest.mark.slow
-def test_the_default_position_integral_is_still_far_off_three_seconds_after_engaging() -> None:
-    rms, _ = _engaged_at_hover("mass", default_tuning())
+def test_the_position_integral_is_still_far_off_three_seconds_after_engaging() -> None:
+    rms, _ = _engaged_at_hover("mass", INTEGRAL)
     assert rms > 0.015  # measured 30 mm

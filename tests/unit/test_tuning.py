@@ -96,11 +96,11 @@ def test_the_stability_check_covers_the_offset_free_parts_switched_on() -> None:
     slow pole shows (the issue measured 0.985), a too greedy integral is refused, and so is a
     negative gain."""
     iris = shipped_vehicle("iris")
-    bare = replace(default_tuning(), position_integral_per_s2=0.0)
+    bare = replace(default_tuning(), disturbance_time_constant_s=0.0)
     assert design(iris, bare).report.spectral_radius == pytest.approx(0.785, abs=1e-3)
-    observer = replace(bare, disturbance_time_constant_s=0.3)
-    assert design(iris, observer).report.spectral_radius == pytest.approx(0.814, abs=1e-3)
-    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
+    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.814, abs=1e-3)  # the observer
+    integral = replace(bare, position_integral_per_s2=2.0)
+    assert design(iris, integral).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
     with pytest.raises(TuningRejected, match=r"spectral radius 1\.00.*position_integral_per_s2"):
         design(iris, replace(bare, position_integral_per_s2=50.0))
     with pytest.raises(TuningRejected, match="offset-free gains"):

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from gateway.estimator import EstimatorSettings, PoseEstimator, held_segments
 from gateway.frames import MocapAlignment, from_ned, to_ned
+from gateway.held_motion import held_motion
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
 from mhg_geometry.rotations import (
@@ -211,6 +212,64 @@ def test_the_extrapolation_integrates_the_accelerations_in_flight() -> None:
     assert ahead is not None
     # +1 for 0.1 s, then -1 for 0.1 s: v back to 0, x = 0.5*0.01 + 0.1*0.1 - 0.5*0.01 = 0.01
     assert ahead.velocity_ned_m_s[0] == pytest.approx(0.0) and ahead.position_ned_m[0] == pytest.approx(0.01)
+
+
+def test_held_motion_integrates_each_piece_exactly_and_nothing_before_the_first() -> None:
+    history = [(1.0, np.array([1.0, 0.0, 0.0])), (2.0, np.array([-2.0, 0.0, 0.0])), (3.0, np.array([0.0, 0.0, 4.0]))]
+    times = np.full((1, 8), -np.inf)
+    values = np.zeros((1, 8, 3))
+    times[0, -3:] = [t for t, _ in history]
+    values[0, -3:] = [v for _, v in history]
+    for t0, t1, at in ((0.5, 2.5, 2.5), (1.2, 1.7, 3.0), (2.5, 4.0, 5.0), (2.0, 2.0, 2.0), (-1.0, 0.9, 1.0)):
+        p, v = np.empty((1, 3)), np.empty((1, 3))
+        held_motion(np.array([0]), np.array([t0]), np.array([t1]), np.array([at]), times, values, p, v)
+        pieces = held_segments(history, max(t0, 1.0), t1)  # nothing known before the first entry
+        start = max(t0, 1.0)
+        want_v, want_p, elapsed = np.zeros(3), np.zeros(3), 0.0
+        for d, a in pieces:
+            want_v += a * d
+            want_p += a * d * (at - (start + elapsed + 0.5 * d))
+            elapsed += d
+        np.testing.assert_allclose(v[0], want_v, atol=1e-12)
+        np.testing.assert_allclose(p[0], want_p, atol=1e-12)
+
+
+def _accelerating(settings: EstimatorSettings, told: bool, steps: int = 400) -> np.ndarray:
+    """A body accelerating at 2 m/s² along x from t = 0.5 s (its poses exact, at 200 Hz), the
+    acceleration told to the filter (``told``) or not: the velocity error at each pose (m/s)."""
+    est = PoseEstimator(settings)
+    errors = []
+    if told:
+        est.set_acceleration(np.zeros(3), effective_s=-1.0)
+    for k in range(steps):
+        t = k / 200
+        if told and k % 12 == 0:  # a setpoint every 60 ms, each taking effect 40 ms after it is sent
+            est.set_acceleration(np.array([2.0 if t + 0.04 >= 0.5 else 0.0, 0.0, 0.0]), effective_s=t + 0.04)
+        pushed = max(t - 0.5, 0.0)
+        est.update(_measure(t, np.array([pushed**2, 0.0, 0.0])))
+        estimate = est.predict(t)
+        assert estimate is not None
+        errors.append(estimate.velocity_ned_m_s[0] - 2.0 * pushed)
+    return np.array(errors)
+
+
+def test_the_filter_predicts_on_the_commanded_acceleration_without_the_constant_velocity_lag() -> None:
+    settings = EstimatorSettings()
+    lagging = _accelerating(settings, told=False)
+    following = _accelerating(settings, told=True)
+    assert np.abs(lagging[200:]).max() > 0.04  # a constant-velocity filter trails a ramp in velocity
+    assert np.abs(following[200:]).max() < 0.2 * np.abs(lagging[200:]).max()
+    off = _accelerating(EstimatorSettings(predict_on_commands=False), told=True)
+    np.testing.assert_allclose(off, lagging, atol=1e-12)  # off: the told acceleration shapes only the look-ahead
+
+
+def test_an_expected_acceleration_is_held_no_longer_than_the_model_is_trusted() -> None:
+    est = PoseEstimator()
+    est.set_acceleration(np.array([0.0, 0.0, 5.0]), effective_s=0.0)  # then the controller stops
+    for k in range(200):
+        est.update(_measure(k / 200, np.zeros(3)))  # the body stays where it is
+    still = est.predict(199 / 200)
+    assert still is not None and abs(still.velocity_ned_m_s[2]) < 0.01 and abs(still.position_ned_m[2]) < 1e-3
 
 
 def _attitude_run(
