@@ -15,18 +15,20 @@ link and the true mass; each next row adds one impairment to the previous:
   +radio          the 16 Hz radio's 20% loss and 30 ms latency (bench/tracking.py's lossy case)
 
 (The law alone, on the reference plant with the true state, is tests/integration/test_closed_loop.py:
-about 0.5 mm.) Each row is flown four times: with the defaults (the position integral, the
-estimator's acceleration noise 0.3, its 10 ms attitude filter), with the disturbance observer
-instead of the integral, with the estimator's acceleration noise as it was before this bench (1.0),
-and with the pose's attitude unfiltered, so the budget shows what each buys. Same seeds everywhere.
+about 0.5 mm.) Each row is flown four times, so the budget shows what each part buys: with the
+defaults (the disturbance observer with its thrust scale, the estimator predicting on the commanded
+acceleration with an acceleration noise of 0.1, its 10 ms attitude filter); "constant-velocity",
+the estimator's former constant-velocity prediction (acceleration noise 0.3); "integral", the
+defaults before the observer (the position integral, 2.0 per s², and that constant-velocity
+filter); and "raw-attitude", the pose's attitude unfiltered. Same seeds everywhere.
 
 Then the vehicle is engaged afresh at hover (the controller reset to the believed hover thrust, as
 taking over a flying vehicle does; the lab mocap, an ideal link) with no disturbance, a 10% mass
 error, a 10% weaker thrust curve, or a side push of a tenth of the weight, for the default and the
-observer: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
+integral: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
 
 Prints JSON Lines (DESIGN.md section 7):
-  rms_mm, max_mm   case <law>/<row>, law "default", "observer", "before" or "raw-attitude"
+  rms_mm, max_mm   case <law>/<row>, law "default", "constant-velocity", "integral" or "raw-attitude"
   rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance>
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
@@ -85,11 +87,12 @@ def _rows() -> list[tuple[str, SimSourceParams, float, tuple[LinkProfile, LinkPr
 
 
 def _laws() -> dict[str, tuple[Tuning, EstimatorSettings]]:
-    observer = replace(default_tuning(), disturbance_time_constant_s=0.3, position_integral_per_s2=0.0)
+    constant_velocity = EstimatorSettings(predict_on_commands=False, accel_noise_m_s2=0.3)
+    integral = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
     return {
         "default": (default_tuning(), EstimatorSettings()),
-        "observer": (observer, EstimatorSettings()),
-        "before": (default_tuning(), EstimatorSettings(accel_noise_m_s2=1.0)),
+        "constant-velocity": (default_tuning(), constant_velocity),
+        "integral": (integral, constant_velocity),
         "raw-attitude": (default_tuning(), EstimatorSettings(attitude_time_constant_s=0.0)),
     }
 
@@ -142,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
             _emit(case, "share_mm", math.sqrt(max(rms**2 - previous**2, 0.0)), "mm", **context)
             previous = rms
     ideal = (LinkProfile(), LinkProfile())
-    for law in ("default", "observer"):
+    for law in ("default", "integral"):
         tuning, estimator = _laws()[law]
         for name, (mass_scale, thrust_scale, side) in DISTURBANCES.items():
             s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale)
