@@ -12,9 +12,12 @@ Prints JSON Lines (DESIGN.md section 7), one record per figure, medians over ``-
                                 euler_from_rotation(rotation_from_quaternion(q)) it replaced
   ingest_us                     a whole row through PoseIngest.receive_wire (checks, clock, to_ned)
   estimator_us                  n = 1, 100: one FleetEstimator.update of a frame's n rows (the
-                                position filter and the attitude filter, commanded rates held)
+                                position filter predicting on the held expected accelerations, and
+                                the attitude filter on the held commanded rates)
   baseline_us_estimator_raw_attitude, ratio_estimator_over_raw_attitude
                                 the same with the attitude filter off (attitude_time_constant_s 0)
+  baseline_us_estimator_constant_velocity, ratio_estimator_over_constant_velocity
+                                the same with the constant-velocity prediction (predict_on_commands off)
 Run: python bench/pose_path.py [--repeats N]
 """
 
@@ -107,20 +110,28 @@ def main(argv: list[str] | None = None) -> int:
 
     _emit("one pose", "ingest_us", _median_us(take, args.repeats), "us", **context)
 
+    variants = {
+        "default": EstimatorSettings(),
+        "raw_attitude": EstimatorSettings(attitude_time_constant_s=0.0),
+        "constant_velocity": EstimatorSettings(predict_on_commands=False),
+    }
     for n in (1, 100):
-        filtered, raw = (_median_us(_estimator_update(n, tau), args.repeats) for tau in (0.01, 0.0))
-        _emit(f"n={n}", "estimator_us", filtered, "us", **context)
-        _emit(f"n={n}", "baseline_us_estimator_raw_attitude", raw, "us", **context)
-        _emit(f"n={n}", "ratio_estimator_over_raw_attitude", filtered / raw, "", **context)
+        us = {name: _median_us(_estimator_update(n, settings), args.repeats) for name, settings in variants.items()}
+        _emit(f"n={n}", "estimator_us", us["default"], "us", **context)
+        for name in ("raw_attitude", "constant_velocity"):
+            _emit(f"n={n}", f"baseline_us_estimator_{name}", us[name], "us", **context)
+            _emit(f"n={n}", f"ratio_estimator_over_{name}", us["default"] / us[name], "", **context)
     return 0
 
 
-def _estimator_update(n: int, tau: float) -> Callable[[], object]:
-    """One update of n hovering bodies, each a pose 5 ms after the last, commanded rates held."""
-    estimator = FleetEstimator(EstimatorSettings(attitude_time_constant_s=tau), n)
+def _estimator_update(n: int, settings: EstimatorSettings) -> Callable[[], object]:
+    """One update of n hovering bodies, each a pose 5 ms after the last, commanded rates and
+    expected accelerations held."""
+    estimator = FleetEstimator(settings, n)
     rows, position, q = np.arange(n), np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     for row in rows:
         estimator.set_rates(int(row), np.array([0.1, -0.2, 0.05]), 0.0)
+        estimator.set_acceleration(int(row), np.array([0.01, -0.02, 0.0]), 0.0)
     clock = iter(range(1, 10**9))
 
     def update() -> object:
