@@ -20,6 +20,9 @@ commands took setpoints' slots), so one run says less than three.
 Prints JSON Lines (DESIGN.md section 7):
   rms_m (the median over the seeds), rms_m_spread (the largest minus the smallest), max_m (the
   largest over all)            case <controller>/<profile>/<speed>, e.g. mpc/paper-16hz-loss20-30ms/1x
+  rms_5_40s_m                  the same cases at 1x (the median over the seeds): the RMS from 5 s to
+                               40 s into the figure-8 (ticks 80-639 at 16 Hz), issue 14's window for
+                               the observer, after its first seconds of learning
   ratio_rms_mpc_over_cascade   case <profile>/<speed> (below 1: the MPC tracks better)
   rms_m                        cases check/in-memory and check/real-process (the paper's mission)
   ratio_real_over_in_memory    case check
@@ -146,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
                 _emit(case, "rms_m", rms[controller], "m", ticks=int(runs[0].size), **context)
                 _emit(case, "rms_m_spread", max(each) - min(each), "m", **context)
                 _emit(case, "max_m", float(max(np.max(errors) for errors in runs)), "m", **context)
+                if speed == 1:
+                    window = [float(np.sqrt(np.mean(errors[5 * 16 : 40 * 16] ** 2))) for errors in runs]
+                    _emit(case, "rms_5_40s_m", float(np.median(window)), "m", **context)
             _emit(f"{name}/{speed}x", "ratio_rms_mpc_over_cascade", rms["mpc"] / rms["cascade"], "ratio", **context)
     if not args.no_real:
         link = profiles()[LOSSY]
