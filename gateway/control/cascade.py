@@ -227,7 +227,9 @@ class FleetCascade:
         rates = self._attitude_rates(r, r_d) + r[:, 2, :] * yaw_rate_ref[:, None]
         rates = np.clip(rates, -self._max_rate, self._max_rate)
 
-        force = force_state(r, velocity, self._thrust_n[picked], self._sigma)  # what acts now, as the MPC reports it
+        # What acts now by the model, as the MPC reports its F + b: the force state of the thrust
+        # in effect, and the integral's unmodelled acceleration (-integral, which a_sp cancels).
+        force = force_state(r, velocity, self._thrust_n[picked], self._sigma) - m * integral
         self._thrust_n[picked] = thrust
         self._last_time_s[picked] = np.broadcast_to(np.asarray(now, dtype=np.float64), (count,))  # dt's clock
         zeros = np.zeros((count, 3))

@@ -132,6 +132,24 @@ def test_the_cascade_flies_the_figure_eight_and_its_integral_absorbs_a_mass_erro
     assert record.max_error_m() <= 0.15
 
 
+def test_the_reported_force_includes_what_the_integral_learnt() -> None:
+    """A vehicle 10% heavier than believed hovers on 1.1 times the believed hover thrust, which
+    the integral learnt; the force it reports (the estimator's expected acceleration times m) is
+    then the one the vehicle really feels, about zero, not the model's 0.1 m g upwards."""
+    truth = plant_for(VEHICLE, mass_scale=1.1, rate_feedforward=False)
+    plant = ReferencePlant(truth, PlantState(HERE.copy(), np.zeros(3)))
+    ctl = Controller(VEHICLE, default_tuning(), "cascade")
+    record = fly(ctl, plant, ReferencePoint(HERE), 30.0)
+    assert record.max_error_m(after_s=25.0) < 0.005  # settled
+    out = ctl.update(
+        Estimate(plant.state.position_ned_m, plant.state.velocity_ned_m_s, plant.state.q_wxyz),
+        ReferencePoint(HERE),
+        30.0,
+    )
+    assert isinstance(out, Setpoint)
+    assert np.linalg.norm(out.force_n) < 0.01 * VEHICLE.mass_kg * VEHICLE.gravity_m_s2
+
+
 def test_the_integrators_step_on_the_clock_whatever_time_the_reference_is_read_at() -> None:
     """The gateway reads a mission at its mission clock (ahead by the look-ahead, or stopped in a
     hold); a fixed point read at any time is the same point, so the outputs must not change."""
