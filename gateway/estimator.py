@@ -92,13 +92,15 @@ def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: fl
 class EstimatorSettings:
     """Filter noises and gating."""
 
-    accel_noise_m_s2: float = 0.1
+    accel_noise_m_s2: float = 0.05
     """The white acceleration the model allows besides the commanded one (density, m/s² per √Hz).
     Lower smooths the velocity the controller sees (at 1.0 the lab system's 0.2 mm of position
     noise made ~4 mm of hover error through it; bench/error_budget.py); higher follows what the
-    model misses with less lag. On the commanded acceleration 0.1 suffices; a constant-velocity
-    filter (``predict_on_commands`` off) needs 0.3, since 0.1 lagged its 4x figure-8 by twice as
-    much."""
+    model misses with less lag. On the commanded acceleration the model misses little: in a
+    one-off sweep (bench/tracking.py's cases, three seeds) 0.1 and 0.05 flew the 4x figure-8 alike
+    and 0.05 the 1x ones better (lossy 3.0 -> 2.2 mm), with a sag after a fresh engagement 2-3 mm
+    deeper. A constant-velocity filter (``predict_on_commands`` off) needs 0.3: 0.1 lagged its 4x
+    figure-8 by twice as much."""
     predict_on_commands: bool = True
     """Whether the prediction from pose to pose integrates the held expected accelerations (off:
     a constant-velocity model, which the controller's loop never enters)."""
