@@ -13,7 +13,7 @@ Attitude is the newest accepted pose's, smoothed by a complementary filter: the 
 attitude turned by the body rates the controller commanded (``set_rates``, each from the moment it
 reaches the vehicle) over the capture interval, pulled towards the pose with a time constant of
 ``attitude_time_constant_s``. The mocap's attitude noise otherwise goes straight into the law's
-acceleration state (2.0 mm of the figure-8's error, bench/error_budget.py); a short constant keeps
+acceleration state (1.4 mm of the figure-8's error, bench/error_budget.py's raw-attitude rows); a short constant keeps
 the filter's own model error small when a setpoint was lost and the vehicle flew other rates.
 
 The controller's expected acceleration (``set_acceleration``: its force state, disturbance
@@ -103,7 +103,7 @@ class EstimatorSettings:
     figure-8 by twice as much."""
     predict_on_commands: bool = True
     """Whether the prediction from pose to pose integrates the held expected accelerations (off:
-    a constant-velocity model, which the controller's loop never enters)."""
+    a constant-velocity model, free of the control loop; they then shape only the look-ahead)."""
     position_noise_m: float = 0.0005
     attitude_time_constant_s: float = 0.01
     """The attitude filter's pull towards the pose (0: the pose's attitude as it is). At 200 Hz
