@@ -33,9 +33,8 @@ NOTES = {
         "structure and default gains run off-board at the same 16 Hz (docs/control.md); its P-PID "
         "lags a moving reference and, unlike the MPC, has no preview of it. check/* flies the paper's "
         "mission once in memory and once through real processes on loopback, as a check that the two "
-        "agree: on this shared 2-core host the real run's RMS has been 0.96 to 1.9 times the in-memory "
-        "one (the real processes feel the host's load; a --check-only run right after the one below "
-        "gave 4.3 mm, 1.14 times)."
+        "agree; the real processes feel a shared host's load, so compare several --check-only runs "
+        "before reading much into one ratio."
     ),
     "error_budget": (
         "Where the figure-8's millimetres come from: flown in memory, the first row with perfect mocap, "
