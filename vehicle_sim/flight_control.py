@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mhg_geometry.rotations import rotation_from_unit_quaternion
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_unit_quaternion
 from vehicle_sim import physics_kernels as kernels
 from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import E3
@@ -137,9 +137,21 @@ def thrust_norm_for(model: VehicleModel, thrust_n: float) -> float:
     return float(2.0 * ratio / ((1.0 - f) + np.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio) + 1e-300))
 
 
+@dataclass(frozen=True, slots=True)
+class InternalCommand:
+    """What the onboard position loop asks of the rate loop, and the attitude setpoint it flies
+    towards (PX4's vehicle_attitude_setpoint: its thrust is what ATTITUDE_TARGET reports)."""
+
+    rates_frd_rad_s: FloatArray
+    thrust_norm: float
+    q_wxyz_setpoint: FloatArray
+    setpoint_thrust_norm: float
+    """The thrust along the setpoint's own body z (the rate loop gets the share along today's)."""
+
+
 def acceleration_to_rates(
     model: VehicleModel, q_wxyz: FloatArray, accel_ned_m_s2: FloatArray, yaw_rad: float, gains: PositionGains
-) -> tuple[FloatArray, float]:
+) -> InternalCommand:
     """Body rates and normalised thrust that produce a desired NED acceleration at a desired yaw."""
     force = model.mass_kg * (accel_ned_m_s2 - model.gravity_m_s2 * E3)  # = -T R e3
     horizontal = np.linalg.norm(force[:2])
@@ -157,4 +169,6 @@ def acceleration_to_rates(
     error = r_d.T @ r - r.T @ r_d
     rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
     thrust_along_body = max(0.0, float(-force @ r[:, 2]))
-    return rates, thrust_norm_for(model, thrust_along_body)
+    return InternalCommand(
+        rates, thrust_norm_for(model, thrust_along_body), quaternion_from_rotation(r_d), thrust_norm_for(model, thrust)
+    )

@@ -32,7 +32,13 @@ from vehicle_sim.autopilot.ardupilot import ArduCopterEndpoint
 from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView
 from vehicle_sim.autopilot.endpoint import Address
 from vehicle_sim.autopilot.px4 import Px4Endpoint
-from vehicle_sim.flight_control import FleetRateLoop, PositionGains, acceleration_to_rates, thrust_norm_for
+from vehicle_sim.flight_control import (
+    FleetRateLoop,
+    InternalCommand,
+    PositionGains,
+    acceleration_to_rates,
+    thrust_norm_for,
+)
 from vehicle_sim.link import LinkEmulator, LinkProfile
 from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import (
@@ -311,12 +317,18 @@ class Simulation:
                     loop.set_rates(i, demand.rates_frd_rad_s, demand.thrust_norm, now)
                     v.last_seq = demand.setpoint_seq
             else:
-                rates, thrust = self._internal_rates(i, demand, gains)
+                rates, thrust, setpoint = self._internal_rates(i, demand, gains)
                 loop.set_rates(i, rates, thrust, now, from_stream=False)
                 v.last_seq = -1
+                if setpoint is not None:
+                    v.endpoint.attitude_setpoint_flown(setpoint.q_wxyz_setpoint, setpoint.setpoint_thrust_norm, now)
         self._rotor_cmd = loop.rotor_commands(self._x[:, 10:13], self._x[:, 13:17], now)
 
-    def _internal_rates(self, i: int, demand: Demand, gains: PositionGains) -> tuple[FloatArray, float]:
+    def _internal_rates(
+        self, i: int, demand: Demand, gains: PositionGains
+    ) -> tuple[FloatArray, float, InternalCommand | None]:
+        """Rates and thrust for a demand the onboard controllers close themselves, with the
+        position loop's attitude setpoint when one made them (None for attitude or rate demands)."""
         model = self.vehicles[i].spec.model
         p, vel, q = self._x[i, 0:3], self._x[i, 3:6], self._x[i, 6:10]
         if demand.kind in (DemandKind.ATTITUDE, DemandKind.RATES):
@@ -329,11 +341,11 @@ class Simulation:
             else:
                 rates = demand.rates_frd_rad_s
             if demand.climb_m_s is None:
-                return rates, demand.thrust_norm
+                return rates, demand.thrust_norm, None
             # The vertical-speed loop: NED a_z = g - (T/m) R33, with a_z = kd (v_z wanted - v_z).
             accel_down = gains.kd_per_s * (-demand.climb_m_s - vel[2])
             thrust_n = model.mass_kg * (model.gravity_m_s2 - accel_down) / max(float(r[2, 2]), 0.3)
-            return rates, thrust_norm_for(model, max(0.0, thrust_n))
+            return rates, thrust_norm_for(model, max(0.0, thrust_n)), None
         if demand.kind is DemandKind.POSITION and demand.target_ned_m is not None:
             accel = gains.kp_per_s2 * (demand.target_ned_m - p) - gains.kd_per_s * vel
         else:  # descend
@@ -341,7 +353,8 @@ class Simulation:
             if demand.target_ned_m is not None:
                 accel[:2] += gains.kp_per_s2 * (demand.target_ned_m[:2] - p[:2])
             accel[2] = gains.kd_per_s * (demand.descent_m_s - vel[2])
-        return acceleration_to_rates(model, q, accel, demand.yaw_rad, gains)
+        command = acceleration_to_rates(model, q, accel, demand.yaw_rad, gains)
+        return command.rates_frd_rad_s, command.thrust_norm, command
 
     def fleet_truth(self) -> tuple[NDArray[np.uint8], FloatArray]:
         """Every vehicle's truth now, as sim/truth carries it: flags (B,) (bit 0 armed, bit 1

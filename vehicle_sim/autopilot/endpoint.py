@@ -42,6 +42,7 @@ from mhg_common.mavlink_frames import split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import Demand, VehicleView
+from vehicle_sim.model import FloatArray
 
 Address = tuple[str, int]
 EXTERNAL_VISION_TIMEOUT_S = 0.5
@@ -166,6 +167,9 @@ class MavlinkEndpoint(ABC):
             maxlen=SETPOINT_HANDOVERS_KEPT
         )
         """(when, from, to, the gap since the previous setpoint) for each change of sender, newest last."""
+        self.attitude_setpoint: tuple[FloatArray, float, float] | None = None
+        """The last attitude setpoint flown (q wxyz, normalised thrust, when): from the onboard
+        position loop or an offboard attitude setpoint; a rate setpoint leaves it as it was."""
         self._encoders = self._make_encoders()
 
     # -- what a personality supplies ----------------------------------------------------------
@@ -181,6 +185,10 @@ class MavlinkEndpoint(ABC):
     @abstractmethod
     def demand(self, now: float) -> Demand:
         """What the onboard controllers must fly now."""
+
+    def attitude_setpoint_flown(self, q_wxyz: FloatArray, thrust_norm: float, now: float) -> None:
+        """The onboard controllers flew towards this attitude setpoint at ``now``."""
+        self.attitude_setpoint = (q_wxyz, thrust_norm, now)
 
     @property
     def position_estimate(self) -> bool:

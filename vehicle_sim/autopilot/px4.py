@@ -219,6 +219,8 @@ class Px4Endpoint(MavlinkEndpoint):
             self.last_setpoint = Demand(
                 DemandKind.ATTITUDE, np.array([0.0, 0.0, yaw_rate]), thrust, q / norm, setpoint_seq=self._setpoint_seq
             )
+            if self.effective is Mode.OFFBOARD:  # PX4 publishes the attitude setpoint only in OFFBOARD
+                self.attitude_setpoint_flown(q / norm, thrust, now)
         else:
             yaw = 0.0 if mask & MASK_YAW_RATE_IGNORE else float(message.body_yaw_rate)
             rate_vector = np.array([message.body_roll_rate, message.body_pitch_rate, yaw], dtype=float)
@@ -529,12 +531,16 @@ class Px4Endpoint(MavlinkEndpoint):
         }
 
     def _attitude_target(self, codec: mav.MAVLink, now: float) -> Any:
-        s = self.last_setpoint
-        if s is None:
+        """PX4's ATTITUDE_TARGET stream: the last attitude setpoint's q and thrust, stamped with
+        when it was flown (so in pure rate OFFBOARD they grow stale), and the latest body rates."""
+        attitude, s = self.attitude_setpoint, self.last_setpoint
+        if attitude is None and s is None:
             return None
-        q = s.q_wxyz if s.kind is DemandKind.ATTITUDE else np.zeros(4)
-        thrust = s.thrust_norm if s.kind is DemandKind.ATTITUDE else 0.0
-        return codec.attitude_target_encode(self._boot_ms(now), 0, list(q), *s.rates_frd_rad_s.tolist(), thrust)
+        rates = s.rates_frd_rad_s.tolist() if s is not None and s.kind is DemandKind.RATES else [0.0, 0.0, 0.0]
+        if attitude is None:
+            return codec.attitude_target_encode(0, 0, [0.0] * 4, *rates, 0.0)  # PX4: a setpoint never published
+        q, thrust, when = attitude
+        return codec.attitude_target_encode(self._boot_ms(when), 0, q.tolist(), *rates, thrust)
 
     def _extended_sys_state(self, codec: mav.MAVLink, now: float) -> Any:
         if self.view.landed:

@@ -14,6 +14,7 @@ from tests.support.mav_peer import Harness, MavPeer, px4_of
 from vehicle_sim.autopilot.demand import DemandKind
 from vehicle_sim.autopilot.endpoint import float_bytes_as_int, int_as_float_bytes
 from vehicle_sim.autopilot.px4_modes import Mode
+from vehicle_sim.flight_control import thrust_norm_for
 from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 
@@ -239,6 +240,28 @@ def test_setpoints_are_flown_only_in_offboard() -> None:
     h.run(3.0)
     v = h.sim.truth(0).velocity_ned_m_s
     assert abs(v[2]) < 0.3
+
+
+def test_attitude_target_reports_the_hold_loops_thrust_fresh_and_goes_stale_in_rate_offboard() -> None:
+    """PX4's ATTITUDE_TARGET (px4-conformance.md 4.3): the last attitude setpoint's thrust, stamped
+    when it was flown; its own position loop makes one each step, a rate setpoint none."""
+    h = _harness()
+    _offboard_armed(h, thrust=0.8)
+    h.run(1.5)
+    stale = h.peer.of_type("ATTITUDE_TARGET")[-1]
+    assert stale.thrust == 0.0 and stale.time_boot_ms == 0  # no attitude setpoint since boot in OFFBOARD
+    h.peer.command(SET_MODE, 1, 4, 3, now=h.t)  # Hold: PX4's position loop holds it
+    h.run(4.0)
+    target, now_ms = h.peer.of_type("ATTITUDE_TARGET")[-1], h.peer.of_type("ATTITUDE_QUATERNION")[-1].time_boot_ms
+    model = h.sim.vehicles[0].spec.model
+    hover = thrust_norm_for(model, model.mass_kg * model.gravity_m_s2)
+    assert 0 <= now_ms - target.time_boot_ms <= 100
+    assert target.thrust == pytest.approx(hover, rel=0.05)
+    h.peer.command(SET_MODE, 1, 6, 0, now=h.t)  # back to rate OFFBOARD: the stamp stands still
+    h.run(2.0)
+    after = h.peer.of_type("ATTITUDE_TARGET")[-1]
+    assert h.last_heartbeat().custom_mode == Mode.OFFBOARD.custom_mode
+    assert h.peer.of_type("ATTITUDE_QUATERNION")[-1].time_boot_ms - after.time_boot_ms > 1500
 
 
 def test_message_interval_request_message_and_autopilot_version() -> None:
