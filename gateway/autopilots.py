@@ -80,6 +80,9 @@ PX4 = AutopilotProfile(
         (7, 0): "STABILIZED",
         (10, 0): "TERMINATION",
     },
+    # Its own attitude setpoint's thrust, which a take-over engages from (2 Hz, as on PX4's
+    # normal link; its SITL's GCS link sends 50).
+    requested_streams_hz=((mav.MAVLINK_MSG_ID_ATTITUDE_TARGET, 2.0),),
 )
 ARDUPILOT = AutopilotProfile(
     "ardupilot",

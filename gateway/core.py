@@ -72,6 +72,9 @@ FALLBACK_LATENCY_S = 0.02
 """The look-ahead's latency until the first TIMESYNC round trip is measured."""
 MAX_MEASURED_LATENCY_S = 0.25
 """A measured latency is used up to this: beyond it the link is no control link."""
+ENGAGE_AT_REST_M_S = 0.3
+"""A take-over primes the observer from the autopilot's hover only below this speed: the prior
+assumes the held thrust balances the vehicle, which a vehicle still braking or climbing breaks."""
 RECORD_BUFFER = 1024
 """Tick records kept for the consumer to take (about a minute at 16 Hz); the rest is the consumer's."""
 ATTITUDE_FROM_POSE_S = 0.1
@@ -527,7 +530,7 @@ class GatewayCore:
             self.controller.reset(thrust_n=0.0)
         elif decision.state is State.ENGAGING:
             self._reference = Hold(here, yaw)
-            self.controller.reset()  # from hover thrust: the vehicle is hovering under PX4's own control
+            self._engage(estimate)
         elif decision.state is State.HOLD:
             self._reference = Hold(here, yaw)
         elif decision.state is State.TRACKING and previous is State.HOLD and self._mission is not None:
@@ -537,6 +540,21 @@ class GatewayCore:
         ):
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
+
+    def _engage(self, estimate: Estimate | None) -> None:
+        """Take over a flying vehicle without a thrust jump: from the thrust its autopilot holds
+        it with (its fresh ATTITUDE_TARGET), the disturbance observer primed with the force that
+        balances that hover at the measured attitude, when the vehicle is near rest; else from the
+        believed hover thrust, the observer learning from zero (ArduPilot, which does not say; PX4
+        in rate OFFBOARD under another gateway, whose last attitude setpoint is stale)."""
+        thrust_norm = self.session.hover_thrust_norm()
+        at_rest = estimate is not None and float(np.linalg.norm(estimate.velocity_ned_m_s)) <= ENGAGE_AT_REST_M_S
+        if thrust_norm is None or estimate is None or not at_rest:
+            self.counters["engaged_from_believed_hover"] += 1
+            self.controller.reset()
+            return
+        self.counters["engaged_from_autopilot_thrust"] += 1
+        self.controller.reset(self.settings.vehicle.thrust_curve.thrust_n(thrust_norm), estimate.q_wxyz_body_to_ned)
 
     def _answer(self, decision: Decision) -> None:
         for verdict in decision.verdicts:

@@ -65,6 +65,9 @@ Theory of operation.
     RESTART_BACKSTEP_MS below the highest seen means it booted again (``VehicleRestarted``),
     noticed with its first attitude message, well before any silence timeout: a restarted
     vehicle is disarmed on the ground.
+  * The autopilot's own hover: ATTITUDE_TARGET (which PX4 stamps with its attitude setpoint's time,
+    so it is no clock) gives ``hover_thrust_norm``, the thrust the vehicle's own position loop
+    holds it with, while it is fresh; a take-over engages from it (gateway/core.py).
   * Hostile traffic is cheap: a datagram is first split into frames by their headers alone
     (mhg_common.mavlink_frames); one that is not whole MAVLink frames is refused unparsed
     (``bad_datagrams``), other systems' frames are counted and never decoded (``other_systems``).
@@ -99,9 +102,17 @@ HANDLED_MESSAGES = frozenset(
         mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
         mav.MAVLINK_MSG_ID_STATUSTEXT,
         mav.MAVLINK_MSG_ID_PARAM_VALUE,
+        mav.MAVLINK_MSG_ID_ATTITUDE_TARGET,
     }
 )
 """The messages the session has a handler for (``_on_<name>``; a test keeps the two equal)."""
+STAMPED_AT_THEIR_EVENT = frozenset({"ATTITUDE_TARGET"})
+"""Messages whose time_boot_ms is when their content was made, not now (PX4 stamps ATTITUDE_TARGET
+with its attitude setpoint's time): they say nothing about a restart."""
+HOVER_SETPOINT_MAX_AGE_MS = 1000
+"""How old, on the vehicle's clock, the autopilot's last attitude setpoint may be for its thrust to
+count as what the vehicle holds now: two periods of the 2 Hz stream asked for (gateway.autopilots).
+In rate OFFBOARD the stamp stands still, so it soon is older."""
 _FIXED = {
     c.id: fixed_layout(c) for c in (mav.MAVLink_attitude_quaternion_message, mav.MAVLink_extended_sys_state_message)
 }
@@ -331,6 +342,7 @@ class MavlinkSession:
         self.landed_state = 0
         self.q_wxyz: tuple[float, float, float, float] | None = None
         self.attitude_time_s = -math.inf
+        self._attitude_setpoint: tuple[float, int] | None = None  # ATTITUDE_TARGET: (thrust, time_boot_ms)
         self._boot_ms_high = -1
         self._wanted_mode: tuple[int, int] | None = None
         self._vision: tuple[int, int, list[float], list[float]] | None = None  # the newest vision pose not yet sent
@@ -402,7 +414,7 @@ class MavlinkSession:
         self.last_heard_s = now
         self._now_hint = now
         boot_ms = getattr(message, "time_boot_ms", None)  # the autopilot's clock, not a camera's
-        if boot_ms is not None and compid == 1:
+        if boot_ms is not None and compid == 1 and name not in STAMPED_AT_THEIR_EVENT:
             self._note_boot_ms(int(boot_ms))
         handler = getattr(self, f"_on_{name.lower()}", None)
         if handler is not None:
@@ -466,6 +478,7 @@ class MavlinkSession:
             self._events.append(VehicleRestarted(self._boot_ms_high, boot_ms))
             self.counters["vehicle_restarts"] += 1
             self._trim_seen.clear()  # a rebooted autopilot streams its defaults again
+            self._attitude_setpoint = None  # stamped on the old boot's clock
             self._vehicle_booted(self._now_hint)
             self._boot_ms_high = boot_ms
         elif boot_ms > self._boot_ms_high or backstep >= BOOT_MS_WRAP_GUARD:
@@ -782,6 +795,26 @@ class MavlinkSession:
     def _on_attitude_quaternion(self, message: Any, now: float) -> None:
         self.q_wxyz = (message.q1, message.q2, message.q3, message.q4)
         self.attitude_time_s = now
+
+    def _on_attitude_target(self, message: Any, now: float) -> None:
+        if message.get_srcComponent() != 1:
+            return
+        thrust = float(message.thrust)
+        if not (math.isfinite(thrust) and 0.0 < thrust <= 1.0):
+            self.counters["attitude_targets_without_thrust"] += 1  # PX4 before any attitude setpoint: 0
+            return
+        self._attitude_setpoint = (thrust, int(message.time_boot_ms))
+
+    def hover_thrust_norm(self) -> float | None:
+        """The normalised thrust of the autopilot's own last attitude setpoint (ATTITUDE_TARGET)
+        when it is less than HOVER_SETPOINT_MAX_AGE_MS old on the vehicle's clock: what the
+        vehicle's position loop holds it with (PX4 in HOLD or POSCTL). None when there is none, or
+        it is stale (PX4 in rate OFFBOARD, another controller's, keeps its last one)."""
+        if self._attitude_setpoint is None:
+            return None
+        thrust, stamp_ms = self._attitude_setpoint
+        age_ms = self._boot_ms_high - stamp_ms
+        return thrust if 0 <= age_ms <= HOVER_SETPOINT_MAX_AGE_MS else None
 
     def _on_param_value(self, message: Any, now: float) -> None:
         """A required parameter's value: confirmed when it is what the profile needs, else set."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from gateway.core import GatewayCore, GatewaySettings, TickRecord
 from gateway.fleet import GatewayFleet
@@ -21,9 +22,10 @@ from mocap.frame_wire import encode_frame
 from mocap.frames import WorldFrame
 from mocap.sim_source import SimSourceParams, SimulatedMocap
 from mocap.wire import TruthSample
-from vehicle_sim.sim import OFFBOARD_LINK, Simulation
+from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation
 
 GATEWAY_ADDR = ("127.0.0.1", 14540)
+PX4_HOLD = (4, 3)  # custom main and sub mode: AUTO_LOITER
 
 
 @dataclass
@@ -142,9 +144,10 @@ class StackInMemory:
         return errors
 
     def engaged_at_hover(self, push_n: np.ndarray | None = None) -> tuple[float, float]:
-        """Take off, hold 3 s, engage afresh (the controller reset to hover thrust, as taking over
-        a flying vehicle does) with ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s:
-        the RMS error over 3-10 s after the engagement and the largest over 0-10 s (m)."""
+        """Take off, hold 3 s, engage afresh from the believed hover thrust (the controller reset,
+        as a take-over does when the autopilot does not say what it holds the vehicle with) with
+        ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s: the RMS error over 3-10 s
+        after the engagement and the largest over 0-10 s (m)."""
         self.take_off_and_hover()
         self.command("hold")
         self.run(3.0)
@@ -152,7 +155,42 @@ class StackInMemory:
         self.gateway.controller.reset()
         if push_n is not None:
             self.sim.push(0, push_n)
-        self.run(10.0)
+        return self._held_since(engaged)
+
+    def taken_over_from_hold(self, push_n: np.ndarray | None = None) -> tuple[float, float]:
+        """Take off, hold 3 s, push with ``push_n`` (N, NED) from then on, and hand the vehicle to
+        its autopilot: a pilot switches it to PX4's HOLD (the gateway, seeing it leave OFFBOARD,
+        stops), whose own position loop, knowing the true weight, holds it for 5 s. Then 'start'
+        takes it over in the air, and the gateway holds it 10 s: the RMS error over 3-10 s after the
+        take-over and the largest over 0-10 s (m)."""
+        self.take_off_and_hover()
+        self.command("hold")
+        self.run(3.0)
+        if push_n is not None:
+            self.sim.push(0, push_n)
+        self.pilot_selects_hold()
+        self.run(5.0)
+        if self.gateway.supervisor.state is not State.STOPPED:
+            raise RuntimeError(f"the gateway did not stop for the pilot: {self.gateway.supervisor.transitions[-3:]}")
+        self.command("start")
+        self.run(0.1)
+        transitions = self.gateway.supervisor.transitions
+        engaged = next(t for t, _, state, _ in reversed(transitions) if state is State.ENGAGING)
+        return self._held_since(engaged)
+
+    def pilot_selects_hold(self, vehicle: int = 0) -> None:
+        """A pilot's ground station switches the vehicle to PX4's HOLD (DO_SET_MODE on its GCS
+        link; ValueError if its spec has none)."""
+        spec = self.sim.vehicles[vehicle].spec
+        if spec.gcs_remote is None:
+            raise ValueError(f"vehicle {spec.name!r} has no GCS link for a pilot to switch its mode on")
+        codec = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+        sysid = spec.sysid
+        message = codec.command_long_encode(sysid, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, *PX4_HOLD, 0, 0, 0, 0)
+        self.sim.receive_datagram(vehicle, GCS_LINK, bytes(message.pack(codec)), spec.gcs_remote, self.t)
+
+    def _held_since(self, engaged: float) -> tuple[float, float]:
+        self.run(engaged + 10.0 - self.t)
         if self.gateway.supervisor.state is not State.HOLD:
             raise RuntimeError(f"not holding after the engagement: {self.gateway.supervisor.transitions[-3:]}")
         rows = [r for r in self.log if r.time_s >= engaged and r.reference_ned_m is not None]

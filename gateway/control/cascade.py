@@ -130,17 +130,38 @@ class FleetCascade:
         """The thrust last commanded (B,), newtons (a copy)."""
         return self._thrust_n.copy()
 
-    def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
+    def reset(
+        self,
+        thrust_n: FloatArray | float | None = None,
+        mask: BoolArray | None = None,
+        hovering_q_wxyz: FloatArray | None = None,
+    ) -> None:
         """Engage afresh as PX4 does: the integrators and the derivative filter cleared, so the first
         command is hover thrust plus the PID; ``thrust_n`` (default: hover) is the thrust the vehicle
-        holds now, which the force state reports until the first command acts."""
+        holds now, which the force state reports until the first command acts. With
+        ``hovering_q_wxyz`` (B, 4) the vehicles hold that thrust at rest at those attitudes, and the
+        velocity integral starts where it commands that same thrust vector (as PX4's hover-thrust
+        estimate would), clamped as the integral is."""
         start = self.vehicle.hover_thrust_n if thrust_n is None else thrust_n
         selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.asarray(start, dtype=np.float64), (self._count,))
-        self._integral[selected] = 0.0
+        self._integral[selected] = (
+            0.0 if hovering_q_wxyz is None else self._hover_integral(start_n, hovering_q_wxyz)[selected]
+        )
         self._velocity_dot[selected] = 0.0
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
+
+    def _hover_integral(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> FloatArray:
+        """The integral (B, 3) whose acceleration setpoint at rest makes the thrust vector -T R e3:
+        step 3 of ``update`` inverted (a_z = g + t_z / m, a_xy = g t_xy / -t_z)."""
+        g, m = self.vehicle.gravity_m_s2, self.vehicle.mass_kg
+        t = -thrust_n[:, None] * rotation_from_quaternion(np.asarray(q_wxyz, dtype=np.float64))[:, :, 2]
+        up = np.maximum(-t[:, 2], 1e-6)
+        integral = np.column_stack((g * t[:, 0] / up, g * t[:, 1] / up, g + t[:, 2] / m))
+        integral[:, :2] = np.clip(integral[:, :2], -0.5 * g, 0.5 * g)
+        integral[:, 2] = np.clip(integral[:, 2], -g, g)
+        return integral
 
     def update(
         self,

@@ -39,7 +39,7 @@ from gateway.control.trajectory import Reference, preview_many
 from gateway.control.tuning import ControlDesign, Tuning, design
 from gateway.control.vehicle import VehicleParams
 from gateway.control.yaw import YawLoop
-from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
+from mhg_geometry.rotations import BoolArray, FloatArray, IntArray, rotation_from_quaternion
 
 
 class FleetController:
@@ -127,9 +127,22 @@ class FleetController:
         """The disturbance observer's additive force (B, 3), NED newtons: what σ does not explain (a copy)."""
         return self._observer[:, :3].copy()
 
-    def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
+    def reset(
+        self,
+        thrust_n: FloatArray | float | None = None,
+        mask: BoolArray | None = None,
+        hovering_q_wxyz: FloatArray | None = None,
+    ) -> None:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;
-        for all vehicles, or those selected by the boolean ``mask`` (B,)."""
+        for all vehicles, or those selected by the boolean ``mask`` (B,).
+
+        ``hovering_q_wxyz`` (B, 4): the attitudes at which the vehicles hold ``thrust_n`` at rest
+        (an autopilot's own hover, which knows the true weight). The disturbance observer then
+        starts from the force that balances that hover, b̂ = -F(T, R), split as its innovations
+        are (the share along the thrust a scale, the rest additive), and on its fading memory at
+        once, instead of from zero: a mass or thrust-curve error, or a steady push, is known before
+        the first tick instead of learnt from the sag it causes. Without an observer the position
+        integral starts from that force instead; without either it changes nothing."""
         start = self._design.vehicle.hover_thrust_n if thrust_n is None else thrust_n
         selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.clip(start, self._thrust_min_n, self._thrust_max_n), (self._count,))
@@ -137,9 +150,38 @@ class FleetController:
         self._last_time_s[selected] = -np.inf
         self._bias_n[selected] = 0.0
         self._observer[selected] = 0.0
+        tuning = self._design.tuning
+        if hovering_q_wxyz is not None and tuning.disturbance_time_constant_s > 0:
+            self._observer[selected] = self._hover_prior(start_n, hovering_q_wxyz)[selected]
+        elif hovering_q_wxyz is not None and tuning.position_integral_per_s2 > 0:
+            balance, _ = self._hover_balance(start_n, hovering_q_wxyz)
+            self._bias_n[selected] = np.clip(balance, -self._bias_limit_n, self._bias_limit_n)[selected]
         self._yaw.reset(selected)
         if self._qp is not None:
             self._qp.reset(selected)
+
+    def _hover_balance(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(b, t) (B, 3) each: the force b = -F that balances a hover at ``thrust_n`` along body z
+        of ``q_wxyz`` (F = m g e3 + t, no drag at rest), and that thrust vector t = -T R e3."""
+        vehicle = self._design.vehicle
+        thrust_vector = -thrust_n[:, None] * rotation_from_quaternion(np.asarray(q_wxyz, dtype=np.float64))[:, :, 2]
+        balance = -thrust_vector
+        balance[:, 2] -= vehicle.mass_kg * vehicle.gravity_m_s2
+        return balance, thrust_vector
+
+    def _hover_prior(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> FloatArray:
+        """Observer rows (B, OBSERVED) whose b̂ is ``_hover_balance``'s, split as an innovation is."""
+        vehicle, tuning = self._design.vehicle, self._design.tuning
+        mg = vehicle.mass_kg * vehicle.gravity_m_s2
+        balance, thrust_vector = self._hover_balance(thrust_n, q_wxyz)
+        along = np.einsum("bi,bi->b", balance, thrust_vector) / np.einsum("bi,bi->b", thrust_vector, thrust_vector)
+        scale = np.clip(along, -self._bias_limit_n / mg, self._bias_limit_n / mg)
+        rows = np.zeros((self._count, law_kernel.OBSERVED))
+        rows[:, :3] = np.clip(balance - scale[:, None] * thrust_vector, -self._bias_limit_n, self._bias_limit_n)
+        rows[:, 6:9] = -balance  # the force state F at that hover (what ``force_bias_n`` reads σ at)
+        rows[:, 9] = 1.0 / -math.expm1(-tuning.period_s / tuning.disturbance_time_constant_s)
+        rows[:, 10] = scale
+        return rows
 
     def update(
         self,
@@ -243,8 +285,15 @@ class FleetLaw(Protocol):
     def thrust_state_n(self) -> FloatArray:
         """The thrust it holds per vehicle (B,), newtons."""
 
-    def reset(self, thrust_n: FloatArray | float | None = None, mask: BoolArray | None = None) -> None:
-        """Engage afresh from ``thrust_n`` (default: hover), for all vehicles or those in ``mask``."""
+    def reset(
+        self,
+        thrust_n: FloatArray | float | None = None,
+        mask: BoolArray | None = None,
+        hovering_q_wxyz: FloatArray | None = None,
+    ) -> None:
+        """Engage afresh from ``thrust_n`` (default: hover), for all vehicles or those in ``mask``;
+        with ``hovering_q_wxyz`` (B, 4) the vehicles hold that thrust at rest at those attitudes,
+        and the offset-free part starts from what balances it."""
 
     def update(
         self,
@@ -307,11 +356,14 @@ class Controller:
         """The dynamic-extension integrator T (N)."""
         return float(self.law.thrust_state_n[self.row])
 
-    def reset(self, thrust_n: float | None = None) -> None:
-        """Engage afresh from ``thrust_n`` (default: hover), so control starts without a thrust jump."""
+    def reset(self, thrust_n: float | None = None, hovering_q_wxyz: FloatArray | None = None) -> None:
+        """Engage afresh from ``thrust_n`` (default: hover), so control starts without a thrust
+        jump; with ``hovering_q_wxyz`` the vehicle holds that thrust at rest at that attitude (see
+        ``FleetController.reset``)."""
         mask = np.zeros(self.law.count, dtype=np.bool_)
         mask[self.row] = True
-        self.law.reset(thrust_n, mask)
+        q = None if hovering_q_wxyz is None else np.broadcast_to(hovering_q_wxyz, (self.law.count, 4))
+        self.law.reset(thrust_n, mask, q)
 
     def update(
         self, estimate: Estimate, reference: Reference, now: float, reference_s: float | None = None

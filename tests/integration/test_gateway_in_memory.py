@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
+from gateway.autopilots import PX4
 from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
@@ -214,11 +215,14 @@ def test_an_abandoned_arming_is_taken_back_with_a_disarm() -> None:
     """The vehicle arms, but nothing it says reaches the gateway: the gateway gives up ARMING (the
     vehicle fell silent), and the ARM it sent is taken back, so no vehicle stays armed by an
     attempt given up."""
-    s = _stack(loss=0.0, latency_s=0.02, trim_telemetry=False)  # the commands counted below are OFFBOARD and ARM
+    s = _stack(
+        loss=0.0, latency_s=0.02, trim_telemetry=False
+    )  # the commands counted below: streams asked, OFFBOARD, ARM
     s.run(2.0)
     vehicle = s.sim.vehicles[0]
     s.command("start")
-    while s.t < 10.0 and s.gateway.session.counters["commands_sent"] < 2:  # OFFBOARD, then the ARM
+    asked = len(PX4.requested_streams_hz)
+    while s.t < 10.0 and s.gateway.session.counters["commands_sent"] < asked + 2:  # then OFFBOARD, then the ARM
         s.run(0.01)
     vehicle.downlink.set_profile(LinkProfile(loss=1.0), s.t)
     s.run(VEHICLE_TIMEOUT_S - 0.5)

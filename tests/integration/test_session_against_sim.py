@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import math
 from collections import Counter
 
 import numpy as np
@@ -192,6 +193,38 @@ def test_a_boot_clock_that_goes_back_reports_a_restart_once() -> None:
     assert session.counters["vehicle_restarts"] == 1
 
 
+def test_the_autopilots_hover_thrust_is_read_only_while_its_attitude_setpoint_is_fresh() -> None:
+    """ATTITUDE_TARGET is stamped with its attitude setpoint's time (PX4): a fresh one gives the
+    thrust a take-over engages from; a stale one (rate OFFBOARD), a zero thrust (none since boot)
+    or a non-finite one gives none, and its old stamp is no restart."""
+    session = MavlinkSession(1, 0.0)
+    codec = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(message: object, now: float) -> None:
+        session.receive_datagram(bytes(message.pack(codec)), now)  # type: ignore[attr-defined]
+
+    def clock(boot_ms: int) -> object:
+        return codec.attitude_quaternion_encode(boot_ms, 1, 0, 0, 0, 0, 0, 0, [0.0] * 4)
+
+    def target(stamp_ms: int, thrust: float) -> object:
+        return codec.attitude_target_encode(stamp_ms, 0, [1.0, 0, 0, 0], 0, 0, 0, thrust)
+
+    assert session.hover_thrust_norm() is None
+    send(clock(50_000), 0.0)
+    send(target(49_900, 0.42), 0.0)
+    assert session.hover_thrust_norm() == pytest.approx(0.42)
+    send(clock(50_800), 0.8)
+    assert session.hover_thrust_norm() == pytest.approx(0.42)  # 0.9 s old: two periods of its 2 Hz stream
+    send(clock(51_000), 1.0)
+    assert session.hover_thrust_norm() is None  # 1.1 s old: the autopilot no longer flies it
+    send(target(1_000, 0.5), 1.0)  # a stamp 50 s back: no restart
+    assert session.next_event() is None and session.counters["vehicle_restarts"] == 0
+    send(target(51_000, 0.0), 1.0)
+    send(target(51_000, math.nan), 1.0)
+    assert session.counters["attitude_targets_without_thrust"] == 2
+    assert session.hover_thrust_norm() is None
+
+
 def test_a_signed_session_flies_a_signed_vehicle() -> None:
     key = bytes(range(32))
     clock = 60_000_000_000
@@ -224,8 +257,8 @@ def test_pacing_to_a_16_hz_radio_loses_no_frame_to_the_rate_limit_and_commands_g
         if paced:
             assert loop.session.counters["setpoints_displaced"] > 0  # 20 Hz leaves no slot free: commands take one
             c = loop.session.counters
-            trims = c["streams_trimmed"] + c["stream_trim_refused"]
-            assert loop.session.armed and c["commands_sent"] == 2 + trims  # no retry needed
+            intervals = c["streams_trimmed"] + c["stream_trim_refused"] + c["streams_requested"]
+            assert loop.session.armed and c["commands_sent"] == 2 + intervals  # no retry needed
         else:
             assert counters["dropped_rate"] > 10
 

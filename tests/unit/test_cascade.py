@@ -108,6 +108,19 @@ def test_reset_clears_the_integrals_as_px4_does_on_engagement() -> None:
     assert fleet.thrust_state_n[0] == pytest.approx(VEHICLE.hover_thrust_n)
 
 
+def test_a_reset_at_an_autopilots_hover_holds_its_thrust_vector_from_the_first_command() -> None:
+    """Heavier than believed and pitched against a push: the integral starts where the first
+    command at rest on the reference is the thrust vector the autopilot held."""
+    law = FleetCascade(VEHICLE, CascadeGains(), 1)
+    held, tilt = 1.1 * VEHICLE.hover_thrust_n, 0.1
+    q = quaternion_from_rotation(rotation_from_euler(0.0, tilt, 0.0))
+    law.reset(held, hovering_q_wxyz=q[None])
+    here = FleetEstimate(HERE[None], np.zeros((1, 3)), q[None])
+    out = law.update(here, [ReferencePoint(HERE)], 0.0)
+    assert out.thrust_n[0] == pytest.approx(held, rel=1e-9)
+    np.testing.assert_allclose(out.body_rates_frd_rad_s[0], 0.0, atol=1e-9)  # it is where it wants to be
+
+
 def test_bad_gains_and_estimates_are_refused() -> None:
     with pytest.raises(ValueError, match="thrust limits"):
         CascadeGains(thrust_norm_min=0.9, thrust_norm_max=0.5)

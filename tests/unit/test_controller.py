@@ -77,6 +77,42 @@ def test_reset_starts_from_the_given_thrust() -> None:
     assert ctl.thrust_state_n == 5.0
 
 
+def test_a_reset_at_an_autopilots_hover_primes_the_observer_with_what_balances_it() -> None:
+    """A vehicle 10% heavier than believed, held at rest by its autopilot with 1.1 m g: the
+    prior is a thrust scale of 1/1.1 - 1 and no additive force, so the law holds that thrust at
+    once; tilted against a side push, the tilt's horizontal share is the push."""
+    law = FleetController(VEHICLE, default_tuning(), 2)
+    held = 1.1 * VEHICLE.hover_thrust_n
+    tilt = 0.1
+    q = np.array([quaternion_from_rotation(np.eye(3)), quaternion_from_rotation(rotation_from_euler(0.0, tilt, 0.0))])
+    law.reset(np.array([held, VEHICLE.hover_thrust_n / math.cos(tilt)]), hovering_q_wxyz=q)
+    assert law.observer_scale[0] == pytest.approx(1 / 1.1 - 1, abs=1e-12)
+    np.testing.assert_allclose(law.observer_additive_n[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(law.force_bias_n[0], [0.0, 0.0, 0.1 * VEHICLE.hover_thrust_n], atol=1e-12)
+    # Pitched up, the thrust leans south: it holds against a push north of m g tan(tilt).
+    push_n = VEHICLE.hover_thrust_n * math.tan(tilt)
+    np.testing.assert_allclose(law.force_bias_n[1], [push_n, 0.0, 0.0], atol=1e-9)
+    ctl = Controller(VEHICLE, default_tuning())
+    ctl.reset(held, q[0])
+    for k in range(3):
+        out = ctl.update(_level([0.0, 0.0, -1.0]), ReferencePoint(np.array([0.0, 0.0, -1.0])), k * 0.0625)
+        assert isinstance(out, Setpoint)
+        assert out.thrust_n == pytest.approx(held, rel=1e-9)  # no thrust jump, and held: it balances
+        np.testing.assert_allclose(out.body_rates_frd_rad_s, 0.0, atol=1e-9)
+
+
+def test_without_an_observer_the_hover_prior_starts_the_integral_and_without_either_changes_nothing() -> None:
+    level = np.array([[1.0, 0.0, 0.0, 0.0]])
+    integral = replace(default_tuning(), disturbance_time_constant_s=0.0, position_integral_per_s2=2.0)
+    law = FleetController(VEHICLE, integral, 1)
+    law.reset(1.1 * VEHICLE.hover_thrust_n, hovering_q_wxyz=level)
+    np.testing.assert_allclose(law.force_bias_n[0], [0.0, 0.0, 0.1 * VEHICLE.hover_thrust_n], atol=1e-12)
+    plain = FleetController(VEHICLE, replace(integral, position_integral_per_s2=0.0), 1)
+    plain.reset(1.1 * VEHICLE.hover_thrust_n, hovering_q_wxyz=level)
+    np.testing.assert_allclose(plain.force_bias_n, 0.0)
+    assert plain.thrust_state_n[0] == pytest.approx(1.1 * VEHICLE.hover_thrust_n)
+
+
 def test_non_finite_estimate_is_refused() -> None:
     ctl = Controller(VEHICLE, default_tuning())
     bad = Estimate(np.array([np.nan, 0.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0, 0]))
