@@ -587,6 +587,8 @@ class GatewayCore:
             self._note_rates(now + latency, np.array(rates))
             record.update(rates=np.array(rates), thrust=thrust)
         elif decision.output is Output.CONTROL and self._reference is not None:
+            if self.session.landed_state == ON_GROUND:  # taking off: the ground holds it, no disturbance
+                self.controller.forget_offsets()
             estimate = self._predicted_estimate(t_act)
             return ControlDue(decision, now, latency, estimate, self._reference, self.supervisor.mission_time(t_act))
         self._record(decision, now, record)

@@ -214,7 +214,14 @@ class StackInMemory:
         return log[index][1]
 
 
-def stack(settings: GatewaySettings | Sequence[GatewaySettings], sim: Simulation) -> StackInMemory:
-    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle."""
+def stack(
+    settings: GatewaySettings | Sequence[GatewaySettings], sim: Simulation, mocap_seed: int | None = None
+) -> StackInMemory:
+    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle; the simulated lab
+    mocap's noise, gaps and outliers drawn from ``mocap_seed`` (default: StackInMemory's seed 3)."""
     fleet = [settings] if isinstance(settings, GatewaySettings) else list(settings)
-    return StackInMemory(sim, GatewayFleet(fleet, 0.0))
+    mocap = None
+    if mocap_seed is not None:
+        names = [v.spec.name for v in sim.vehicles]
+        mocap = SimulatedMocap(SimSourceParams(frame=WorldFrame.Z_UP), names, np.random.default_rng(mocap_seed))
+    return StackInMemory(sim, GatewayFleet(fleet, 0.0), mocap=mocap)
