@@ -235,11 +235,8 @@ def _prepare_row(
             drift = 0.5 * (f_before + f0[a]) + scale * thrust_mean[a] + added - mg * c * 0.5 * (v_before + v[a])
             innovation = v[a] - (v_before + dt / mass * drift)
             moved[a] = blend * mass / dt * innovation
-            along += (added + moved[a]) * thrust_mean[a]
-        # The share a thrust scale explains, of the innovation and of the additive part so far: the
-        # additive part stays across the thrust, so at hover, where the two are one, it cannot
-        # drift along it (a ground contact's innovations once parked 18% of the weight there).
-        along = along / norm2 if norm2 > 0.0 else 0.0
+            along += moved[a] * thrust_mean[a]
+        along = along / norm2 if norm2 > 0.0 else 0.0  # the share a thrust scale explains
         limit = k[BIAS_LIMIT] / mg
         work[WORK_SCALE] = min(max(scale + along, -limit), limit)
         for a in range(3):

@@ -127,13 +127,12 @@ def update(
         blend = np.maximum(1.0 - np.exp(-step / tau), 1.0 / np.maximum(taken, 1.0)[:, None])
         moved = blend * params.mass_kg / step * innovation
         norm2 = np.einsum("ij,ij->i", thrust_mean, thrust_mean)
-        total = added + moved  # the additive part stays across the thrust: its share along it moves σ too
-        along = np.where(norm2 > 0.0, np.einsum("ij,ij->i", total, thrust_mean) / np.where(norm2 > 0, norm2, 1.0), 0.0)
+        along = np.where(norm2 > 0.0, np.einsum("ij,ij->i", moved, thrust_mean) / np.where(norm2 > 0, norm2, 1.0), 0.0)
         limit = self._bias_limit_n / (params.mass_kg * params.gravity_m_s2)
         scale = np.where(fresh, np.clip(scale + along, -limit, limit), scale)
         added = np.where(
             fresh[:, None],
-            np.clip(total - along[:, None] * thrust_mean, -self._bias_limit_n, self._bias_limit_n),
+            np.clip(added + moved - along[:, None] * thrust_mean, -self._bias_limit_n, self._bias_limit_n),
             added,
         )
     b_hat = np.clip(scale[:, None] * (f0 - weight) + added, -self._bias_limit_n, self._bias_limit_n)
