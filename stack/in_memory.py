@@ -215,13 +215,18 @@ class StackInMemory:
 
 
 def stack(
-    settings: GatewaySettings | Sequence[GatewaySettings], sim: Simulation, mocap_seed: int | None = None
+    settings: GatewaySettings | Sequence[GatewaySettings],
+    sim: Simulation,
+    mocap_seed: int | None = None,
+    mocap: SimSourceParams | None = None,
 ) -> StackInMemory:
-    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle; the simulated lab
-    mocap's noise, gaps and outliers drawn from ``mocap_seed`` (default: StackInMemory's seed 3)."""
+    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle; the simulated mocap
+    (``mocap``, default the lab system's, z-up) drawing its noise, gaps and outliers from
+    ``mocap_seed`` (both absent: StackInMemory's default source, seed 3)."""
     fleet = [settings] if isinstance(settings, GatewaySettings) else list(settings)
-    mocap = None
-    if mocap_seed is not None:
+    source = None
+    if mocap_seed is not None or mocap is not None:
         names = [v.spec.name for v in sim.vehicles]
-        mocap = SimulatedMocap(SimSourceParams(frame=WorldFrame.Z_UP), names, np.random.default_rng(mocap_seed))
-    return StackInMemory(sim, GatewayFleet(fleet, 0.0), mocap=mocap)
+        params = mocap if mocap is not None else SimSourceParams(frame=WorldFrame.Z_UP)
+        source = SimulatedMocap(params, names, np.random.default_rng(3 if mocap_seed is None else mocap_seed))
+    return StackInMemory(sim, GatewayFleet(fleet, 0.0), mocap=source)
