@@ -48,8 +48,8 @@ def test_taken_over_from_its_autopilots_hold_the_vehicle_neither_sags_nor_drifts
     s = _stack(disturbance, default_tuning())
     rms, largest = s.taken_over_from_hold(_push(disturbance))
     assert s.gateway.counters["engaged_from_autopilot_thrust"] == 1
-    assert rms < 0.002  # the issue's goal; measured 0.9 mm (the hover noise floor)
-    assert largest < 0.01  # the issue's goal; measured 1.8-2.6 mm (35-43 mm learnt from zero, below)
+    assert rms < 0.002  # the issue's goal; measured 1.0 mm (the hover noise floor)
+    assert largest < 0.01  # the issue's goal; measured 1.8-4.0 mm (35-43 mm learnt from zero, below)
 
 
 @pytest.mark.slow
@@ -79,7 +79,7 @@ def test_engaged_without_the_autopilots_thrust_the_observer_learns_a_tenth_of_th
     with; another gateway's rate OFFBOARD leaves PX4's report stale): the vehicle sags before the
     first innovations, then the observer has it, where the position integral takes tens of seconds."""
     rms, largest = _stack("mass", default_tuning()).engaged_at_hover()
-    assert rms < 0.002  # measured 0.8 mm
+    assert rms < 0.002  # measured 0.95 mm
     assert largest <= 0.06  # measured 39 mm: the sag before the first innovations
 
 
