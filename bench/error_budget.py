@@ -17,21 +17,19 @@ link and the true mass; each next row adds one impairment to the previous:
 (The law alone, on the reference plant with the true state, is tests/integration/test_closed_loop.py:
 about 0.5 mm.) Each row is flown four times, so the budget shows what each part buys: with the
 defaults (the disturbance observer with its thrust scale, the estimator predicting on the commanded
-acceleration with an acceleration noise of 0.05, its 10 ms attitude filter); "constant-velocity",
+acceleration with an acceleration noise of 0.1, its 10 ms attitude filter); "constant-velocity",
 the estimator's former constant-velocity prediction (acceleration noise 0.3); "integral", the
 defaults before the observer (the position integral, 2.0 per s², and that constant-velocity
 filter); and "raw-attitude", the pose's attitude unfiltered. Same seeds everywhere.
 
-Then, for the default and the integral, with no disturbance, a 10% mass error, a 10% weaker thrust
-curve, or a side push of a tenth of the weight (the lab mocap, an ideal link): the vehicle engaged
-afresh at hover from the believed hover thrust (the controller reset, as a take-over is when the
-autopilot does not say what it holds the vehicle with), and taken over from PX4's HOLD, whose own
-position loop knows the true weight, from the thrust it reports (the push acting since before the
-hand-over): the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
+Then the vehicle is engaged afresh at hover (the controller reset to the believed hover thrust, as
+taking over a flying vehicle does; the lab mocap, an ideal link) with no disturbance, a 10% mass
+error, a 10% weaker thrust curve, or a side push of a tenth of the weight, for the default and the
+integral: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_mm, max_mm   case <law>/<row>, law "default", "constant-velocity", "integral" or "raw-attitude"
-  rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance> and takeover/<law>/<disturbance>
+  rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance>
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
 Run: python bench/error_budget.py [--laps N]
@@ -110,7 +108,7 @@ def _stack(
     """One iris in memory, ``mass_scale`` heavier and ``thrust_scale`` stronger than believed."""
     up, down = link
     model = preset("iris").scaled(mass_scale=mass_scale, thrust_scale=thrust_scale)
-    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540), 14581, ("127.0.0.1", 14550))
+    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
     sim = Simulation([spec], SimSettings(uplink=up, downlink=down, seed=7), 0.0)
     settings = GatewaySettings(
         shipped_vehicle("iris"),
@@ -155,11 +153,6 @@ def main(argv: list[str] | None = None) -> int:
             weight = model.mass_kg * model.gravity_m_s2
             rms, largest = s.engaged_at_hover(np.array([side * weight, 0.0, 0.0]) if side else None)
             case = f"engaged/{law}/{name}"
-            _emit(case, "rms_3_10s_mm", rms * 1e3, "mm", **context)
-            _emit(case, "max_mm", largest * 1e3, "mm", **context)
-            s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale)
-            rms, largest = s.taken_over_from_hold(np.array([side * weight, 0.0, 0.0]) if side else None)
-            case = f"takeover/{law}/{name}"
             _emit(case, "rms_3_10s_mm", rms * 1e3, "mm", **context)
             _emit(case, "max_mm", largest * 1e3, "mm", **context)
     return 0

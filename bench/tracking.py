@@ -12,10 +12,10 @@ Then one real-process run (``--real``, on by default): router, vehicle_sim, moca
 as separate processes flying the paper's mission on the lossy profile, against the same mission
 in memory, as a check that the virtual-time loop and the real stack agree.
 
-Each case is flown ``--seeds`` times (default 3), each seed its own radio losses and its own mocap
-noise, dropouts, occlusions (capped at 0.3 s: ``MOCAP``) and outliers. Before, the mocap's were
-one draw in every run, and that draw's luck did not show: six mocap draws of the 4x figure-8 at
-20% loss once spread over 6-29 mm, from an observer fault since fixed. One run says less than three.
+Each case is flown ``--seeds`` times (default 3), each seed its own radio losses (the mocap noise is
+stack/in_memory.py's seed in every run, so the ideal link's runs agree): one realisation of 20% loss
+moves the RMS by up to a millimetre at paper-16hz-loss20-30ms (by 4.5 mm while heartbeats and
+commands took setpoints' slots), so one run says less than three.
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_m (the median over the seeds), rms_m_spread (the largest minus the smallest), max_m (the
@@ -43,8 +43,6 @@ from gateway.config import shipped_vehicle
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.supervisor import State
-from mocap.frames import WorldFrame
-from mocap.sim_source import SimSourceParams
 from stack.bench_output import emitter
 from stack.demo import PLAIN, DemoStack, fly_mission
 from stack.in_memory import StackInMemory, stack
@@ -59,10 +57,6 @@ _emit = emitter("tracking", digits=6)
 ROOT = Path(__file__).resolve().parent.parent
 MASS_ERROR = 1.1
 LOSSY = "paper-16hz-loss20-30ms"
-MOCAP = SimSourceParams(frame=WorldFrame.Z_UP, occlusion_max_duration_s=0.3)
-"""The lab mocap, its occlusions capped at 0.3 s: a longer one (e^-5 of them, a few a hundred
-flights) makes the gateway descend after 0.5 s of stale mocap, which is the fault matrix's case
-(mocap_blackout), not a sample of tracking."""
 
 
 def profiles() -> dict[str, tuple[LinkProfile, LinkProfile]]:
@@ -89,7 +83,7 @@ def _stack(controller: str, link: tuple[LinkProfile, LinkProfile], seed: int, mi
         uplink_rate_hz=up.rate_limit_hz,
         mission_laps=mission_laps,
     )
-    return stack(settings, sim, mocap_seed=seed, mocap=MOCAP)
+    return stack(settings, sim)
 
 
 def fly_figure_eight(

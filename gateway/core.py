@@ -541,12 +541,6 @@ class GatewayCore:
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
 
-    def _on_the_ground(self, estimate: Estimate) -> bool:
-        """The vehicle says it is on the ground and stands within GROUND_TOLERANCE_M of the floor:
-        ArduCopter's land detector goes on saying so well into the climb, where the observer must
-        learn."""
-        return self.session.landed_state == ON_GROUND and float(estimate.position_ned_m[2]) > -GROUND_TOLERANCE_M
-
     def _engage(self, estimate: Estimate | None) -> None:
         """Take over a flying vehicle without a thrust jump: from the thrust its autopilot holds
         it with (its fresh ATTITUDE_TARGET), the disturbance observer primed with the force that
@@ -594,8 +588,6 @@ class GatewayCore:
             record.update(rates=np.array(rates), thrust=thrust)
         elif decision.output is Output.CONTROL and self._reference is not None:
             estimate = self._predicted_estimate(t_act)
-            if self._on_the_ground(estimate):  # taking off: the ground holds it, no disturbance
-                self.controller.forget_offsets()
             return ControlDue(decision, now, latency, estimate, self._reference, self.supervisor.mission_time(t_act))
         self._record(decision, now, record)
         return None

@@ -13,7 +13,7 @@ Attitude is the newest accepted pose's, smoothed by a complementary filter: the 
 attitude turned by the body rates the controller commanded (``set_rates``, each from the moment it
 reaches the vehicle) over the capture interval, pulled towards the pose with a time constant of
 ``attitude_time_constant_s``. The mocap's attitude noise otherwise goes straight into the law's
-acceleration state (1.6 mm of the figure-8's error, bench/error_budget.py's raw-attitude rows); a short constant keeps
+acceleration state (1.4 mm of the figure-8's error, bench/error_budget.py's raw-attitude rows); a short constant keeps
 the filter's own model error small when a setpoint was lost and the vehicle flew other rates.
 
 The controller's expected acceleration (``set_acceleration``: its force state, disturbance

@@ -21,9 +21,8 @@ Theory of operation (docs/gateway.md draws it):
   ENGAGING     --land--> LANDING (a shutdown lands a vehicle it was taking over)
   CONNECTED/STOPPED --start while the vehicle already flies (PX4's failsafe, a restarted gateway),
                  or take_over (this gateway became its owner: gateway/ownership.py)-->
-                 ENGAGING: stream a hold at the present position from the thrust the vehicle
-                 holds (no thrust jump; gateway/core.py), request OFFBOARD, and once it is
-                 confirmed -> HOLD (5 s timeout: STOPPED)
+                 ENGAGING: stream a hold at the present position from hover thrust (no thrust
+                 jump), request OFFBOARD, and once it is confirmed -> HOLD (5 s timeout: STOPPED)
   any streaming state --relinquish (another gateway owns the vehicle)--> STOPPED
 
 Commands. Each queued command gets a ``Verdict`` in the Decision of the tick that takes it:

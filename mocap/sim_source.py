@@ -52,9 +52,6 @@ class SimSourceParams:
     dropout_probability: float = 0.002
     occlusion_rate_per_s: float = 0.05
     occlusion_mean_duration_s: float = 0.1
-    occlusion_max_duration_s: float = math.inf
-    """The longest occlusion (inf: the exponential's whole tail). One past the gateway's 0.5 s of
-    stale mocap makes it descend: a bench of tracking quality caps them below (bench/tracking.py)."""
     report_occluded: bool = True
     outlier_probability: float = 0.001
     outlier_magnitude_m: float = 0.03
@@ -86,7 +83,6 @@ class SimSourceParams:
             "dropout_probability": 0 <= self.dropout_probability < 1,
             "occlusion_rate_per_s": self.occlusion_rate_per_s >= 0,
             "occlusion_mean_duration_s": self.occlusion_mean_duration_s > 0,
-            "occlusion_max_duration_s": self.occlusion_max_duration_s > 0,
             "outlier_probability": 0 <= self.outlier_probability < 1,
             "outlier_magnitude_m": self.outlier_magnitude_m >= 0,
             "max_truth_gap_s": self.max_truth_gap_s > 0,
@@ -96,7 +92,6 @@ class SimSourceParams:
             "dropout_probability": "must lie in [0, 1)",
             "outlier_probability": "must lie in [0, 1)",
             "occlusion_mean_duration_s": "must be positive",
-            "occlusion_max_duration_s": "must be positive",
             "max_truth_gap_s": "must be positive",
         }
         for name, ok in checks.items():
@@ -215,8 +210,7 @@ class SimulatedMocap:
             rng.random(n) < p.occlusion_rate_per_s * self._period_ns * 1e-9
         )
         if starts.any():
-            drawn = rng.exponential(p.occlusion_mean_duration_s, int(starts.sum()))
-            lengths = np.minimum(drawn, p.occlusion_max_duration_s) * 1e9
+            lengths = rng.exponential(p.occlusion_mean_duration_s, int(starts.sum())) * 1e9
             self._occluded_until_ns[take[starts]] = capture_ns + np.round(lengths).astype(np.int64)
         occluded = capture_ns < self._occluded_until_ns[take]
         position_f, q_f = frame_from_ned(position, q, int(p.frame))

@@ -214,19 +214,7 @@ class StackInMemory:
         return log[index][1]
 
 
-def stack(
-    settings: GatewaySettings | Sequence[GatewaySettings],
-    sim: Simulation,
-    mocap_seed: int | None = None,
-    mocap: SimSourceParams | None = None,
-) -> StackInMemory:
-    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle; the simulated mocap
-    (``mocap``, default the lab system's, z-up) drawing its noise, gaps and outliers from
-    ``mocap_seed`` (both absent: StackInMemory's default source, seed 3)."""
+def stack(settings: GatewaySettings | Sequence[GatewaySettings], sim: Simulation) -> StackInMemory:
+    """A stack at t = 0: one vehicle's settings, or one per simulated vehicle."""
     fleet = [settings] if isinstance(settings, GatewaySettings) else list(settings)
-    source = None
-    if mocap_seed is not None or mocap is not None:
-        names = [v.spec.name for v in sim.vehicles]
-        params = mocap if mocap is not None else SimSourceParams(frame=WorldFrame.Z_UP)
-        source = SimulatedMocap(params, names, np.random.default_rng(3 if mocap_seed is None else mocap_seed))
-    return StackInMemory(sim, GatewayFleet(fleet, 0.0), mocap=source)
+    return StackInMemory(sim, GatewayFleet(fleet, 0.0))

@@ -152,11 +152,6 @@ class FleetCascade:
         self._thrust_n[selected] = start_n[selected]
         self._last_time_s[selected] = -np.inf
 
-    def forget_offsets(self, mask: BoolArray | None = None) -> None:
-        """The vehicles (all, or those in ``mask``) stand on the ground: the velocity integral is
-        cleared, as PX4's position controller does while landed."""
-        self._integral[selection(mask, self._count)] = 0.0
-
     def _hover_integral(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> FloatArray:
         """The integral (B, 3) whose acceleration setpoint at rest makes the thrust vector -T R e3:
         step 3 of ``update`` inverted (a_z = g + t_z / m, a_xy = g t_xy / -t_z)."""

@@ -160,17 +160,6 @@ class FleetController:
         if self._qp is not None:
             self._qp.reset(selected)
 
-    def forget_offsets(self, mask: BoolArray | None = None) -> None:
-        """The vehicles (all, or those in ``mask``) stand on the ground: what the offset-free parts
-        learnt is the ground's push, not a force in flight, so the position integral and the
-        observer's b̂ are cleared (as PX4 resets its integrators while landed), and the next tick
-        takes no innovation (the ground still holds the vehicle over it); the first tick after
-        one not cleared takes its innovation whole, its count starting again."""
-        selected = selection(mask, self._count)
-        self._bias_n[selected] = 0.0
-        self._observer[selected] = 0.0
-        self._last_time_s[selected] = -np.inf
-
     def _hover_balance(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(b, t) (B, 3) each: the force b = -F that balances a hover at ``thrust_n`` along body z
         of ``q_wxyz`` (F = m g e3 + t, no drag at rest), and that thrust vector t = -T R e3."""
@@ -306,10 +295,6 @@ class FleetLaw(Protocol):
         with ``hovering_q_wxyz`` (B, 4) the vehicles hold that thrust at rest at those attitudes,
         and the offset-free part starts from what balances it."""
 
-    def forget_offsets(self, mask: BoolArray | None = None) -> None:
-        """The vehicles (all, or those in ``mask``) stand on the ground: clear what the integrators
-        and any observer learnt from its push."""
-
     def update(
         self,
         estimate: FleetEstimate,
@@ -379,12 +364,6 @@ class Controller:
         mask[self.row] = True
         q = None if hovering_q_wxyz is None else np.broadcast_to(hovering_q_wxyz, (self.law.count, 4))
         self.law.reset(thrust_n, mask, q)
-
-    def forget_offsets(self) -> None:
-        """The vehicle stands on the ground: clear what the offset-free parts learnt from its push."""
-        mask = np.zeros(self.law.count, dtype=np.bool_)
-        mask[self.row] = True
-        self.law.forget_offsets(mask)
 
     def update(
         self, estimate: Estimate, reference: Reference, now: float, reference_s: float | None = None

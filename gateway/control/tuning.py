@@ -15,7 +15,7 @@ Presets:
     the mass: at 16 Hz it is stable only for roughly 0.025-0.15 kg and is refused elsewhere.
   * ``default``: positive definite weights on position, velocity, F/m and u/m, so the closed loop
     is the same for every mass; stable with margin for every shipped vehicle preset; offset-free
-    by the disturbance observer (τ = 0.6 s), which learns a mass or thrust-curve error as a scale
+    by the disturbance observer (τ = 0.3 s), which learns a mass or thrust-curve error as a scale
     on the thrust, so the bias it feeds the law turns and grows with the thrust (docs/control.md).
     The position integral (``position_integral_per_s2``, the default before, at 2.0) is left off:
     its pole is slow (a time constant of about 4 s).
@@ -138,7 +138,7 @@ def default_tuning(rate_hz: float = 16.0) -> Tuning:
         p=0.02 * np.eye(3),
         discretisation=Discretisation.ZOH,
         weights_per_unit_mass=True,
-        disturbance_time_constant_s=0.6,
+        disturbance_time_constant_s=0.3,
     )
 
 

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from gateway.config import shipped_vehicle
-from gateway.control.controller import FleetController
 from gateway.control.tuning import Tuning, default_tuning
 from gateway.core import GatewaySettings
 from stack.in_memory import StackInMemory, stack
@@ -48,29 +47,8 @@ def test_taken_over_from_its_autopilots_hold_the_vehicle_neither_sags_nor_drifts
     s = _stack(disturbance, default_tuning())
     rms, largest = s.taken_over_from_hold(_push(disturbance))
     assert s.gateway.counters["engaged_from_autopilot_thrust"] == 1
-    assert rms < 0.002  # the issue's goal; measured 1.0 mm (the hover noise floor)
-    assert largest < 0.01  # the issue's goal; measured 1.8-4.0 mm (35-43 mm learnt from zero, below)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("mocap_seed", [3, 5])
-def test_the_ground_a_vehicle_takes_off_from_is_not_learnt_as_a_disturbance(mocap_seed: int) -> None:
-    """Until lift-off the ground holds the vehicle against the thrust: the offset-free parts
-    learn nothing from that, so in the air the observer has the mass error as a thrust scale, its
-    additive part near zero. (Learnt on the ground, one mocap draw, seed 5, parked 2.7 N of
-    additive force along the thrust against a scale of +0.07, which at hover looked right and
-    threw the 4x figure-8 off by 29 mm.)"""
-    model = preset("iris").scaled(mass_scale=1.1)
-    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
-    sim = Simulation([spec], SimSettings(seed=7), 0.0)
-    settings = GatewaySettings(shipped_vehicle("iris"), default_tuning(), link_latency_s=0.0, mission_step_test=False)
-    s = stack(settings, sim, mocap_seed=mocap_seed)
-    s.take_off_and_hover()
-    s.run(2.0)
-    law = s.gateway.controller.law
-    assert isinstance(law, FleetController)
-    assert law.observer_scale[0] == pytest.approx(1 / 1.1 - 1, abs=0.01)  # measured -0.091
-    assert np.linalg.norm(law.observer_additive_n[0]) < 0.1  # newtons; measured 0.01-0.03
+    assert rms < 0.002  # the issue's goal; measured 0.9 mm (the hover noise floor)
+    assert largest < 0.01  # the issue's goal; measured 1.8-2.6 mm (35-43 mm learnt from zero, below)
 
 
 @pytest.mark.slow
@@ -79,7 +57,7 @@ def test_engaged_without_the_autopilots_thrust_the_observer_learns_a_tenth_of_th
     with; another gateway's rate OFFBOARD leaves PX4's report stale): the vehicle sags before the
     first innovations, then the observer has it, where the position integral takes tens of seconds."""
     rms, largest = _stack("mass", default_tuning()).engaged_at_hover()
-    assert rms < 0.002  # measured 0.95 mm
+    assert rms < 0.002  # measured 0.8 mm
     assert largest <= 0.06  # measured 39 mm: the sag before the first innovations
 
 

@@ -121,18 +121,6 @@ def test_a_reset_at_an_autopilots_hover_holds_its_thrust_vector_from_the_first_c
     np.testing.assert_allclose(out.body_rates_frd_rad_s[0], 0.0, atol=1e-9)  # it is where it wants to be
 
 
-def test_forgetting_the_offsets_clears_the_velocity_integral_as_px4_does_while_landed() -> None:
-    law = FleetCascade(VEHICLE, CascadeGains(), 1)
-    level = FleetEstimate(HERE[None], np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]))
-    for k in range(4):
-        law.update(level, [ReferencePoint(HERE + np.array([0.0, 0.0, -0.5]))], k * 0.0625)
-    before = law.update(level, [ReferencePoint(HERE)], 0.25).thrust_n[0]
-    law.forget_offsets()
-    after = law.update(level, [ReferencePoint(HERE)], 0.3125).thrust_n[0]
-    assert before > VEHICLE.hover_thrust_n + 0.01  # the integral climbed
-    assert after == pytest.approx(VEHICLE.hover_thrust_n, rel=1e-3)  # it is gone
-
-
 def test_bad_gains_and_estimates_are_refused() -> None:
     with pytest.raises(ValueError, match="thrust limits"):
         CascadeGains(thrust_norm_min=0.9, thrust_norm_max=0.5)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gateway.control.controller import Controller, FleetController
-from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
+from gateway.control.setpoints import Estimate, Setpoint
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
@@ -111,23 +111,6 @@ def test_without_an_observer_the_hover_prior_starts_the_integral_and_without_eit
     plain.reset(1.1 * VEHICLE.hover_thrust_n, hovering_q_wxyz=level)
     np.testing.assert_allclose(plain.force_bias_n, 0.0)
     assert plain.thrust_state_n[0] == pytest.approx(1.1 * VEHICLE.hover_thrust_n)
-
-
-def test_forgetting_the_offsets_on_the_ground_clears_them_and_skips_the_next_innovation() -> None:
-    """On the ground nothing moves whatever the thrust: a tick after ``forget_offsets`` learns nothing."""
-    ground = _level([0.0, 0.0, 0.0])
-    fleet = FleetEstimate(ground.position_ned_m[None], ground.velocity_ned_m_s[None], ground.q_wxyz_body_to_ned[None])
-    above = (ReferencePoint(np.array([0.0, 0.0, -0.5])),)
-    for tuning in (default_tuning(), replace(default_tuning(), position_integral_per_s2=2.0)):
-        law = FleetController(VEHICLE, tuning, 1)
-        law.reset(0.0)
-        for k in range(3):
-            law.update(fleet, above, k * 0.0625)
-        assert np.linalg.norm(law.force_bias_n[0]) > 0.1  # learnt from a vehicle that would not move
-        law.forget_offsets()
-        np.testing.assert_allclose(law.force_bias_n[0], 0.0)
-        law.update(fleet, above, 3 * 0.0625)
-        assert law.observer_scale[0] == 0.0 and not np.any(law.observer_additive_n[0])  # no innovation taken
 
 
 def test_non_finite_estimate_is_refused() -> None:

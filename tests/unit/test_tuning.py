@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -52,16 +51,11 @@ def test_paper_preset_stability_boundary_is_near_0_15_kg() -> None:
 
 @pytest.mark.parametrize("name", shipped_vehicle_names())
 def test_default_is_stable_with_margin_for_every_shipped_vehicle(name: str) -> None:
-    """The MPC's loop alone with margin; with the default's observer, its own pole e^(-T/τ) (0.90 at
-    τ = 0.6 s) is the slowest; with a slow position integral added, still stable."""
-    law = design(shipped_vehicle(name), replace(default_tuning(), disturbance_time_constant_s=0.0)).report
-    assert law.spectral_radius < 0.8
-    assert law.q_min_eigenvalue > 0
-    tuning = default_tuning()
-    observer_pole = math.exp(-tuning.period_s / tuning.disturbance_time_constant_s)
-    assert design(shipped_vehicle(name), tuning).report.spectral_radius == pytest.approx(observer_pole, abs=0.005)
-    integral = replace(tuning, position_integral_per_s2=2.0)
-    assert design(shipped_vehicle(name), integral).report.spectral_radius < 0.99
+    """The MPC's loop with margin; with the default's slow position integral in it, still stable."""
+    alone = design(shipped_vehicle(name), replace(default_tuning(), position_integral_per_s2=0.0)).report
+    assert alone.spectral_radius < 0.9
+    assert alone.q_min_eigenvalue > 0
+    assert design(shipped_vehicle(name), default_tuning()).report.spectral_radius < 0.99
 
 
 def test_asymmetric_q_is_refused() -> None:
@@ -104,9 +98,7 @@ def test_the_stability_check_covers_the_offset_free_parts_switched_on() -> None:
     iris = shipped_vehicle("iris")
     bare = replace(default_tuning(), disturbance_time_constant_s=0.0)
     assert design(iris, bare).report.spectral_radius == pytest.approx(0.785, abs=1e-3)
-    assert design(iris, replace(bare, disturbance_time_constant_s=0.3)).report.spectral_radius == pytest.approx(
-        0.814, abs=1e-3
-    )  # the observer at 0.3 s moves the law's own poles (its pole e^(-T/τ) = 0.81 is no slower)
+    assert design(iris, default_tuning()).report.spectral_radius == pytest.approx(0.814, abs=1e-3)  # the observer
     integral = replace(bare, position_integral_per_s2=2.0)
     assert design(iris, integral).report.spectral_radius == pytest.approx(0.986, abs=1e-3)
     with pytest.raises(TuningRejected, match=r"spectral radius 1\.00.*position_integral_per_s2"):

@@ -113,24 +113,6 @@ def test_occlusions_come_in_bursts_of_the_configured_rate_and_length() -> None:
     assert core.counters["bodies_occluded"] == int(invalid.sum())
 
 
-def test_occlusions_can_be_capped_in_length() -> None:
-    """A tracking bench caps them below the gateway's 0.5 s of stale mocap; uncapped, some exceed it."""
-
-    def longest_s(cap: float) -> float:
-        params = dataclasses.replace(CLEAN, occlusion_rate_per_s=2.0, occlusion_mean_duration_s=0.3)
-        _, out = _drive(dataclasses.replace(params, occlusion_max_duration_s=cap), 20.0, seed=11, truth_hz=200.0)
-        runs, run = [0], 0
-        for _, sample in out:
-            run = run + 1 if not sample.valid else 0
-            runs.append(run)
-        return max(runs) / 200.0
-
-    assert longest_s(math.inf) > 0.5
-    assert longest_s(0.3) <= 0.3 + 1e-9
-    with pytest.raises(ValueError, match="occlusion_max_duration_s"):
-        dataclasses.replace(CLEAN, occlusion_max_duration_s=0.0)
-
-
 def test_occluded_frames_can_be_withheld_instead() -> None:
     params = dataclasses.replace(CLEAN, occlusion_rate_per_s=2.0, occlusion_mean_duration_s=0.2, report_occluded=False)
     core, out = _drive(params, 20.0, seed=2)
