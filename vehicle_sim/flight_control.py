@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_unit_quaternion
+from mhg_geometry.rotations import rotation_from_unit_quaternion
 from vehicle_sim import physics_kernels as kernels
 from vehicle_sim.model import FloatArray, VehicleModel
 from vehicle_sim.physics import E3
@@ -144,7 +144,8 @@ class InternalCommand:
 
     rates_frd_rad_s: FloatArray
     thrust_norm: float
-    q_wxyz_setpoint: FloatArray
+    r_setpoint: FloatArray
+    """Its body-to-NED rotation (a quaternion only when reported, at the stream's rate)."""
     setpoint_thrust_norm: float
     """The thrust along the setpoint's own body z (the rate loop gets the share along today's)."""
 
@@ -169,6 +170,4 @@ def acceleration_to_rates(
     error = r_d.T @ r - r.T @ r_d
     rates = -gains.attitude_per_s * 0.5 * np.array([error[2, 1], error[0, 2], error[1, 0]])
     thrust_along_body = max(0.0, float(-force @ r[:, 2]))
-    return InternalCommand(
-        rates, thrust_norm_for(model, thrust_along_body), quaternion_from_rotation(r_d), thrust_norm_for(model, thrust)
-    )
+    return InternalCommand(rates, thrust_norm_for(model, thrust_along_body), r_d, thrust_norm_for(model, thrust))

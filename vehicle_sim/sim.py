@@ -321,7 +321,7 @@ class Simulation:
                 loop.set_rates(i, rates, thrust, now, from_stream=False)
                 v.last_seq = -1
                 if setpoint is not None:
-                    v.endpoint.attitude_setpoint_flown(setpoint.q_wxyz_setpoint, setpoint.setpoint_thrust_norm, now)
+                    v.endpoint.attitude_setpoint_flown(setpoint.r_setpoint, setpoint.setpoint_thrust_norm, now)
         self._rotor_cmd = loop.rotor_commands(self._x[:, 10:13], self._x[:, 13:17], now)
 
     def _internal_rates(

@@ -168,7 +168,7 @@ class MavlinkEndpoint(ABC):
         )
         """(when, from, to, the gap since the previous setpoint) for each change of sender, newest last."""
         self.attitude_setpoint: tuple[FloatArray, float, float] | None = None
-        """The last attitude setpoint flown (q wxyz, normalised thrust, when): from the onboard
+        """The last attitude setpoint flown (body-to-NED rotation, normalised thrust, when): from the onboard
         position loop or an offboard attitude setpoint; a rate setpoint leaves it as it was."""
         self._encoders = self._make_encoders()
 
@@ -186,9 +186,10 @@ class MavlinkEndpoint(ABC):
     def demand(self, now: float) -> Demand:
         """What the onboard controllers must fly now."""
 
-    def attitude_setpoint_flown(self, q_wxyz: FloatArray, thrust_norm: float, now: float) -> None:
-        """The onboard controllers flew towards this attitude setpoint at ``now``."""
-        self.attitude_setpoint = (q_wxyz, thrust_norm, now)
+    def attitude_setpoint_flown(self, r_body_to_ned: FloatArray, thrust_norm: float, now: float) -> None:
+        """The onboard controllers flew towards this attitude setpoint at ``now`` (kept as the
+        rotation the position loop made, each control step; converted only when reported)."""
+        self.attitude_setpoint = (r_body_to_ned, thrust_norm, now)
 
     @property
     def position_estimate(self) -> bool:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from mhg_geometry.rotations import yaw_from_quaternion
+from mhg_geometry.rotations import quaternion_from_rotation, rotation_from_unit_quaternion, yaw_from_quaternion
 from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import OFF as _OFF
 from vehicle_sim.autopilot.demand import Demand, DemandKind, VehicleView, return_to_home
@@ -220,7 +220,7 @@ class Px4Endpoint(MavlinkEndpoint):
                 DemandKind.ATTITUDE, np.array([0.0, 0.0, yaw_rate]), thrust, q / norm, setpoint_seq=self._setpoint_seq
             )
             if self.effective is Mode.OFFBOARD:  # PX4 publishes the attitude setpoint only in OFFBOARD
-                self.attitude_setpoint_flown(q / norm, thrust, now)
+                self.attitude_setpoint_flown(rotation_from_unit_quaternion(q / norm), thrust, now)
         else:
             yaw = 0.0 if mask & MASK_YAW_RATE_IGNORE else float(message.body_yaw_rate)
             rate_vector = np.array([message.body_roll_rate, message.body_pitch_rate, yaw], dtype=float)
@@ -539,8 +539,10 @@ class Px4Endpoint(MavlinkEndpoint):
         rates = s.rates_frd_rad_s.tolist() if s is not None and s.kind is DemandKind.RATES else [0.0, 0.0, 0.0]
         if attitude is None:
             return codec.attitude_target_encode(0, 0, [0.0] * 4, *rates, 0.0)  # PX4: a setpoint never published
-        q, thrust, when = attitude
-        return codec.attitude_target_encode(self._boot_ms(when), 0, q.tolist(), *rates, thrust)
+        r, thrust, when = attitude
+        return codec.attitude_target_encode(
+            self._boot_ms(when), 0, quaternion_from_rotation(r).tolist(), *rates, thrust
+        )
 
     def _extended_sys_state(self, codec: mav.MAVLink, now: float) -> Any:
         if self.view.landed:
