@@ -54,7 +54,7 @@ def _fly(fleet: FleetStack, timeout_s: float) -> bool:
     period = FigureEight().period_s
     for i, name in enumerate(names):
         time.sleep(period / len(names) if i else 0.0)
-        reply = fleet.command(name, {"command": "start"})
+        reply = fleet.start(name)
         if "accepted" not in reply:
             raise RuntimeError(f"{name}: start not accepted: {reply}")
     return fleet.wait_for_state(names, {"landed"}, timeout_s)

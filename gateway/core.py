@@ -442,8 +442,9 @@ class GatewayCore:
         )
 
     def shift_ticks(self, fraction: float) -> None:
-        """Move this vehicle's ticks ``fraction`` of a period later (once, before the first): the
-        fleet spreads its vehicles' ticks over the period (gateway/fleet.py, TICK_BATCH)."""
+        """Move this vehicle's ticks ``fraction`` of a period later (once, before the first; the
+        phase is kept from then on): the fleet spreads its vehicles' ticks over the period
+        (gateway/fleet.py, TICK_PHASES)."""
         self._next_tick_s += fraction * self._period
 
     def tick_due(self, now: float) -> bool:
@@ -472,7 +473,9 @@ class GatewayCore:
         None when the tick is already complete."""
         self._now = now
         self.counters["ticks"] += 1
-        self._next_tick_s = max(self._next_tick_s + self._period, now + 0.5 * self._period)
+        self._next_tick_s += self._period
+        if self._next_tick_s < now + 0.5 * self._period:  # late: skip whole periods, keep the phase
+            self._next_tick_s += math.ceil((now + 0.5 * self._period - self._next_tick_s) / self._period) * self._period
         self._learn_yaw_offset(now)
         try:
             decision = self.supervisor.step(self._observation(now))

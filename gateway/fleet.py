@@ -7,12 +7,14 @@ session, the mission (``GatewayCore``). Batched over vehicles are the pose path 
   * vehicles with the same controller, vehicle model and tuning are rows of one ``FleetLaw``, so
     the ticks a frame makes due run as one law update per group (``tick_together``), whatever
     each vehicle's mission clock; a tick nothing batches (a timer's, an estop's) updates its one row.
-Ticks are spread over the period in slots of at most TICK_BATCH vehicles: up to TICK_BATCH
-vehicles tick in phase, on the same frames, one law update per group every 62.5 ms at 16 Hz; a
-larger fleet's vehicles take ceil(N / TICK_BATCH) evenly spaced phases. The ticks of one frame run
+Ticks are spread over the period in up to TICK_PHASES evenly spaced phases: a fleet of N
+vehicles ticks in min(N, TICK_PHASES) phases, ceil(N / TICK_PHASES) vehicles at most in each, and
+those of one phase tick on the same frames as one law update per group. The ticks of one frame run
 and leave one after another, so a fleet ticked all in phase would make its last vehicle wait for
-every other's tick (a wait that grows with N); in slots each frame carries a
-bounded share, and the CPU is spent evenly over the period rather than in one burst. A tick no pose
+every other's tick (a wait that grows with N); spread, each frame carries the smallest share the
+period allows, and the CPU is spent evenly over the period rather than in one burst. A vehicle
+keeps its phase: a tick that runs late skips whole periods (``GatewayCore.begin_tick``), so a
+stall (the daemon's start, a loaded host) does not pull the fleet into one phase. A tick no pose
 ran in time is run by the core's timer alone (``ticks_on_timer``).
 """
 
@@ -31,8 +33,9 @@ from gateway.fleet_poses import FleetPoses, PoseSettings
 from gateway.frame_wire import WireFrame
 from mhg_geometry.rotations import IntArray
 
-TICK_BATCH = 8
-"""The most vehicles whose ticks fall due together (see the module docstring)."""
+TICK_PHASES = 12
+"""The most phases a fleet's ticks are spread over: 12 of 5.2 ms at 16 Hz, so with 200 Hz mocap
+(a frame every 5 ms) each phase has its own frame (see the module docstring)."""
 
 
 def _law_key(settings: GatewaySettings) -> tuple[object, ...]:
@@ -49,8 +52,14 @@ class GatewayFleet:
     """The cores of ``settings`` (vehicle i is ``cores[i]``) on shared poses and laws."""
 
     def __init__(
-        self, settings: Sequence[GatewaySettings], now: float, wall_clock_10us: Callable[[], int] | None = None
+        self,
+        settings: Sequence[GatewaySettings],
+        now: float,
+        wall_clock_10us: Callable[[], int] | None = None,
+        tick_phases: int = TICK_PHASES,
     ) -> None:
+        """``tick_phases``: the most phases the ticks are spread over (1: every vehicle in phase,
+        one law update for the fleet on each tick's frame)."""
         self.poses = FleetPoses([PoseSettings(s.ingest, s.alignment, s.estimator) for s in settings])
         members: dict[tuple[object, ...], list[int]] = {}
         for i, s in enumerate(settings):
@@ -77,9 +86,9 @@ class GatewayFleet:
         periods = [1.0 / s.vision_hz for s in settings if s.vision_hz > 0]
         self._vision_period_s = min(periods) if periods else math.inf
         self._vision_due_s = -math.inf  # on the mocap's capture clock, one schedule for the fleet
-        slots = -(-len(self.cores) // TICK_BATCH)
+        phases = max(1, min(len(self.cores), tick_phases))
         for i, core in enumerate(self.cores):
-            core.shift_ticks((i % slots) / slots)
+            core.shift_ticks((i % phases) / phases)
 
     def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:

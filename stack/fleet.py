@@ -198,6 +198,16 @@ class FleetStack:
                 return answer
         return {}
 
+    def start(self, name: str, within_s: float = 2.0) -> dict[str, Any]:
+        """Send ``start`` to ``name``, again every 0.1 s while it is refused, for up to ``within_s``;
+        the last reply. The simulated mocap hides each body for 0.1 s at 0.05/s, so in a large
+        fleet some body is likely to be hidden at the moment its start arrives, and the gateway
+        rightly refuses to start a vehicle without a fresh estimate."""
+        deadline = time.monotonic() + within_s
+        while "refused" in (reply := self.command(name, {"command": "start"})) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        return reply
+
     def status(self, name: str) -> dict[str, Any]:
         """The newest status the gateway published for ``name`` (``{}`` before the first)."""
         with self.lock:
@@ -415,7 +425,8 @@ def hovering(run_dir: Path, count: int, mocap_rate_hz: float = 200.0) -> Iterato
         if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all connected (see {run_dir})")
         for name in fleet.names:
-            fleet.command(name, {"command": "start"})
+            if "accepted" not in (reply := fleet.start(name)):
+                raise RuntimeError(f"{name}: start not accepted: {reply} (see {run_dir})")
         if not fleet.wait_for_state(fleet.names, {"tracking"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all took off (see {run_dir})")
         time.sleep(2.0)

@@ -13,10 +13,10 @@ from gateway.control.setpoints import FleetEstimate, FleetSetpoints
 from gateway.control.trajectory import Reference
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
-from gateway.fleet import TICK_BATCH, GatewayFleet
+from gateway.fleet import TICK_PHASES, GatewayFleet
 from gateway.supervisor import State
 from mhg_geometry.rotations import FloatArray, IntArray
-from stack.in_memory import StackInMemory, stack
+from stack.in_memory import StackInMemory
 from vehicle_sim.link import LinkProfile
 from vehicle_sim.model import preset
 from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
@@ -24,7 +24,7 @@ from vehicle_sim.sim import SimSettings, Simulation, VehicleSpec
 SPACING_M = 2.0
 
 
-def _fleet(count: int, controllers: tuple[str, ...] = ("mpc",)) -> StackInMemory:
+def _fleet(count: int, controllers: tuple[str, ...] = ("mpc",), tick_phases: int = TICK_PHASES) -> StackInMemory:
     specs = [
         VehicleSpec(
             f"vehicle{i + 1}",
@@ -49,7 +49,7 @@ def _fleet(count: int, controllers: tuple[str, ...] = ("mpc",)) -> StackInMemory
         )
         for i in range(count)
     ]
-    return stack(settings, sim)
+    return StackInMemory(sim, GatewayFleet(settings, 0.0, tick_phases=tick_phases))
 
 
 class _BatchSpy:
@@ -75,7 +75,7 @@ class _BatchSpy:
 
 @pytest.mark.slow
 def test_three_vehicles_take_off_together_tick_as_one_batch_and_each_goes_to_its_own_point() -> None:
-    s = _fleet(3)
+    s = _fleet(3, tick_phases=1)
     assert s.fleet.laws == 1
     spy = _BatchSpy(s)
     s.run(2.0)
@@ -132,17 +132,38 @@ def test_vehicles_on_other_laws_fly_side_by_side() -> None:
         assert abs(float(s.sim.truth(i).position_ned_m[2]) + 0.4) < 0.05, f"vehicle {i + 1} hovers at 0.4 m"
 
 
-def test_a_fleet_larger_than_a_tick_batch_spreads_its_ticks_over_the_period_in_slots() -> None:
-    """20 vehicles: three evenly spaced phases of at most TICK_BATCH vehicles, so no frame runs
-    more than a batch of ticks; 8 or fewer tick in phase, as one batch."""
+def _first_due(fleet: GatewayFleet, after_s: float) -> list[float]:
+    """When each core's first tick after ``after_s`` falls due, on a grid of a thousandth of a period."""
+    period = default_tuning().period_s
+    grid = np.arange(after_s, after_s + 2 * period, period / 1000)
+    return [next(float(t) for t in grid if core.tick_due(float(t))) for core in fleet.cores]
+
+
+def test_a_fleet_spreads_its_ticks_over_the_period_in_evenly_spaced_phases() -> None:
+    """20 vehicles: TICK_PHASES phases a twelfth of a period apart, two vehicles at most in each;
+    5 vehicles: five phases, one vehicle each, so no frame runs more than the period needs."""
     period = default_tuning().period_s
     settings = [GatewaySettings(shipped_vehicle("iris"), default_tuning(), target_sysid=i + 1) for i in range(20)]
-    fleet = GatewayFleet(settings, 0.0)
-    grid = np.arange(-period, period, period / 1000)
-    first_due = [next(float(t) for t in grid if core.tick_due(float(t))) for core in fleet.cores]
+    first_due = _first_due(GatewayFleet(settings, 0.0), -period)
     phases = sorted(set(np.round(first_due, 9)))
-    assert len(phases) == 3
-    assert np.allclose(np.diff(phases), period / 3, atol=period / 500)
-    assert max(first_due.count(p) for p in first_due) <= TICK_BATCH
-    small = GatewayFleet(settings[:TICK_BATCH], 0.0)
-    assert len({next(float(t) for t in grid if core.tick_due(float(t))) for core in small.cores}) == 1
+    assert len(phases) == TICK_PHASES
+    assert np.allclose(np.diff(phases), period / TICK_PHASES, atol=period / 500)
+    assert max(first_due.count(p) for p in first_due) == 2
+    assert len(set(np.round(_first_due(GatewayFleet(settings[:5], 0.0), -period), 9))) == 5
+
+
+def test_a_stall_before_the_first_tick_does_not_pull_the_fleet_into_one_phase() -> None:
+    """The daemon's start (Zenoh declarations, claims) can hold the loop past half a period before
+    any tick: the late first ticks skip whole periods and keep their phases, rather than all
+    restarting from the moment the loop came back."""
+    period = default_tuning().period_s
+    settings = [GatewaySettings(shipped_vehicle("iris"), default_tuning(), target_sysid=i + 1) for i in range(4)]
+    fleet = GatewayFleet(settings, 0.0)
+    stalled_to = 3.3 * period
+    for core in fleet.cores:
+        assert core.tick_due(stalled_to)
+        core.begin_tick(stalled_to)
+    after = _first_due(fleet, stalled_to)
+    assert len(set(np.round(after, 9))) == 4
+    assert np.allclose(np.diff(after), period / 4, atol=period / 500)
+    assert min(after) >= stalled_to + 0.25 * period, "no tick sooner than a quarter period after the late one"
