@@ -36,7 +36,6 @@ from gateway.estimator import (
     MAX_MODEL_EXTRAPOLATION_S,
     EstimatorSettings,
     PoseEstimator,
-    held_segments,
 )
 from gateway.frames import MocapAlignment
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
@@ -653,8 +652,7 @@ class GatewayCore:
         if self._now - t_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
             q = estimate.q_wxyz_body_to_ned
             horizon = min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S)
-            for duration, rates in held_segments(self.estimator.rate_history(), t_pose, horizon):
-                q = quaternion_multiply(q, quaternion_from_rotation_vector(rates * duration))  # turned in body axes
+            q = self.estimator.turned_by_rates(q, t_pose, horizon)
         else:
             assert telemetry is not None
             half = 0.5 * self._yaw_offset

@@ -30,10 +30,8 @@ latency + half the hold interval), the quantity the controller should see.
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections import Counter
-from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -41,7 +39,7 @@ import numpy as np
 
 from gateway.attitude_filter import filter_rows
 from gateway.control.setpoints import Estimate
-from gateway.held_motion import held_motion
+from gateway.held_motion import held_motion, held_turn
 from gateway.ingest import Measurement
 from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
@@ -62,30 +60,6 @@ usable link latency."""
 ATTITUDE_FILTER_MAX_GAP_S = 0.1
 """A longer gap between a body's poses restarts its attitude filter at the pose: the commanded
 rates over a gap that long say too little about where the vehicle turned."""
-
-
-def _effective(entry: tuple[float, FloatArray]) -> float:
-    return entry[0]
-
-
-def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: float) -> list[tuple[float, FloatArray]]:
-    """(duration, value) pieces covering [t0, t1] when each value of ``history`` ((effective time,
-    value), in time order) holds from its effective time until the next one's. Before the first
-    effective time the first value holds (nothing older is known); empty if t1 <= t0 or no history."""
-    if t1 <= t0 or not history:
-        return []
-    i = max(bisect.bisect_right(history, t0, key=_effective) - 1, 0)  # the last to take effect by t0
-    pieces: list[tuple[float, FloatArray]] = []
-    t = t0
-    while t < t1:
-        end = min(history[i + 1][0] if i + 1 < len(history) else math.inf, t1)
-        if end > t:
-            pieces.append((end - t, history[i][1]))
-        t = end
-        i += 1
-        if i >= len(history):
-            break
-    return pieces
 
 
 @dataclass(frozen=True, slots=True)
@@ -324,10 +298,14 @@ class FleetEstimator:
         if np.all(np.isfinite(accel_ned_m_s2)):
             _hold(self.accel_times[row], self.accel_values[row], accel_ned_m_s2, effective_s)
 
-    def rate_history(self, row: int) -> list[tuple[float, FloatArray]]:
-        """Body ``row``'s commanded rates as (effective time, rates), oldest first, for ``held_segments``."""
-        known = np.isfinite(self.rate_times[row])
-        return list(zip(self.rate_times[row, known].tolist(), self.rate_values[row, known], strict=True))
+    def turned_by_rates(self, row: int, q_wxyz: FloatArray, t0: float, t1: float) -> FloatArray:
+        """``q_wxyz`` turned in body axes by body ``row``'s commanded rates over [t0, t1], each held
+        from its effective time until the next one's (gateway.held_motion.held_turn); not normalised."""
+        out = np.empty(4)
+        held_turn(
+            np.ascontiguousarray(q_wxyz, dtype=np.float64), self.rate_times[row], self.rate_values[row], t0, t1, out
+        )
+        return out
 
 
 def _hold(times: FloatArray, values: FloatArray, value: FloatArray, effective_s: float) -> None:
@@ -357,12 +335,12 @@ class PoseEstimator:
 
     def set_rates(self, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
         """The body rates commanded from ``effective_s`` on (the attitude filter's model, and the
-        look-ahead's: ``rate_history``)."""
+        look-ahead's: ``turned_by_rates``)."""
         self.fleet.set_rates(self.row, rates_frd_rad_s, effective_s)
 
-    def rate_history(self) -> list[tuple[float, FloatArray]]:
-        """The commanded rates as (effective time, rates), oldest first."""
-        return self.fleet.rate_history(self.row)
+    def turned_by_rates(self, q_wxyz: FloatArray, t0: float, t1: float) -> FloatArray:
+        """``q_wxyz`` turned in body axes by the rates commanded over [t0, t1] (not normalised)."""
+        return self.fleet.turned_by_rates(self.row, q_wxyz, t0, t1)
 
     def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
         """The acceleration the controller expects (its force state / m) from ``effective_s`` on

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gateway.control import law_kernel
 from gateway.control.trajectory import (
     FigureEight,
     Reference,
@@ -147,31 +148,24 @@ class Quintic:
 
     @classmethod
     def preview_rows(cls, moves: Sequence[Quintic], times_s: FloatArray) -> ReferenceBatch:
-        """Many quintics, each at its own row of ``times_s`` (k, N): ``preview`` with each one's
-        coefficients stacked."""
+        """Many quintics, each at its own row of ``times_s`` (k, N): ``preview``'s formulas with
+        each one's coefficients as a row, compiled (gateway.control.law_kernel.quintic_rows)."""
         k, steps = times_s.shape
-        since = times_s - np.array([m.t0_s for m in moves])[:, None]
-        duration = np.array([m.duration_s for m in moves])[:, None]
-        tau = np.clip(since, 0.0, duration)
-        over = np.maximum(since - duration, 0.0)
-        powers = tau[..., None] ** _POWERS  # (k, N, 6)
-        position = np.einsum("kni,kid->knd", powers, np.array([m.coefficients for m in moves]))
-        velocity = np.einsum("kni,kid->knd", powers[..., :5], np.array([m._derivatives[0] for m in moves]))
-        accel = np.einsum("kni,kid->knd", powers[..., :4], np.array([m._derivatives[1] for m in moves]))
-        jerk = np.einsum("kni,kid->knd", powers[..., :3], np.array([m._derivatives[2] for m in moves]))
-        moving_on = over > 0
-        if moving_on.any():
-            position += over[..., None] * np.array([m.end.velocity_ned_m_s for m in moves])[:, None, :]
-            accel[moving_on] = 0.0
-            jerk[moving_on] = 0.0
-        before = since < 0.0
-        if before.any():
-            start_velocity = np.broadcast_to(
-                np.array([m.start.velocity_ned_m_s for m in moves], dtype=np.float64)[:, None, :], (k, steps, 3)
-            )
-            velocity[before] = start_velocity[before]
+        out = np.empty((4, k, steps, 3))
+        law_kernel.quintic_rows(
+            np.array([m.t0_s for m in moves], dtype=np.float64),
+            np.array([m.duration_s for m in moves], dtype=np.float64),
+            np.array([m.coefficients for m in moves], dtype=np.float64),
+            np.array([m.start.velocity_ned_m_s for m in moves], dtype=np.float64),
+            np.array([m.end.velocity_ned_m_s for m in moves], dtype=np.float64),
+            np.ascontiguousarray(times_s, dtype=np.float64),
+            out[0],
+            out[1],
+            out[2],
+            out[3],
+        )
         yaw = np.repeat(np.array([m.end.yaw_rad for m in moves], dtype=np.float64)[:, None], steps, axis=1)
-        return ReferenceBatch(position, velocity, accel, jerk, yaw, np.zeros((k, steps)))
+        return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:
         """The reference at one instant (as ``preview`` would give it, without the window)."""

@@ -237,6 +237,8 @@ class Supervisor:
             # Either way the vehicle is a new boot the gateway has never flown: let go of it.
             self._go(State.STOPPED, o.now, "the vehicle restarted (its boot clock went back): on the ground")
         decision = self._advance(o, commands)
+        if not commands:  # most ticks: nothing was asked, so nothing to answer
+            return decision
         verdicts = tuple(
             Verdict(c, *self._answers.get(c, (False, f"{c} refused: not possible in state {decision.state.value}")))
             for c in commands

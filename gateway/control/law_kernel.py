@@ -1,7 +1,8 @@
 """The MPC tick's arithmetic after the reference preview, compiled: one loop over the vehicles due
 (``mpc_rows``), or the same tick in two halves with the moves chosen between them (``prepare_rows``,
-``finish_rows``: the constrained MPC's QP, gateway.control.constrained); beside it the figure-8's
-preview window (``figure_eight_rows``). All three tick entry points run the same row helpers
+``finish_rows``: the constrained MPC's QP, gateway.control.constrained); beside them the preview
+windows of the figure-8 (``figure_eight_rows``) and the quintic (``quintic_rows``). All three tick
+entry points run the same row helpers
 (``_prepare_row``, ``_finish_row``), so the closed form and the constrained law share every line.
 
 Why compiled: a tick is a few hundred small numpy operations (Σ three times, the force state,
@@ -147,6 +148,47 @@ def figure_eight_rows(
             acceleration[i, n, 1] = -4.0 * a * w * w * s2
             acceleration[i, n, 2] = 0.0
             jerk[i, n, 0], jerk[i, n, 1], jerk[i, n, 2] = a * w**3 * s1, -8.0 * a * w**3 * c2, 0.0
+
+
+@numba.njit(numba.void(_V, _V, _T, _M, _M, _M, _T, _T, _T, _T), cache=True)
+def quintic_rows(
+    t0: np.ndarray,
+    duration: np.ndarray,
+    coefficients: np.ndarray,
+    start_velocity: np.ndarray,
+    end_velocity: np.ndarray,
+    times: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    jerk: np.ndarray,
+) -> None:
+    """``Quintic.preview_rows``' formulas: row i's polynomial (its start, duration, (6, 3)
+    position coefficients, start and end velocities) at its times (k, N), into the four
+    (k, N, 3) windows. Before the start the start holds at the start velocity; past the end the
+    move carries on at the end velocity, with no acceleration or jerk."""
+    for i in range(times.shape[0]):
+        for n in range(times.shape[1]):
+            since = times[i, n] - t0[i]
+            tau = min(max(since, 0.0), duration[i])
+            over = max(since - duration[i], 0.0)
+            t2 = tau * tau
+            t3 = t2 * tau
+            t4 = t3 * tau
+            t5 = t4 * tau
+            for d in range(3):
+                c0, c1, c2 = coefficients[i, 0, d], coefficients[i, 1, d], coefficients[i, 2, d]
+                c3, c4, c5 = coefficients[i, 3, d], coefficients[i, 4, d], coefficients[i, 5, d]
+                position[i, n, d] = c0 + c1 * tau + c2 * t2 + c3 * t3 + c4 * t4 + c5 * t5
+                velocity[i, n, d] = c1 + 2.0 * c2 * tau + 3.0 * c3 * t2 + 4.0 * c4 * t3 + 5.0 * c5 * t4
+                acceleration[i, n, d] = 2.0 * c2 + 6.0 * c3 * tau + 12.0 * c4 * t2 + 20.0 * c5 * t3
+                jerk[i, n, d] = 6.0 * c3 + 24.0 * c4 * tau + 60.0 * c5 * t2
+                if over > 0.0:
+                    position[i, n, d] += over * end_velocity[i, d]
+                    acceleration[i, n, d] = 0.0
+                    jerk[i, n, d] = 0.0
+                if since < 0.0:
+                    velocity[i, n, d] = start_velocity[i, d]
 
 
 # The half-tick hand-over (``prepare_rows`` -> ``finish_rows``): per row, what the first half

@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 import struct
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.estimator import EstimatorSettings, PoseEstimator, held_segments
+from gateway.estimator import EstimatorSettings, PoseEstimator
 from gateway.frames import MocapAlignment, from_ned, to_ned
-from gateway.held_motion import held_motion
+from gateway.held_motion import held_motion, held_turn
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
 from mhg_geometry.rotations import (
+    FloatArray,
     quaternion_from_rotation,
     quaternion_from_rotation_vector,
     quaternion_multiply,
@@ -24,6 +27,31 @@ from mhg_geometry.rotations import (
 )
 
 NATIVE = struct.Struct("<BBBBIq3d4d")
+
+
+def _effective(entry: tuple[float, FloatArray]) -> float:
+    return entry[0]
+
+
+def held_segments(history: Sequence[tuple[float, FloatArray]], t0: float, t1: float) -> list[tuple[float, FloatArray]]:
+    """The oracle of the compiled look-ahead (gateway.held_motion.held_turn): (duration, value)
+    pieces covering [t0, t1] when each value of ``history`` ((effective time, value), in time
+    order) holds from its effective time until the next one's. Before the first effective time
+    the first value holds (nothing older is known); empty if t1 <= t0 or no history."""
+    if t1 <= t0 or not history:
+        return []
+    i = max(bisect.bisect_right(history, t0, key=_effective) - 1, 0)  # the last to take effect by t0
+    pieces: list[tuple[float, FloatArray]] = []
+    t = t0
+    while t < t1:
+        end = min(history[i + 1][0] if i + 1 < len(history) else math.inf, t1)
+        if end > t:
+            pieces.append((end - t, history[i][1]))
+        t = end
+        i += 1
+        if i >= len(history):
+            break
+    return pieces
 
 
 def _native(
@@ -203,6 +231,28 @@ def test_held_segments_cover_the_window_with_what_each_moment_flew() -> None:
     assert held_segments(history, 2.0, 2.0) == [] and held_segments([], 0.0, 1.0) == []
 
 
+def test_held_turn_is_the_product_of_each_held_piece_in_time_order() -> None:
+    """The compiled look-ahead against the pieces and quaternion products it replaces, on random
+    histories (a prefix of empty slots, rates up to 3 rad/s) and windows before, across and after."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        known = int(rng.integers(0, 9))
+        times = np.full(8, -np.inf)
+        times[8 - known :] = np.sort(rng.uniform(0.0, 1.0, known))
+        values = rng.normal(0.0, 1.5, (8, 3))
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        t0 = float(rng.uniform(-0.2, 1.0))
+        t1 = t0 + float(rng.choice([0.0, rng.uniform(0.0, 0.4)]))
+        history = [(float(t), values[k]) for k, t in enumerate(times) if np.isfinite(t)]
+        want = q.copy()
+        for duration, rates in held_segments(history, t0, t1):
+            want = quaternion_multiply(want, quaternion_from_rotation_vector(rates * duration))
+        got = np.empty(4)
+        held_turn(q, times, values, t0, t1, got)
+        np.testing.assert_allclose(got, want, atol=1e-13)
+
+
 def test_the_extrapolation_integrates_the_accelerations_in_flight() -> None:
     est = PoseEstimator()
     est.update(_measure(0.0, np.zeros(3)))
@@ -334,4 +384,6 @@ def test_commanded_rates_are_held_from_their_effective_times_in_order() -> None:
     est = PoseEstimator()
     est.set_rates(np.array([1.0, 0.0, 0.0]), effective_s=1.0)
     est.set_rates(np.array([2.0, 0.0, 0.0]), effective_s=0.5)  # the latency shrank: held from 1.0, not before
-    assert [(t, float(v[0])) for t, v in est.rate_history()] == [(1.0, 1.0), (1.0, 2.0)]
+    # Over [0.5, 1.5]: the first (the oldest known) before 1.0, the second from 1.0: 0.5 + 1.0 rad about x.
+    turned = est.turned_by_rates(np.array([1.0, 0.0, 0.0, 0.0]), 0.5, 1.5)
+    np.testing.assert_allclose(turned, [math.cos(0.75), math.sin(0.75), 0.0, 0.0], atol=1e-15)
