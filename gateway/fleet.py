@@ -94,8 +94,10 @@ class GatewayFleet:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:
         gate and filter them all, hand the autopilots their external vision when it is due, then
         run the ticks this made due together. Returns the vehicles with something to send now
-        (a tick's setpoint, a vision pose). Vision is due by one schedule for the fleet on the
-        frame's capture time (a frame has one), so most frames cost no call per vehicle."""
+        (a tick's setpoint, a vision pose that leaves alone). Vision is due by one schedule for
+        the fleet on the frame's capture time (a frame has one), so most frames cost no call per
+        vehicle; a pose that waits for its vehicle's next setpoint (``vision_waits``) names no
+        vehicle, so a vision frame does not flush the whole fleet."""
         self.poses.receive_frame(frame, vehicles, body_rows, now)
         listed = vehicles.tolist()
         sending = set()
@@ -103,7 +105,11 @@ class GatewayFleet:
         if capture_s >= self._vision_due_s:
             period, late = self._vision_period_s, capture_s - self._vision_due_s
             self._vision_due_s = (self._vision_due_s if late < period else capture_s) + period
-            sending = {i for i in listed if self.cores[i].forward_vision(on_schedule=True)}
+            sending = {
+                i
+                for i in listed
+                if self.cores[i].forward_vision(on_schedule=True) and not self.cores[i].session.vision_waits(now)
+            }
         due = [i for i in listed if self.cores[i].tick_due(now)]
         tick_together([self.cores[i] for i in due], now)
         return due + sorted(sending.difference(due))

@@ -676,6 +676,13 @@ class MavlinkSession:
         self._vision = (max(0, int((capture_s - self._boot_s) * 1e6)), frame, position_m.tolist(), q_wxyz.tolist())
         self.counters["vision_queued"] += 1
 
+    def vision_waits(self, now: float) -> bool:
+        """Whether the vision pose queued now waits to ride in the next setpoint's datagram on an
+        unpaced uplink (setpoints stream: one left under VISION_ALONE_AFTER_S ago). Then nothing
+        leaves now, and the deadline it waits for is later than the next tick's (a fleet need not
+        flush the vehicle for it). False on a paced uplink, whose slots decide."""
+        return self._frame_period_s == 0.0 and now - self._last_setpoint_s < VISION_ALONE_AFTER_S
+
     def request_mode(self, main: int, sub: int, now: float) -> None:
         """DO_SET_MODE with the custom-mode flag; confirmation comes from HEARTBEAT."""
         self._wanted_mode = (main, sub)

@@ -14,7 +14,7 @@ from gateway.core import GatewayCore, GatewaySettings
 from gateway.fleet import GatewayFleet
 from gateway.frame_wire import WireFrame
 from gateway.ingest import Measurement
-from gateway.mavlink_session import MavlinkSession
+from gateway.mavlink_session import VISION_ALONE_AFTER_S, MavlinkSession
 
 
 def _frames(data: list[bytes]) -> list[list[str]]:
@@ -75,6 +75,23 @@ def test_on_an_unpaced_uplink_vision_still_rides_with_setpoints_and_goes_alone_o
     assert session.get_timer() == pytest.approx(0.46)  # the setpoints stopped: it goes alone then
     assert session.datagrams_to_send(0.4) == []
     assert _frames(session.datagrams_to_send(0.46)) == [["ODOMETRY"]]
+
+
+def test_vision_that_waits_for_a_setpoint_sends_nothing_now_and_sets_no_earlier_deadline() -> None:
+    """A fleet names a vehicle for its vision only when the pose leaves now: while setpoints stream
+    the pose waits, nothing is ready, and its deadline (VISION_ALONE_AFTER_S) is past the next tick."""
+    session = MavlinkSession(1, 0.0)
+    session.datagrams_to_send(0.0)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    session.send_rates((0.0, 0.0, 0.0), 0.5, 0.3)
+    session.datagrams_to_send(0.3)
+    before = session.get_timer()
+    session.send_vision(np.array([1.0, 0.0, 0.0]), q, 0.31)
+    assert session.vision_waits(0.31)
+    assert session.datagrams_to_send(0.31) == []
+    assert session.get_timer() == pytest.approx(min(before, 0.3 + VISION_ALONE_AFTER_S))
+    assert not session.vision_waits(0.3 + VISION_ALONE_AFTER_S)  # the setpoints stopped: it goes alone
+    assert not MavlinkSession(1, 0.0, uplink_rate_hz=16.0).vision_waits(0.0)  # a paced uplink's slots decide
 
 
 @pytest.mark.parametrize(("hz", "expected"), [(30.0, 30), (50.0, 50), (0.0, 0)])
