@@ -64,6 +64,7 @@ certs: $(STAMP)
 bench: $(STAMP)
 	mkdir -p runs/bench
 	$(PY) bench/control_tick.py > runs/bench/control_tick.jsonl
+	$(PY) bench/core_tick.py > runs/bench/core_tick.jsonl
 	$(PY) bench/sim_speed.py > runs/bench/sim_speed.jsonl
 	$(PY) bench/tracking.py > runs/bench/tracking.jsonl
 	$(PY) bench/error_budget.py > runs/bench/error_budget.jsonl
@@ -75,7 +76,7 @@ bench: $(STAMP)
 	$(PY) bench/qp_solvers.py > runs/bench/qp_solvers.jsonl
 	$(PY) bench/constrained.py > runs/bench/constrained.jsonl
 	$(PY) bench/failover.py > runs/bench/failover.jsonl
-	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/sim_speed.jsonl \
+	$(PY) bench/render_performance.py runs/bench/control_tick.jsonl runs/bench/core_tick.jsonl runs/bench/sim_speed.jsonl \
 	    runs/bench/tracking.jsonl runs/bench/error_budget.jsonl runs/bench/latency.jsonl runs/bench/scale.jsonl \
 	    runs/bench/pose_path.jsonl runs/bench/fleet_figure8.jsonl runs/bench/qp_solvers.jsonl \
 	    runs/bench/constrained.jsonl runs/bench/failover.jsonl > docs/performance.md

@@ -130,6 +130,8 @@ def measure(count: int, window_s: float) -> tuple[list[float], list[float]]:
         s.run(window_s)
     finally:
         gateway.fleet.tick_together = tick_together
+    if not ticks or not frames:
+        raise RuntimeError(f"{count} vehicles over {window_s} s: {len(ticks)} frames with ticks, {len(frames)} without")
     return ticks, frames
 
 

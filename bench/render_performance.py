@@ -12,6 +12,7 @@ from pathlib import Path
 
 COMMANDS = {
     "control_tick": "python bench/control_tick.py",
+    "core_tick": "python bench/core_tick.py",
     "sim_speed": "python bench/sim_speed.py",
     "tracking": "python bench/tracking.py",
     "error_budget": "python bench/error_budget.py",
@@ -25,6 +26,15 @@ COMMANDS = {
 }
 
 NOTES = {
+    "core_tick": (
+        "What the fleet core costs per vehicle tick, all of it (the supervisor's decision, the estimate "
+        "predicted to the moment the setpoint acts, the law, the stream and the log record), and per "
+        "mocap frame for the whole fleet, in memory as the daemon runs it (bench/core_tick.py's "
+        "docstring). control_tick above is the law alone, run hot; here each tick runs between the "
+        "simulation's steps, so its caches are cold, as in the daemon. n=12 ticks one vehicle per "
+        "phase (B = 1); n=96 eight per phase. The baseline is the same matvec as control_tick's, at "
+        "the batch size."
+    ),
     "tracking": (
         "The paper's figure-8 flown in memory on a virtual clock (deterministic: same seeds for both "
         "controllers), the vehicle 10% heavier than the gateway believes, default mocap noise. Each case "

@@ -16,7 +16,8 @@ kept in runs/scale-n<N>-did-not-fly.
 
 Prints JSON Lines (DESIGN.md section 7):
   min_rate_hz, in_gateway_ms_p99, latency_ms_p99, cpu_ms_per_vehicle_second, passed,
-  setpoints_from_stale_pose                                                            case n=<N>
+  setpoints_from_stale_pose, baseline_ms_python_loop (the host's speed just before: 10^6
+  pure-Python additions; this shared host's speed swings by 2x within minutes)      case n=<N>
   max_vehicles, cpu_ms_per_vehicle_second                                                case sweep
 Run: python bench/scale.py [--max N] [--window S]
 """
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stack.bench_output import emitter
+from stack.bench_output import emitter, python_loop_ms
 from stack.fleet import hover_and_measure
 from stack.launch import unwind_on_sigterm
 
@@ -54,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     best, best_cpu = 0, float("nan")
     count = 1
     while count <= args.max:
+        host_ms = python_loop_ms()  # the host's speed before this N: compare runs through it
         with tempfile.TemporaryDirectory() as directory:
             try:
                 m = hover_and_measure(Path(directory), count, args.window)
@@ -76,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         _emit(case, "cpu_ms_per_vehicle_second", cpu, "ms", **context)
         _emit(case, "setpoints_from_stale_pose", float(m.from_stale_pose), "setpoints", **context)
         _emit(case, "passed", float(passed), "bool", **context)
+        _emit(case, "baseline_ms_python_loop", host_ms, "ms", **context)
         if passed:
             best, best_cpu = count, cpu
         if not rates_hold:

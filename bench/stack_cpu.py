@@ -25,23 +25,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from stack.bench_output import emitter
+from stack.bench_output import emitter, python_loop_ms
 from stack.fleet import cpu_seconds, hovering
 from stack.launch import unwind_on_sigterm
 
 _emit = emitter("stack_cpu")
-
-
-def _python_loop_ms() -> float:
-    """The host's speed now: 10^6 pure-Python additions, best of three (ms)."""
-    best = float("inf")
-    for _ in range(3):
-        start = time.perf_counter()
-        total = 0
-        for i in range(1_000_000):
-            total += i
-        best = min(best, time.perf_counter() - start)
-    return best * 1e3
 
 
 def measure(count: int, window_s: float) -> dict[str, float]:
@@ -63,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=float, default=10.0, help="seconds of hover measured")
     args = parser.parse_args(argv)
     context = {"mocap_hz": 200.0, "rate_hz": 16.0, "cpus": os.cpu_count(), "window_s": args.window}
-    _emit("host", "baseline_ms_python_loop", _python_loop_ms(), "ms", **context)
+    _emit("host", "baseline_ms_python_loop", python_loop_ms(), "ms", **context)
     for count in args.vehicles:
         try:
             shares = measure(count, args.window)
@@ -75,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             if name in ("gateway", "vehicle_sim", "mocap"):
                 _emit(f"n={count}/{name}", "cpu_ms_per_vehicle_second", pct * 10.0 / count, "ms", **context)
         _emit(f"n={count}/stack", "cpu_pct_of_core", sum(shares.values()), "%", **context)
-    _emit("host", "baseline_ms_python_loop", _python_loop_ms(), "ms", when="after", **context)
+    _emit("host", "baseline_ms_python_loop", python_loop_ms(), "ms", when="after", **context)
     return 0
 
 

@@ -43,3 +43,17 @@ def time_us(call: Callable[[], object], repeats: int, per: int = 1) -> FloatArra
         call()
         samples[i] = (time.perf_counter_ns() - start) / 1e3 / per
     return samples
+
+
+def python_loop_ms() -> float:
+    """The host's speed now: 10^6 pure-Python additions, best of three (ms). This shared host's
+    speed swings by 2x within minutes, so benches that run real processes print it beside their
+    figures: compare two runs' figures through it."""
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        total = 0
+        for i in range(1_000_000):
+            total += i
+        best = min(best, time.perf_counter() - start)
+    return best * 1e3

@@ -109,6 +109,27 @@ def test_control_tick_bench_prints_json_lines() -> None:
     assert all(r["bench"] == "control_tick" and r["value"] > 0 for r in records)
 
 
+def test_core_tick_bench_prints_json_lines() -> None:
+    """Two vehicles in memory, half a second measured: every record the bench names, positive."""
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "core_tick.py"), "--fleet", "2", "--window", "0.5"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    records = [json.loads(line) for line in out.splitlines()]
+    metrics = {r["metric"] for r in records if r["case"] == "n=2"}
+    assert metrics == {
+        "tick_us_median",
+        "tick_us_p99",
+        "frame_us_median",
+        "baseline_us_median",
+        "ratio_tick_over_baseline",
+    }
+    assert all(r["bench"] == "core_tick" and r["value"] > 0 for r in records)
+
+
 def test_sim_speed_bench_prints_json_lines() -> None:
     out = subprocess.run(
         [sys.executable, str(ROOT / "bench" / "sim_speed.py"), "--seconds", "0.2", "--counts", "1", "3"],
