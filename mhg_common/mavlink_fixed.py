@@ -45,7 +45,7 @@ def fixed_layout(message_class: Any) -> FixedLayout:
     """The layout of a pymavlink message class; ValueError if it has a char field."""
     if any(t == "char" for t in message_class.fieldtypes):
         raise ValueError(f"{message_class.msgname} has a char field: decode it with pymavlink")
-    lengths = dict(zip(message_class.fieldnames, message_class.array_lengths, strict=True))
+    lengths = dict(zip(message_class.ordered_fieldnames, message_class.array_lengths, strict=True))  # wire order
     at: dict[str, int | slice] = {}
     i = 0
     for name in message_class.ordered_fieldnames:  # wire order

@@ -49,6 +49,55 @@ def test_random_attitude_and_landed_state_frames_decode_as_pymavlink_decodes_the
                 assert (list(value) if isinstance(value, tuple) else value) == expected, name
 
 
+@pytest.mark.parametrize("version", [1, 2])
+def test_setpoints_and_vision_with_an_array_amid_the_wire_order_decode_as_pymavlink_decodes_them(
+    version: int,
+) -> None:
+    """SET_ATTITUDE_TARGET's q and ODOMETRY's arrays sit elsewhere in the wire order than in the
+    definition's (pymavlink's array_lengths follow the wire order): every field must still land.
+    ODOMETRY's id needs MAVLink 2."""
+    rng = np.random.default_rng(9)
+    codec = _codec()
+    reader = mav.MAVLink(None)
+    setpoint = fixed_layout(mav.MAVLink_set_attitude_target_message)
+    vision = fixed_layout(mav.MAVLink_odometry_message)
+    for _ in range(100):
+        messages = [
+            codec.set_attitude_target_encode(
+                int(rng.integers(0, 2**32)),
+                1,
+                1,
+                int(rng.integers(0, 256)),
+                list(rng.normal(size=4)),
+                *rng.normal(size=4),
+            ),
+            codec.odometry_encode(
+                int(rng.integers(0, 2**63)),
+                1,
+                12,
+                *rng.normal(size=3),
+                list(rng.normal(size=4)),
+                *rng.normal(size=6),
+                list(rng.normal(size=21)),
+                list(rng.normal(size=21)),
+                int(rng.integers(0, 256)),
+                1,
+                100,
+            ),
+        ]
+        for message, layout in list(zip(messages, (setpoint, vision), strict=True))[: 2 if version == 2 else 1]:
+            data = bytes(message.pack(codec, force_mavlink1=version == 1))
+            header = split_frames(data)
+            assert header is not None
+            ours = decode_fixed(data, header[0], layout)
+            assert ours is not None
+            reference = _as_reference(reader.decode(bytearray(data)))
+            for name, value in ours._asdict().items():
+                expected = reference[name]
+                got = list(value) if isinstance(value, tuple) else value
+                assert got == (list(expected) if isinstance(expected, tuple) else expected), name
+
+
 def test_a_flipped_bit_anywhere_but_the_marker_is_refused_by_the_crc() -> None:
     codec = _codec()
     data = bytes(codec.attitude_quaternion_encode(1234, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3, [0, 0, 0, 0]).pack(codec))

@@ -38,7 +38,8 @@ from typing import Any, ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from mhg_common.mavlink_frames import split_frames
+from mhg_common.mavlink_fixed import FixedLayout, decode_fixed, fixed_layout
+from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.demand import Demand, VehicleView
@@ -95,6 +96,40 @@ class _Sink:
 
     def write(self, data: bytes) -> None:
         del data
+
+
+_FIXED = {c.id: fixed_layout(c) for c in (mav.MAVLink_set_attitude_target_message, mav.MAVLink_odometry_message)}
+"""The gateway's hot messages (setpoints at 32 a second, vision riding with them), decoded without
+pymavlink's parser (mhg_common.mavlink_fixed): in a 32-vehicle fleet, pymavlink's parser was a
+tenth of vehicle_sim's CPU."""
+
+
+class _FixedMessage:
+    """A fast-decoded frame with the part of pymavlink's message interface the endpoint and its
+    handlers read: the fields as attributes, the sender, the type, the frame's bytes."""
+
+    __slots__ = ("_fields", "_layout", "_raw", "_src")
+
+    def __init__(self, fields: Any, layout: FixedLayout, src: tuple[int, int], raw: bytes) -> None:
+        self._fields, self._layout, self._src, self._raw = fields, layout, src, raw
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._fields, name)
+
+    def get_type(self) -> str:
+        return str(self._layout.name)
+
+    def get_msgId(self) -> int:
+        return int(self._layout.msgid)
+
+    def get_srcSystem(self) -> int:
+        return self._src[0]
+
+    def get_srcComponent(self) -> int:
+        return self._src[1]
+
+    def get_msgbuf(self) -> bytes:
+        return self._raw
 
 
 @dataclass(slots=True)
@@ -291,20 +326,15 @@ class MavlinkEndpoint(ABC):
         A datagram that is not whole MAVLink frames (mhg_common.mavlink_frames) is refused before
         the robust parser scans it byte by byte, and cannot become the link's partner."""
         link = self.links[link_index]
-        if split_frames(data) is None:
+        frames = split_frames(data)
+        if frames is None:
             self.counters["bad_datagrams"] += 1
             return
         if link.partner is None:
             link.partner = addr
             self.counters["partner_set"] += 1
         self.counters["datagrams_in"] += 1
-        try:
-            messages = link.decoder.parse_buffer(data) or []
-        except mav.MAVError as err:  # pymavlink raises this for frames it cannot take even when robust
-            self.counters["bad_frames"] += 1
-            self.counters[f"bad_frames:{type(err).__name__}"] += 1
-            return
-        for message in messages:
+        for message in self._decoded(link, data, frames):
             if message.get_type() == "BAD_DATA":
                 self.counters["bad_frames"] += 1
                 continue
@@ -316,6 +346,31 @@ class MavlinkEndpoint(ABC):
                     self.counters[f"signing_rejected:{rejection.value}"] += 1
                     continue
             self._dispatch(link_index, message, now)
+
+    def _decoded(self, link: Link, data: bytes, frames: list[FrameHeader]) -> list[Any]:
+        """The datagram's messages in order: the hot ones (``_FIXED``) unpacked from their frames,
+        runs of the others through pymavlink's parser; a frame neither takes is BAD_DATA or counted."""
+        out: list[Any] = []
+        start = 0
+        for k, f in enumerate([*frames, None]):
+            if f is not None and f.msgid not in _FIXED:
+                continue
+            end = frames[k - 1].end if k else 0
+            if k > start:  # the run of frames before this one, for pymavlink
+                try:
+                    out += link.decoder.parse_buffer(data[frames[start].start : end]) or []
+                except mav.MAVError as err:  # pymavlink raises this for frames it cannot take even when robust
+                    self.counters["bad_frames"] += 1
+                    self.counters[f"bad_frames:{type(err).__name__}"] += 1
+            if f is None:
+                break
+            start = k + 1
+            fields = decode_fixed(data, f, _FIXED[f.msgid])
+            if fields is None:
+                self.counters["bad_frames"] += 1
+                continue
+            out.append(_FixedMessage(fields, _FIXED[f.msgid], (f.sysid, f.compid), data[f.start : f.end]))
+        return out
 
     def _dispatch(self, link_index: int, message: Any, now: float) -> None:
         src = (message.get_srcSystem(), message.get_srcComponent())
