@@ -83,7 +83,12 @@ NOTES = {
         "stops at the first N whose rates fail, that does not take off, or past --max (32); max_vehicles "
         "is the largest N that passed both budgets. Latencies are of setpoints a pose triggered: those "
         "the timer ran while a body was occluded (the simulated mocap's 0.05/s, 0.1 s occlusions) fly "
-        "an ever older pose and are counted in setpoints_from_stale_pose instead."
+        "an ever older pose and are counted in setpoints_from_stale_pose instead. "
+        "baseline_ms_python_loop is the host's speed just before each N (10^6 pure-Python additions): this shared "
+        "host swings by 2x within minutes, so compare two runs' rows through it. Since 2026-12-23 a fleet's ticks are "
+        "spread over up to 12 phases and keep them (docs/gateway.md); before, a stall at the daemon's start could pull "
+        "every vehicle into one phase (16 vehicles: in-gateway p50 7.0 ms, p99 14.5-15.9 ms in the same hour as 1.7 ms "
+        "and 5.3-5.5 ms spread)."
     ),
     "fleet_figure8": (
         "One gateway process flies a grid of hummingbirds 2 m apart through the real processes on "
