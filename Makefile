@@ -4,7 +4,8 @@
 # Test tiers (budgets on a clean clone of two cores):
 #   make test-fast   unit, contract, integration without the slow flights: the inner loop (~1 min)
 #   make test        lint, types, and every test but the fault tier (<= 15 min)
-#   make faults      tests/faults: the fault matrix on real processes, heavy fuzzing (<= 30 min)
+#   make faults      tests/faults: the fault matrix on real processes, heavy fuzzing, and the
+#                    long_flight demo variants (ArduCopter, secure) (<= 30 min)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -44,13 +45,14 @@ typecheck: $(STAMP)
 	$(PY) -m mypy
 
 unit: $(STAMP)
-	$(PY) -m pytest --ignore=tests/faults
+	$(PY) -m pytest --ignore=tests/faults -m "not long_flight"
 
 test-fast: $(STAMP)
 	$(PY) -m pytest --ignore=tests/faults -m "not slow and not system" -q
 
 faults: $(STAMP)
 	$(PY) -m pytest tests/faults
+	$(PY) -m pytest --ignore=tests/faults -m long_flight
 
 test: lint typecheck unit
 

@@ -47,6 +47,7 @@ def test_demo_mission_completes_with_a_truthful_summary(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.long_flight
 def test_the_secure_demo_flies_with_every_protection_on(tmp_path: Path) -> None:
     summary = _fly_demo(tmp_path, "--secure")
     assert summary["protections"] == {
@@ -62,6 +63,7 @@ def test_the_secure_demo_flies_with_every_protection_on(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.long_flight
 def test_the_demo_flies_an_arducopter_to_the_same_standard(tmp_path: Path) -> None:
     summary = _fly_demo(tmp_path, "--autopilot", "ardupilot")
     assert summary["phases"]["figure8"]["rms_m"] < 0.02
