@@ -7,6 +7,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -92,16 +93,21 @@ def test_wrong_fleet_size_is_refused() -> None:
         fleet.update(est, [ReferencePoint(np.zeros(3))] * 3, 0.0)
 
 
-def test_control_tick_bench_prints_json_lines() -> None:
-    """The bench's output format (not its speed) is part of the contract with docs/performance.md."""
+def _bench(script: str, *args: str, timeout_s: float = 120.0) -> tuple[str, list[dict[str, Any]]]:
+    """Run bench/<script> with ``args``; its stdout and the JSON Lines records in it."""
     out = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "control_tick.py"), "--repeats", "20", "--fleet", "4"],
+        [sys.executable, str(ROOT / "bench" / script), *args],
         check=True,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=timeout_s,
     ).stdout
-    records = [json.loads(line) for line in out.splitlines()]
+    return out, [json.loads(line) for line in out.splitlines()]
+
+
+def test_control_tick_bench_prints_json_lines() -> None:
+    """The bench's output format (not its speed) is part of the contract with docs/performance.md."""
+    _, records = _bench("control_tick.py", "--repeats", "20", "--fleet", "4")
     seen = {(r["case"], r["metric"]) for r in records}
     for case in ("n=1", "n=4"):
         for metric in ("update_us_median", "update_us_p99", "baseline_us_median", "ratio_update_over_baseline"):
@@ -111,14 +117,7 @@ def test_control_tick_bench_prints_json_lines() -> None:
 
 def test_core_tick_bench_prints_json_lines() -> None:
     """Two vehicles in memory, half a second measured: every record the bench names, positive."""
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "core_tick.py"), "--fleet", "2", "--window", "0.5"],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    ).stdout
-    records = [json.loads(line) for line in out.splitlines()]
+    _, records = _bench("core_tick.py", "--fleet", "2", "--window", "0.5")
     metrics = {r["metric"] for r in records if r["case"] == "n=2"}
     assert metrics == {
         "tick_us_median",
@@ -131,14 +130,7 @@ def test_core_tick_bench_prints_json_lines() -> None:
 
 
 def test_sim_speed_bench_prints_json_lines() -> None:
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "sim_speed.py"), "--seconds", "0.2", "--counts", "1", "3"],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    ).stdout
-    records = [json.loads(line) for line in out.splitlines()]
+    _, records = _bench("sim_speed.py", "--seconds", "0.2", "--counts", "1", "3", timeout_s=300.0)
     seen = {(r["case"], r["metric"]) for r in records}
     cases = {f"n={n}/{t}" for n in (1, 3) for t in ("px4-default", "trimmed")}
     assert seen == {(c, "realtime_factor") for c in cases} | {
@@ -156,14 +148,7 @@ def test_sim_speed_bench_prints_json_lines() -> None:
 
 
 def test_pose_path_bench_prints_json_lines_the_renderer_takes(tmp_path: Path) -> None:
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "pose_path.py"), "--repeats", "20"],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    ).stdout
-    records = [json.loads(line) for line in out.splitlines()]
+    out, records = _bench("pose_path.py", "--repeats", "20")
     seen = {(r["case"], r["metric"]) for r in records}
     for case in ("n=1", "n=10", "n=100"):
         for metric in ("decode_us_per_body", "baseline_us_per_body_decode", "ratio_frame_over_per_body"):
