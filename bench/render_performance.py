@@ -87,8 +87,7 @@ NOTES = {
         "baseline_ms_python_loop is the host's speed just before each N (10^6 pure-Python additions): this shared "
         "host swings by 2x within minutes, so compare two runs' rows through it. Since 2026-12-23 a fleet's ticks are "
         "spread over up to 12 phases and keep them (docs/gateway.md); before, a stall at the daemon's start could pull "
-        "every vehicle into one phase (16 vehicles: in-gateway p50 7.0 ms, p99 14.5-15.9 ms in the same hour as 1.7 ms "
-        "and 5.3-5.5 ms spread)."
+        "every vehicle into one phase."
     ),
     "fleet_figure8": (
         "One gateway process flies a grid of hummingbirds 2 m apart through the real processes on "
