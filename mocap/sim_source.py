@@ -18,7 +18,15 @@ Theory of operation. Like a real system, it captures every body at once and deli
     durations; occluded bodies are sent marked invalid, or left out), Gaussian position and
     orientation noise and rare one-frame outliers (a jump of ``outlier_magnitude_m`` in a
     random direction); per frame, i.i.d. network dropouts (the datagram carrying the frame is
-    lost) and a delivery delay of latency + U(0, jitter), never reordering frames.
+    lost) and a delivery delay of latency + U(0, jitter) after the capture instant, never
+    reordering frames.
+  * Delivery is timed from the capture instant, as a real system's cameras are on their own
+    clock, not from when the truth happened to arrive: the simulator's truth reaches this process
+    a varying while after its instant (a loaded simulator publishes late, then two steps at once),
+    and timing from the arrival would pass that jitter on as bunched frames. The instant is put on
+    the receiving clock by ``DeliveryClock`` (the smallest truth delay lately seen); a frame whose
+    truth came later than its delivery time leaves as soon as it is captured (counted,
+    ``frames_late``).
   * A body whose truth has a hole longer than ``max_truth_gap_s`` around an instant is left out
     of that frame (counted), since there is nothing true to show.
 """
@@ -105,6 +113,35 @@ samples ahead of another's (they arrive as separate messages)."""
 _NEVER = np.iinfo(np.int64).min // 2
 
 
+DELIVERY_WINDOW_S = 2.0
+"""How far back ``DeliveryClock`` looks for the smallest truth delay: long enough to hold a
+quick delivery through a loaded second, short enough to follow a simulator that paused."""
+
+
+class DeliveryClock:
+    """Maps instants of the mocap clock onto the receiving (monotonic) clock: the smallest of
+    ``now - instant`` over the last ``DELIVERY_WINDOW_S`` of arrivals, kept as the minima of
+    quarter windows so that it follows a clock that jumped (a simulator paused or restarted)."""
+
+    def __init__(self) -> None:
+        self._bucket_s = DELIVERY_WINDOW_S / 4
+        self._minima: list[tuple[int, float]] = []  # (bucket number, smallest offset in it)
+
+    def observe(self, instant_s: float, now: float) -> None:
+        """A truth sample of ``instant_s`` (mocap clock) arrived at ``now`` (receiving clock)."""
+        offset, bucket = now - instant_s, math.floor(now / self._bucket_s)
+        if self._minima and self._minima[-1][0] == bucket:
+            if offset < self._minima[-1][1]:
+                self._minima[-1] = (bucket, offset)
+        else:
+            self._minima.append((bucket, offset))
+            self._minima = [m for m in self._minima if m[0] > bucket - 4]
+
+    def local(self, instant_s: float) -> float:
+        """``instant_s`` on the receiving clock (the instant itself before any arrival)."""
+        return instant_s + min((m[1] for m in self._minima), default=0.0)
+
+
 class SimulatedMocap:
     """The simulated system for a set of bodies (see the module docstring)."""
 
@@ -123,6 +160,7 @@ class SimulatedMocap:
         self._pending: list[tuple[float, int, MocapFrame]] = []
         self._order = 0
         self._last_release_s = -math.inf
+        self._delivery = DeliveryClock()
         self.counters: Counter[str] = Counter()
 
     def receive_truth(self, body: str, truth: TruthSample, now: float) -> None:
@@ -143,6 +181,7 @@ class SimulatedMocap:
             return
         target = np.array(rows, dtype=np.intp)[source]
         t_ns = sim_time_ns + self.params.clock_offset_ns
+        self._delivery.observe(t_ns * 1e-9, now)
         fresh = t_ns > self._t_ns[target, -1]
         if not np.all(fresh):
             self.counters["truth_not_increasing"] += int(np.count_nonzero(~fresh))
@@ -232,7 +271,10 @@ class SimulatedMocap:
             return
         q_f = q_f[keep] / np.linalg.norm(q_f[keep], axis=1)[:, None]
         q_f *= np.where(q_f[:, :1] < 0, -1.0, 1.0)  # w >= 0, as every other encoder writes it
-        release = max(self._last_release_s, now + p.latency_s + rng.uniform(0.0, p.jitter_s))
+        due = self._delivery.local(capture_ns * 1e-9) + p.latency_s + rng.uniform(0.0, p.jitter_s)
+        if due < now:
+            self.counters["frames_late"] += 1
+        release = max(self._last_release_s, due, now)
         self._last_release_s = release
         frame = MocapFrame(
             number=(capture_ns // self._period_ns) % 2**32,

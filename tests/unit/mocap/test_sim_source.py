@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -19,18 +20,25 @@ CLEAN = SimSourceParams.perfect()
 
 
 def _drive(
-    params: SimSourceParams, duration_s: float, seed: int = 0, truth_hz: float = 1000.0
+    params: SimSourceParams,
+    duration_s: float,
+    seed: int = 0,
+    truth_hz: float = 1000.0,
+    truth_delay_s: Callable[[int], float] | None = None,
 ) -> tuple[SimulatedMocap, list[tuple[float, PoseSample]]]:
-    """Feed circle truth at truth_hz on a virtual clock, delivering frames exactly when due."""
+    """Feed circle truth at truth_hz on a virtual clock, delivering frames exactly when due; truth
+    sample k arrives ``truth_delay_s(k)`` after its instant (none: at it), in order."""
     core = SimulatedMocap(params, ["cf1"], np.random.default_rng(seed))
     out: list[tuple[float, PoseSample]] = []
     steps = round(duration_s * truth_hz)
+    arrival = -math.inf
     for k in range(steps + 1):
         t = k / truth_hz
-        while (due := core.get_timer()) is not None and due < t:
+        arrival = max(arrival, t + (truth_delay_s(k) if truth_delay_s is not None else 0.0))
+        while (due := core.get_timer()) is not None and due < arrival:
             out += [(due, s) for frame in core.frames_to_send(due) for s in frame.samples()]
-        core.receive_truth("cf1", circle_truth(k, t), t)
-        out += [(t, s) for frame in core.frames_to_send(t) for s in frame.samples()]
+        core.receive_truth("cf1", circle_truth(k, t), arrival)
+        out += [(arrival, s) for frame in core.frames_to_send(arrival) for s in frame.samples()]
     return core, out
 
 
@@ -87,6 +95,36 @@ def test_latency_is_fixed_plus_uniform_jitter() -> None:
     assert delays.max() <= latency + jitter + 1e-9
     assert _within(float(delays.mean()), latency + jitter / 2, jitter / math.sqrt(12 * n))
     assert _within(float(delays.std()), jitter / math.sqrt(12), jitter / math.sqrt(12) / math.sqrt(n / 2) * 1.2)
+    assert all(b[0] >= a[0] for a, b in itertools.pairwise(out))  # never reordered
+
+
+def test_delivery_keeps_the_capture_clock_whatever_the_truth_delay() -> None:
+    """Truth that reaches the mocap 0.5-3.5 ms after its instant, varying sample to sample (a
+    loaded simulator): the frames still leave latency + U(0, jitter) after their capture, plus
+    the smallest truth delay, so they stay a period apart and never bunch."""
+    latency, jitter, least = 0.004, 0.001, 0.0005
+    delays_in = np.random.default_rng(3).uniform(least, least + 0.003, 20_001)
+    params = dataclasses.replace(CLEAN, latency_s=latency, jitter_s=jitter)
+    core, out = _drive(params, 20.0, seed=5, truth_delay_s=lambda k: float(delays_in[k]))
+    settled = out[40:]  # from 0.2 s on: the first samples' delays are all the clock has seen
+    delays = np.array([release - s.capture_time_ns * 1e-9 for release, s in settled])
+    assert delays.min() >= latency + least - 1e-9
+    assert delays.max() <= latency + jitter + least + 1e-4  # the window's least delay is within 0.1 ms of 0.5 ms
+    gaps = np.diff([release for release, _ in settled])
+    assert gaps.min() >= 0.005 - jitter - 1e-4
+    assert core.counters["frames_late"] == 0
+
+
+def test_a_frame_whose_truth_comes_after_its_delivery_time_leaves_at_once_and_is_counted() -> None:
+    """The simulator stalls 30 ms (truth 2000-2029 arrive together at 2.033 s): the frames of
+    those instants cannot leave before their truth, so they go as it comes, in order, counted."""
+    latency = 0.004
+    stalled = lambda k: (2.033 - k / 1000.0) if 2000 <= k < 2030 else 0.0  # noqa: E731
+    core, out = _drive(dataclasses.replace(CLEAN, latency_s=latency), 4.0, truth_delay_s=stalled)
+    late = [(release, s) for release, s in out if release - s.capture_time_ns * 1e-9 > latency + 1e-9]
+    assert {s.capture_time_ns for _, s in late} == {round(t * 1e6) for t in range(2000, 2030, 5)}
+    assert all(release == 2.033 for release, _ in late)
+    assert core.counters["frames_late"] == len(late) == 6
     assert all(b[0] >= a[0] for a, b in itertools.pairwise(out))  # never reordered
 
 
