@@ -22,14 +22,18 @@ the estimator's former constant-velocity prediction (acceleration noise 0.3); "i
 defaults before the observer (the position integral, 2.0 per s², and that constant-velocity
 filter); and "raw-attitude", the pose's attitude unfiltered. Same seeds everywhere.
 
-Then the vehicle is engaged afresh at hover (the controller reset to the believed hover thrust, as
-taking over a flying vehicle does; the lab mocap, an ideal link) with no disturbance, a 10% mass
-error, a 10% weaker thrust curve, or a side push of a tenth of the weight, for the default and the
-integral: the RMS error over 3-10 s after the engagement and the largest over 0-10 s.
+Then, for the default and the integral, with no disturbance, a 10% mass error, a 10% weaker thrust
+curve, or a side push of a tenth of the weight (the lab mocap, an ideal link): the vehicle engaged
+afresh at hover from the believed hover thrust (the controller reset, as a take-over is when the
+autopilot does not say what it holds the vehicle with: ArduPilot, or PX4 in another gateway's rate
+OFFBOARD), and taken over from PX4's HOLD, whose own position loop knows the true weight, from the
+thrust it reports (the push acting since before the hand-over): the RMS error over 3-10 s after the
+engagement, the largest over 0-10 s, and the overshoot (how far past the point the vehicle went
+after the largest error of the first 2 s, along that error's direction).
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_mm, max_mm   case <law>/<row>, law "default", "constant-velocity", "integral" or "raw-attitude"
-  rms_3_10s_mm, max_mm   case engaged/<law>/<disturbance>
+  rms_3_10s_mm, max_mm, overshoot_mm   case engaged/<law>/<disturbance> and takeover/<law>/<disturbance>
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
 Run: python bench/error_budget.py [--laps N]
@@ -104,11 +108,14 @@ def _stack(
     estimator: EstimatorSettings,
     mass_scale: float = 1.0,
     thrust_scale: float = 1.0,
+    pilot: bool = False,
 ) -> StackInMemory:
-    """One iris in memory, ``mass_scale`` heavier and ``thrust_scale`` stronger than believed."""
+    """One iris in memory, ``mass_scale`` heavier and ``thrust_scale`` stronger than believed;
+    with ``pilot``, a ground station's link too (to switch it to PX4's HOLD)."""
     up, down = link
     model = preset("iris").scaled(mass_scale=mass_scale, thrust_scale=thrust_scale)
-    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540))
+    gcs = (14581, ("127.0.0.1", 14550)) if pilot else (None, None)
+    spec = VehicleSpec("vehicle1", model, np.zeros(3), 1, 14580, ("127.0.0.1", 14540), *gcs)
     sim = Simulation([spec], SimSettings(uplink=up, downlink=down, seed=7), 0.0)
     settings = GatewaySettings(
         shipped_vehicle("iris"),
@@ -148,13 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     for law in ("default", "integral"):
         tuning, estimator = _laws()[law]
         for name, (mass_scale, thrust_scale, side) in DISTURBANCES.items():
-            s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale)
-            model = s.sim.vehicles[0].spec.model
-            weight = model.mass_kg * model.gravity_m_s2
-            rms, largest = s.engaged_at_hover(np.array([side * weight, 0.0, 0.0]) if side else None)
-            case = f"engaged/{law}/{name}"
-            _emit(case, "rms_3_10s_mm", rms * 1e3, "mm", **context)
-            _emit(case, "max_mm", largest * 1e3, "mm", **context)
+            for kind in ("engaged", "takeover"):
+                s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale, pilot=kind == "takeover")
+                model = s.sim.vehicles[0].spec.model
+                push = np.array([side * model.mass_kg * model.gravity_m_s2, 0.0, 0.0]) if side else None
+                held = s.engaged_at_hover(push) if kind == "engaged" else s.taken_over_from_hold(push)
+                case = f"{kind}/{law}/{name}"
+                _emit(case, "rms_3_10s_mm", held.rms_3_10s_m * 1e3, "mm", **context)
+                _emit(case, "max_mm", held.max_m * 1e3, "mm", **context)
+                _emit(case, "overshoot_mm", held.overshoot_m * 1e3, "mm", **context)
     return 0
 
 

@@ -8,7 +8,7 @@ pose-to-setpoint latency inside the gateway (pose arrival to the setpoint leavin
 <= 5 ms. The sweep goes on while the rates hold (a latency miss alone does not stop it, so the
 figures of larger fleets are printed too) and stops at the first N whose rates fail;
 max_vehicles is the largest N that passed both. The end-to-end p99 (from the capture
-timestamp, so including the simulated mocap latency and vehicle_sim's own lag on a loaded machine)
+timestamp, so including the simulated mocap latency, and vehicle_sim's lag where it outgrows that)
 is printed beside it. Latencies are of setpoints a pose triggered; those the timer ran while a
 body was occluded fly an ever older pose and are counted apart (stack/fleet.FleetMeasurement).
 A fleet that does not take off in time ends the sweep; its run directory (the processes' logs) is

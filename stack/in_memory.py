@@ -28,6 +28,19 @@ GATEWAY_ADDR = ("127.0.0.1", 14540)
 PX4_HOLD = (4, 3)  # custom main and sub mode: AUTO_LOITER
 
 
+@dataclass(frozen=True, slots=True)
+class HeldAfterEngaging:
+    """How a vehicle held its point over the 10 s after an engagement (m)."""
+
+    rms_3_10s_m: float
+    """The RMS error over 3-10 s: what the offset-free parts left once they had learnt."""
+    max_m: float
+    """The largest error over 0-10 s: the sag before anything was learnt, as a rule."""
+    overshoot_m: float
+    """How far past the point the vehicle went after that largest error of the first 2 s, along
+    its direction: an offset-free part that learnt too much throws it back over the point."""
+
+
 @dataclass
 class StackInMemory:
     """Step with ``run(seconds)``; truth is sampled each ms for error statistics. The single-vehicle
@@ -143,11 +156,10 @@ class StackInMemory:
             raise RuntimeError(f"the figure-8 was not flown: {self.gateway.supervisor.transitions[-3:]}")
         return errors
 
-    def engaged_at_hover(self, push_n: np.ndarray | None = None) -> tuple[float, float]:
+    def engaged_at_hover(self, push_n: np.ndarray | None = None) -> HeldAfterEngaging:
         """Take off, hold 3 s, engage afresh from the believed hover thrust (the controller reset,
         as a take-over does when the autopilot does not say what it holds the vehicle with) with
-        ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s: the RMS error over 3-10 s
-        after the engagement and the largest over 0-10 s (m)."""
+        ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s."""
         self.take_off_and_hover()
         self.command("hold")
         self.run(3.0)
@@ -157,12 +169,11 @@ class StackInMemory:
             self.sim.push(0, push_n)
         return self._held_since(engaged)
 
-    def taken_over_from_hold(self, push_n: np.ndarray | None = None) -> tuple[float, float]:
+    def taken_over_from_hold(self, push_n: np.ndarray | None = None) -> HeldAfterEngaging:
         """Take off, hold 3 s, push with ``push_n`` (N, NED) from then on, and hand the vehicle to
         its autopilot: a pilot switches it to PX4's HOLD (the gateway, seeing it leave OFFBOARD,
         stops), whose own position loop, knowing the true weight, holds it for 5 s. Then 'start'
-        takes it over in the air, and the gateway holds it 10 s: the RMS error over 3-10 s after the
-        take-over and the largest over 0-10 s (m)."""
+        takes it over in the air, and the gateway holds it 10 s."""
         self.take_off_and_hover()
         self.command("hold")
         self.run(3.0)
@@ -189,14 +200,18 @@ class StackInMemory:
         message = codec.command_long_encode(sysid, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, *PX4_HOLD, 0, 0, 0, 0)
         self.sim.receive_datagram(vehicle, GCS_LINK, bytes(message.pack(codec)), spec.gcs_remote, self.t)
 
-    def _held_since(self, engaged: float) -> tuple[float, float]:
+    def _held_since(self, engaged: float) -> HeldAfterEngaging:
         self.run(engaged + 10.0 - self.t)
         if self.gateway.supervisor.state is not State.HOLD:
             raise RuntimeError(f"not holding after the engagement: {self.gateway.supervisor.transitions[-3:]}")
         rows = [r for r in self.log if r.time_s >= engaged and r.reference_ned_m is not None]
         since = np.array([r.time_s - engaged for r in rows])
-        error = np.array([np.linalg.norm(self.truth_at(r.time_s) - r.reference_ned_m) for r in rows])
-        return float(np.sqrt(np.mean(error[since >= 3.0] ** 2))), float(error.max())
+        vectors = np.array([self.truth_at(r.time_s) - r.reference_ned_m for r in rows])
+        error = np.linalg.norm(vectors, axis=1)
+        peak = int(np.argmax(np.where(since <= 2.0, error, -1.0)))
+        direction = vectors[peak] / error[peak] if error[peak] > 0.0 else np.zeros(3)
+        overshoot = max(0.0, float(np.max(-(vectors[peak:] @ direction))))
+        return HeldAfterEngaging(float(np.sqrt(np.mean(error[since >= 3.0] ** 2))), float(error.max()), overshoot)
 
     def errors_by_phase(self, vehicle: int = 0) -> dict[str, np.ndarray]:
         """Per mission phase: |true position - reference| (m) at each control tick with a reference."""

@@ -45,10 +45,10 @@ def test_taken_over_from_its_autopilots_hold_the_vehicle_neither_sags_nor_drifts
     push); 'start' takes it over from the thrust it reports, the observer primed with what
     balances that hover: nothing is left to learn from a sag."""
     s = _stack(disturbance, default_tuning())
-    rms, largest = s.taken_over_from_hold(_push(disturbance))
+    held = s.taken_over_from_hold(_push(disturbance))
     assert s.gateway.counters["engaged_from_autopilot_thrust"] == 1
-    assert rms < 0.002  # the issue's goal; measured 0.9 mm (the hover noise floor)
-    assert largest < 0.01  # the issue's goal; measured 1.8-2.6 mm (35-43 mm learnt from zero, below)
+    assert held.rms_3_10s_m < 0.002  # the issue's goal; measured 0.9 mm (the hover noise floor)
+    assert held.max_m < 0.01  # the issue's goal; measured 1.8-2.6 mm (35-43 mm learnt from zero, below)
 
 
 @pytest.mark.slow
@@ -56,12 +56,13 @@ def test_engaged_without_the_autopilots_thrust_the_observer_learns_a_tenth_of_th
     """Engaged from the believed hover thrust (ArduPilot does not say what it holds the vehicle
     with; another gateway's rate OFFBOARD leaves PX4's report stale): the vehicle sags before the
     first innovations, then the observer has it, where the position integral takes tens of seconds."""
-    rms, largest = _stack("mass", default_tuning()).engaged_at_hover()
-    assert rms < 0.002  # measured 0.8 mm
-    assert largest <= 0.06  # measured 39 mm: the sag before the first innovations
+    held = _stack("mass", default_tuning()).engaged_at_hover()
+    assert held.rms_3_10s_m < 0.002  # measured 0.8 mm
+    assert held.max_m <= 0.06  # measured 39 mm: the sag before the first innovations
+    assert held.overshoot_m < 0.005  # measured 2.3 mm: a thrust scale learnt, not overshot
 
 
 @pytest.mark.slow
 def test_the_position_integral_is_still_far_off_three_seconds_after_engaging() -> None:
-    rms, _ = _stack("mass", INTEGRAL).engaged_at_hover()
-    assert rms > 0.015  # measured 30 mm
+    held = _stack("mass", INTEGRAL).engaged_at_hover()
+    assert held.rms_3_10s_m > 0.015  # measured 30 mm
