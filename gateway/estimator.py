@@ -37,6 +37,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from gateway import kalman_rows
 from gateway.attitude_filter import filter_rows
 from gateway.control.setpoints import Estimate
 from gateway.held_motion import held_motion, held_turn
@@ -147,6 +148,13 @@ class FleetEstimator:
         self.accel_values = np.zeros((count, COMMAND_HISTORY, 3))
         """The expected accelerations (NED, m/s²), beside ``accel_times``."""
         self._streak = np.zeros(count, dtype=np.int64)
+        self._constants = np.zeros(kalman_rows.CONSTANTS)
+        self._constants[kalman_rows.ACCEL_NOISE2] = settings.accel_noise_m_s2**2
+        self._constants[kalman_rows.POSITION_NOISE2] = settings.position_noise_m**2
+        self._constants[kalman_rows.GATE_FLOOR2] = settings.gate_floor_m**2
+        self._constants[kalman_rows.GATE_CHI2] = CHI2_3DOF_999
+        self._constants[kalman_rows.PREDICT_ON_COMMANDS] = 1.0 if settings.predict_on_commands else 0.0
+        self._constants[kalman_rows.MAX_EXTRAPOLATION_S] = MAX_MODEL_EXTRAPOLATION_S
 
     @property
     def count(self) -> int:
@@ -171,6 +179,29 @@ class FleetEstimator:
         are refused as outliers). Returns each row's outcome code (an index into OUTCOMES) and its
         distance from the prediction (m)."""
         s = self.settings
+        count = len(rows)
+        after, distance, dt = np.empty((count, 9)), np.empty(count), np.empty(count)
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        capture_s = np.ascontiguousarray(capture_s, dtype=np.float64)
+        position_ned_m = np.ascontiguousarray(position_ned_m, dtype=np.float64)
+        if kalman_rows.fuse_rows(
+            rows,
+            capture_s,
+            position_ned_m,
+            self._state,
+            self.capture_s,
+            self.initialised,
+            self.accel_times,
+            self.accel_values,
+            self._constants,
+            after,
+            distance,
+            dt,
+        ):  # every row fused: the common case, compiled (gateway/kalman_rows.py)
+            self._state[rows] = after
+            self._take(rows, capture_s, position_ned_m, q_wxyz, arrival_s, dt < ATTITUDE_FILTER_MAX_GAP_S)
+            self._accepted[rows] += 1
+            return np.full(count, _ACCEPTED), distance
         state = self._state[rows]
         dt = capture_s - self.capture_s[rows]
         started = ~self.initialised[rows]
@@ -200,7 +231,8 @@ class FleetEstimator:
             state[:, 3:6] += moved_v
         innovation = position_ned_m - predicted
         variance = np.where(live, a + s.position_noise_m**2, 1.0)
-        squared = np.einsum("ij,ij->i", innovation, innovation)
+        each = innovation * innovation
+        squared = each[:, 0] + each[:, 1] + each[:, 2]  # in the order gateway/kalman_rows.py sums it
         gated = live & (squared > CHI2_3DOF_999 * variance) & (squared > s.gate_floor_m**2)
         gain_p, gain_v = a / variance, b / variance
         after = np.empty_like(state)
@@ -211,11 +243,6 @@ class FleetEstimator:
         after[:, 8] = c - gain_v * b
         distance = np.where(live, np.sqrt(squared), 0.0)
         fused = live & ~gated
-        if fused.all():  # every row fused: the common case, in a handful of scatters
-            self._state[rows] = after
-            self._take(rows, capture_s, position_ned_m, q_wxyz, arrival_s, dt < ATTITUDE_FILTER_MAX_GAP_S)
-            self._accepted[rows] += 1
-            return np.full(len(rows), _ACCEPTED), distance
         code = np.where(started, _INITIALISED, np.where(live, _ACCEPTED, _OUTLIER))  # not live: out of order
         if gated.any():
             self._streak[rows[gated]] += 1

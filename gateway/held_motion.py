@@ -21,6 +21,34 @@ import numpy as np
 from mhg_common.jit import numba
 
 
+@numba.njit(cache=True, inline="always")
+def held_row(
+    row: int, t0: float, t1: float, at: float, times: np.ndarray, values: np.ndarray
+) -> tuple[float, float, float, float, float, float]:
+    """``held_motion`` for one body: the position change at ``at`` and the velocity change (NED)."""
+    last = times.shape[1] - 1
+    px, py, pz, vx, vy, vz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for k in range(last, -1, -1):  # newest first: the window is usually in the last few
+        held_from = times[row, k]
+        held_to = times[row, k + 1] if k < last else np.inf
+        if held_to <= t0:
+            break
+        s = max(held_from, t0)
+        e = min(held_to, t1)
+        if e <= s:
+            continue
+        d = e - s
+        lever = d * (at - 0.5 * (s + e))
+        ax, ay, az = values[row, k, 0], values[row, k, 1], values[row, k, 2]
+        vx += ax * d
+        vy += ay * d
+        vz += az * d
+        px += ax * lever
+        py += ay * lever
+        pz += az * lever
+    return px, py, pz, vx, vy, vz
+
+
 @numba.njit(
     numba.void(
         numba.int64[::1],  # rows
@@ -48,29 +76,8 @@ def held_motion(
     velocity it adds, and the position it adds by ``at_s`` (the body coasting after ``end_s``).
     An entry holds from its time until the next entry's; nothing holds before the first known one,
     and an empty window (end <= start) adds nothing."""
-    last = times.shape[1] - 1
     for j in range(rows.size):
-        row = rows[j]
-        t0, t1, at = start_s[j], end_s[j], at_s[j]
-        px, py, pz, vx, vy, vz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        for k in range(last, -1, -1):  # newest first: the window is usually in the last few
-            held_from = times[row, k]
-            held_to = times[row, k + 1] if k < last else np.inf
-            if held_to <= t0:
-                break
-            s = max(held_from, t0)
-            e = min(held_to, t1)
-            if e <= s:
-                continue
-            d = e - s
-            lever = d * (at - 0.5 * (s + e))
-            ax, ay, az = values[row, k, 0], values[row, k, 1], values[row, k, 2]
-            vx += ax * d
-            vy += ay * d
-            vz += az * d
-            px += ax * lever
-            py += ay * lever
-            pz += az * lever
+        px, py, pz, vx, vy, vz = held_row(rows[j], start_s[j], end_s[j], at_s[j], times, values)
         position_out[j, 0], position_out[j, 1], position_out[j, 2] = px, py, pz
         velocity_out[j, 0], velocity_out[j, 1], velocity_out[j, 2] = vx, vy, vz
 

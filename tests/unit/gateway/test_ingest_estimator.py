@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.estimator import EstimatorSettings, PoseEstimator
+from gateway import kalman_rows
+from gateway.estimator import EstimatorSettings, FleetEstimator, PoseEstimator
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.held_motion import held_motion, held_turn
 from gateway.ingest import IngestSettings, Measurement, PoseIngest
@@ -387,3 +388,51 @@ def test_commanded_rates_are_held_from_their_effective_times_in_order() -> None:
     # Over [0.5, 1.5]: the first (the oldest known) before 1.0, the second from 1.0: 0.5 + 1.0 rad about x.
     turned = est.turned_by_rates(np.array([1.0, 0.0, 0.0, 0.0]), 0.5, 1.5)
     np.testing.assert_allclose(turned, [math.cos(0.75), math.sin(0.75), 0.0, 0.0], atol=1e-15)
+
+
+@pytest.mark.parametrize("predict_on_commands", [True, False])
+def test_the_compiled_fused_update_is_the_numpy_update_bit_for_bit(
+    predict_on_commands: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Four bodies on noisy tracks with commanded accelerations, now and then an outlier, a late
+    pose or a body left out: each frame through FleetEstimator.update with the compiled common
+    path (gateway/kalman_rows.py) and with the numpy path alone gives the same state and outcomes,
+    to the last bit, and the compiled path takes most frames."""
+    settings = EstimatorSettings(predict_on_commands=predict_on_commands)
+    fast, slow = FleetEstimator(settings, 4), FleetEstimator(settings, 4)
+    compiled = kalman_rows.fuse_rows
+    taken: list[bool] = []
+
+    def numpy_only(*args: object) -> bool:
+        return False
+
+    def counted(*args: object) -> bool:
+        taken.append(bool(compiled(*args)))
+        return taken[-1]
+
+    rng = np.random.default_rng(11)
+    for k in range(600):
+        t = 0.005 * k
+        rows = np.array([r for r in range(4) if rng.random() > 0.05], dtype=np.int64)
+        capture = np.full(len(rows), t)
+        if k % 97 == 50:
+            capture[:1] -= 0.02  # a late pose: not newer than the last
+        position = np.column_stack([np.sin(t + rows), np.cos(2 * t + rows), -0.5 - 0.1 * t + 0 * rows])
+        position = position + rng.normal(0.0, 2e-4, position.shape)
+        if k % 83 == 40:
+            position[-1:] += 0.5  # an outlier
+        q = np.tile([1.0, 0.0, 0.0, 0.0], (len(rows), 1))
+        commanded = rng.normal(0.0, 0.3, (4, 3))
+        results = []
+        for estimator, path in ((fast, counted), (slow, numpy_only)):
+            monkeypatch.setattr(kalman_rows, "fuse_rows", path)
+            results.append(estimator.update(rows, capture, position, q, t + 0.004))
+            if k % 10 == 0:
+                for r in range(4):
+                    estimator.set_acceleration(r, commanded[r], t)
+        np.testing.assert_array_equal(results[0][0], results[1][0])
+        np.testing.assert_array_equal(results[0][1], results[1][1])
+        np.testing.assert_array_equal(fast._state, slow._state)
+        np.testing.assert_array_equal(fast.q_filtered, slow.q_filtered)
+    assert [fast.counters(r) for r in range(4)] == [slow.counters(r) for r in range(4)]
+    assert 0.8 * len(taken) < sum(taken) < len(taken)  # most frames compiled, some not
