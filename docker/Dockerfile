@@ -10,7 +10,7 @@ COPY docker/wheelhouse /tmp/wheelhouse
 RUN python3 -m venv /opt/mhg \
     && /opt/mhg/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheelhouse mpc-hil-gateway \
     && rm -rf /tmp/wheelhouse \
-    && NUMBA_CACHE_DIR=/opt/mhg/numba-cache /opt/mhg/bin/python -c "import vehicle_sim.physics_kernels, gateway.control.law_kernel, gateway.attitude_filter, gateway.held_motion, gateway.kalman_rows" \
+    && NUMBA_CACHE_DIR=/opt/mhg/numba-cache /opt/mhg/bin/python -c "import vehicle_sim.physics_kernels, gateway.control.law_kernel, gateway.attitude_filter, gateway.held_motion, gateway.kalman_rows, gateway.gate_rows" \
     && chmod -R a+rwX /opt/mhg/numba-cache \
     && useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin mhg \
     && mkdir -p /var/log/mhg \

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gateway import gate_rows
 from gateway.frames import MocapAlignment
 from gateway.pose_wire import PoseRejected, WirePose, decode
 from mhg_geometry.frames import KNOWN_FRAMES, ned_from_frame
@@ -130,6 +131,11 @@ class FleetIngest:
         self._rotation = np.stack([a.rotation() for a in alignments])
         self._quaternion = np.stack([a.quaternion() for a in alignments])
         self._origin = np.stack([np.asarray(a.origin_ned_m, dtype=np.float64) for a in alignments])
+        self._constants = np.zeros(gate_rows.CONSTANTS)
+        self._constants[gate_rows.QUATERNION_TOLERANCE] = settings.quaternion_tolerance
+        self._constants[gate_rows.CLOCK_JUMP_S] = settings.clock_jump_s
+        self._constants[gate_rows.FUTURE_TOLERANCE_S] = settings.future_tolerance_s
+        self._constants[gate_rows.STALE_AFTER_S] = settings.stale_after_s
         self.ros_minus_monotonic_ns = 0
         """ROS time (the wall clock's epoch, which ROS headers carry) minus the gateway's clock, kept
         current by the daemon when ``[mocap] ros_stamps = "ros_time"``; ROS-stamped samples are
@@ -160,6 +166,8 @@ class FleetIngest:
         rows = samples.rows
         count = len(rows)
         seq = samples.seq
+        if (clean := self._clean(samples, now)) is not None:  # the common case, compiled
+            return clean, []
         rejected: list[tuple[int, PoseRejected]] = []
         alive = np.ones(count, dtype=np.bool_)
 
@@ -179,11 +187,8 @@ class FleetIngest:
         q_live = q if finite.all() else np.where(finite[:, None], q, 0.0)
         # A component above 2 is no unit quaternion; checked first so a huge one cannot overflow the norm.
         small = np.abs(q_live).max(axis=1) <= 2.0
-        if small.all():
-            norm = np.sqrt(np.einsum("ij,ij->i", q_live, q_live))
-        else:
-            q_small = np.where(small[:, None], q_live, 0.0)
-            norm = np.where(small, np.sqrt(np.einsum("ij,ij->i", q_small, q_small)), np.inf)
+        q_small = q_live if small.all() else np.where(small[:, None], q_live, 0.0)
+        norm = np.where(small, _norm(q_small), np.inf)
         unit = np.abs(norm - 1.0) <= s.quaternion_tolerance
         if not (finite & unit & samples.valid).all():
             refuse(~finite, "non_finite", lambda j: f"seq {seq} holds NaN or infinity")
@@ -264,6 +269,43 @@ class FleetIngest:
         self._accepted[taken] += 1
         return Accepted(taken, accepted_s, position, turned), rejected
 
+    def _clean(self, samples: Samples, now: float) -> Accepted | None:
+        """The samples accepted when every one passes every check (gateway/gate_rows.py), with the
+        gate's state moved on as the numpy path moves it; None when one does not (or the capture
+        time or frame id is one only the numpy path can word), the state untouched."""
+        capture_ns = samples.capture_time_ns
+        if samples.ros_stamped:
+            capture_ns -= self.ros_minus_monotonic_ns
+        if samples.frame_id not in KNOWN_FRAMES or not _INT64_MIN <= capture_ns <= _INT64_MAX:
+            return None
+        rows = np.ascontiguousarray(samples.rows, dtype=np.int64)
+        q, captured = np.empty((len(rows), 4)), np.empty(len(rows))
+        if not gate_rows.clean_rows(
+            rows,
+            capture_ns,
+            np.ascontiguousarray(samples.position_m, dtype=np.float64),
+            np.ascontiguousarray(samples.q_wxyz, dtype=np.float64),
+            np.ascontiguousarray(samples.valid, dtype=np.bool_),
+            float(now),
+            self._last_ns,
+            self._has_last,
+            self._offsets,
+            self.settings.shared_clock,
+            self._constants,
+            q,
+            captured,
+        ):
+            return None
+        if not self.settings.shared_clock:
+            self._offsets[rows, self._offset_next[rows]] = now - capture_ns * 1e-9
+            self._offset_next[rows] = (self._offset_next[rows] + 1) % self.settings.offset_window
+        position, turned = self._to_ned(rows, samples.position_m, q, samples.frame_id)
+        self._last_ns[rows] = capture_ns
+        self._has_last[rows] = True
+        self._jumps[rows] = 0
+        self._accepted[rows] += 1
+        return Accepted(rows, captured, position, turned)
+
     def _to_ned(self, rows: IntArray, p: FloatArray, q: FloatArray, frame_id: int) -> tuple[FloatArray, FloatArray]:
         """Unit mocap poses as NED/FRD (w >= 0) in the flight frame of each vehicle's alignment."""
         position, turned = ned_from_frame(p, q, frame_id)
@@ -272,6 +314,15 @@ class FleetIngest:
             turned = quaternion_multiply(self._quaternion[rows], turned)
             turned *= np.where(turned[:, :1] < 0, -1.0, 1.0)
         return position + self._origin[rows], turned
+
+
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+
+
+def _norm(q: FloatArray) -> FloatArray:
+    """Each row's norm (k, 4) -> (k,), its squares summed in order, as gateway/gate_rows.py sums them."""
+    each = q * q
+    return np.sqrt(each[:, 0] + each[:, 1] + each[:, 2] + each[:, 3])
 
 
 class PoseIngest:

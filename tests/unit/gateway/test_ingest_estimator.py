@@ -12,11 +12,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway import kalman_rows
+from gateway import gate_rows, kalman_rows
 from gateway.estimator import EstimatorSettings, FleetEstimator, PoseEstimator
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.held_motion import held_motion, held_turn
-from gateway.ingest import IngestSettings, Measurement, PoseIngest
+from gateway.ingest import FleetIngest, IngestSettings, Measurement, PoseIngest, Samples
 from gateway.pose_wire import JSON_ENCODING, NATIVE_ENCODING, PoseRejected
 from mhg_geometry.rotations import (
     FloatArray,
@@ -436,3 +436,67 @@ def test_the_compiled_fused_update_is_the_numpy_update_bit_for_bit(
         np.testing.assert_array_equal(fast.q_filtered, slow.q_filtered)
     assert [fast.counters(r) for r in range(4)] == [slow.counters(r) for r in range(4)]
     assert 0.8 * len(taken) < sum(taken) < len(taken)  # most frames compiled, some not
+
+
+@pytest.mark.parametrize("shared_clock", [True, False])
+def test_the_compiled_clean_gate_is_the_numpy_gate_bit_for_bit(
+    shared_clock: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Three vehicles, one turned by its alignment, through FleetIngest.receive with the compiled
+    clean path (gateway/gate_rows.py) and with the numpy path alone: frames with NaNs, a
+    non-unit quaternion, an untracked body, a repeated, a future and a stale capture, and a mocap
+    clock that restarts give the same accepted poses, rejections, counters and learnt clocks, to
+    the last bit; the compiled path takes most frames."""
+    alignments = [
+        MocapAlignment(),
+        MocapAlignment(yaw_offset_deg=30.0, origin_ned_m=np.array([1.0, 2.0, 0.0])),
+        MocapAlignment(),
+    ]
+    settings = IngestSettings(shared_clock=shared_clock, offset_window=20)
+    fast, slow = FleetIngest(settings, alignments), FleetIngest(settings, alignments)
+    compiled = gate_rows.clean_rows
+    taken: list[bool] = []
+
+    def counted(*args: object) -> bool:
+        taken.append(bool(compiled(*args)))
+        return taken[-1]
+
+    rng = np.random.default_rng(5)
+    capture_ns, restart = 10**9, 0
+    for k in range(400):
+        capture_ns += 5_000_000
+        if k == 300:
+            restart = -(10**12)  # the mocap host's clock starts again far back
+        stamp = capture_ns + restart
+        if k % 61 == 30:
+            stamp -= 5_000_000  # a repeated capture time
+        now = stamp * 1e-9 + rng.uniform(0.001, 0.004)
+        if not shared_clock:
+            now += 7.0  # the mocap's clock 7 s behind the gateway's
+        if k % 67 == 33:
+            now += 0.2  # arrives stale
+        if k % 71 == 35:
+            now -= 0.5  # a capture stamped in the future
+        rows = np.array([r for r in range(3) if rng.random() > 0.1], dtype=np.int64)
+        q = rng.normal(size=(len(rows), 4))
+        q /= np.linalg.norm(q, axis=1)[:, None]
+        p = rng.normal(size=(len(rows), 3))
+        valid = np.ones(len(rows), dtype=bool)
+        if k % 53 == 20 and len(rows):
+            p[0, 1] = np.nan
+        if k % 59 == 25 and len(rows):
+            q[-1] *= 1.01
+        if k % 47 == 10 and len(rows):
+            valid[0] = False
+        samples = Samples(rows, k, stamp, 1, p, q, valid)
+        monkeypatch.setattr(gate_rows, "clean_rows", counted)
+        a, rejected_a = fast.receive(samples, now)
+        monkeypatch.setattr(gate_rows, "clean_rows", lambda *args: False)
+        b, rejected_b = slow.receive(samples, now)
+        for name in ("rows", "capture_s", "position_ned_m", "q_wxyz_frd_to_ned"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert [(r, e.reason, str(e)) for r, e in rejected_a] == [(r, e.reason, str(e)) for r, e in rejected_b]
+    assert [fast.counters(r) for r in range(3)] == [slow.counters(r) for r in range(3)]
+    assert [fast.clock_offset_s(r) for r in range(3)] == [slow.clock_offset_s(r) for r in range(3)]
+    assert slow.counters(0)["clock_restart"] == 1
+    assert 0.6 * len(taken) < sum(taken) < len(taken)
