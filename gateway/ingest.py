@@ -240,9 +240,7 @@ class FleetIngest:
                 refuse(True, "future", lambda j: f"seq {seq} captured {capture_s - now:.4f} s in the future")
             captured = np.full(count, capture_s)
         else:
-            learning = rows[alive]
-            self._offsets[learning, self._offset_next[learning]] = offset_now
-            self._offset_next[learning] = (self._offset_next[learning] + 1) % s.offset_window
+            self._learn_offset(rows[alive], offset_now)
             captured = capture_s + np.minimum(floor, offset_now)
         age = now - captured
         refuse(
@@ -263,10 +261,7 @@ class FleetIngest:
             taken, accepted_p, accepted_q = rows[keep], p[keep], q[keep] / norm[keep, None]
             accepted_s = captured[keep]
         position, turned = self._to_ned(taken, accepted_p, accepted_q, samples.frame_id)
-        self._last_ns[taken] = capture_ns
-        self._has_last[taken] = True
-        self._jumps[taken] = 0
-        self._accepted[taken] += 1
+        self._took(taken, capture_ns)
         return Accepted(taken, accepted_s, position, turned), rejected
 
     def _clean(self, samples: Samples, now: float) -> Accepted | None:
@@ -297,14 +292,22 @@ class FleetIngest:
         ):
             return None
         if not self.settings.shared_clock:
-            self._offsets[rows, self._offset_next[rows]] = now - capture_ns * 1e-9
-            self._offset_next[rows] = (self._offset_next[rows] + 1) % self.settings.offset_window
+            self._learn_offset(rows, now - capture_ns * 1e-9)
         position, turned = self._to_ned(rows, samples.position_m, q, samples.frame_id)
+        self._took(rows, capture_ns)
+        return Accepted(rows, captured, position, turned)
+
+    def _learn_offset(self, rows: IntArray, offset_s: float) -> None:
+        """These rows saw arrival - capture = ``offset_s``: into each one's window (learnt clock only)."""
+        self._offsets[rows, self._offset_next[rows]] = offset_s
+        self._offset_next[rows] = (self._offset_next[rows] + 1) % self.settings.offset_window
+
+    def _took(self, rows: IntArray, capture_ns: int) -> None:
+        """These rows accepted a capture at ``capture_ns``: the order checks go on from it."""
         self._last_ns[rows] = capture_ns
         self._has_last[rows] = True
         self._jumps[rows] = 0
         self._accepted[rows] += 1
-        return Accepted(rows, captured, position, turned)
 
     def _to_ned(self, rows: IntArray, p: FloatArray, q: FloatArray, frame_id: int) -> tuple[FloatArray, FloatArray]:
         """Unit mocap poses as NED/FRD (w >= 0) in the flight frame of each vehicle's alignment."""
