@@ -23,17 +23,20 @@ defaults before the observer (the position integral, 2.0 per s², and that const
 filter); and "raw-attitude", the pose's attitude unfiltered. Same seeds everywhere.
 
 Then, for the default and the integral, with no disturbance, a 10% mass error, a 10% weaker thrust
-curve, or a side push of a tenth of the weight (the lab mocap, an ideal link): the vehicle engaged
-afresh at hover from the believed hover thrust (the controller reset, as a take-over is when the
-autopilot does not say what it holds the vehicle with: ArduPilot, or PX4 in another gateway's rate
-OFFBOARD), and taken over from PX4's HOLD, whose own position loop knows the true weight, from the
-thrust it reports (the push acting since before the hand-over): the RMS error over 3-10 s after the
-engagement, the largest over 0-10 s, and the overshoot (how far past the point the vehicle went
-after the largest error of the first 2 s, along that error's direction).
+curve, or a side push of a tenth of the weight (the lab mocap, an ideal link; the push acting since
+before the engagement): the vehicle engaged afresh at hover from the believed hover thrust (as a
+take-over is when the autopilot does not say what it holds the vehicle with: ArduPilot, or PX4 in
+another gateway's rate OFFBOARD; the observer primed from the measured tilt), and taken over from
+PX4's HOLD, whose own position loop knows the true weight, from the thrust it reports; for the side
+push also engaged-step, the push starting at the engagement (a step the fresh observer learns while
+the vehicle already moves with it): the RMS error over 3-10 s after the engagement, the largest
+over 0-10 s, and the overshoot (how far past the point the vehicle went after the largest error of
+the first 2 s, along that error's direction).
 
 Prints JSON Lines (DESIGN.md section 7):
   rms_mm, max_mm   case <law>/<row>, law "default", "constant-velocity", "integral" or "raw-attitude"
-  rms_3_10s_mm, max_mm, overshoot_mm   case engaged/<law>/<disturbance> and takeover/<law>/<disturbance>
+  rms_3_10s_mm, max_mm, overshoot_mm   case engaged/<law>/<disturbance>, takeover/<law>/<disturbance>
+                   and engaged-step/<law>/side
   share_mm         the row's RMS over the previous row's, in quadrature (sqrt(rms² - previous²);
                    0 when the row flew better)
 Run: python bench/error_budget.py [--laps N]
@@ -155,11 +158,14 @@ def main(argv: list[str] | None = None) -> int:
     for law in ("default", "integral"):
         tuning, estimator = _laws()[law]
         for name, (mass_scale, thrust_scale, side) in DISTURBANCES.items():
-            for kind in ("engaged", "takeover"):
+            for kind in ("engaged", "takeover", "engaged-step") if side else ("engaged", "takeover"):
                 s = _stack(LAB, ideal, tuning, estimator, mass_scale, thrust_scale, pilot=kind == "takeover")
                 model = s.sim.vehicles[0].spec.model
                 push = np.array([side * model.mass_kg * model.gravity_m_s2, 0.0, 0.0]) if side else None
-                held = s.engaged_at_hover(push) if kind == "engaged" else s.taken_over_from_hold(push)
+                if kind == "takeover":
+                    held = s.taken_over_from_hold(push)
+                else:
+                    held = s.engaged_at_hover(push, push_at_engagement=kind == "engaged-step")
                 case = f"{kind}/{law}/{name}"
                 _emit(case, "rms_3_10s_mm", held.rms_3_10s_m * 1e3, "mm", **context)
                 _emit(case, "max_mm", held.max_m * 1e3, "mm", **context)

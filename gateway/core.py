@@ -72,8 +72,9 @@ FALLBACK_LATENCY_S = 0.02
 MAX_MEASURED_LATENCY_S = 0.25
 """A measured latency is used up to this: beyond it the link is no control link."""
 ENGAGE_AT_REST_M_S = 0.3
-"""A take-over primes the observer from the autopilot's hover only below this speed: the prior
-assumes the held thrust balances the vehicle, which a vehicle still braking or climbing breaks."""
+"""A take-over primes the observer from a hover (the autopilot's thrust, or the believed one) only
+below this speed: the prior assumes the held thrust balances the vehicle, which a vehicle still
+braking or climbing breaks."""
 RECORD_BUFFER = 1024
 """Tick records kept for the consumer to take (about a minute at 16 Hz); the rest is the consumer's."""
 ATTITUDE_FROM_POSE_S = 0.1
@@ -543,20 +544,36 @@ class GatewayCore:
             ground = np.array([here[0], here[1], 0.3])
             self._reference = Quintic.rest_to_rest(mission_now, max(2.0, -here[2] / 0.3), here, ground, yaw)
 
+    def engage(self, now: float) -> None:
+        """Start the law afresh at ``now`` on the vehicle as it flies, as entering ENGAGING does
+        (``_engage``), the reference kept: the in-memory stack's fresh engagement of a vehicle
+        hovering under this gateway (stack/in_memory.py, ``engaged_at_hover``)."""
+        self._engage(self.estimator.predict(now))
+
     def _engage(self, estimate: Estimate | None) -> None:
-        """Take over a flying vehicle without a thrust jump: from the thrust its autopilot holds
-        it with (its fresh ATTITUDE_TARGET), the disturbance observer primed with the force that
-        balances that hover at the measured attitude, when the vehicle is near rest; else from the
-        believed hover thrust, the observer learning from zero (ArduPilot, which does not say; PX4
-        in rate OFFBOARD under another gateway, whose last attitude setpoint is stale)."""
+        """Take over a flying vehicle without a thrust jump. Near rest, the disturbance observer is
+        primed with the force that balances a hover at the measured attitude:
+          * at the thrust its autopilot holds it with (its fresh ATTITUDE_TARGET), trusted as the
+            true hover (``engaged_from_autopilot_thrust``);
+          * else at the believed hover thrust (ArduPilot, which does not say; PX4 in rate OFFBOARD
+            under another gateway, whose last attitude setpoint is stale): the tilt still says
+            where a steady push comes from, so the first tick holds against it instead of levelling
+            the vehicle into a drift, and the observer learns the rest from its first innovation
+            (``engaged_from_believed_hover``).
+        Moving faster than ENGAGE_AT_REST_M_S (no hover to read a balance from), from the believed
+        hover thrust with the observer learning from zero (``engaged_while_moving``)."""
         thrust_norm = self.session.hover_thrust_norm()
         at_rest = estimate is not None and float(np.linalg.norm(estimate.velocity_ned_m_s)) <= ENGAGE_AT_REST_M_S
-        if thrust_norm is None or estimate is None or not at_rest:
-            self.counters["engaged_from_believed_hover"] += 1
+        if estimate is None or not at_rest:
+            self.counters["engaged_while_moving"] += 1
             self.controller.reset()
-            return
-        self.counters["engaged_from_autopilot_thrust"] += 1
-        self.controller.reset(self.settings.vehicle.thrust_curve.thrust_n(thrust_norm), estimate.q_wxyz_body_to_ned)
+        elif thrust_norm is None:
+            self.counters["engaged_from_believed_hover"] += 1
+            self.controller.reset(hovering_q_wxyz=estimate.q_wxyz_body_to_ned, thrust_known=False)
+        else:
+            self.counters["engaged_from_autopilot_thrust"] += 1
+            thrust_n = self.settings.vehicle.thrust_curve.thrust_n(thrust_norm)
+            self.controller.reset(thrust_n, estimate.q_wxyz_body_to_ned)
 
     def _answer(self, decision: Decision) -> None:
         for verdict in decision.verdicts:

@@ -156,16 +156,21 @@ class StackInMemory:
             raise RuntimeError(f"the figure-8 was not flown: {self.gateway.supervisor.transitions[-3:]}")
         return errors
 
-    def engaged_at_hover(self, push_n: np.ndarray | None = None) -> HeldAfterEngaging:
-        """Take off, hold 3 s, engage afresh from the believed hover thrust (the controller reset,
-        as a take-over does when the autopilot does not say what it holds the vehicle with) with
-        ``push_n`` (N, NED) on the vehicle from then on, and hold 10 s."""
+    def engaged_at_hover(self, push_n: np.ndarray | None = None, push_at_engagement: bool = False) -> HeldAfterEngaging:
+        """Take off, hold 3 s with ``push_n`` (N, NED) on the vehicle (a steady push: the gateway
+        holds against it, tilted), then engage afresh as a take-over does when the autopilot does
+        not say what it holds the vehicle with (from the believed hover thrust: PX4 in this
+        gateway's rate OFFBOARD has no fresh attitude setpoint), and hold 10 s. With
+        ``push_at_engagement`` the push starts at the engagement instead: a step the fresh
+        observer must learn while the vehicle is already moving with it."""
         self.take_off_and_hover()
         self.command("hold")
+        if push_n is not None and not push_at_engagement:
+            self.sim.push(0, push_n)
         self.run(3.0)
         engaged = self.t
-        self.gateway.controller.reset()
-        if push_n is not None:
+        self.gateway.engage(self.t)
+        if push_n is not None and push_at_engagement:
             self.sim.push(0, push_n)
         return self._held_since(engaged)
 

@@ -135,13 +135,15 @@ class FleetCascade:
         thrust_n: FloatArray | float | None = None,
         mask: BoolArray | None = None,
         hovering_q_wxyz: FloatArray | None = None,
+        thrust_known: bool = True,
     ) -> None:
         """Engage afresh as PX4 does: the integrators and the derivative filter cleared, so the first
         command is hover thrust plus the PID; ``thrust_n`` (default: hover) is the thrust the vehicle
         holds now, which the force state reports until the first command acts. With
         ``hovering_q_wxyz`` (B, 4) the vehicles hold that thrust at rest at those attitudes, and the
         velocity integral starts where it commands that same thrust vector (as PX4's hover-thrust
-        estimate would), clamped as the integral is."""
+        estimate would), clamped as the integral is. ``thrust_known`` changes nothing here: the
+        integral has no memory to weigh the prior in, and learns on at its one rate either way."""
         start = self.vehicle.hover_thrust_n if thrust_n is None else thrust_n
         selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.asarray(start, dtype=np.float64), (self._count,))

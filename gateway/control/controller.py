@@ -132,17 +132,22 @@ class FleetController:
         thrust_n: FloatArray | float | None = None,
         mask: BoolArray | None = None,
         hovering_q_wxyz: FloatArray | None = None,
+        thrust_known: bool = True,
     ) -> None:
         """Engage afresh from ``thrust_n`` (default: hover) so control starts without a thrust jump;
         for all vehicles, or those selected by the boolean ``mask`` (B,).
 
-        ``hovering_q_wxyz`` (B, 4): the attitudes at which the vehicles hold ``thrust_n`` at rest
-        (an autopilot's own hover, which knows the true weight). The disturbance observer then
-        starts from the force that balances that hover, b̂ = -F(T, R), split as its innovations
-        are (the share along the thrust a scale, the rest additive), and on its fading memory at
-        once, instead of from zero: a mass or thrust-curve error, or a steady push, is known before
-        the first tick instead of learnt from the sag it causes. Without an observer the position
-        integral starts from that force instead; without either it changes nothing."""
+        ``hovering_q_wxyz`` (B, 4): the attitudes at which the vehicles hold ``thrust_n`` at rest.
+        The disturbance observer then starts from the force that balances that hover,
+        b̂ = -F(T, R), split as its innovations are (the share along the thrust a scale, the rest
+        additive). With ``thrust_known`` (an autopilot's own hover thrust, which knows the true
+        weight) it starts on its fading memory at once: a mass or thrust-curve error, or a steady
+        push, is known before the first tick instead of learnt from the sag it causes. Without it
+        (the believed hover thrust: the vehicle's tilt still says where a steady push comes from,
+        but not how heavy the vehicle is) the prior only flies the first tick, and the observer
+        learns from its first innovation as from zero: the push is not flown into a drift, and a
+        mass error is learnt as fast as without a prior. Without an observer the position integral
+        starts from that force instead; without either it changes nothing."""
         start = self._design.vehicle.hover_thrust_n if thrust_n is None else thrust_n
         selected = selection(mask, self._count)
         start_n = np.broadcast_to(np.clip(start, self._thrust_min_n, self._thrust_max_n), (self._count,))
@@ -152,7 +157,7 @@ class FleetController:
         self._observer[selected] = 0.0
         tuning = self._design.tuning
         if hovering_q_wxyz is not None and tuning.disturbance_time_constant_s > 0:
-            self._observer[selected] = self._hover_prior(start_n, hovering_q_wxyz)[selected]
+            self._observer[selected] = self._hover_prior(start_n, hovering_q_wxyz, thrust_known)[selected]
         elif hovering_q_wxyz is not None and tuning.position_integral_per_s2 > 0:
             balance, _ = self._hover_balance(start_n, hovering_q_wxyz)
             self._bias_n[selected] = np.clip(balance, -self._bias_limit_n, self._bias_limit_n)[selected]
@@ -169,8 +174,9 @@ class FleetController:
         balance[:, 2] -= vehicle.mass_kg * vehicle.gravity_m_s2
         return balance, thrust_vector
 
-    def _hover_prior(self, thrust_n: FloatArray, q_wxyz: FloatArray) -> FloatArray:
-        """Observer rows (B, OBSERVED) whose b̂ is ``_hover_balance``'s, split as an innovation is."""
+    def _hover_prior(self, thrust_n: FloatArray, q_wxyz: FloatArray, thrust_known: bool) -> FloatArray:
+        """Observer rows (B, OBSERVED) whose b̂ is ``_hover_balance``'s, split as an innovation is,
+        weighing the whole fading memory when ``thrust_known``, else nothing (see ``reset``)."""
         vehicle, tuning = self._design.vehicle, self._design.tuning
         mg = vehicle.mass_kg * vehicle.gravity_m_s2
         balance, thrust_vector = self._hover_balance(thrust_n, q_wxyz)
@@ -179,7 +185,7 @@ class FleetController:
         rows = np.zeros((self._count, law_kernel.OBSERVED))
         rows[:, :3] = np.clip(balance - scale[:, None] * thrust_vector, -self._bias_limit_n, self._bias_limit_n)
         rows[:, 6:9] = -balance  # the force state F at that hover (what ``force_bias_n`` reads σ at)
-        rows[:, 9] = 1.0 / -math.expm1(-tuning.period_s / tuning.disturbance_time_constant_s)
+        rows[:, 9] = 1.0 / -math.expm1(-tuning.period_s / tuning.disturbance_time_constant_s) if thrust_known else 0.0
         rows[:, 10] = scale
         return rows
 
@@ -290,10 +296,12 @@ class FleetLaw(Protocol):
         thrust_n: FloatArray | float | None = None,
         mask: BoolArray | None = None,
         hovering_q_wxyz: FloatArray | None = None,
+        thrust_known: bool = True,
     ) -> None:
         """Engage afresh from ``thrust_n`` (default: hover), for all vehicles or those in ``mask``;
         with ``hovering_q_wxyz`` (B, 4) the vehicles hold that thrust at rest at those attitudes,
-        and the offset-free part starts from what balances it."""
+        and the offset-free part starts from what balances it, trusted as far as ``thrust_known``
+        says the thrust is the vehicle's true hover (not the believed one)."""
 
     def update(
         self,
@@ -356,14 +364,17 @@ class Controller:
         """The dynamic-extension integrator T (N)."""
         return float(self.law.thrust_state_n[self.row])
 
-    def reset(self, thrust_n: float | None = None, hovering_q_wxyz: FloatArray | None = None) -> None:
+    def reset(
+        self, thrust_n: float | None = None, hovering_q_wxyz: FloatArray | None = None, thrust_known: bool = True
+    ) -> None:
         """Engage afresh from ``thrust_n`` (default: hover), so control starts without a thrust
-        jump; with ``hovering_q_wxyz`` the vehicle holds that thrust at rest at that attitude (see
+        jump; with ``hovering_q_wxyz`` the vehicle holds that thrust at rest at that attitude, the
+        vehicle's true hover thrust or, not ``thrust_known``, the believed one (see
         ``FleetController.reset``)."""
         mask = np.zeros(self.law.count, dtype=np.bool_)
         mask[self.row] = True
         q = None if hovering_q_wxyz is None else np.broadcast_to(hovering_q_wxyz, (self.law.count, 4))
-        self.law.reset(thrust_n, mask, q)
+        self.law.reset(thrust_n, mask, q, thrust_known)
 
     def update(
         self, estimate: Estimate, reference: Reference, now: float, reference_s: float | None = None

@@ -2,7 +2,8 @@
 rate loop and motors), a vehicle taken over at hover with an unmodelled disturbance acting (10%
 heavier, a 10% weaker thrust curve, a side push of a tenth of the weight): from its autopilot's
 own hover the observer starts knowing it; from the believed hover thrust the default's observer
-learns it within seconds, where the position integral it replaced takes tens of seconds."""
+learns it within seconds, where the position integral it replaced takes tens of seconds; a steady
+push the gateway held the vehicle against is read from its tilt."""
 
 from __future__ import annotations
 
@@ -60,6 +61,19 @@ def test_engaged_without_the_autopilots_thrust_the_observer_learns_a_tenth_of_th
     assert held.rms_3_10s_m < 0.002  # measured 0.8 mm
     assert held.max_m <= 0.06  # measured 39 mm: the sag before the first innovations
     assert held.overshoot_m < 0.005  # measured 2.3 mm: a thrust scale learnt, not overshot
+
+
+@pytest.mark.slow
+def test_engaged_without_the_autopilots_thrust_against_a_steady_push_its_tilt_says_where_the_push_comes_from() -> None:
+    """The push acts while the gateway holds the vehicle, tilted against it. Engaged afresh from
+    the believed hover thrust, the observer's prior read from that tilt flies the first tick, so
+    the vehicle stays where it is; from a zero prior that tick levels it into a 5 cm drift."""
+    s = _stack("side", default_tuning())
+    held = s.engaged_at_hover(_push("side"))
+    assert s.gateway.counters["engaged_from_believed_hover"] == 1
+    assert held.rms_3_10s_m < 0.002  # the issue's goal; measured 0.8 mm
+    assert held.max_m < 0.01  # the issue's goal; measured 7.7 mm (52 mm from a zero prior)
+    assert held.overshoot_m < 0.005  # measured 0.9 mm
 
 
 @pytest.mark.slow

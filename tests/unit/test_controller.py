@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gateway.control.controller import Controller, FleetController
-from gateway.control.setpoints import Estimate, Setpoint
+from gateway.control.setpoints import Estimate, FleetEstimate, Setpoint
 from gateway.control.sigma import SigmaParams, SigmaSingular, SigmaSolution, force_state, solve_sigma
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
@@ -99,6 +99,34 @@ def test_a_reset_at_an_autopilots_hover_primes_the_observer_with_what_balances_i
         assert isinstance(out, Setpoint)
         assert out.thrust_n == pytest.approx(held, rel=1e-9)  # no thrust jump, and held: it balances
         np.testing.assert_allclose(out.body_rates_frd_rad_s, 0.0, atol=1e-9)
+
+
+def test_a_reset_at_the_believed_hover_flies_the_prior_once_then_learns_from_the_first_innovation() -> None:
+    """Tilted at rest at the believed hover thrust (no autopilot said what it holds): the prior is
+    the push the tilt balances, for both rows alike. Then the vehicle is seen drifting (the prior
+    was wrong): the row whose thrust is not known takes the first innovation whole, as a fresh
+    observer does; the row whose thrust is known (an autopilot's) moves by one fading-memory step."""
+    tuning = default_tuning()
+    law = FleetController(VEHICLE, tuning, 2)
+    tilt = 0.1
+    q = np.tile(quaternion_from_rotation(rotation_from_euler(0.0, tilt, 0.0)), (2, 1))
+    law.reset(mask=np.array([True, False]), hovering_q_wxyz=q, thrust_known=False)
+    law.reset(mask=np.array([False, True]), hovering_q_wxyz=q, thrust_known=True)
+    prior = law.force_bias_n
+    push_n = VEHICLE.hover_thrust_n * math.sin(tilt)  # pitched up, the thrust leans south
+    np.testing.assert_allclose(prior, [[push_n, 0.0, prior[0, 2]]] * 2, atol=1e-12)
+    hold = [ReferencePoint(np.array([0.0, 0.0, -1.0]))] * 2
+    at = np.array([[0.0, 0.0, -1.0]] * 2)
+    law.update(FleetEstimate(at, np.zeros((2, 3)), q), hold, 0.0)
+    first = law.force_bias_n
+    np.testing.assert_array_equal(first[0], first[1])  # no innovation yet: the prior flew both
+    drifting = np.array([[0.05, 0.0, 0.0]] * 2)
+    law.update(FleetEstimate(at, drifting, q), hold, tuning.period_s)
+    learnt = law.force_bias_n - first
+    assert learnt[0, 0] == pytest.approx(VEHICLE.mass_kg * 0.05 / tuning.period_s, rel=0.05)
+    step = -math.expm1(-tuning.period_s / tuning.disturbance_time_constant_s)
+    # (to 1e-5 N: the prior's thrust scale read at this tick's thrust vector moved both rows alike)
+    np.testing.assert_allclose(learnt[1], step * learnt[0], atol=1e-5)
 
 
 def test_without_an_observer_the_hover_prior_starts_the_integral_and_without_either_changes_nothing() -> None:
