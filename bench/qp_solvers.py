@@ -1,10 +1,11 @@
 """Benchmark QP solvers on the constrained MPC's problem: which one the constrained variant should use.
 
 The problem (gateway/control/constraints.py): the default tuning's horizon (N = 12, 33 moves) on
-the iris, the closed form's cost 1/2 (U - U*)^T H (U - U*), and 143 limits (the thrust floor and
-ceiling, a 25 degree tilt, the tuning's tilt rate) as G U <= h(x0). The problems are the ticks of a closed loop on the
-prediction model itself: a 2 m step from hover (the unconstrained law tilts far past 25 degrees),
-then a 6x-speed figure-8, each tick flying the reference solver's first move. Every solver then
+the iris, the closed form's cost 1/2 (U - U*)^T H (U - U*), and its limits (the thrust floor and
+ceiling, a 25 degree tilt, the tuning's tilt rate; how many is printed as ``limits``) as
+G U <= h(x0). The problems are the ticks of a closed loop on the prediction model itself: a 2 m
+step from hover (the unconstrained law tilts far past 25 degrees), then a 6x-speed figure-8, each
+tick flying the reference solver's first move. Every solver then
 solves the same sequence, warm-started from its previous answer where its API allows, with the
 matrices set up once (only q and h change from tick to tick); DAQP twice, cold (``daqp.solve``) and
 through its warm workspace (``daqp-warm``, what the constrained MPC flies).

@@ -106,8 +106,9 @@ NOTES = {
         "![The fleet's true paths and the per-vehicle RMS](fleet_figure8.png)"
     ),
     "qp_solvers": (
-        "The constrained MPC's QP (gateway/control/constraints.py: N = 12, 33 moves, 143 limits on "
-        "the thrust floor and ceiling, a 25 degree tilt and the tilt rate) at each tick of a closed loop "
+        "The constrained MPC's QP (gateway/control/constraints.py: N = 12, 33 moves, the limits on "
+        "the thrust floor and ceiling, a 25 degree tilt and the tilt rate, as many as the context's "
+        "limits) at each tick of a closed loop "
         "on the prediction model: a 2 m step from hover, then a 6x figure-8, the limits active in most "
         "ticks. Matrices set up once, warm-started where the API allows. DAQP (cold) is the reference "
         "the others are measured against; daqp-warm is its workspace starting from the last active set, "
@@ -118,11 +119,13 @@ NOTES = {
         'controller = "mpc-constrained" beside the closed form ("mpc") in memory (vehicle_sim\'s '
         "physics, rate loop and motors; the lab mocap; an ideal link; the true mass), the tuning's 45 degree "
         "tilt limit: step_2m is the fastest goto a command takes (2 m in 1 s, minimum jerk: about 50 degrees "
-        "of tilt asked), figure8_6x the paper's figure-8 at 6x. The constrained law keeps the limit and "
-        "so trails a reference that asks for more: its max error is the larger, by design; it settles "
-        "sooner after the step (no overshoot from a tilt past 60 degrees). qp_* count the flight's ticks "
-        "by outcome (take-off included); tick_us are the ticks replayed three times through a fresh law "
-        "of each kind (each tick's least time), "
+        "of tilt asked), figure8_6x the paper's figure-8 at 6x (inside every limit: the two laws fly it "
+        "alike), figure8_8x at 8x, where the closed form's asks pass the thrust ceiling and the tilt rate "
+        "and Σ's clamps cut them (clamped_ticks). There the constrained law, planning within the limits, "
+        "keeps the vehicle near the path where the closed form swings wide. On the step it keeps the tilt "
+        "limit and so trails a reference that asks for more (its max error the larger, by design) and "
+        "settles sooner. qp_* count the flight's ticks by outcome (take-off included); tick_us are the 8x "
+        "figure-8's ticks replayed three times through a fresh law of each kind (each tick's least time), "
         "qp_us their difference (the QP stage)."
     ),
     "failover": (

@@ -8,11 +8,14 @@ drag term neglected; b the bias the law adds to F, which no thrust pays for), so
 vertical thrust t_v = m g - (F_z - b_z):
 
 * thrust floor: ``thrust_min_n <= t_v``;
-* tilt: ``|F_x - b_x|, |F_y - b_y| <= tan(tilt_max) / sqrt(2) t_v`` (a square inside the cone
-  of half-angle tilt_max, so any corner it allows is within the limit);
-* thrust ceiling: ``t_v + kappa |F_a - b_a| <= thrust_max_n`` for a = x, y, kappa = (1 - cos) /
-  (sin / sqrt(2)) of tilt_max: with the square above, the convex hull of the level thrust
-  (0, 0, T) and the square's corners at |t| = T, so every thrust it allows is within |t| <= T and
+* tilt: ``n_k . (b_h - F_h) <= tan(tilt_max) cos(pi/S) t_v`` for the S = TILT_SIDES outward
+  normals n_k of a regular polygon inside the cone of half-angle tilt_max (F_h, b_h: the
+  horizontal parts; the thrust's horizontal part is b_h - F_h), its corners on the cone, so any
+  tilt it allows is within the limit and none it refuses is more than a factor cos(pi/S) short of
+  it in tangent (an octagon: 42.7° of 45° where a face's middle is, where a square gave 35.3°);
+* thrust ceiling: ``t_v + kappa n_k . (b_h - F_h) <= thrust_max_n``, kappa = (1 - cos) /
+  (sin cos(pi/S)) of tilt_max: with the polygon above, the convex hull of the level thrust
+  (0, 0, T) and the polygon's corners at |t| = T, so every thrust it allows is within |t| <= T and
   a level vehicle keeps all of it (a flat t_v <= T cos(tilt_max) would give away 29% at 45°);
 * tilt rate: ``|Ḟ_x|, |Ḟ_y| <= tilt_rate_max t_v``, Ḟ = u - beta F the model's force rate (a
   small-angle bound: t sin(theta) changes at t_v theta' near level).
@@ -37,6 +40,19 @@ from mhg_geometry.rotations import FloatArray
 
 FORCE_ROWS = slice(6, 9)
 """Where F sits in the 9-state [zeta_xyz, v_xyz, F_xyz]."""
+
+TILT_SIDES = 8
+"""Sides of the polygon the tilt cone and the thrust ceiling are cut to (see the module docstring).
+A square (4) refused 35.3° where a face's middle is of a 45° limit, the direction a figure-8 along
+an axis tilts, and bound the 6x figure-8 in a third of its ticks while the closed form, unlimited,
+never tilted past 40°; 8 sides keep 42.7°, at 8 more rows per predicted step."""
+
+
+def tilt_normals() -> FloatArray:
+    """The polygon's outward unit normals (TILT_SIDES, 2) in the horizontal plane, the first along +x."""
+    angles = 2.0 * math.pi * np.arange(TILT_SIDES) / TILT_SIDES
+    normals: FloatArray = np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    return normals
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,8 +115,9 @@ def build_constraints(design: ControlDesign, limits: Limits) -> HorizonConstrain
     mass, g0, beta = design.vehicle.mass_kg, design.vehicle.gravity_m_s2, design.tuning.beta_per_s
     pred = prediction_matrices(model, horizon)
     moves = INPUT_DIM * (horizon - 1)
-    tan_box = math.tan(limits.tilt_max_rad) / math.sqrt(2.0)
-    kappa = (1.0 - math.cos(limits.tilt_max_rad)) / (math.sin(limits.tilt_max_rad) / math.sqrt(2.0))
+    apothem = math.cos(math.pi / TILT_SIDES)
+    tan_face = math.tan(limits.tilt_max_rad) * apothem
+    kappa = (1.0 - math.cos(limits.tilt_max_rad)) / (math.sin(limits.tilt_max_rad) * apothem)
     rate = limits.tilt_rate_max_rad_s
     rows_g: list[FloatArray] = []
     rows_h0: list[float] = []
@@ -126,14 +143,12 @@ def build_constraints(design: ControlDesign, limits: Limits) -> HorizonConstrain
     for step in range(1, horizon):
         # t_v = mg - F_z + b_z >= thrust_min: F_z - b_z <= mg - thrust_min.
         add(ez, zero3, step, mg - limits.thrust_min_n, ez)
-        for axis in (0, 1):
-            e = np.zeros(3)
-            e[axis] = 1.0
-            for sign in (1.0, -1.0):
-                # sign (F_a - b_a) <= tan_box (mg - F_z + b_z)
-                add(sign * e + tan_box * ez, zero3, step, tan_box * mg, sign * e + tan_box * ez)
-                # mg - (F_z - b_z) + kappa sign (F_a - b_a) <= thrust_max
-                add(kappa * sign * e - ez, zero3, step, limits.thrust_max_n - mg, kappa * sign * e - ez)
+        for nx, ny in tilt_normals():
+            n = np.array([-nx, -ny, 0.0])  # n_k . (b_h - F_h) = n . (F - b)
+            # n . (F - b) <= tan_face (mg - F_z + b_z)
+            add(n + tan_face * ez, zero3, step, tan_face * mg, n + tan_face * ez)
+            # mg - (F_z - b_z) + kappa n . (F - b) <= thrust_max
+            add(kappa * n - ez, zero3, step, limits.thrust_max_n - mg, kappa * n - ez)
     for step in range(horizon - 1):
         for axis in (0, 1):
             e = np.zeros(3)
