@@ -26,7 +26,11 @@ Time: ``SimClockLoop.time()`` follows the host's monotonic clock until the proce
 hello), then stands still until the first step, then is the clock's ``t``. Every asyncio
 timer, sleep and timeout of the process then runs on sim time. When the clock stops (vehicle_sim
 or the router gone), no time passes: nothing times out, every member holds its state, and a
-warning says what it waits for every ``STALL_WARN_S`` of wall time.
+warning says what it waits for every ``STALL_WARN_S`` of wall time. A participant that is shutting
+down (``Participant.stopping``: the gateway landing its vehicles on SIGTERM, 20 s at most) would
+then wait forever for its own shutdown's timeouts; once no step has come for ``RELEASE_AFTER_S``
+since it began stopping, its time runs free from where it stood, at the host's rate, and it takes
+no further step: the shutdown ends as it would on the wall clock with the vehicles gone silent.
 
 UDP is counted by the loop itself (``create_datagram_endpoint``), keyed "<src port>><dst port>":
 every member runs on one host (loopback), so ports name the sockets.
@@ -54,6 +58,8 @@ MISSING_GRACE_S = 1.0
 """Wall seconds a member waits for a datagram announced to it before giving up on it."""
 STALL_WARN_S = 5.0
 """Wall seconds between warnings while a member waits for a step that does not come."""
+RELEASE_AFTER_S = 5.0
+"""Wall seconds a stopping participant waits for a step before its time runs free (``stopping``)."""
 T = TypeVar("T")
 _PORT_PAIR = re.compile(r"[0-9]{1,5}>[0-9]{1,5}")
 
@@ -135,13 +141,31 @@ class SimClockLoop(asyncio.SelectorEventLoop):
         self.local_ports: set[int] = set()
         self.counters: Counter[str] = Counter()
         self._pokes: list[Callable[[], None]] = []
+        self._free_from: tuple[float, float] | None = None
+        """(time, the host's monotonic time) when the loop began to run free (``run_free``)."""
 
     def time(self) -> float:
-        """Sim time once the clock has stepped, the host's monotonic clock before."""
+        """Sim time once the clock has stepped, the host's monotonic clock before; once running
+        free, on from where it stood at the host's rate."""
+        if self._free_from is not None:
+            start, host = self._free_from
+            return start + (super().time() - host)
         return super().time() if self._sim_s is None else self._sim_s
 
+    @property
+    def running_free(self) -> bool:
+        """Whether the loop has left the lockstep clock (``run_free``)."""
+        return self._free_from is not None
+
+    def run_free(self) -> None:
+        """Leave the lockstep clock for good: time runs on from now at the host's rate."""
+        if self._free_from is None:
+            self._free_from = (self.time(), super().time())
+
     def set_time(self, t: float) -> None:
-        """Move the clock to ``t`` (ValueError if that is back in time)."""
+        """Move the clock to ``t`` (ValueError if that is back in time, or the loop runs free)."""
+        if self._free_from is not None:
+            raise ValueError("lockstep time may not be set once the loop runs free")
         if t < self.time():
             raise ValueError(f"lockstep time may not step back: {t} < {self.time()}")
         self._sim_s = t
@@ -307,6 +331,9 @@ class Participant(_Member):
         self._pending: dict[str, Any] | None = None
         self._settling = False
         self._started = False
+        self._stepped_at = time.monotonic()
+        """The host's monotonic time of the last step taken (or of the hello)."""
+        self._stopping_since: float | None = None
         loop.freeze()  # from here until the clock's first step
         self._subscribers.append(session.declare_subscriber(CLOCK_KEY, self._handing_over(self._on_clock)))
         self._hello()
@@ -327,14 +354,38 @@ class Participant(_Member):
         self._pending = message
         self.poll()
 
+    def stopping(self) -> None:
+        """The process has begun to shut down: should no step come for RELEASE_AFTER_S of wall time
+        from now on, its time runs free (see the module docstring). Repeated calls change nothing."""
+        if self._stopping_since is None:
+            self._stopping_since = time.monotonic()
+
+    def _check_stall(self) -> None:
+        super()._check_stall()
+        if self._stopping_since is None or self.loop.running_free:
+            return
+        stood = time.monotonic() - max(self._stopping_since, self._stepped_at)
+        if stood > RELEASE_AFTER_S:
+            log.warning(
+                "lockstep %s: no step for %.1f s while shutting down (the clock's source gone?): time runs "
+                "free from %.3f s at the host's rate",
+                self.loop.name,
+                stood,
+                self.loop.time(),
+            )
+            self.loop.counters["released_while_stopping"] += 1
+            self._pending = None
+            self.loop.run_free()
+
     def poll(self) -> None:
         message = self._pending
-        if message is None or self._settling:
+        if message is None or self._settling or self.loop.running_free:
             return
         k = message["k"]
         if self.inputs_missing(k, list(message.get("participants", [])), dict(message.get("sent", {}))):
             return
         self._pending = None
+        self._stepped_at = time.monotonic()
         self.loop.set_time(float(message["t"]))
         self._settling = True
         self.loop.call_soon(self._settle, k)

@@ -633,6 +633,8 @@ async def _fly(
                     _write_summary(v)
                 next_summary = now + SUMMARY_PERIOD_S
             if life.shutdown_s is not None:
+                if member is not None:
+                    member.stopping()  # in lockstep: should the clock be gone, the landing limit still runs out
                 if all(_stood_down(v, now - life.shutdown_s) for v in flown):
                     break
                 if now - life.shutdown_s > SIGTERM_LANDING_LIMIT_S:

@@ -13,6 +13,7 @@ from typing import Any
 
 import pytest
 
+from mhg_common import lockstep
 from mhg_common.lockstep import CLOCK_KEY, DONE_PREFIX, Participant, SimClockLoop
 
 
@@ -215,5 +216,42 @@ def test_a_step_still_queued_when_the_member_closes_reports_nothing() -> None:
         member.close()  # before the loop has run the queued step
         await _idle(loop)
         assert len(session.puts) == hellos
+
+    _on_loop(body)
+
+
+def test_a_stopping_participant_whose_clock_is_gone_runs_free_and_its_timeouts_elapse(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The gateway lands its vehicles on SIGTERM, 20 s at most on its loop's clock. With vehicle_sim
+    gone that clock stands still: without a release its shutdown would wait forever. Stopping,
+    after RELEASE_AFTER_S of wall time with no step, time runs on from where it stood; before
+    that, and in a participant not stopping, it stands still."""
+    monkeypatch.setattr(lockstep, "RELEASE_AFTER_S", 0.3)
+
+    async def body(loop: SimClockLoop) -> None:
+        session = _Session()
+        member = Participant(loop, session)  # type: ignore[arg-type]
+        t0 = loop.time() + 1.0
+        session.deliver(CLOCK_KEY, {"k": 0, "t": t0, "participants": ["gateway"], "sent": {}})
+        await _idle(loop)
+        assert loop.time() == t0
+        await _idle(loop, 0.5)
+        assert loop.time() == t0 and not loop.running_free  # not stopping: it waits, as every member does
+        member.stopping()
+        fired: list[float] = []
+        loop.call_at(t0 + 0.2, lambda: fired.append(loop.time()))
+        await _idle(loop, 0.1)
+        assert loop.time() == t0 and not fired  # stopping, but not yet stood still long enough
+        await _idle(loop, 0.7)
+        assert loop.running_free and loop.counters["released_while_stopping"] == 1
+        assert loop.time() > t0 + 0.2 and fired  # the shutdown's timer ran out
+        hellos = len(session.puts)
+        session.deliver(CLOCK_KEY, {"k": 1, "t": t0 + 0.01, "participants": ["gateway"], "sent": {}})
+        await _idle(loop)
+        assert len(session.puts) == hellos  # a late step is not taken: the loop has left the lockstep
+        with pytest.raises(ValueError, match="runs free"):
+            loop.set_time(loop.time() + 1.0)
+        member.close()
 
     _on_loop(body)
