@@ -298,21 +298,10 @@ class FleetEstimator:
         constant velocity; None before its first pose."""
         if not self.initialised[row]:
             return None
-        t_pose = float(self.capture_s[row])
-        lead = min(t - t_pose, MAX_MODEL_EXTRAPOLATION_S)  # trust the model's acceleration only so far ahead
-        moved_p, moved_v = np.empty((1, 3)), np.empty((1, 3))
-        held_motion(
-            np.array([row]),
-            np.array([t_pose]),
-            np.array([t_pose + lead]),
-            np.array([float(t)]),
-            self.accel_times,
-            self.accel_values,
-            moved_p,
-            moved_v,
-        )
-        position = self.position[row] + self.velocity[row] * (t - t_pose) + moved_p[0]
-        return Estimate(position, self.velocity[row] + moved_v[0], self.q_filtered[row].copy())
+        out = np.empty(6)  # the model's acceleration trusted only so far ahead (compiled: gateway/kalman_rows.py)
+        held = self.accel_times, self.accel_values
+        kalman_rows.predict_row(row, float(t), self._state, self.capture_s, *held, MAX_MODEL_EXTRAPOLATION_S, out)
+        return Estimate(out[0:3], out[3:6], self.q_filtered[row].copy())
 
     def set_rates(self, row: int, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
         """Body ``row`` flies these commanded rates from ``effective_s`` on (never before the newest

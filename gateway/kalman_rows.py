@@ -98,3 +98,43 @@ def fuse_rows(
         distance_out[j] = math.sqrt(squared)
         dt_out[j] = dt
     return True
+
+
+@numba.njit(
+    numba.void(
+        numba.int64,  # row
+        numba.float64,  # t: the time predicted to (s)
+        numba.float64[:, ::1],  # state: every body's [p (3), v (3), p00, p01, p11]
+        numba.float64[::1],  # capture_s: every body's last taken capture time
+        numba.float64[:, ::1],  # accel_times: every body's held accelerations' effective times
+        numba.float64[:, :, ::1],  # accel_values: and the accelerations (NED, m/s²)
+        numba.float64,  # max_extrapolation_s: how far past its pose the model is trusted (s)
+        numba.float64[::1],  # out: position (3), velocity (3) at t
+    ),
+    cache=True,
+)
+def predict_row(
+    row: int,
+    t: float,
+    state: np.ndarray,
+    capture_s: np.ndarray,
+    accel_times: np.ndarray,
+    accel_values: np.ndarray,
+    max_extrapolation_s: float,
+    out: np.ndarray,
+) -> None:
+    """``FleetEstimator.predict``'s arithmetic for one body, in its order (so bit for bit the same):
+    the state at its pose carried to ``t`` at constant velocity plus what the held accelerations
+    add up to ``max_extrapolation_s`` past the pose. Why compiled: a tick predicts twice (for the
+    law, at the moment its setpoint acts, and for the log), which as numpy on one row cost about
+    8 µs each, mostly building small arrays."""
+    t_pose = capture_s[row]
+    lead = min(t - t_pose, max_extrapolation_s)
+    mpx, mpy, mpz, mvx, mvy, mvz = held_row(row, t_pose, t_pose + lead, t, accel_times, accel_values)
+    dt = t - t_pose
+    out[0] = state[row, 0] + state[row, 3] * dt + mpx
+    out[1] = state[row, 1] + state[row, 4] * dt + mpy
+    out[2] = state[row, 2] + state[row, 5] * dt + mpz
+    out[3] = state[row, 3] + mvx
+    out[4] = state[row, 4] + mvy
+    out[5] = state[row, 5] + mvz

@@ -13,7 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gateway import gate_rows, kalman_rows
-from gateway.estimator import EstimatorSettings, FleetEstimator, PoseEstimator
+from gateway.estimator import MAX_MODEL_EXTRAPOLATION_S, EstimatorSettings, FleetEstimator, PoseEstimator
 from gateway.frames import MocapAlignment, from_ned, to_ned
 from gateway.held_motion import held_motion, held_turn
 from gateway.ingest import FleetIngest, IngestSettings, Measurement, PoseIngest, Samples
@@ -436,6 +436,38 @@ def test_the_compiled_fused_update_is_the_numpy_update_bit_for_bit(
         np.testing.assert_array_equal(fast.q_filtered, slow.q_filtered)
     assert [fast.counters(r) for r in range(4)] == [slow.counters(r) for r in range(4)]
     assert 0.8 * len(taken) < sum(taken) < len(taken)  # most frames compiled, some not
+
+
+def test_the_compiled_prediction_is_numpys_arithmetic_bit_for_bit() -> None:
+    """FleetEstimator.predict (gateway/kalman_rows.predict_row) against its arithmetic written in
+    numpy, as it was before it was compiled: bodies on tracks with commanded accelerations held,
+    predicted before, inside and beyond the model's trusted look-ahead."""
+    estimator = FleetEstimator(EstimatorSettings(), 3)
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        t = 0.005 * k
+        rows = np.arange(3)
+        position = np.column_stack([np.sin(t + rows), np.cos(2 * t + rows), -0.5 + 0 * rows])
+        level = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+        estimator.update(rows, np.full(3, t), position + rng.normal(0.0, 2e-4, (3, 3)), level, t)
+        if k % 12 == 0:
+            for r in range(3):
+                estimator.set_acceleration(r, rng.normal(0.0, 0.5, 3), t + 0.03)
+        for row in range(3):
+            for ahead in (0.0, 0.01, 0.07, 0.4):
+                at = t + ahead
+                t_pose = float(estimator.capture_s[row])
+                lead = min(at - t_pose, MAX_MODEL_EXTRAPOLATION_S)
+                moved_p, moved_v = np.empty((1, 3)), np.empty((1, 3))
+                held_motion(np.array([row]), np.array([t_pose]), np.array([t_pose + lead]), np.array([at]),
+                            estimator.accel_times, estimator.accel_values, moved_p, moved_v)  # fmt: skip
+                expected_p = estimator.position[row] + estimator.velocity[row] * (at - t_pose) + moved_p[0]
+                expected_v = estimator.velocity[row] + moved_v[0]
+                got = estimator.predict(row, at)
+                assert got is not None
+                np.testing.assert_array_equal(got.position_ned_m, expected_p)
+                np.testing.assert_array_equal(got.velocity_ned_m_s, expected_v)
+                np.testing.assert_array_equal(got.q_wxyz_body_to_ned, estimator.q_filtered[row])
 
 
 @pytest.mark.parametrize("shared_clock", [True, False])
