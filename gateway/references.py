@@ -25,7 +25,7 @@ from gateway.control.trajectory import (
     constant_rows,
 )
 from gateway.phases import Phase
-from mhg_geometry.rotations import FloatArray
+from mhg_geometry.rotations import BoolArray, FloatArray
 
 __all__ = [
     "Circle",
@@ -248,10 +248,18 @@ class Mission:
         return self.segments[self._index_at(t)]
 
     def covering(self, times_s: FloatArray) -> Reference:
-        """The segment's reference when every one of ``times_s`` lies in that one segment (a fleet
-        previews it with its kind), else the mission itself."""
-        owner = np.minimum(np.searchsorted(self._ends, times_s, side="right"), len(self.segments) - 1)
-        return self.segments[int(owner[0])].reference if (owner == owner[0]).all() else self
+        """The segment's reference when every one of ``times_s`` (ascending, as a preview's are)
+        lies in that one segment (a fleet previews it with its kind), else the mission itself.
+        Ascending, the first and the last time say it: two bisections, no array operation."""
+        first = self._index_at(float(times_s[0]))
+        return self.segments[first].reference if self._index_at(float(times_s[-1])) == first else self
+
+    def pieces(self, times_s: FloatArray) -> list[tuple[Reference, BoolArray]]:
+        """Each segment ``times_s`` touch, as its reference and the instants it owns (a mask),
+        in time order: what ``preview`` joins, for a fleet to batch with their kinds."""
+        times = np.asarray(times_s, dtype=float)
+        owner = np.minimum(np.searchsorted(self._ends, times, side="right"), len(self.segments) - 1)
+        return [(self.segments[int(k)].reference, owner == k) for k in np.unique(owner)]
 
     def preview(self, times_s: FloatArray) -> ReferenceWindow:
         """Each time from its own segment, so the preview crosses phase changes."""

@@ -109,6 +109,15 @@ class ReferenceBatch:
         self.yaw_rad[rows] = part.yaw_rad
         self.yaw_rate_rad_s[rows] = part.yaw_rate_rad_s
 
+    def fill_instants(self, row: int, instants: Any, part: ReferenceBatch, part_row: int) -> None:
+        """Write row ``part_row`` of ``part`` at ``instants`` (a mask or indices over N) into ``row``."""
+        self.position_ned_m[row, instants] = part.position_ned_m[part_row, instants]
+        self.velocity_ned_m_s[row, instants] = part.velocity_ned_m_s[part_row, instants]
+        self.acceleration_ned_m_s2[row, instants] = part.acceleration_ned_m_s2[part_row, instants]
+        self.jerk_ned_m_s3[row, instants] = part.jerk_ned_m_s3[part_row, instants]
+        self.yaw_rad[row, instants] = part.yaw_rad[part_row, instants]
+        self.yaw_rate_rad_s[row, instants] = part.yaw_rate_rad_s[part_row, instants]
+
 
 def constant_rows(
     position: FloatArray, velocity: FloatArray, acceleration: FloatArray, jerk: FloatArray, yaw: FloatArray, steps: int
@@ -127,29 +136,58 @@ def constant_rows(
 
 def preview_many(references: Sequence[Reference], times_s: FloatArray) -> ReferenceBatch:
     """Reference ``i`` at the times ``times_s[i]`` (B, N), for every i: equal to each reference's
-    own ``preview``, with the references of one kind that offer ``preview_rows`` done together."""
+    own ``preview``, with the references of one kind that offer ``preview_rows`` done together. A
+    reference made of pieces (a mission) gives the piece that covers the window (``covering``),
+    or, for a window across pieces, each piece with the instants it owns (``pieces``): those are
+    batched with their kinds too, and each fills its own instants."""
     count, steps = times_s.shape
-    kinds: dict[type, list[int]] = {}
-    leaves: list[Any] = []
-    alone: list[int] = []
+    kinds: dict[type, list[tuple[int, Any, Any]]] = {}  # kind -> (row, leaf, its instants or None: all)
+    alone: list[tuple[int, Any, Any]] = []
+    split = False
     for i, reference in enumerate(references):
         covering = getattr(reference, "covering", None)
         leaf = covering(times_s[i]) if covering is not None else reference
-        leaves.append(leaf)
-        if hasattr(type(leaf), "preview_rows"):
-            kinds.setdefault(type(leaf), []).append(i)
-        else:
-            alone.append(i)
-    if not alone and len(kinds) == 1:  # one kind for every row, in order: its batch is the answer
-        ((kind, _),) = kinds.items()
-        batch: ReferenceBatch = kind.preview_rows(leaves, times_s)  # type: ignore[attr-defined]
+        parts = [(leaf, None)]
+        if leaf is reference and hasattr(reference, "pieces"):  # across its pieces
+            parts, split = reference.pieces(times_s[i]), True
+        for part, instants in parts:
+            if hasattr(type(part), "preview_rows"):
+                kinds.setdefault(type(part), []).append((i, part, instants))
+            else:
+                alone.append((i, part, instants))
+    if not alone and not split and len(kinds) == 1:  # one kind for every row, in order: its batch is the answer
+        ((kind, entries),) = kinds.items()
+        batch: ReferenceBatch = kind.preview_rows([leaf for _, leaf, _ in entries], times_s)  # type: ignore[attr-defined]
         return batch
     out = ReferenceBatch.empty(count, steps)
-    for i in alone:
-        out.fill(i, leaves[i].preview(times_s[i]))
-    for kind, rows in kinds.items():
-        out.fill(rows, kind.preview_rows([leaves[i] for i in rows], times_s[rows]))  # type: ignore[attr-defined]
+    for i, leaf, instants in alone:
+        window = leaf.preview(times_s[i])
+        if instants is None:
+            out.fill(i, window)
+        else:
+            out.fill_instants(i, instants, _as_batch(window), 0)
+    for kind, entries in kinds.items():
+        rows = np.array([i for i, _, _ in entries])
+        batch = kind.preview_rows([leaf for _, leaf, _ in entries], times_s[rows])  # type: ignore[attr-defined]
+        whole = [j for j, (_, _, instants) in enumerate(entries) if instants is None]
+        if len(whole) == len(entries):
+            out.fill(rows, batch)
+            continue
+        for j, (i, _, instants) in enumerate(entries):
+            out.fill_instants(i, slice(None) if instants is None else instants, batch, j)
     return out
+
+
+def _as_batch(window: ReferenceWindow) -> ReferenceBatch:
+    """One window as a batch of one row."""
+    return ReferenceBatch(
+        window.position_ned_m[None],
+        window.velocity_ned_m_s[None],
+        window.acceleration_ned_m_s2[None],
+        window.jerk_ned_m_s3[None],
+        window.yaw_rad[None],
+        window.yaw_rate_rad_s[None],
+    )
 
 
 class Reference(Protocol):

@@ -122,6 +122,23 @@ def test_a_fleets_preview_is_each_references_own_kind_by_kind() -> None:
         np.testing.assert_allclose(batch.yaw_rate_rad_s[i], own.yaw_rate_rad_s, atol=1e-15)
 
 
+def test_a_fleet_of_missions_across_their_segments_is_batched_piece_by_piece() -> None:
+    """Every row a mission, most windows across a segment boundary (take-off to hover, hover to
+    lead-in, lead-in to the figure-8) and one inside: each row's instants come from their own
+    segment, as the mission's own preview gives them, through the pieces' kinds batched."""
+    missions = [paper_mission(0.1 * i, np.array([0.5 * i, 0.0, 0.0]), laps=1, step_test=False) for i in range(6)]
+    starts = np.array([3.7, 6.6, 10.5, 3.9, 20.0, 6.95]) + 0.1 * np.arange(6)
+    times = starts[:, None] + np.arange(12) * 0.0625
+    assert sum(len(m.pieces(t)) > 1 for m, t in zip(missions, times, strict=True)) == 5
+    batch = preview_many(missions, times)
+    for i, mission in enumerate(missions):
+        own = mission.preview(times[i])
+        for name in ("position_ned_m", "velocity_ned_m_s", "acceleration_ned_m_s2", "jerk_ned_m_s3"):
+            np.testing.assert_allclose(getattr(batch, name)[i], getattr(own, name), atol=1e-12, err_msg=f"{i} {name}")
+        np.testing.assert_array_equal(batch.yaw_rad[i], own.yaw_rad)
+        np.testing.assert_array_equal(batch.yaw_rate_rad_s[i], own.yaw_rate_rad_s)
+
+
 def test_figure_eight_sample_is_the_preview_instant() -> None:
     eight = FigureEight(t0_s=1.3, speed=4.0, center_ned_m=np.array([0.5, -2.0, -1.0]), yaw_rad=0.4)
     for t in (0.0, 1.3, 2.71, 9.9, 40.0):  # sample is its own path (floats): it must be the preview's instant
