@@ -169,8 +169,7 @@ def preview_many(references: Sequence[Reference], times_s: FloatArray) -> Refere
     for kind, entries in kinds.items():
         rows = np.array([i for i, _, _ in entries])
         batch = kind.preview_rows([leaf for _, leaf, _ in entries], times_s[rows])  # type: ignore[attr-defined]
-        whole = [j for j, (_, _, instants) in enumerate(entries) if instants is None]
-        if len(whole) == len(entries):
+        if all(instants is None for _, _, instants in entries):
             out.fill(rows, batch)
             continue
         for j, (i, _, instants) in enumerate(entries):
