@@ -104,7 +104,9 @@ def test_in_every_direction_the_polygon_keeps_all_but_a_sliver_of_the_tilt(direc
     phi = math.radians(direction_deg)
 
     def thrust_at(tilt: float) -> np.ndarray:
-        return hover * np.array([math.sin(tilt) * math.cos(phi), math.sin(tilt) * math.sin(phi), math.cos(tilt)])
+        direction = np.array([math.sin(tilt) * math.cos(phi), math.sin(tilt) * math.sin(phi), math.cos(tilt)])
+        thrust: np.ndarray = hover * direction
+        return thrust
 
     kept = math.atan(TAN_FACE)
     assert max(_tilt_and_ceiling(thrust_at(kept - 1e-9))) <= 0.0
