@@ -144,9 +144,9 @@ def _settle_s(flight: Flight) -> float:
 
 def tick_timing(tuning: Tuning) -> dict[str, list[float]]:
     """A tick's cost (µs) for each law along the 8x figure-8 (where the QP binds in a third of the
-    ticks): the constrained law's ticks in memory
-    recorded (estimates, references, clocks) and replayed REPLAYS times through a fresh law of each
-    kind, each tick's least time kept; the difference is the QP stage's."""
+    ticks): the constrained law's ticks in memory recorded (estimates, references, clocks) and
+    replayed REPLAYS times through a fresh law of each kind, each tick's least time kept; the
+    difference is the QP stage's."""
     s = _stack("mpc-constrained", tuning)
     law = s.gateway.controller.law
     recorded: list[tuple[Any, ...]] = []
