@@ -75,6 +75,7 @@ from gateway.latency import LatencyHistogram
 from gateway.ownership import Lost, Ownership, Role, Took, parse_token_key
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
+from mhg_common.gc_pauses import GcPauses, freeze_startup
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import timestamp_10us
 from mhg_common.ros_clock import RosClock
@@ -585,11 +586,13 @@ async def _fly(
         session.declare_subscriber(config.frame_key, on_frame(PoseSlot(loop, fanout.receive, bodies_key)))
     member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
+    log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
     next_status = next_summary = next_watchdog = next_round = loop.time()
     ros_clock = RosClock()  # on the monotonic clock loop.time() reads
     fleet.poses.set_ros_clock(ros_clock.offset_ns())
+    pauses = GcPauses().install()
     code = 0
     try:
         while not life.at_once.is_set():
@@ -623,7 +626,9 @@ async def _fly(
                 fleet.poses.set_ros_clock(ros_clock.offset_ns())  # measured again each second: NTP slews
                 for v in flown:
                     _publish_status(v)
-                metrics.publish([snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True)
+                metrics.publish(
+                    [snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True, pauses.to_json()
+                )
                 next_status = now + 1.0 / life.status_hz
             if watchdog is not None and now >= next_watchdog:
                 notify("WATCHDOG=1")  # from the loop itself: a stuck loop misses it and systemd restarts us
@@ -665,6 +670,8 @@ async def _fly(
         if member is not None:
             member.close()
         session.close()
+        pauses.uninstall()
+        log.info("garbage collector while flying: %s", pauses.to_json())
     return code
 
 

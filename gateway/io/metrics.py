@@ -1,5 +1,6 @@
 """The gateway's Prometheus endpoint (prometheus-client): per vehicle state, ticks, setpoints,
-latency, mocap rejections by reason, link and signing counters.
+latency, mocap rejections by reason, link and signing counters; for the process, the garbage
+collector's collections and pauses (mhg_common/gc_pauses.py).
 
 The event loop owns every core; prometheus-client serves scrapes from its own thread. So the loop
 hands over an immutable snapshot (``publish``, at the status rate) and a scrape only reads the
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from prometheus_client import CollectorRegistry, start_http_server
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily, Metric
@@ -63,17 +65,21 @@ class GatewayMetrics(Collector):
     def __init__(self) -> None:
         self._vehicles: Sequence[VehicleSnapshot] = ()
         self._joined = False
+        self._gc: dict[str, Any] | None = None
 
-    def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool) -> None:
-        """Replace the snapshot (one reference assignment: atomic for the scraping thread)."""
-        self._vehicles, self._joined = tuple(vehicles), joined
+    def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool, gc: dict[str, Any] | None = None) -> None:
+        """Replace the snapshot (one tuple assignment: atomic for the scraping thread); ``gc`` is
+        ``GcPauses.to_json()``, a copy."""
+        self._vehicles, self._joined, self._gc = tuple(vehicles), joined, gc
 
     def collect(self) -> Iterator[Metric]:
         """The metric families for one scrape."""
-        vehicles = self._vehicles
+        vehicles, gc = self._vehicles, self._gc
         joined = GaugeMetricFamily("mhg_gateway_zenoh_joined", "1 once the gateway has joined Zenoh")
         joined.add_metric([], 1.0 if self._joined else 0.0)
         yield joined
+        if gc is not None:
+            yield from _gc_families(gc)
         state = GaugeMetricFamily(
             "mhg_gateway_state", "1 for the supervisor's present state", labels=["vehicle", "state"]
         )
@@ -119,6 +125,21 @@ class GatewayMetrics(Collector):
             buckets = [(f"{edge:g}", n) for edge, n in zip(LATENCY_EDGES_S, v.latency_buckets, strict=True)]
             latency.add_metric([v.name], [*buckets, ("+Inf", v.latency_count)], v.latency_sum_s)
         yield from (state, connected, armed, owned, ticks, sent, mocap, link, events, latency)
+
+
+def _gc_families(gc: dict[str, Any]) -> Iterator[Metric]:
+    collections = CounterMetricFamily(
+        "mhg_gateway_gc_collections", "garbage collections while flying", labels=["generation"]
+    )
+    seconds = CounterMetricFamily(
+        "mhg_gateway_gc_pause_seconds", "time the event loop stood in garbage collections", labels=["generation"]
+    )
+    for generation, (n, s) in enumerate(zip(gc["collections"], gc["seconds"], strict=True)):
+        collections.add_metric([str(generation)], n)
+        seconds.add_metric([str(generation)], s)
+    longest = GaugeMetricFamily("mhg_gateway_gc_longest_pause_seconds", "the longest garbage collection while flying")
+    longest.add_metric([], gc["longest_s"])
+    yield from (collections, seconds, longest)
 
 
 def serve(metrics: Collector, host: str, port: int) -> None:

@@ -21,6 +21,7 @@ import numpy as np
 import zenoh
 
 from mhg_common import lockstep
+from mhg_common.gc_pauses import GcPauses, freeze_startup
 from mhg_common.ros_clock import RosClock
 from mocap.config import FRAME_ENCODINGS, SDK_KINDS, MocapConfig
 from mocap.errors import PoseDecodeError
@@ -394,6 +395,8 @@ async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
         log.info(
             "mocap source %r publishing %d bodies as %s", config.source, len(config.bodies), config.publish.encoding
         )
+        log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
+        pauses = GcPauses().install()
         async with asyncio.TaskGroup() as group:
             group.create_task(_report_stats(session, config.publish.stats_period_s, snapshot, stop))
             source = group.create_task(SOURCES[config.source](config, session, publisher, stop, counters))
@@ -403,7 +406,8 @@ async def run(config: MocapConfig, stop: asyncio.Event | None = None) -> int:
         if member is not None:
             member.close()
         publisher.close()
-        log.info("mocap stopped: %s", json.dumps(snapshot()))
+        pauses.uninstall()
+        log.info("mocap stopped: %s; garbage collector: %s", json.dumps(snapshot()), pauses.to_json())
     finally:
         session.close()
     return 0

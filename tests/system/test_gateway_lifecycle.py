@@ -138,6 +138,8 @@ def test_metrics_status_and_health_of_a_flying_gateway(tmp_path: Path) -> None:
     assert metrics['mhg_gateway_pose_to_setpoint_latency_seconds_count{vehicle="vehicle1"}'] > 50
     assert metrics['mhg_gateway_mocap_samples_total{outcome="accepted",vehicle="vehicle1"}'] > 500
     assert metrics['mhg_gateway_ticks_total{vehicle="vehicle1"}'] > 50
+    assert 'mhg_gateway_gc_collections_total{generation="2"}' in metrics  # counted from the flight's start
+    assert 0.0 <= metrics["mhg_gateway_gc_longest_pause_seconds"] < 1.0
 
 
 def test_under_systemd_the_gateway_reports_ready_once_joined_and_stopping(

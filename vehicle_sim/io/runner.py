@@ -26,6 +26,7 @@ from typing import Any, cast
 import numpy as np
 import zenoh
 
+from mhg_common.gc_pauses import GcPauses, freeze_startup
 from mhg_common.lockstep import Clock, SimClockLoop
 from mhg_common.mavlink_signing import timestamp_10us
 from mhg_common.zenoh_access import zenoh_entries
@@ -291,6 +292,8 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
     woken = asyncio.Event()
     stopping = asyncio.ensure_future(stop.wait())
     stopping.add_done_callback(lambda _: woken.set())
+    log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
+    pauses = GcPauses().install()
     try:
         if lockstep is not None:
             if session is None or not isinstance(loop, SimClockLoop):
@@ -339,7 +342,9 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
         for protocol in ports.values():
             if protocol.transport is not None:
                 protocol.transport.close()
+        pauses.uninstall()
         log.info(
-            "vehicle_sim stopped after %.1f s: %s", sim.time_s - sim.vehicles[0].endpoint.boot_s, dict(sim.counters)
-        )
+            "vehicle_sim stopped after %.1f s: %s; garbage collector: %s",
+            sim.time_s - sim.vehicles[0].endpoint.boot_s, dict(sim.counters), pauses.to_json(),
+        )  # fmt: skip
     return 0
