@@ -302,6 +302,14 @@ class GatewayCore:
         self._drain_session_events()
         return taken
 
+    def has_output(self) -> bool:
+        """Whether anything waits for the daemon: a frame to send, a command's reply, a tick record.
+
+        A vehicle's datagram that leaves this False needs no flush and no new timer: taking it can
+        only push a deadline later (the vehicle heard, a command settled), never earlier. Whatever
+        would come sooner (a reply to its TIMESYNC, the next parameter request) is a queued frame."""
+        return self.session.has_output() or bool(self._replies) or bool(self._records)
+
     def command(self, name: str, args: Mapping[str, Any] | None, now: float) -> int:
         """Queue an operator command; its reply comes from ``next_reply`` after the tick that takes it.
 

@@ -575,6 +575,11 @@ class MavlinkSession:
                 self.counters["vision_with_setpoint"] += 1
         return [data]
 
+    def has_output(self) -> bool:
+        """Whether a frame waits to be sent (``datagrams_to_send`` would pack something, or on a
+        paced uplink holds it for its slot)."""
+        return bool(self._queue) or self._vision is not None
+
     def next_event(self) -> Event | None:
         """The oldest unread event, or None."""
         return self._events.popleft() if self._events else None

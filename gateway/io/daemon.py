@@ -73,6 +73,7 @@ from gateway.io.systemd import notify, watchdog_period_s
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
 from gateway.ownership import Lost, Ownership, Role, Took, parse_token_key
+from gateway.staggered import Staggered
 from gateway.supervisor import IN_AIR, State
 from mhg_common import lockstep
 from mhg_common.gc_pauses import GcPauses, freeze_startup
@@ -107,7 +108,9 @@ class VehiclePort(asyncio.DatagramProtocol):
         self.vehicle_addr: tuple[str, int] | None = None
         self.transport: asyncio.DatagramTransport | None = None
         self.on_input: Callable[[], None] | None = None
-        """Called after each datagram (the daemon sends what the core queued and re-arms its timer)."""
+        """Called after a datagram that left the core something to send (the daemon sends it and
+        re-arms the core's timer); one that left nothing moved no deadline earlier (``has_output``),
+        and at a fleet's ~56 telemetry datagrams a second per vehicle the call is not free."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.DatagramTransport, transport)
@@ -119,7 +122,7 @@ class VehiclePort(asyncio.DatagramProtocol):
         if self.core.receive_datagram(data, self.loop.time()) and sender != self.vehicle_addr:
             log.info("vehicle %s at %s:%d", "moved to" if self.vehicle_addr else "found", *sender)
             self.vehicle_addr = sender
-        if self.on_input is not None:
+        if self.on_input is not None and self.core.has_output():
             self.on_input()
 
 
@@ -589,10 +592,15 @@ async def _fly(
     log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
-    next_status = next_summary = next_watchdog = next_round = loop.time()
+    next_watchdog = next_round = loop.time()
+    # Statuses and summaries a slice of the fleet at a time: a fleet's burst would be a frame's wait.
+    statuses = Staggered(len(flown), 1.0 / life.status_hz, loop.time())
+    summaries = Staggered(len(flown) if log_dir is not None else 0, SUMMARY_PERIOD_S, loop.time())
     ros_clock = RosClock()  # on the monotonic clock loop.time() reads
     fleet.poses.set_ros_clock(ros_clock.offset_ns())
     pauses = GcPauses().install()
+    snapshots = [snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown]
+    metrics.publish(snapshots, True, pauses.to_json())
     code = 0
     try:
         while not life.at_once.is_set():
@@ -620,23 +628,25 @@ async def _fly(
                             )
                         if v.autostart.due(state, now):
                             v.autostart.issued(v.core.command("start", None, now))
-                    v.step(loop)
+                    if v.core.has_output():  # what nothing else sent; else no deadline moved earlier
+                        v.step(loop)
                 next_round = now + ROUND_PERIOD_S
-            if now >= next_status:
-                fleet.poses.set_ros_clock(ros_clock.offset_ns())  # measured again each second: NTP slews
-                for v in flown:
+            if now >= statuses.next_s:
+                statuses.set_period(1.0 / life.status_hz)  # SIGHUP may have changed it
+                for i in statuses.due(now):
+                    v = flown[i]
+                    if i == 0:  # once a status period
+                        fleet.poses.set_ros_clock(ros_clock.offset_ns())  # measured again: NTP slews
+                        metrics.update_gc(pauses.to_json())
                     _publish_status(v)
-                metrics.publish(
-                    [snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown], True, pauses.to_json()
-                )
-                next_status = now + 1.0 / life.status_hz
+                    if config.service.metrics_port:
+                        metrics.update(i, snapshot(v.config.name, v.core, v.latency, v.latency_sum_s))
             if watchdog is not None and now >= next_watchdog:
                 notify("WATCHDOG=1")  # from the loop itself: a stuck loop misses it and systemd restarts us
                 next_watchdog = now + watchdog
-            if log_dir is not None and now >= next_summary:
-                for v in flown:
-                    _write_summary(v)
-                next_summary = now + SUMMARY_PERIOD_S
+            if now >= summaries.next_s:
+                for i in summaries.due(now):
+                    _write_summary(flown[i])
             if life.shutdown_s is not None:
                 if member is not None:
                     member.stopping()  # in lockstep: should the clock be gone, the landing limit still runs out
@@ -651,7 +661,7 @@ async def _fly(
                     code = 1 if State.STOPPED in states else 0
                     break
             wake.clear()
-            deadline = min(next_round, next_status)
+            deadline = min(next_round, statuses.next_s, summaries.next_s)
             if watchdog is not None:
                 deadline = min(deadline, next_watchdog)
             with contextlib.suppress(TimeoutError):

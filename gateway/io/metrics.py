@@ -68,9 +68,20 @@ class GatewayMetrics(Collector):
         self._gc: dict[str, Any] | None = None
 
     def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool, gc: dict[str, Any] | None = None) -> None:
-        """Replace the snapshot (one tuple assignment: atomic for the scraping thread); ``gc`` is
-        ``GcPauses.to_json()``, a copy."""
+        """Replace the snapshot (each a reference assignment: atomic for the scraping thread);
+        ``gc`` is ``GcPauses.to_json()``, a copy."""
         self._vehicles, self._joined, self._gc = tuple(vehicles), joined, gc
+
+    def update(self, index: int, vehicle: VehicleSnapshot) -> None:
+        """Replace vehicle ``index``'s snapshot alone (the daemon refreshes them a slice at a time,
+        gateway/staggered.py); a scrape sees the old tuple or the new one, whole."""
+        vehicles = list(self._vehicles)
+        vehicles[index] = vehicle
+        self._vehicles = tuple(vehicles)
+
+    def update_gc(self, gc: dict[str, Any]) -> None:
+        """Replace the garbage collector's figures (``GcPauses.to_json()``, a copy)."""
+        self._gc = gc
 
     def collect(self) -> Iterator[Metric]:
         """The metric families for one scrape."""

@@ -75,6 +75,27 @@ def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() ->
         loop.close()
 
 
+def test_only_a_datagram_that_left_something_to_send_runs_the_vehicle() -> None:
+    """A datagram that queued nothing cannot bring a deadline earlier, so the port skips the
+    flush and the timer's re-arming for it (most of a hovering fleet's telemetry)."""
+    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
+    loop = asyncio.new_event_loop()
+    try:
+        core = GatewayCore(vehicle.settings, loop.time())
+        port = VehiclePort(core, loop)
+        runs: list[float] = []
+        port.on_input = lambda: runs.append(loop.time())
+        port.datagram_received(_heartbeat(), ("127.0.0.1", 14580))  # connected: PX4's streams are asked for
+        assert len(runs) == 1 and core.has_output()
+        assert core.datagrams_to_send(loop.time())
+        assert not core.has_output()
+        port.datagram_received(_heartbeat(), ("127.0.0.1", 14580))  # heard again: nothing to answer
+        assert len(runs) == 1
+        assert core.session.last_heard_s >= runs[0]
+    finally:
+        loop.close()
+
+
 def test_vehicles_on_one_port_each_get_their_own_frames_and_their_own_address(tmp_path: Path) -> None:
     path = tmp_path / "gateway.toml"
     path.write_text('[[vehicles]]\nname = "a"\nlocal_port = 14549\n[[vehicles]]\nname = "b"\nlocal_port = 14549\n')
