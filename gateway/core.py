@@ -51,7 +51,7 @@ from gateway.mavlink_session import (
     ModeConfirmed,
     VehicleRestarted,
 )
-from gateway.phases import LANDING_PHASES
+from gateway.phases import LANDING_PHASES, Phase
 from gateway.pose_wire import PoseRejected
 from gateway.references import Hold, Mission, Quintic, goto_mission, paper_mission, trajectory_mission
 from gateway.supervisor import IN_AIR, Command, Decision, Observation, Output, State, Supervisor, SupervisorSettings
@@ -61,6 +61,7 @@ from mhg_geometry.rotations import (
     quaternion_from_rotation_vector,
     quaternion_multiply,
     yaw_from_quaternion,
+    yaw_of,
 )
 
 ON_GROUND = 1
@@ -241,6 +242,7 @@ class GatewayCore:
         self._repeat: tuple[float, tuple[float, float, float], float] | None = None
         self._reference: Reference | None = None
         self._mission: Mission | None = None
+        self._phase_cache: tuple[Mission | None, float, Phase | None] = (None, math.nan, None)
         self._state = State.DISCONNECTED
         self._pending: Mission | None = None
         self._ticket = 0
@@ -426,28 +428,42 @@ class GatewayCore:
                 self.counters["armed" if event.armed else "disarmed"] += 1
 
     def _observation(self, now: float) -> Observation:
-        s = self.settings
-        estimator = self.estimator
-        pose_age = now - estimator.last_capture_s if estimator.initialised else float("inf")
+        fleet, row = self.estimator.fleet, self.estimator.row
+        seen = bool(fleet.initialised[row])
+        pose_age = now - float(fleet.capture_s[row]) if seen else math.inf
         # The fence is judged on measured positions: an extrapolation through a mocap gap is not evidence.
-        last = estimator.last_measured_ned_m
-        low, high = self._fence
-        inside = last is None or all(lo <= x <= hi for lo, x, hi in zip(low, last.tolist(), high, strict=True))
-        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else None
+        inside = True
+        if seen:
+            (x, y, z), (lo_x, lo_y, lo_z), (hi_x, hi_y, hi_z) = fleet.measured_ned_m[row].tolist(), *self._fence
+            inside = lo_x <= x <= hi_x and lo_y <= y <= hi_y and lo_z <= z <= hi_z
+        session = self.session
         return Observation(
             now=now,
-            vehicle_connected=self.session.connected and self.session.prepared,
-            vehicle_offboard=self.session.mode == self._offboard,
-            vehicle_armed=self.session.armed,
-            vehicle_on_ground=self.session.landed_state == ON_GROUND,
+            vehicle_connected=session.connected and session.prepared,
+            vehicle_offboard=session.mode == self._offboard,
+            vehicle_armed=session.armed,
+            vehicle_on_ground=session.landed_state == ON_GROUND,
             mode_confirmed=self._mode_confirmed,
             arm_refused=self._arm_refused,
             mocap_age_s=pose_age,
-            estimate_ok=estimator.initialised and estimator.position_std_m < s.max_position_std_m,
+            estimate_ok=seen and fleet.position_std_m(row) < self.settings.max_position_std_m,
             inside_geofence=inside,
-            mission_phase=phase,
+            mission_phase=self._phase_at(now),
             vehicle_restarted=self._vehicle_restarted,
         )
+
+    def _phase_at(self, now: float) -> Phase | None:
+        """The mission's phase at ``now`` (None without a mission); a tick asks twice (its
+        observation, its record), so the answer for the last (mission, now) is kept."""
+        mission = self._mission
+        if mission is None:
+            return None
+        cached = self._phase_cache
+        if cached[0] is mission and cached[1] == now:
+            return cached[2]
+        phase = mission.segment_at(self.supervisor.mission_time(now)).name
+        self._phase_cache = (mission, now, phase)
+        return phase
 
     def shift_ticks(self, fraction: float) -> None:
         """Move this vehicle's ticks ``fraction`` of a period later (once, before the first; the
@@ -700,8 +716,8 @@ class GatewayCore:
             or now - self.session.attitude_time_s > YAW_OFFSET_FRESH_S
         ):
             return
-        mocap_yaw = float(yaw_from_quaternion(estimator.fleet.q_wxyz[estimator.row]))
-        vehicle_yaw = float(yaw_from_quaternion(np.array(telemetry)))
+        mocap_yaw = yaw_of(*estimator.fleet.q_wxyz[estimator.row].tolist())
+        vehicle_yaw = yaw_of(*telemetry)
         offset = math.atan2(math.sin(mocap_yaw - vehicle_yaw), math.cos(mocap_yaw - vehicle_yaw))
         if self._yaw_offset is None:
             self._yaw_offset = offset
@@ -725,7 +741,7 @@ class GatewayCore:
         capture = self.estimator.last_capture_s if seen else None
         arrival = self.estimator.last_arrival_s if seen else None
         self.last_sent_capture_s = capture if decision.output is not Output.NOTHING else None
-        phase = self._mission.segment_at(self.supervisor.mission_time(now)).name if self._mission is not None else ""
+        phase = self._phase_at(now) or ""
         self.last_record = TickRecord(
             now,
             decision.state.value,
@@ -738,7 +754,7 @@ class GatewayCore:
             capture,
             float("inf") if capture is None else now - capture,
             record["u"],
-            sum(v for k, v in self.ingest.counters.items() if k != "accepted"),
+            self._mocap_rejected(),
             self.session.connected,
             self.session.mode,
             arrival,
@@ -746,6 +762,11 @@ class GatewayCore:
         if len(self._records) == RECORD_BUFFER:
             self.counters["log_records_dropped"] += 1  # nobody drained them: the oldest goes
         self._records.append(self.last_record)
+
+    def _mocap_rejected(self) -> int:
+        """Poses counted against this vehicle, every reason but ``accepted``."""
+        counters = self.ingest.counters
+        return counters.total() - counters["accepted"]
 
     def next_record(self) -> TickRecord | None:
         """The oldest tick record not yet taken (the daemon streams them to the flight log)."""

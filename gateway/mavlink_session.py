@@ -88,7 +88,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mav
 
 from gateway.autopilots import PX4, AutopilotProfile, RequiredParam
-from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
+from mhg_common.mavlink_fixed import decode_fixed, encode_fixed, fixed_layout
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
 from mhg_geometry.rotations import FloatArray
@@ -653,18 +653,15 @@ class MavlinkSession:
         if not all(math.isfinite(v) for v in (*rates_frd_rad_s, thrust_norm)):
             raise ValueError(f"setpoint is not finite: rates {rates_frd_rad_s}, thrust {thrust_norm}")
         time_ms = int((now - self._boot_s) * 1000) & 0xFFFFFFFF
-        self._send(
-            self._codec.set_attitude_target_encode(
-                time_ms,
-                self.target_sysid,
-                1,
-                128,
-                [1.0, 0.0, 0.0, 0.0],
-                *rates_frd_rad_s,
-                min(1.0, max(0.0, thrust_norm)),
-            ),
-            _SETPOINT,
-        )
+        thrust = min(1.0, max(0.0, thrust_norm))
+        if self._signing is None:  # the fleet's most frequent frame: encoded without pymavlink's objects
+            wire = (time_ms, 1.0, 0.0, 0.0, 0.0, *rates_frd_rad_s, thrust, self.target_sysid, 1, 128)
+            message: Any = encode_fixed(mav.MAVLink_set_attitude_target_message, *wire)
+        else:
+            message = self._codec.set_attitude_target_encode(
+                time_ms, self.target_sysid, 1, 128, [1.0, 0.0, 0.0, 0.0], *rates_frd_rad_s, thrust
+            )
+        self._send(message, _SETPOINT)
         self.counters["setpoints_sent"] += 1
 
     def send_vision(
@@ -732,6 +729,11 @@ class MavlinkSession:
         """A waiting vision pose (see ``send_vision``) as ODOMETRY."""
         time_usec, frame, p, q = vision
         nan3 = (math.nan, math.nan, math.nan)
+        if self._signing is None:
+            return encode_fixed(
+                mav.MAVLink_odometry_message, time_usec, *p, *q, *nan3, *nan3, *_NAN_COVARIANCE, *_NAN_COVARIANCE,
+                frame, mav.MAV_FRAME_BODY_FRD, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 0,
+            )  # fmt: skip
         return self._codec.odometry_encode(
             time_usec, frame, mav.MAV_FRAME_BODY_FRD, *p, q, *nan3, *nan3, _NAN_COVARIANCE, _NAN_COVARIANCE,
             0, mav.MAV_ESTIMATOR_TYPE_VISION, 0,

@@ -212,12 +212,17 @@ def quaternion_from_rotation_vector(rotation_vector: FloatArray) -> FloatArray:
     return np.concatenate([np.cos(0.5 * angle), phi * scale], axis=-1)
 
 
+def yaw_of(w: float, x: float, y: float, z: float) -> float:
+    """ZYX yaw of one quaternion given as plain floats (not necessarily unit): the per-tick path's
+    form, with no array built."""
+    return math.atan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
 def yaw_from_quaternion(q_wxyz_body_to_ned: FloatArray) -> FloatArray:
     """ZYX yaw (...) of quaternions (..., 4), without building the matrix (plain floats for shape (4,))."""
     q = np.asarray(q_wxyz_body_to_ned, dtype=np.float64)
     if q.shape == (4,):
-        w, x, y, z = q.tolist()
-        return np.asarray(math.atan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z))
+        return np.asarray(yaw_of(*q.tolist()))
     w, x, y, z = np.moveaxis(q, -1, 0)
     yaw: FloatArray = np.arctan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z)
     return yaw

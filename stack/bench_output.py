@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -31,6 +31,14 @@ def emitter(bench: str, digits: int = 3) -> Emit:
         print(json.dumps({**record, **context}), flush=True)
 
     return emit
+
+
+def median_of_runs(runs: Sequence[Mapping[str, float]]) -> dict[str, float]:
+    """Each figure's median over repeated runs of one case (the benches that fly real processes
+    on this noisy host report medians of three); every run must have the same figures."""
+    if not runs:
+        raise ValueError("no runs to take the median of")
+    return {name: float(np.median([run[name] for run in runs])) for name in runs[0]}
 
 
 def time_us(call: Callable[[], object], repeats: int, per: int = 1) -> FloatArray:

@@ -403,6 +403,9 @@ class FleetMeasurement:
     at_gateway_socket: LatencyHistogram
     in_gateway_s: list[float]
     from_stale_pose: int
+    to_gateway_s: list[float] = field(default_factory=list)
+    """From the capture time to the pose's arrival at the gateway, for the same setpoints as
+    ``in_gateway_s``: the simulated mocap's own latency and Zenoh's hop through the router."""
 
 
 POSE_TRIGGERED_S = 0.010
@@ -446,6 +449,7 @@ def hover_and_measure(
     logs = gateway_logs(run_dir, fleet.names)
     latencies: list[float] = []
     inside: list[float] = []
+    reaching: list[float] = []
     stale = 0
     at_socket = LatencyHistogram()
     rates: dict[str, float] = {}
@@ -464,15 +468,19 @@ def hover_and_measure(
         fresh = [(tick, t) for tick, t in matched if tick[1] <= POSE_TRIGGERED_S]
         stale += len(matched) - len(fresh)
         latencies += [t - tick[0] for tick, t in fresh]
-        inside += [
-            r["sent"] - r["pose_arrival"]
+        triggered = [
+            r
             for r in rows
             if r.get("sent") is not None
             and r["pose_arrival"] is not None
             and start <= r["sent"] < end
             and r["t"] - r["pose_arrival"] <= POSE_TRIGGERED_S
         ]
+        inside += [r["sent"] - r["pose_arrival"] for r in triggered]
+        reaching += [r["pose_arrival"] - r["pose_capture"] for r in triggered if r["pose_capture"] is not None]
         at_socket.counts += LatencyHistogram.from_json(report["latency"]).counts
         at_socket.count += int(report["latency"]["count"])
         at_socket.max_s = max(at_socket.max_s, float(report["latency"]["max_s"]))
-    return FleetMeasurement(count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside, stale)
+    return FleetMeasurement(
+        count, end - start, latencies, rates, cpu_end - cpu_start, at_socket, inside, stale, reaching
+    )

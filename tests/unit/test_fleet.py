@@ -18,6 +18,7 @@ from gateway.control.sigma import SigmaSingular
 from gateway.control.trajectory import FigureEight, ReferencePoint
 from gateway.control.tuning import default_tuning
 from gateway.control.vehicle import ThrustCurve, VehicleParams
+from stack.bench_output import median_of_runs
 
 G = 9.80665
 VEHICLE = VehicleParams("test", 0.6, 0.03, ThrustCurve(3.0 * 0.6 * G, 0.4))
@@ -103,6 +104,14 @@ def _bench(script: str, *args: str, timeout_s: float = 120.0) -> tuple[str, list
         timeout=timeout_s,
     ).stdout
     return out, [json.loads(line) for line in out.splitlines()]
+
+
+def test_the_median_of_runs_is_taken_figure_by_figure() -> None:
+    """The real-process benches report each figure's own median over their runs (not one run's)."""
+    runs = [{"p99": 1.0, "cpu": 9.0}, {"p99": 3.0, "cpu": 1.0}, {"p99": 2.0, "cpu": 5.0}]
+    assert median_of_runs(runs) == {"p99": 2.0, "cpu": 5.0}
+    with pytest.raises(ValueError, match="no runs"):
+        median_of_runs([])
 
 
 def test_control_tick_bench_prints_json_lines() -> None:

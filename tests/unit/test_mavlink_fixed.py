@@ -1,5 +1,6 @@
 """The fixed-layout decoder agrees with pymavlink's own decoder field for field, refuses a frame
-whose CRC is wrong, and reads trimmed and longer payloads as the MAVLink spec says."""
+whose CRC is wrong, and reads trimmed and longer payloads as the MAVLink spec says; the encoder
+gives pymavlink's bytes, and the session's unsigned setpoints and vision are those bytes."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from mhg_common.mavlink_fixed import decode_fixed, fixed_layout
+from gateway.mavlink_session import GATEWAY_COMPID, GATEWAY_SYSID, MavlinkSession
+from mhg_common.mavlink_fixed import decode_fixed, encode_fixed, fixed_layout
 from mhg_common.mavlink_frames import split_frames
 
 
@@ -128,3 +130,53 @@ def test_a_longer_payload_of_a_newer_dialect_reads_the_known_fields() -> None:
 def test_a_message_with_text_is_left_to_pymavlink() -> None:
     with pytest.raises(ValueError, match="STATUSTEXT has a char field"):
         fixed_layout(mav.MAVLink_statustext_message)
+
+
+def test_encoded_setpoints_and_vision_are_the_bytes_pymavlink_packs() -> None:
+    rng = np.random.default_rng(11)
+    ours, theirs = (
+        mav.MAVLink(None, srcSystem=255, srcComponent=190),
+        mav.MAVLink(None, srcSystem=255, srcComponent=190),
+    )
+    for i in range(300):
+        ours.seq = theirs.seq = i % 256
+        rates = [float(v) for v in rng.normal(size=3)] if i % 3 else [0.0, 0.0, 0.0]  # zeros: a trimmed payload
+        thrust = float(rng.random()) if i % 5 else 0.0
+        expected = theirs.set_attitude_target_encode(i, 3, 1, 128, [1.0, 0.0, 0.0, 0.0], *rates, thrust)
+        frame = encode_fixed(mav.MAVLink_set_attitude_target_message, i, 1.0, 0.0, 0.0, 0.0, *rates, thrust, 3, 1, 128)
+        assert frame.pack(ours) == bytes(expected.pack(theirs))
+        p, q = [float(v) for v in rng.normal(size=3)], [float(v) for v in rng.normal(size=4)]
+        covariance = [float("nan")] + [0.0] * 20
+        expected = theirs.odometry_encode(
+            10_000 * i, 20, 12, *p, q, *([float("nan")] * 6), covariance, covariance, 0, 6, 0
+        )
+        frame = encode_fixed(
+            mav.MAVLink_odometry_message, 10_000 * i, *p, *q, *([float("nan")] * 6), *covariance, *covariance,
+            20, 12, 0, 6, 0,
+        )  # fmt: skip
+        assert frame.pack(ours) == bytes(expected.pack(theirs))
+    assert encode_fixed(mav.MAVLink_extended_sys_state_message, 0, 0).payload == b"\x00"  # one byte is kept
+
+
+def test_a_signing_codec_refuses_a_fixed_frame() -> None:
+    codec = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+    codec.signing.sign_outgoing = True
+    with pytest.raises(ValueError, match="unsigned"):
+        encode_fixed(mav.MAVLink_extended_sys_state_message, 1, 2).pack(codec)
+
+
+def test_an_unsigned_session_sends_the_setpoint_and_vision_pymavlink_would() -> None:
+    session = MavlinkSession(3, 0.0)
+    session.send_rates((0.1, -0.2, 0.3), 0.6, 1.25)
+    session.send_vision(np.array([1.0, 2.0, -0.5]), np.array([1.0, 0.0, 0.0, 0.0]), 1.2)
+    (sent,) = session.datagrams_to_send(1.25)  # the vision pose rides in the setpoint's datagram
+    reference = mav.MAVLink(None, srcSystem=GATEWAY_SYSID, srcComponent=GATEWAY_COMPID)
+    setpoint = reference.set_attitude_target_encode(1250, 3, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.1, -0.2, 0.3, 0.6)
+    head = bytes(setpoint.pack(reference))
+    assert sent[: len(head)] == head
+    reader = mav.MAVLink(None)
+    messages = reader.parse_buffer(sent)
+    assert [m.get_type() for m in messages] == ["SET_ATTITUDE_TARGET", "ODOMETRY"]
+    vision = messages[1]
+    assert (vision.time_usec, vision.x, vision.y, vision.z) == (1_200_000, 1.0, 2.0, -0.5)
+    assert vision.get_seq() == 1
