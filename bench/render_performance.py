@@ -75,9 +75,12 @@ NOTES = {
         "system's is (vehicle_sim's lag in publishing truth on a loaded 2-core machine adds only where it "
         "outgrows that: docs/mocap.md). in_gateway_ms_* is the gateway's own share (pose arrival to the "
         "setpoint leaving its socket, both stamped by the gateway); at_gateway_socket_ms_p50 is the "
-        "gateway's own measurement from the capture time to right after sendto (every setpoint). The "
+        "gateway's own measurement from the capture time to right after sendto (every setpoint); "
+        "to_gateway_ms_* is the share before the gateway, from the capture time to the pose's arrival "
+        "(the simulated mocap's own 4-5 ms, on purpose, and Zenoh's hop through the router). The "
         "others count setpoints a pose triggered only (setpoints_from_stale_pose: those "
-        "the timer ran through an occlusion)."
+        "the timer ran through an occlusion). Each case is flown three times; each figure is the median "
+        "of its three runs (the JSON Lines list every run's value in each_run)."
     ),
     "scale": (
         "Departure from the issue's wording, on purpose: the 5 ms p99 budget is applied to the gateway's "
@@ -94,7 +97,9 @@ NOTES = {
         "baseline_ms_python_loop is the host's speed just before each N (10^6 pure-Python additions): this shared "
         "host swings by 2x within minutes, so compare two runs' rows through it. Since 2026-12-23 a fleet's ticks are "
         "spread over up to 12 phases and keep them (docs/gateway.md); before, a stall at the daemon's start could pull "
-        "every vehicle into one phase."
+        "every vehicle into one phase. Each N is flown three times: each figure is the median of its three runs, and "
+        "the pass and the stop are decided on the medians (*_spread: the largest run minus the smallest; the JSON "
+        "Lines list every run's value in each_run)."
     ),
     "fleet_figure8": (
         "One gateway process flies a grid of hummingbirds 2 m apart through the real processes on "

@@ -601,6 +601,8 @@ async def _fly(
     pauses = GcPauses().install()
     snapshots = [snapshot(v.config.name, v.core, v.latency, v.latency_sum_s) for v in flown]
     metrics.publish(snapshots, True, pauses.to_json())
+    for v in flown:
+        v.step(loop)  # each vehicle's timer armed (its heartbeat is due now); from here each run re-arms it
     code = 0
     try:
         while not life.at_once.is_set():
