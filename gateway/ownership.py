@@ -276,6 +276,16 @@ class Ownership:
             self._go(Standing.OWNER, now)
             self._events.append(Took("took over", True) if self._took_over else Took("claimed"))
 
+    def listen_from(self, now: float) -> None:
+        """Count the start's listening window (``settle_s``) from ``now``. The daemon calls this
+        once every declaration is made, as its loop is about to run: the tokens Zenoh delivered
+        meanwhile wait on the loop, and are heard only once it runs. A window counted from the
+        declaration would have run out during a long start (a fleet's declarations, a loaded
+        host) and the first round would claim a vehicle another gateway owns. No effect after
+        the start."""
+        if self.standing is Standing.STARTING:
+            self.since_s = now
+
     # -- outputs ----------------------------------------------------------------------------------
 
     @property

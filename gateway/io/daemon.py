@@ -554,6 +554,8 @@ async def _fly(
         if changed:
             v.step(loop)  # a takeover's first setpoint, or nothing more after a loss, at once
 
+    # Before any declaration: the collection it runs takes ~0.1 s, in which no token could be heard.
+    log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
     gateway_id = config.ownership.gateway_id
     if any(v.config.role is Role.STANDBY for v in flown):
         if len(config.zenoh.connect) < 2:
@@ -589,7 +591,8 @@ async def _fly(
         session.declare_subscriber(config.frame_key, on_frame(PoseSlot(loop, fanout.receive, bodies_key)))
     member = lockstep.join(session)  # on vehicle_sim's sim clock from here, if the loop is one
     log.info("flying %s", ", ".join(f"{v.config.name} on UDP {v.config.local_port}" for v in flown))
-    log.info("froze %d startup objects out of the garbage collector's full passes", freeze_startup())
+    for v in flown:
+        cast(Ownership, v.ownership).listen_from(loop.time())  # the tokens queued meanwhile are heard from here
     notify(f"READY=1\nSTATUS=joined Zenoh; {len(flown)} vehicle(s)")
     watchdog = watchdog_period_s()
     next_watchdog = next_round = loop.time()

@@ -47,6 +47,23 @@ def test_a_primary_claims_a_free_vehicle_and_flies_only_once_its_claim_settled()
     assert o.flies and o.take_events() == [Took("claimed")]
 
 
+def test_the_start_listens_for_its_whole_window_from_when_the_loop_runs() -> None:
+    """Declared at 0, the loop running only from 0.2 (a long start): the owner's token, queued
+    meanwhile and heard at 0.21, still keeps a primary from claiming the vehicle."""
+    o = Ownership("vehicle1", "gw-a", Role.PRIMARY, SETTINGS, 0.0)
+    o.listen_from(0.2)
+    o.step(0.2, WALL, True)
+    assert standing(o) is Standing.STARTING
+    o.token_put(Claim("gw-b", 5), 0.21)
+    o.step(0.26, WALL + 60, True)
+    assert standing(o) is Standing.STANDBY and o.mine is None
+    late = Ownership("vehicle1", "gw-a", Role.PRIMARY, SETTINGS, 0.0)
+    late.step(0.2, WALL, True)  # without it: the window ran out before the token could be heard
+    assert standing(late) is Standing.CLAIMING
+    late.listen_from(0.3)  # after the start: no effect
+    assert late.since_s == 0.2
+
+
 def test_a_primary_finding_the_vehicle_owned_stands_by_and_does_not_take_it_back() -> None:
     o = started("gw-a", Role.PRIMARY, (Claim("gw-b", 5),))
     assert o.standing is Standing.STANDBY and o.mine is None and o.owner_id == "gw-b"
