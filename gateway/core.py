@@ -242,7 +242,6 @@ class GatewayCore:
         self._repeat: tuple[float, tuple[float, float, float], float] | None = None
         self._reference: Reference | None = None
         self._mission: Mission | None = None
-        self._phase_cache: tuple[Mission | None, float, Phase | None] = (None, math.nan, None)
         self._state = State.DISCONNECTED
         self._pending: Mission | None = None
         self._ticket = 0
@@ -453,17 +452,9 @@ class GatewayCore:
         )
 
     def _phase_at(self, now: float) -> Phase | None:
-        """The mission's phase at ``now`` (None without a mission); a tick asks twice (its
-        observation, its record), so the answer for the last (mission, now) is kept."""
+        """The mission's phase at ``now`` (None without a mission)."""
         mission = self._mission
-        if mission is None:
-            return None
-        cached = self._phase_cache
-        if cached[0] is mission and cached[1] == now:
-            return cached[2]
-        phase = mission.segment_at(self.supervisor.mission_time(now)).name
-        self._phase_cache = (mission, now, phase)
-        return phase
+        return None if mission is None else mission.segment_at(self.supervisor.mission_time(now)).name
 
     def shift_ticks(self, fraction: float) -> None:
         """Move this vehicle's ticks ``fraction`` of a period later (once, before the first; the
