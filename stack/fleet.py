@@ -403,7 +403,7 @@ class FleetMeasurement:
     at_gateway_socket: LatencyHistogram
     in_gateway_s: list[float]
     from_stale_pose: int
-    to_gateway_s: list[float] = field(default_factory=list)
+    to_gateway_s: list[float]
     """From the capture time to the pose's arrival at the gateway, for the same setpoints as
     ``in_gateway_s``: the simulated mocap's own latency and Zenoh's hop through the router."""
 

@@ -3,8 +3,9 @@ latency, mocap rejections by reason, link and signing counters; for the process,
 collector's collections and pauses (mhg_common/gc_pauses.py).
 
 The event loop owns every core; prometheus-client serves scrapes from its own thread. So the loop
-hands over an immutable snapshot (``publish``, at the status rate) and a scrape only reads the
-newest one: no lock, no counter read while the loop changes it.
+hands over immutable snapshots (``publish`` once, then ``update`` per vehicle as its status goes
+out, and ``update_gc``) and a scrape only reads the newest ones: no lock, no counter read while
+the loop changes it.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ class GatewayMetrics(Collector):
         self._joined = False
         self._gc: dict[str, Any] | None = None
 
-    def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool, gc: dict[str, Any] | None = None) -> None:
+    def publish(self, vehicles: Sequence[VehicleSnapshot], joined: bool, gc: dict[str, Any]) -> None:
         """Replace the snapshot (each a reference assignment: atomic for the scraping thread);
         ``gc`` is ``GcPauses.to_json()``, a copy."""
         self._vehicles, self._joined, self._gc = tuple(vehicles), joined, gc
