@@ -23,7 +23,7 @@ import functools
 import platform
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -107,15 +107,21 @@ def measure(count: int, window_s: float) -> tuple[list[float], list[float]]:
     tick_together = gateway.fleet.tick_together
     receive_frame = s.fleet.receive_frame
 
-    def timed_ticks(cores: Sequence[GatewayCore], now: float) -> None:
+    def timed_ticks(cores: Sequence[GatewayCore], now: float, streamed: Callable[[int], None] | None = None) -> None:
         start = time.perf_counter_ns()
-        tick_together(cores, now)
+        tick_together(cores, now, streamed)
         in_frame.append((time.perf_counter_ns() - start, len(cores)))
 
-    def timed_frame(frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
+    def timed_frame(
+        frame: WireFrame,
+        vehicles: IntArray,
+        body_rows: IntArray,
+        now: float,
+        streamed: Callable[[int], None] | None = None,
+    ) -> list[int]:
         in_frame.clear()
         start = time.perf_counter_ns()
-        out = receive_frame(frame, vehicles, body_rows, now)
+        out = receive_frame(frame, vehicles, body_rows, now, streamed)
         total = time.perf_counter_ns() - start
         ticked = sum(n for _, n in in_frame)
         if ticked:

@@ -10,7 +10,9 @@ The ingest, the estimator and the controller are this vehicle's rows of arrays s
 rest of a fleet (gateway/fleet.py), and a tick comes in two phases, ``begin_tick`` (the
 supervisor's decision and the control law's inputs) and ``finish_tick`` (the setpoint out), so
 the fleet runs one law update for every vehicle due between them. Alone, ``_tick`` runs the two
-around this vehicle's own row.
+around this vehicle's own row. ``finish_tick`` is itself two halves, ``stream_tick`` (the setpoint
+queued) and ``book_tick`` (the estimator's expectations and the log record), so a fleet queues,
+and its daemon sends, every vehicle's setpoint before any vehicle's bookkeeping.
 """
 
 from __future__ import annotations
@@ -508,10 +510,34 @@ class GatewayCore:
             return None
 
     def finish_tick(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
-        """The rest of a controlling tick once the law gave this vehicle's setpoint: stream it,
-        tell the estimator what acceleration to expect, log the tick."""
+        """The rest of a controlling tick once the law gave this vehicle's setpoint: stream it
+        (``stream_tick``), then its bookkeeping (``book_tick``)."""
+        if self.stream_tick(due, out):
+            self.book_tick(due, out)
+
+    def stream_tick(self, due: ControlDue, out: Setpoint | SigmaSingular) -> bool:
+        """The first half of ``finish_tick``: queue the law's setpoint for the vehicle. True if it
+        was queued; then the caller may put it on the wire before ``book_tick``, so a fleet's
+        setpoints leave before any vehicle's bookkeeping (the caller must call it before this
+        vehicle's next input). False: the tick ended in a fault, and there is nothing to book."""
         try:
-            self._control(due, out)
+            if not isinstance(out, Setpoint):
+                raise ValueError(f"Σ is singular: {out.reason}")
+            if out.qp is not None:  # the constrained MPC: where this tick's moves came from
+                self.counters[f"qp:{out.qp.name.lower()}"] += 1
+            rates = out.body_rates_frd_rad_s
+            self._last_rates = rates
+            self._stream((float(rates[0]), float(rates[1]), float(rates[2])), out.thrust_norm, due.now)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
+            self._fault(due.now, err)
+            return False
+        return True
+
+    def book_tick(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
+        """The second half of ``finish_tick``, once the setpoint ``stream_tick`` queued is out:
+        tell the estimator what rates and acceleration to expect, log the tick."""
+        try:
+            self._book(due, out)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as err:
             self._fault(due.now, err)
 
@@ -626,23 +652,13 @@ class GatewayCore:
         self._record(decision, now, record)
         return None
 
-    def _control(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
-        if not isinstance(out, Setpoint):
-            raise ValueError(f"Σ is singular: {out.reason}")
-        if out.qp is not None:  # the constrained MPC: where this tick's moves came from
-            self.counters[f"qp:{out.qp.name.lower()}"] += 1
+    def _book(self, due: ControlDue, out: Setpoint | SigmaSingular) -> None:
+        assert isinstance(out, Setpoint)  # stream_tick refused the rest
         now, latency = due.now, due.latency_s
-        self._last_rates = out.body_rates_frd_rad_s
         self._note_rates(now + latency, out.body_rates_frd_rad_s)
         vehicle = self.settings.vehicle
         drag = vehicle.gravity_m_s2 * self.controller.drag_cbar_s_per_m * due.estimate.velocity_ned_m_s
         self.estimator.set_acceleration(out.force_n / vehicle.mass_kg - drag, now + latency)
-        rates_t = (
-            float(out.body_rates_frd_rad_s[0]),
-            float(out.body_rates_frd_rad_s[1]),
-            float(out.body_rates_frd_rad_s[2]),
-        )
-        self._stream(rates_t, out.thrust_norm, now)
         reference_now = due.reference.sample(self.supervisor.mission_time(now)).position_ned_m  # logged at tick time
         record = {
             "rates": out.body_rates_frd_rad_s,

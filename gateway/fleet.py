@@ -27,7 +27,8 @@ from dataclasses import fields
 import numpy as np
 
 from gateway.control.controller import Controller, FleetLaw, fleet_law, setpoint_of
-from gateway.control.setpoints import FleetEstimate
+from gateway.control.setpoints import FleetEstimate, Setpoint
+from gateway.control.sigma import SigmaSingular
 from gateway.core import ControlDue, GatewayCore, GatewaySettings
 from gateway.fleet_poses import FleetPoses, PoseSettings
 from gateway.frame_wire import WireFrame
@@ -90,14 +91,22 @@ class GatewayFleet:
         for i, core in enumerate(self.cores):
             core.shift_ticks((i % phases) / phases)
 
-    def receive_frame(self, frame: WireFrame, vehicles: IntArray, body_rows: IntArray, now: float) -> list[int]:
+    def receive_frame(
+        self,
+        frame: WireFrame,
+        vehicles: IntArray,
+        body_rows: IntArray,
+        now: float,
+        streamed: Callable[[int], None] | None = None,
+    ) -> list[int]:
         """Vehicle ``vehicles[j]``'s body is row ``body_rows[j]`` of ``frame``, arrived at ``now``:
         gate and filter them all, hand the autopilots their external vision when it is due, then
         run the ticks this made due together. Returns the vehicles with something to send now
         (a tick's setpoint, a vision pose that leaves alone). Vision is due by one schedule for
         the fleet on the frame's capture time (a frame has one), so most frames cost no call per
         vehicle; a pose that waits for its vehicle's next setpoint (``vision_waits``) names no
-        vehicle, so a vision frame does not flush the whole fleet."""
+        vehicle, so a vision frame does not flush the whole fleet. ``streamed(i)``: called as
+        vehicle i's setpoint is queued, before any tick's bookkeeping (``tick_together``)."""
         self.poses.receive_frame(frame, vehicles, body_rows, now)
         listed = vehicles.tolist()
         sending = set()
@@ -111,43 +120,56 @@ class GatewayFleet:
                 if self.cores[i].forward_vision(on_schedule=True) and not self.cores[i].session.vision_waits(now)
             }
         due = [i for i in listed if self.cores[i].tick_due(now)]
-        tick_together([self.cores[i] for i in due], now)
+        tell = None if streamed is None else (lambda j: streamed(due[j]))
+        tick_together([self.cores[i] for i in due], now, tell)
         return due + sorted(sending.difference(due))
 
 
-def tick_together(cores: Sequence[GatewayCore], now: float) -> None:
+def tick_together(cores: Sequence[GatewayCore], now: float, streamed: Callable[[int], None] | None = None) -> None:
     """Tick ``cores`` at ``now``: each decides alone, the controlling ones of a law are updated in
     one call, each finishes alone. A vehicle whose inputs the batch cannot take (a non-finite
-    estimate), or a batch that fails, is finished row by row, so one vehicle's fault is its own."""
-    groups: dict[int, tuple[FleetLaw, list[tuple[GatewayCore, ControlDue]]]] = {}
-    for core in cores:
+    estimate), or a batch that fails, is finished row by row, so one vehicle's fault is its own.
+
+    The batch's setpoints are all queued (``GatewayCore.stream_tick``) before any vehicle's
+    bookkeeping (``book_tick``: the estimator's expectations, the log record), and
+    ``streamed(j)`` is called as ``cores[j]``'s is: a daemon puts each on the wire then, so a
+    vehicle's setpoint waits for the others' setpoints only, not for their bookkeeping."""
+    groups: dict[int, tuple[FleetLaw, list[tuple[int, GatewayCore, ControlDue]]]] = {}
+    for j, core in enumerate(cores):
         due = core.begin_tick(now)
         if due is not None:
             law = core.controller.law
-            groups.setdefault(id(law), (law, []))[1].append((core, due))
+            groups.setdefault(id(law), (law, []))[1].append((j, core, due))
+    booked: list[tuple[GatewayCore, ControlDue, Setpoint | SigmaSingular]] = []
     for law, members in groups.values():
-        position = np.array([d.estimate.position_ned_m for _, d in members])
-        velocity = np.array([d.estimate.velocity_ned_m_s for _, d in members])
+        position = np.array([d.estimate.position_ned_m for _, _, d in members])
+        velocity = np.array([d.estimate.velocity_ned_m_s for _, _, d in members])
         finite = np.isfinite(position).all(axis=1) & np.isfinite(velocity).all(axis=1)
         batch = members
         if not finite.all():
             batch = [m for m, ok in zip(members, finite.tolist(), strict=True) if ok]
-            for (core, due), ok in zip(members, finite.tolist(), strict=True):
+            for (_, core, due), ok in zip(members, finite.tolist(), strict=True):
                 if not ok:
                     core.finish_alone(due)  # refused by the law, and counted as this vehicle's fault
             position, velocity = position[finite], velocity[finite]
         if not batch:
             continue
-        estimate = FleetEstimate(position, velocity, np.array([d.estimate.q_wxyz_body_to_ned for _, d in batch]))
-        rows = np.array([c.controller.row for c, _ in batch])
-        clock = np.array([d.now for _, d in batch])
-        times = np.array([d.t_ref for _, d in batch])
+        estimate = FleetEstimate(position, velocity, np.array([d.estimate.q_wxyz_body_to_ned for _, _, d in batch]))
+        rows = np.array([c.controller.row for _, c, _ in batch])
+        clock = np.array([d.now for _, _, d in batch])
+        times = np.array([d.t_ref for _, _, d in batch])
         try:
-            out = law.update(estimate, [d.reference for _, d in batch], clock, rows, times)
+            out = law.update(estimate, [d.reference for _, _, d in batch], clock, rows, times)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-            for core, due in batch:
+            for _, core, due in batch:
                 core.counters["tick_batch_failed"] += 1
                 core.finish_alone(due)  # each row again alone: its own error, if any, is its own fault
             continue
-        for j, (core, due) in enumerate(batch):
-            core.finish_tick(due, setpoint_of(out, j))
+        for k, (j, core, due) in enumerate(batch):
+            setpoint = setpoint_of(out, k)
+            if core.stream_tick(due, setpoint):
+                booked.append((core, due, setpoint))
+                if streamed is not None:
+                    streamed(j)
+    for core, due, setpoint in booked:
+        core.book_tick(due, setpoint)

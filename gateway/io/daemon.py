@@ -207,10 +207,26 @@ class _Flown:
     (the next round decides whether this gateway still owns its vehicles)."""
     timer: asyncio.TimerHandle | None = None
     timer_due_s: float = math.inf
+    sent_s: float | None = None
+    """When the first datagram since the last flush left (the loop's clock), for the tick's row."""
+
+    def send(self, now: float) -> None:
+        """Put what the core queued on the wire (nothing while the loop is stalled: ``liveness``).
+        A fleet's frame calls this as each tick's setpoint is queued (``GatewayFleet.receive_frame``),
+        before the ticks' bookkeeping; ``flush`` calls it for the rest."""
+        stalled = self.liveness is not None and self.liveness.stalled_s(now) > 0.0
+        out = [] if stalled else self.core.datagrams_to_send(now)
+        if out and self.port.vehicle_addr is not None:
+            for data in out:
+                self.transport.sendto(data, self.port.vehicle_addr)
+            if self.sent_s is None:
+                self.sent_s = self.clock()
 
     def flush(self, now: float) -> None:
         """Answer decided commands, send what the core queued, stream tick records. A setpoint's
-        latency is measured as it leaves the socket; a tick's row says when that was (``sent``)."""
+        latency is measured as it leaves the socket; a tick's row says when that was (``sent``:
+        the first send since the last flush, which is the tick's own when its setpoint went out
+        early)."""
         while (reply := self.core.next_reply()) is not None:
             if (why := self.autostart.replied(reply[0], reply[1], now)) is not None:
                 log.warning(
@@ -227,17 +243,12 @@ class _Flown:
         records = []
         while (record := self.core.next_record()) is not None:
             records.append(record)
-        stalled = self.liveness is not None and self.liveness.stalled_s(now) > 0.0
-        out = [] if stalled else self.core.datagrams_to_send(now)
-        sent_s = None
-        if out and self.port.vehicle_addr is not None:
-            for data in out:
-                self.transport.sendto(data, self.port.vehicle_addr)
-            sent_s = self.clock()
-            if self.core.last_sent_capture_s is not None:
-                self.latency.add(now - self.core.last_sent_capture_s)
-                self.latency_sum_s += now - self.core.last_sent_capture_s
-                self.core.last_sent_capture_s = None
+        self.send(now)
+        sent_s, self.sent_s = self.sent_s, None
+        if sent_s is not None and self.core.last_sent_capture_s is not None:
+            self.latency.add(sent_s - self.core.last_sent_capture_s)
+            self.latency_sum_s += sent_s - self.core.last_sent_capture_s
+            self.core.last_sent_capture_s = None
         if self.flight_log is not None:
             for record in records:
                 row = record.to_json()
@@ -430,8 +441,9 @@ async def _fly(
         if superseded:
             for i in vehicles.tolist():
                 flown[i].core.ingest.counters["superseded"] += superseded
-        for i in fleet.receive_frame(frame, vehicles, body_rows, loop.time()):
-            flown[i].step(loop)  # the tick this frame ran goes out at once; a pose alone changes no deadline
+        now = loop.time()
+        for i in fleet.receive_frame(frame, vehicles, body_rows, now, lambda i: flown[i].send(now)):
+            flown[i].step(loop)  # the tick's records, the rest queued, its timer; a pose alone changes no deadline
 
     def on_frame(slot: PoseSlot) -> Callable[[zenoh.Sample], None]:
         def receive(sample: zenoh.Sample) -> None:

@@ -3,7 +3,7 @@ one pass, their ticks run as one law update, and each vehicle flies (and faults)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ from gateway.control.trajectory import Reference
 from gateway.control.tuning import default_tuning
 from gateway.core import GatewaySettings
 from gateway.fleet import TICK_PHASES, GatewayFleet
+from gateway.frame_wire import WireFrame
 from gateway.supervisor import State
 from mhg_geometry.rotations import FloatArray, IntArray
 from stack.in_memory import StackInMemory
@@ -99,6 +100,48 @@ def test_three_vehicles_take_off_together_tick_as_one_batch_and_each_goes_to_its
         s.command("land", vehicle=i)
     s.run(12.0)
     assert [c.supervisor.state for c in s.fleet.cores] == [State.LANDED] * 3
+
+
+@pytest.mark.slow
+def test_a_frame_queues_every_due_setpoint_before_any_tick_s_bookkeeping() -> None:
+    """The daemon puts each setpoint on the wire as ``streamed`` names its vehicle: by then the
+    setpoint is queued, and no vehicle of the frame has booked its tick (the estimator's
+    expectations, the log record), so no setpoint waits for another vehicle's bookkeeping."""
+    s = _fleet(3, tick_phases=1)
+    s.run(2.0)
+    for i in range(3):
+        s.command("takeoff", vehicle=i)
+    s.run(9.0)
+    receive_frame = s.fleet.receive_frame
+    frames: list[tuple[list[int], list[int]]] = []  # (streamed, due) per frame that ticked
+
+    def watched(
+        frame: WireFrame,
+        vehicles: IntArray,
+        body_rows: IntArray,
+        now: float,
+        streamed: Callable[[int], None] | None = None,
+    ) -> list[int]:
+        before = [core.last_record for core in s.fleet.cores]
+        order: list[int] = []
+
+        def on_streamed(i: int) -> None:
+            assert s.fleet.cores[i].session.has_output(), f"vehicle {i + 1}: nothing queued"
+            assert [core.last_record for core in s.fleet.cores] == before, "a tick was booked before a setpoint left"
+            order.append(i)
+            if streamed is not None:
+                streamed(i)
+
+        sending = receive_frame(frame, vehicles, body_rows, now, on_streamed)
+        booked = [i for i, core in enumerate(s.fleet.cores) if core.last_record is not before[i]]
+        if booked:
+            frames.append((order, booked))
+        return sending
+
+    s.fleet.receive_frame = watched  # type: ignore[method-assign]
+    s.run(1.0)
+    assert len(frames) == pytest.approx(16, abs=2)
+    assert all(sorted(order) == booked == [0, 1, 2] for order, booked in frames)
 
 
 @pytest.mark.slow
