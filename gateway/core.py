@@ -691,23 +691,23 @@ class GatewayCore:
         telemetry takes over then, rotated by the yaw offset between the two frames learnt while
         both were fresh.
         """
-        estimate = self.estimator.predict(t_act)
-        if estimate is None:
+        if not self.estimator.initialised:
             raise ValueError("no estimate to control from")
         t_pose = self.estimator.last_capture_s
         telemetry = self.session.q_wxyz
         telemetry_fresh = telemetry is not None and self._now - self.session.attitude_time_s < ATTITUDE_FROM_POSE_S
         if self._now - t_pose <= ATTITUDE_FROM_POSE_S or not telemetry_fresh or self._yaw_offset is None:
-            q = estimate.q_wxyz_body_to_ned
-            horizon = min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S)
-            q = self.estimator.turned_by_rates(q, t_pose, horizon)
-        else:
-            assert telemetry is not None
-            half = 0.5 * self._yaw_offset
-            align = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])  # about down
-            turn = quaternion_from_rotation_vector(self._last_rates * (t_act - self.session.attitude_time_s))
-            q = quaternion_multiply(quaternion_multiply(align, np.array(telemetry)), turn)
-            self.counters["attitude_from_telemetry"] += 1
+            ahead = self.estimator.look_ahead(t_act, min(t_act, t_pose + MAX_MODEL_EXTRAPOLATION_S))
+            assert ahead is not None  # initialised
+            return ahead
+        assert telemetry is not None
+        estimate = self.estimator.predict(t_act)
+        assert estimate is not None
+        half = 0.5 * self._yaw_offset
+        align = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])  # about down
+        turn = quaternion_from_rotation_vector(self._last_rates * (t_act - self.session.attitude_time_s))
+        q = quaternion_multiply(quaternion_multiply(align, np.array(telemetry)), turn)
+        self.counters["attitude_from_telemetry"] += 1
         q = q / math.sqrt(float(q @ q))
         return Estimate(estimate.position_ned_m, estimate.velocity_ned_m_s, q if q[0] >= 0 else -q)
 

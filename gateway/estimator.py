@@ -40,7 +40,7 @@ import numpy as np
 from gateway import kalman_rows
 from gateway.attitude_filter import filter_rows
 from gateway.control.setpoints import Estimate
-from gateway.held_motion import held_motion, held_turn
+from gateway.held_motion import held_motion
 from gateway.ingest import Measurement
 from mhg_geometry.rotations import BoolArray, FloatArray, IntArray
 
@@ -303,6 +303,21 @@ class FleetEstimator:
         kalman_rows.predict_row(row, float(t), self._state, self.capture_s, *held, MAX_MODEL_EXTRAPOLATION_S, out)
         return Estimate(out[0:3], out[3:6], self.q_filtered[row].copy())
 
+    def look_ahead(self, row: int, t: float, turn_until_s: float) -> Estimate | None:
+        """``predict(row, t)`` with the filtered attitude turned by the rates commanded from its pose
+        until ``turn_until_s`` (gateway.held_motion.held_turn), normalised with w >= 0: the estimate a
+        control tick flies from, in one compiled call (gateway/kalman_rows.py); None before the
+        first pose."""
+        if not self.initialised[row]:
+            return None
+        out = np.empty(10)
+        held = self.accel_times, self.accel_values
+        kalman_rows.look_ahead_row(
+            row, float(t), float(turn_until_s), self._state, self.capture_s, *held, MAX_MODEL_EXTRAPOLATION_S,
+            self.q_filtered, self.rate_times, self.rate_values, out,
+        )  # fmt: skip
+        return Estimate(out[0:3], out[3:6], out[6:10])
+
     def set_rates(self, row: int, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
         """Body ``row`` flies these commanded rates from ``effective_s`` on (never before the newest
         entry's time, so the history stays in time order when the measured latency shrinks)."""
@@ -313,15 +328,6 @@ class FleetEstimator:
         ``set_rates``); a non-finite value is not taken."""
         if np.all(np.isfinite(accel_ned_m_s2)):
             _hold(self.accel_times[row], self.accel_values[row], accel_ned_m_s2, effective_s)
-
-    def turned_by_rates(self, row: int, q_wxyz: FloatArray, t0: float, t1: float) -> FloatArray:
-        """``q_wxyz`` turned in body axes by body ``row``'s commanded rates over [t0, t1], each held
-        from its effective time until the next one's (gateway.held_motion.held_turn); not normalised."""
-        out = np.empty(4)
-        held_turn(
-            np.ascontiguousarray(q_wxyz, dtype=np.float64), self.rate_times[row], self.rate_values[row], t0, t1, out
-        )
-        return out
 
 
 def _hold(times: FloatArray, values: FloatArray, value: FloatArray, effective_s: float) -> None:
@@ -351,12 +357,8 @@ class PoseEstimator:
 
     def set_rates(self, rates_frd_rad_s: FloatArray, effective_s: float) -> None:
         """The body rates commanded from ``effective_s`` on (the attitude filter's model, and the
-        look-ahead's: ``turned_by_rates``)."""
+        look-ahead's: ``look_ahead``)."""
         self.fleet.set_rates(self.row, rates_frd_rad_s, effective_s)
-
-    def turned_by_rates(self, q_wxyz: FloatArray, t0: float, t1: float) -> FloatArray:
-        """``q_wxyz`` turned in body axes by the rates commanded over [t0, t1] (not normalised)."""
-        return self.fleet.turned_by_rates(self.row, q_wxyz, t0, t1)
 
     def set_acceleration(self, accel_ned_m_s2: FloatArray, effective_s: float = -math.inf) -> None:
         """The acceleration the controller expects (its force state / m) from ``effective_s`` on
@@ -399,3 +401,8 @@ class PoseEstimator:
     def predict(self, t: float) -> Estimate | None:
         """The state extrapolated to time ``t``, or None before the first pose."""
         return self.fleet.predict(self.row, t)
+
+    def look_ahead(self, t: float, turn_until_s: float) -> Estimate | None:
+        """The state at ``t`` with the attitude turned by the commanded rates until ``turn_until_s``,
+        unit and w >= 0 (``FleetEstimator.look_ahead``), or None before the first pose."""
+        return self.fleet.look_ahead(self.row, t, turn_until_s)

@@ -6,8 +6,10 @@ it. Almost every frame is the common case: every body initialised, each pose new
 and inside the gate. ``fuse_rows`` does that case in one loop over rows with numpy's formulas in
 numpy's order (so its results are bit for bit the same); as soon as one row is not that case it
 says so and writes nothing that counts, and the caller runs the general numpy path, which also
-words and counts each outcome. The signature is explicit, so the kernel compiles (or loads from
-numba's cache) at import, never in flight.
+words and counts each outcome. Beside it, one body's prediction (``predict_row``) and a control
+tick's look-ahead (``look_ahead_row``: the prediction and the turned attitude together).
+Signatures are explicit, so the kernels compile (or load from numba's cache) at import, never in
+flight.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import math
 
 import numpy as np
 
-from gateway.held_motion import held_row
+from gateway.held_motion import held_row, held_turn
 from mhg_common.jit import numba
 
 ACCEL_NOISE2, POSITION_NOISE2, GATE_FLOOR2, GATE_CHI2, PREDICT_ON_COMMANDS, MAX_EXTRAPOLATION_S = range(6)
@@ -138,3 +140,48 @@ def predict_row(
     out[3] = state[row, 3] + mvx
     out[4] = state[row, 4] + mvy
     out[5] = state[row, 5] + mvz
+
+
+@numba.njit(
+    numba.void(
+        numba.int64,  # row
+        numba.float64,  # t: the time predicted to (s)
+        numba.float64,  # turn_until_s: the attitude is turned by the commanded rates from its pose until then
+        numba.float64[:, ::1],  # state
+        numba.float64[::1],  # capture_s
+        numba.float64[:, ::1],  # accel_times
+        numba.float64[:, :, ::1],  # accel_values
+        numba.float64,  # max_extrapolation_s
+        numba.float64[:, ::1],  # q_filtered: every body's filtered attitude at its pose (w, x, y, z)
+        numba.float64[:, ::1],  # rate_times: every body's commanded rates' effective times
+        numba.float64[:, :, ::1],  # rate_values: and the rates (FRD, rad/s)
+        numba.float64[::1],  # out: position (3), velocity (3) at t, the attitude (4), unit, w >= 0
+    ),
+    cache=True,
+)
+def look_ahead_row(
+    row: int,
+    t: float,
+    turn_until_s: float,
+    state: np.ndarray,
+    capture_s: np.ndarray,
+    accel_times: np.ndarray,
+    accel_values: np.ndarray,
+    max_extrapolation_s: float,
+    q_filtered: np.ndarray,
+    rate_times: np.ndarray,
+    rate_values: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The control tick's estimate of body ``row`` in one call: ``predict_row`` at ``t``, and the
+    filtered attitude turned by the rates commanded from the pose until ``turn_until_s``
+    (``held_turn``), normalised with w >= 0. Why one kernel: as three calls with numpy between
+    them (the copy, the norm, the sign) it cost about three times as much, on every vehicle's tick
+    before its setpoint can leave."""
+    predict_row(row, t, state, capture_s, accel_times, accel_values, max_extrapolation_s, out[0:6])
+    q = out[6:10]
+    held_turn(q_filtered[row], rate_times[row], rate_values[row], capture_s[row], turn_until_s, q)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = 1.0 if q[0] / n >= 0.0 else -1.0
+    for a in range(4):
+        q[a] = sign * (q[a] / n)

@@ -23,6 +23,7 @@ from gateway.control.trajectory import (
     ReferencePoint,
     ReferenceWindow,
     constant_rows,
+    held_yaw,
 )
 from gateway.phases import Phase
 from mhg_geometry.rotations import BoolArray, FloatArray
@@ -164,7 +165,7 @@ class Quintic:
             out[2],
             out[3],
         )
-        yaw = np.repeat(np.array([m.end.yaw_rad for m in moves], dtype=np.float64)[:, None], steps, axis=1)
+        yaw = held_yaw(np.array([m.end.yaw_rad for m in moves], dtype=np.float64), steps)
         return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:

@@ -31,7 +31,7 @@ from gateway.control.setpoints import (
     FleetEstimate,
     FleetSetpoints,
     Setpoint,
-    check_fleet_inputs,
+    check_fleet_shapes,
     selection,
 )
 from gateway.control.sigma import SigmaBatch, SigmaSingular
@@ -205,11 +205,17 @@ class FleetController:
         after the preview is one compiled loop over the rows (gateway.control.law_kernel), steps
         1-4 of this module's docstring."""
         count = self._count if rows is None else len(rows)
-        check_fleet_inputs(estimate, len(references), count)
+        check_fleet_shapes(estimate, len(references), count)
         q = np.ascontiguousarray(estimate.q_wxyz_body_to_ned, dtype=np.float64)
-        norms = np.einsum("ij,ij->i", q, q)
-        if not (norms.min() > 0.0 and math.isfinite(norms.sum())):
-            raise ValueError(f"quaternion {q!r} has no direction (squared norms {norms})")
+        position = np.ascontiguousarray(estimate.position_ned_m, dtype=np.float64)
+        velocity = np.ascontiguousarray(estimate.velocity_ned_m_s, dtype=np.float64)
+        if q.shape != (count, 4):
+            raise ValueError(f"expected {count} quaternions, got {q.shape}")
+        fault = law_kernel.check_inputs(position, velocity, q)
+        if fault == law_kernel.INPUTS_NOT_FINITE:
+            raise ValueError(f"estimate is not finite: position {position}, velocity {velocity}")
+        if fault == law_kernel.INPUTS_NO_DIRECTION:
+            raise ValueError(f"quaternion {q!r} has no direction (squared norms {np.einsum('ij,ij->i', q, q)})")
         picked = np.arange(count, dtype=np.int64) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
         times = np.empty(count)
         times[:] = now
@@ -221,8 +227,6 @@ class FleetController:
         thrust_rate, rates_xy = np.empty(count), np.empty((count, 2))
         singular, drag_factor = np.empty(count, dtype=np.bool_), np.empty(count)
         thrust_before = self._thrust_n[picked]
-        position = np.ascontiguousarray(estimate.position_ned_m, dtype=np.float64)
-        velocity = np.ascontiguousarray(estimate.velocity_ned_m_s, dtype=np.float64)
         window_arrays = (
             np.ascontiguousarray(window.position_ned_m),
             np.ascontiguousarray(window.velocity_ned_m_s),

@@ -120,6 +120,26 @@ def _normalised(thrust_n: float, max_thrust_n: float, f: float) -> float:
     return 2.0 * ratio / max((1.0 - f) + math.sqrt((1.0 - f) ** 2 + 4.0 * f * ratio), 1e-300)
 
 
+INPUTS_OK, INPUTS_NOT_FINITE, INPUTS_NO_DIRECTION = range(3)
+
+
+@numba.njit(numba.int64(_M, _M, _M), cache=True)
+def check_inputs(position: np.ndarray, velocity: np.ndarray, q_wxyz: np.ndarray) -> int:
+    """What ``FleetController.update`` refuses, in one pass over the rows: INPUTS_NOT_FINITE when
+    a position or velocity is not finite, INPUTS_NO_DIRECTION when a quaternion's squared norm is
+    zero or not finite; else INPUTS_OK. Why compiled: as numpy the two checks are five reductions,
+    about 10 µs a tick whatever the number of vehicles."""
+    for j in range(position.shape[0]):
+        for a in range(3):
+            if not (math.isfinite(position[j, a]) and math.isfinite(velocity[j, a])):
+                return INPUTS_NOT_FINITE
+    for j in range(q_wxyz.shape[0]):
+        n = q_wxyz[j, 0] ** 2 + q_wxyz[j, 1] ** 2 + q_wxyz[j, 2] ** 2 + q_wxyz[j, 3] ** 2
+        if not (n > 0.0 and math.isfinite(n)):
+            return INPUTS_NO_DIRECTION
+    return INPUTS_OK
+
+
 @numba.njit(numba.void(_V, _V, _V, _M, _M, _T, _T, _T, _T), cache=True)
 def figure_eight_rows(
     omega: np.ndarray,

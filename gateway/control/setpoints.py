@@ -76,14 +76,21 @@ class FleetSetpoints:
     qp: IntArray | None = None
 
 
-def check_fleet_inputs(estimate: FleetEstimate, references: int, count: int) -> None:
-    """What every fleet law refuses: shapes that are not ``count`` vehicles, or a non-finite estimate."""
+def check_fleet_shapes(estimate: FleetEstimate, references: int, count: int) -> None:
+    """What every fleet law refuses first: shapes that are not ``count`` vehicles."""
     position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
     if position.shape != (count, 3) or velocity.shape != (count, 3) or references != count:
         raise ValueError(
             f"expected {count} vehicles, got positions {position.shape}, velocities {velocity.shape}, "
             f"{references} references"
         )
+
+
+def check_fleet_inputs(estimate: FleetEstimate, references: int, count: int) -> None:
+    """What every fleet law refuses: shapes that are not ``count`` vehicles, or a non-finite
+    estimate (the MPC checks the same, compiled: gateway.control.law_kernel.check_inputs)."""
+    check_fleet_shapes(estimate, references, count)
+    position, velocity = estimate.position_ned_m, estimate.velocity_ned_m_s
     # A sum is finite only if every term is (NaN and inf propagate); only when it is not are the
     # elements looked at, so an overflowing sum of finite values is not refused.
     if not math.isfinite(float(position.sum()) + float(velocity.sum())) and not (

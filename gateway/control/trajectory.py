@@ -119,6 +119,14 @@ class ReferenceBatch:
         self.yaw_rate_rad_s[row, instants] = part.yaw_rate_rad_s[part_row, instants]
 
 
+def held_yaw(yaw: FloatArray, steps: int) -> FloatArray:
+    """(k, steps): yaw ``i`` (k,) at each of a window's instants (np.repeat costs three times this,
+    and a tick previews a window per reference kind)."""
+    out = np.empty((len(yaw), steps))
+    out[:] = yaw[:, None]
+    return out
+
+
 def constant_rows(
     position: FloatArray, velocity: FloatArray, acceleration: FloatArray, jerk: FloatArray, yaw: FloatArray, steps: int
 ) -> ReferenceBatch:
@@ -131,7 +139,7 @@ def constant_rows(
         acceleration[:, None, :],
         jerk[:, None, :],
     )
-    return ReferenceBatch(out[0], out[1], out[2], out[3], np.repeat(yaw[:, None], steps, axis=1), np.zeros((k, steps)))
+    return ReferenceBatch(out[0], out[1], out[2], out[3], held_yaw(yaw, steps), np.zeros((k, steps)))
 
 
 def preview_many(references: Sequence[Reference], times_s: FloatArray) -> ReferenceBatch:
@@ -254,7 +262,7 @@ class FigureEight:
             out[2],
             out[3],
         )
-        yaw = np.repeat(np.array([e.yaw_rad for e in eights], dtype=np.float64)[:, None], steps, axis=1)
+        yaw = held_yaw(np.array([e.yaw_rad for e in eights], dtype=np.float64), steps)
         return ReferenceBatch(out[0], out[1], out[2], out[3], yaw, np.zeros((k, steps)))
 
     def sample(self, t: float) -> ReferencePoint:

@@ -97,8 +97,19 @@ def test_kernel_matches_numpy_over_many_ticks(seed: int, observer_s: float) -> N
     assert (np.abs(compiled.force_bias_n - compiled._bias_n).max() > 0.1) == (observer_s > 0)  # b̂ moved
 
 
-def test_a_quaternion_without_direction_is_refused() -> None:
+@pytest.mark.parametrize("second", [[0.0] * 4, [np.nan, 0.0, 0.0, 1.0], [np.inf, 0.0, 0.0, 0.0]])
+def test_a_quaternion_without_direction_is_refused(second: list[float]) -> None:
     law = FleetController(shipped_vehicle("iris"), default_tuning(), 2)
-    estimate = FleetEstimate(np.zeros((2, 3)), np.zeros((2, 3)), np.array([[1.0, 0.0, 0.0, 0.0], [0.0] * 4]))
+    estimate = FleetEstimate(np.zeros((2, 3)), np.zeros((2, 3)), np.array([[1.0, 0.0, 0.0, 0.0], second]))
     with pytest.raises(ValueError, match="no direction"):
         law.update(estimate, [Hold(np.zeros(3)), Hold(np.zeros(3))], 0.0)
+
+
+@pytest.mark.parametrize("field", ["position", "velocity"])
+def test_a_non_finite_row_of_the_batch_is_refused(field: str) -> None:
+    law = FleetController(shipped_vehicle("iris"), default_tuning(), 3)
+    position, velocity = np.zeros((3, 3)), np.zeros((3, 3))
+    (position if field == "position" else velocity)[2, 1] = np.inf
+    estimate = FleetEstimate(position, velocity, np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))
+    with pytest.raises(ValueError, match="not finite"):
+        law.update(estimate, [Hold(np.zeros(3))] * 3, 0.0)

@@ -385,9 +385,16 @@ def test_commanded_rates_are_held_from_their_effective_times_in_order() -> None:
     est = PoseEstimator()
     est.set_rates(np.array([1.0, 0.0, 0.0]), effective_s=1.0)
     est.set_rates(np.array([2.0, 0.0, 0.0]), effective_s=0.5)  # the latency shrank: held from 1.0, not before
-    # Over [0.5, 1.5]: the first (the oldest known) before 1.0, the second from 1.0: 0.5 + 1.0 rad about x.
-    turned = est.turned_by_rates(np.array([1.0, 0.0, 0.0, 0.0]), 0.5, 1.5)
-    np.testing.assert_allclose(turned, [math.cos(0.75), math.sin(0.75), 0.0, 0.0], atol=1e-15)
+    est.update(Measurement(0, 0.5, 0.5, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])))
+    # From the pose at 0.5 to 1.5: the first (the oldest known) before 1.0, the second from 1.0: 0.5 + 1.0 rad about x.
+    ahead = est.look_ahead(0.5, 1.5)
+    assert ahead is not None
+    np.testing.assert_allclose(ahead.q_wxyz_body_to_ned, [math.cos(0.75), math.sin(0.75), 0.0, 0.0], atol=1e-15)
+    # Turned past a half turn, w would be negative: the same attitude comes out with w >= 0, unit.
+    ahead = est.look_ahead(0.5, 2.75)  # 0.5 + 3.5 rad
+    assert ahead is not None
+    np.testing.assert_allclose(ahead.q_wxyz_body_to_ned, [-math.cos(2.0), -math.sin(2.0), 0.0, 0.0], atol=1e-15)
+    assert ahead.q_wxyz_body_to_ned @ ahead.q_wxyz_body_to_ned == pytest.approx(1.0, abs=1e-15)
 
 
 @pytest.mark.parametrize("predict_on_commands", [True, False])
