@@ -33,7 +33,6 @@ import zenoh
 from gateway.config import SITL_MAX_PORT_OFFSET
 from gateway.io.flight_log import read_flight_log
 from gateway.latency import LatencyHistogram
-from mhg_common.mavlink_frames import split_frames
 from mocap.wire import TRUTH_KEY
 from stack.launch import TruthRecorder, free_tcp_port, started, truth_subscriber, zenoh_client
 
@@ -82,6 +81,17 @@ def _message_id(frame: bytes) -> int | None:
     return None
 
 
+def _sender(datagram: bytes) -> int | None:
+    """The system id in a datagram's first MAVLink header (2: magic 0xFD; 1: 0xFE), or None. The
+    relay only needs to know whose telemetry it forwards: read from the header, not parsed (every
+    vehicle's 56 frames a second pass through this process, on the cores of the stack measured)."""
+    if len(datagram) >= 6 and datagram[0] == 0xFD:
+        return datagram[5]
+    if len(datagram) >= 4 and datagram[0] == 0xFE:
+        return datagram[3]
+    return None
+
+
 @dataclass(eq=False)
 class Relay:
     """Forwards one vehicle's UDP both ways; stamps each setpoint from the gateway on arrival.
@@ -122,8 +132,8 @@ def relays(links: list[tuple[int, int, int]]) -> Iterator[list[Relay]]:
 
     def on_vehicle(vehicle_side: socket.socket, by_sysid: dict[int, Relay]) -> None:
         data, addr = vehicle_side.recvfrom(65536)
-        frames = split_frames(data)
-        relay = by_sysid.get(frames[0].sysid) if frames else None
+        sysid = _sender(data)
+        relay = by_sysid.get(sysid) if sysid is not None else None
         if relay is not None:
             relay.from_vehicle(data, addr)
 
@@ -173,22 +183,25 @@ class FleetStack:
     names: list[str]
     session: zenoh.Session
     truth: dict[str, TruthRecorder]
+    """Each vehicle's ground truth (empty when the stack records none: ``fleet_stack``)."""
     relays: list[Relay]
     run_dir: Path
     pids: dict[str, int]
     """Each process of the stack by name: router, gateway, vehicle_sim, mocap."""
-    latest: dict[str, dict[str, Any]] = field(default_factory=dict)
+    latest: dict[str, bytes] = field(default_factory=dict)
+    """Each vehicle's newest status as published, decoded only when asked (``status``)."""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def on_status(self, name: str) -> Callable[[zenoh.Sample], None]:
-        """A subscriber callback keeping ``name``'s newest status (Zenoh calls it from its threads)."""
-
-        def keep(sample: zenoh.Sample) -> None:
-            status = json.loads(sample.payload.to_bytes())
-            with self.lock:
-                self.latest[name] = status
-
-        return keep
+    def on_status(self, sample: zenoh.Sample) -> None:
+        """The subscriber callback for ``gateway/*/status`` (Zenoh calls it from its thread): one
+        subscriber for the fleet, the payload kept as it came. This process shares the host's two
+        cores with the stack it measures: 32 vehicles publish 320 statuses a second, and a
+        subscriber per vehicle (a Python thread each) that parsed every one took a share of a core
+        (``hovering``)."""
+        name = str(sample.key_expr).split("/")[1]
+        payload = sample.payload.to_bytes()
+        with self.lock:
+            self.latest[name] = payload
 
     def command(self, name: str, request: dict[str, Any]) -> dict[str, Any]:
         """Send one JSON command to gateway/<name>/cmd; the reply (``{}`` if none came)."""
@@ -211,7 +224,8 @@ class FleetStack:
     def status(self, name: str) -> dict[str, Any]:
         """The newest status the gateway published for ``name`` (``{}`` before the first)."""
         with self.lock:
-            return dict(self.latest.get(name, {}))
+            payload = self.latest.get(name)
+        return {} if payload is None else dict(json.loads(payload))
 
     def wait_for_state(self, names: list[str], states: set[str], timeout_s: float) -> bool:
         """Wait until every named vehicle's newest status is in one of ``states``."""
@@ -316,11 +330,14 @@ def fleet_stack(
     columns: int | None = None,
     slot_fences: bool = False,
     mission: str = "",
+    record_truth: bool = True,
 ) -> Iterator[FleetStack]:
     """Start the fleet stack; on exit, SIGTERM the gateway (it lands everything) and stop all by PID.
     The gateway's logs land in run_dir/gateway-log (per vehicle when count > 1). Vehicles stand
     ``spacing_m`` apart in rows of ``columns`` (default: one row); with ``slot_fences`` each has
-    its own fence, the cell around its slot; ``mission`` is a gateway.toml [mission] table."""
+    its own fence, the cell around its slot; ``mission`` is a gateway.toml [mission] table.
+    ``record_truth``: record every vehicle's ``sim/truth`` (``FleetStack.truth``); off where nothing
+    reads it, since this process runs on the same cores as the stack it measures."""
     columns = count if columns is None else columns
     run_dir.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -340,8 +357,9 @@ def fleet_stack(
     with contextlib.ExitStack() as stack:
         router = stack.enter_context(started(["-m", "stack.router", "--listen", endpoint], run_dir / "router.log"))
         session = stack.enter_context(zenoh_client(endpoint, wait_s=10.0))
-        truth = {n: TruthRecorder(n) for n in names}
-        session.declare_subscriber(TRUTH_KEY, truth_subscriber(truth.values()))
+        truth = {n: TruthRecorder(n) for n in names} if record_truth else {}
+        if truth:
+            session.declare_subscriber(TRUTH_KEY, truth_subscriber(truth.values()))
         links = [(i + 1, relay_base + p - gateway_base, p) for i, p in enumerate(gateway_ports)]
         made = stack.enter_context(relays(links)) if relay else []
         gateway = stack.enter_context(
@@ -359,8 +377,7 @@ def fleet_stack(
         )
         pids = {"router": router.pid, "gateway": gateway.pid, "vehicle_sim": sim.pid, "mocap": mocap.pid}
         fleet = FleetStack(names, session, truth, made, run_dir, pids)
-        for n in names:
-            session.declare_subscriber(f"gateway/{n}/status", fleet.on_status(n))
+        session.declare_subscriber("gateway/*/status", fleet.on_status)
         try:
             yield fleet
         finally:
@@ -423,8 +440,12 @@ def cpu_seconds(pid: int) -> float:
 @contextlib.contextmanager
 def hovering(run_dir: Path, count: int, mocap_rate_hz: float = 200.0) -> Iterator[FleetStack]:
     """The fleet stack with relays, ``count`` vehicles taken off and hovering for 2 s; RuntimeError
-    if they do not all connect or take off."""
-    with fleet_stack(run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0) as fleet:
+    if they do not all connect or take off. No truth is recorded: a hover's figures come from the
+    gateway's logs and the relays, and this process runs on the cores it measures (at 32
+    vehicles the truth and a status subscriber per vehicle took 0.09 of its 0.19 cores)."""
+    with fleet_stack(
+        run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0, record_truth=False
+    ) as fleet:
         if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all connected (see {run_dir})")
         for name in fleet.names:
