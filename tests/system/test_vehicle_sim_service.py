@@ -67,5 +67,6 @@ def test_vehicle_sim_metrics_show_the_endpoint_and_the_realtime_lag(tmp_path: Pa
                     text = response.read().decode()
             except OSError:
                 continue
-    assert 'mhg_sim_armed{vehicle="vehicle1"} 0.0' in text
+    sim_log = (tmp_path / "sim.log").read_text()  # what held the sim up, should the first check fail
+    assert 'mhg_sim_armed{vehicle="vehicle1"} 0.0' in text, sim_log
     assert "mhg_sim_behind_realtime_seconds" in text and "mhg_sim_behind_realtime_events_total" in text
