@@ -209,11 +209,18 @@ class _Flown:
     timer_due_s: float = math.inf
     sent_s: float | None = None
     """When the first datagram since the last flush left (the loop's clock), for the tick's row."""
+    stopped: bool = False
+    """Set by ``stop_timer`` when the daemon stops: no timer is armed again. Mocap frames Zenoh
+    queued on the loop before its session closed are still delivered as ``asyncio.run`` winds
+    down, and each would re-arm the timer and send on the closed socket (a traceback per vehicle
+    in the log of every large fleet's shutdown)."""
 
     def send(self, now: float) -> None:
         """Put what the core queued on the wire (nothing while the loop is stalled: ``liveness``).
         A fleet's frame calls this as each tick's setpoint is queued (``GatewayFleet.receive_frame``),
         before the ticks' bookkeeping; ``flush`` calls it for the rest."""
+        if self.transport.is_closing():  # the daemon stopped (``stopped``): the core's queue stays unsent
+            return
         stalled = self.liveness is not None and self.liveness.stalled_s(now) > 0.0
         out = [] if stalled else self.core.datagrams_to_send(now)
         if out and self.port.vehicle_addr is not None:
@@ -262,6 +269,8 @@ class _Flown:
         never a scan of all of them. A timer already set earlier than the core's deadline stays:
         it fires, finds nothing due, and sets the next one."""
         self.flush(loop.time())
+        if self.stopped:
+            return
         due = self.core.get_timer()
         if self.timer is not None and self.timer_due_s <= due:
             return
@@ -278,7 +287,8 @@ class _Flown:
         self.step(loop)
 
     def stop_timer(self) -> None:
-        """No more wake-ups (the daemon is stopping)."""
+        """No more wake-ups (the daemon is stopping), not even after a late input (``stopped``)."""
+        self.stopped = True
         if self.timer is not None:
             self.timer.cancel()
             self.timer = None

@@ -44,9 +44,17 @@ def test_a_stray_datagram_before_the_vehicle_diverts_nothing() -> None:
 class _Transport:
     def __init__(self) -> None:
         self.sent: list[tuple[bytes, tuple[str, int]]] = []
+        self.closed = False
+        self.sent_closed: list[bytes] = []  # asyncio's would raise (inside a callback: only logged)
 
     def sendto(self, data: bytes, addr: tuple[str, int]) -> None:
-        self.sent.append((data, addr))
+        if self.closed:
+            self.sent_closed.append(data)
+        else:
+            self.sent.append((data, addr))
+
+    def is_closing(self) -> bool:
+        return self.closed
 
 
 def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() -> None:
@@ -71,6 +79,36 @@ def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() ->
         assert core.session.connected
         flown.stop_timer()
         assert flown.timer is None
+    finally:
+        loop.close()
+
+
+def test_after_the_daemon_stops_a_late_input_arms_no_timer_and_sends_nothing() -> None:
+    """Poses Zenoh queued on the loop before its session closed still arrive while asyncio.run
+    winds down, after the sockets closed: they must neither re-arm a vehicle's timer nor send."""
+    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
+    loop = asyncio.new_event_loop()
+    try:
+        core = GatewayCore(vehicle.settings, loop.time())
+        port = VehiclePort(core, loop)
+        port.vehicle_addr = ("127.0.0.1", 14580)
+        transport = _Transport()
+        flown = _Flown(vehicle, core, port, transport, loop.time)  # type: ignore[arg-type]
+        port.on_input = lambda: flown.step(loop)
+        flown.step(loop)
+        loop.run_until_complete(asyncio.sleep(0.05))
+        assert len(transport.sent) == 1 and flown.timer is not None  # the first heartbeat
+        flown.stop_timer()
+        core.command("start", None, loop.time())  # refused (nothing connected): a reply to flush
+        flown.step(loop)  # before the sockets close, the daemon's last flush still runs
+        assert flown.timer is None and not core.has_output()
+        transport.closed = True
+        port.datagram_received(_heartbeat(), ("127.0.0.1", 14580))  # has output: runs the vehicle
+        loop.run_until_complete(asyncio.sleep(1.1))  # past the next heartbeat's deadline
+        assert flown.timer is None
+        core.handle_timer(loop.time())  # the heartbeat queued, as a late frame's tick queues its setpoint
+        flown.send(loop.time())  # and sends it at once (GatewayFleet.receive_frame's ``streamed``)
+        assert not transport.sent_closed and core.has_output()  # left queued, never sent
     finally:
         loop.close()
 
