@@ -11,7 +11,8 @@ sim/truth.
 Prints JSON Lines (DESIGN.md section 7):
   rms_m              case vehicle<i>, each vehicle's RMS over its figure-8
   rms_m_median, rms_m_max, max_m                         case fleet
-  completed          case fleet: vehicles that landed after the figure-8, of all
+  completed          case fleet: vehicles that flew the figure-8 and landed, of all (exit 1 and
+                     the run's logs kept, named on stderr, unless every one did)
 Writes the plot (``--plot``, default docs/fleet_figure8.png): the fleet's true paths from above
 and a histogram of the per-vehicle RMS.
 Run: python bench/fleet_figure8.py [--rows R] [--columns C] [--plot PATH]
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -46,8 +48,9 @@ SPACING_M = 2.0
 MISSION = "[mission]\nlaps = 1\nstep_test = false\n\n"
 
 
-def _fly(fleet: FleetStack, timeout_s: float) -> bool:
-    """Start the vehicles spread over one figure-8 period; True if all land within ``timeout_s``."""
+def _fly(fleet: FleetStack, timeout_s: float) -> dict[str, str]:
+    """Start the vehicles spread over one figure-8 period and wait up to ``timeout_s`` for all to
+    land; each vehicle's state at the end (``"landed"`` for those that did)."""
     names = fleet.names
     if not fleet.wait_for_state(names, {"connected"}, 30.0 + len(names)):
         raise RuntimeError(f"not all {len(names)} vehicles connected (see {fleet.run_dir})")
@@ -57,7 +60,8 @@ def _fly(fleet: FleetStack, timeout_s: float) -> bool:
         reply = fleet.start(name)
         if "accepted" not in reply:
             raise RuntimeError(f"{name}: start not accepted: {reply}")
-    return fleet.wait_for_state(names, {"landed"}, timeout_s)
+    fleet.wait_for_state(names, {"landed"}, timeout_s)
+    return {name: str(fleet.status(name).get("state")) for name in names}
 
 
 def _plot(path: Path, paths: dict[str, np.ndarray], rms_mm: list[float], title: str, columns: int) -> None:
@@ -101,14 +105,11 @@ def main(argv: list[str] | None = None) -> int:
         "rate_hz": 16.0,
         "cpus": os.cpu_count(),
     }
-    with tempfile.TemporaryDirectory() as directory:
-        run = Path(directory)
-        with fleet_stack(
-            run, count, spacing_m=SPACING_M, columns=args.columns, slot_fences=True, mission=MISSION
-        ) as fleet:
-            landed = _fly(fleet, 120.0 + 2.0 * count)
-            truth = fleet.truth
-        logs = gateway_logs(run, fleet.names)
+    run = Path(tempfile.mkdtemp(prefix="fleet_figure8-"))
+    with fleet_stack(run, count, spacing_m=SPACING_M, columns=args.columns, slot_fences=True, mission=MISSION) as fleet:
+        states = _fly(fleet, 120.0 + 2.0 * count)
+        truth = fleet.truth
+    logs = gateway_logs(run, fleet.names)
     rms: dict[str, float] = {}
     worst = 0.0
     paths: dict[str, np.ndarray] = {}
@@ -124,15 +125,25 @@ def main(argv: list[str] | None = None) -> int:
         paths[name] = np.array([s for s in samples if s is not None])
         _emit(name, "rms_m", rms[name], "m", **context)
     values = list(rms.values())
-    completed = len(values) if landed else 0
-    _emit("fleet", "completed", float(completed), "vehicles", of=count, **context)
+    completed = [name for name in rms if states[name] == "landed"]
+    _emit("fleet", "completed", float(len(completed)), "vehicles", of=count, **context)
     if values:
         _emit("fleet", "rms_m_median", float(np.median(values)), "m", **context)
         _emit("fleet", "rms_m_max", float(np.max(values)), "m", **context)
         _emit("fleet", "max_m", worst, "m", **context)
         title = f"{count} vehicles, {args.rows} x {args.columns} at {SPACING_M:g} m, one gateway process"
         _plot(args.plot, paths, [v * 1e3 for v in values], title, args.columns)
-    return 0 if completed == count else 1
+    if len(completed) == count:
+        shutil.rmtree(run)
+        return 0
+    missing = {name: state for name, state in states.items() if name not in completed}
+    flown = sum(name in rms for name in missing)
+    print(
+        f"fleet_figure8: {len(missing)} of {count} did not fly the figure-8 and land ({flown} of them flew"
+        f" some of it); their states at the end: {missing}; the run's logs are kept in {run}",
+        file=sys.stderr,
+    )
+    return 1
 
 
 if __name__ == "__main__":
