@@ -11,6 +11,7 @@ Every decoder either returns a frame or raises PoseDecodeError: no other excepti
 
 from __future__ import annotations
 
+import functools
 import struct
 from typing import Any
 
@@ -65,12 +66,22 @@ def name_field(name: str) -> bytes:
 # -- native ---------------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=64)
+def _name_column(names: tuple[str, ...]) -> np.ndarray:
+    """The records' name column for ``names``: a source sends the same bodies frame after frame,
+    and encoding a 100-body fleet's names anew took a seventh of the simulated mocap's CPU. A few
+    sets recur (bodies left out while occluded), so a small cache holds them."""
+    column = np.array([name_field(n) for n in names], dtype="S20")
+    column.flags.writeable = False
+    return column
+
+
 def encode_frame(frame: MocapFrame) -> bytes:
     """The native form: header, then one record per body in the frame's order."""
     if len(frame) > MAX_BODIES:
         raise ValueError(f"a frame holds at most {MAX_BODIES} bodies, this one {len(frame)}")
     records = np.zeros(len(frame), dtype=FRAME_BODY)
-    records["name"] = [name_field(n) for n in frame.names]
+    records["name"] = _name_column(frame.names)
     records["flags"] = np.where(frame.valid, BODY_FLAG_VALID, 0)
     records["quality"] = frame.quality
     records["p"] = frame.positions_m
