@@ -9,6 +9,9 @@ Theory of operation. Each datagram offered with ``send(data, now)`` meets, in or
   4. delivery after latency + U(0, jitter), plus ``reorder_delay_s`` for a ``reorder_probability``
      share (so later frames overtake it), and a ``duplicate_probability`` share delivered twice.
 ``datagrams_to_send(now)`` returns what has arrived; ``get_timer()`` says when the next will.
+An ideal profile (``LinkProfile.ideal``: link emulation off) passes each datagram as it is
+offered, with no random draw and no queue, unless datagrams of an earlier profile are still in
+flight (they arrive first).
 ``set_profile`` changes the behaviour of a live link; counters record every fate.
 """
 
@@ -60,6 +63,21 @@ class LinkProfile:
         """Whether the Gilbert-Elliott chain is in use."""
         return self.ge_p_good_to_bad > 0.0
 
+    @property
+    def ideal(self) -> bool:
+        """Whether every datagram passes at once: no blackout, rate limit, loss, latency, jitter,
+        reordering or duplication (link emulation off)."""
+        return (
+            not self.blackouts
+            and self.rate_limit_hz == 0.0
+            and self.loss == 0.0
+            and not self.bursty
+            and self.latency_s == 0.0
+            and self.jitter_s == 0.0
+            and self.reorder_probability == 0.0
+            and self.duplicate_probability == 0.0
+        )
+
     @classmethod
     def from_table(cls, table: dict[str, Any]) -> LinkProfile:
         """Build from a TOML table; unknown keys raise KeyError naming them."""
@@ -83,6 +101,12 @@ class LinkEmulator(Generic[T]):
         self._bad = False
         self._queue: list[tuple[float, int, T]] = []
         self._order = 0
+        self._ideal = profile.ideal
+        self._passed: list[T] = []
+        """On an ideal link, datagrams offered while nothing was in flight: they arrived when
+        offered, without a random draw or the queue (vehicle_sim's default link, a fleet's
+        telemetry of some 56 datagrams a second per vehicle)."""
+        self._passed_s = math.inf
         self.counters: Counter[str] = Counter()
 
     @property
@@ -93,6 +117,7 @@ class LinkEmulator(Generic[T]):
     def set_profile(self, profile: LinkProfile, now: float, restart_clock: bool = False) -> None:
         """Change the behaviour from ``now`` on; frames already in flight keep their arrival times."""
         self._profile = profile
+        self._ideal = profile.ideal
         if restart_clock:
             self._start_s = now
             self._last_slot = -1
@@ -125,6 +150,11 @@ class LinkEmulator(Generic[T]):
         """Offer one datagram to the link at ``now``."""
         p = self._profile
         self.counters["offered"] += 1
+        if self._ideal and not self._queue:  # then nothing offered earlier arrives later than this
+            if not self._passed:
+                self._passed_s = now
+            self._passed.append(data)
+            return
         if self._in_blackout(now):
             self.counters["dropped_blackout"] += 1
             return
@@ -147,11 +177,14 @@ class LinkEmulator(Generic[T]):
 
     def get_timer(self) -> float | None:
         """When the next datagram arrives, or None if none is in flight."""
+        if self._passed:
+            return self._passed_s
         return self._queue[0][0] if self._queue else None
 
     def datagrams_to_send(self, now: float) -> list[T]:
-        """Datagrams that have arrived by ``now``, in arrival order."""
-        out = []
+        """Datagrams that have arrived by ``now``, in arrival order (those an ideal link passed
+        first: the queue only fills after them)."""
+        out, self._passed = self._passed, []
         while self._queue and self._queue[0][0] <= now:
             out.append(heapq.heappop(self._queue)[2])
         self.counters["delivered"] += len(out)

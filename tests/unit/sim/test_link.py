@@ -42,6 +42,26 @@ def test_ideal_link_delivers_everything_at_once_in_order() -> None:
     assert all(a == s for _, s, a in arrivals)
 
 
+def test_an_ideal_link_draws_nothing_and_keeps_order_across_a_change_to_a_delayed_one() -> None:
+    """The ideal link's shortcut (no random draws, no queue) must still deliver in arrival order
+    when the profile turns delayed with datagrams passed but not yet taken, and back."""
+    rng = np.random.default_rng(0)
+    link: LinkEmulator[int] = LinkEmulator(LinkProfile(), rng, 0.0)
+    state = rng.bit_generator.state
+    link.send(1, 0.0)
+    link.send(2, 0.1)
+    assert rng.bit_generator.state == state and link.get_timer() == 0.0
+    link.set_profile(LinkProfile(latency_s=0.05), 0.2)
+    link.send(3, 0.2)
+    link.set_profile(LinkProfile(), 0.21)
+    assert link.get_timer() == 0.0  # 1 and 2 are still waiting to be taken, 3 arrives at 0.25
+    link.send(4, 0.3)  # 3 is still in flight: through the queue, behind it
+    assert link.datagrams_to_send(0.3) == [1, 2, 3, 4]
+    link.send(5, 0.4)
+    assert link.datagrams_to_send(0.4) == [5]
+    assert link.counters["offered"] == link.counters["delivered"] == 5
+
+
 @pytest.mark.parametrize("offered_hz", [20.0, 50.0, 200.0])
 def test_rate_limit_passes_at_most_one_frame_per_period(offered_hz: float) -> None:
     link, arrivals = _offer(LinkProfile(rate_limit_hz=16.0), offered_hz, 20.0)
