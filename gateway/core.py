@@ -669,11 +669,13 @@ class GatewayCore:
         self._record(due.decision, now, record)
 
     def _stream(self, rates: tuple[float, float, float], thrust: float, now: float) -> None:
-        """Send this tick's setpoint, and once more half a period later unless a radio's frame
-        budget is set: an i.i.d. loss of p then leaves the vehicle without the tick's command
-        with p² instead of p, and a repeat of the command it already flies changes nothing else."""
+        """Send this tick's setpoint, and once more half a period later while the link loses
+        frames (``MavlinkSession.lossy``) unless a radio's frame budget is set: an i.i.d. loss of
+        p then leaves the vehicle without the tick's command with p² instead of p, and a repeat of
+        the command it already flies changes nothing else. A link that loses nothing (a wire,
+        loopback) gets no repeats: they would double a fleet's uplink and the vehicles' work."""
         self.session.send_rates(rates, thrust, now)
-        if self.settings.uplink_rate_hz == 0.0:
+        if self.settings.uplink_rate_hz == 0.0 and self.session.lossy(now):
             self._repeat = (now + 0.5 * self._period, rates, thrust)
 
     def _note_rates(self, effective_s: float, rates_frd_rad_s: FloatArray) -> None:

@@ -45,6 +45,9 @@ Theory of operation.
     gateway's look-ahead uses when ``link_latency_s = "auto"``. PX4 answers on every link.
   * Setpoints: SET_ATTITUDE_TARGET with the attitude ignored (type_mask 128), body rates in rad/s
     FRD and normalised thrust, sent when the caller says so (streaming is the caller's rhythm).
+  * Loss (``lossy``): a gap in the sequence numbers of the autopilot's frames, or a TIMESYNC
+    request unanswered for TIMESYNC_LOST_AFTER_S, marks the link lossy for LOSS_MEMORY_S; the
+    core repeats setpoints only then (gateway/core.py).
   * External vision (``send_vision``): the mocap's pose as ODOMETRY for the autopilot's estimator
     (what MAVROS's vision topics become on PX4), latest-wins and below every other frame; while
     setpoints stream it rides in the datagram of the next setpoint (paced or not: a radio the
@@ -139,6 +142,16 @@ pull a vehicle out of its failsafe back into OFFBOARD before the gateway has see
 frames a second (ATTITUDE_QUATERNION 50, EXTENDED_SYS_STATE 5, HEARTBEAT 1), so 1.5 s of silence
 at 60% i.i.d. loss has odds of about 0.6⁸⁴ ≈ 10⁻¹⁹; PX4's normal-link streams (~36 frames/s),
 0.6⁵⁴ ≈ 10⁻¹²."""
+LOSS_MEMORY_S = 30.0
+"""How long the link counts as lossy (``lossy``) after it was last seen losing a frame: a gap in
+the sequence numbers of the autopilot's frames, or a TIMESYNC request unanswered after
+TIMESYNC_LOST_AFTER_S (either direction's loss: the uplink's alone shows only there, one request
+every 2 s, so a link losing a fifth of its uplink is seen within 10 s on average). Long, since a
+link that lost once will again: at 20% uplink loss the odds of 30 s without a request lost are
+0.8^15, 3.5%."""
+TIMESYNC_LOST_AFTER_S = 1.0
+"""A TIMESYNC request unanswered this long was lost, or its reply was (a 100 ms link with 30 ms
+of jitter answers within about a quarter of it)."""
 VISION_ALONE_AFTER_S = 0.1
 """On an unpaced uplink, how long vision waits for a setpoint's datagram before it goes alone: a
 radio whose rate the gateway was not told (a link turned to 16 Hz mid-flight) spends a slot on
@@ -330,6 +343,9 @@ class MavlinkSession:
         self._next_heartbeat_s = now
         self._next_timesync_s = now
         self._timesync_sent: dict[int, float] = {}  # ts1 -> when the request left
+        self._last_seq: int | None = None  # of the autopilot's (component 1) newest frame
+        self.link_loss_s = -math.inf
+        """When the link was last seen losing a frame (see LOSS_MEMORY_S)."""
         self._round_trips: deque[float] = deque(maxlen=RTT_WINDOW)
         self.counters: Counter[str] = Counter()
         self.connected = False
@@ -372,6 +388,7 @@ class MavlinkSession:
         ours = [f for f in frames if f.sysid == self.target_sysid]
         if len(ours) < len(frames):
             self.counters["other_systems"] += len(frames) - len(ours)
+        self._note_sequence(ours, now)
         wanted = [f for f in ours if f.msgid in HANDLED_MESSAGES and f.msgid not in _FIXED]
         fixed = [f for f in ours if f.msgid in _FIXED]
         unused = [f for f in ours if f.msgid not in HANDLED_MESSAGES]
@@ -396,6 +413,27 @@ class MavlinkSession:
                 taken = True
                 self._take(message, message.get_type(), message.get_srcComponent(), now)
         return taken
+
+    def _note_sequence(self, frames: list[FrameHeader], now: float) -> None:
+        """Frames missing from the autopilot's sequence (``downlink_frames_missed``): a step of
+        2..127 misses step - 1; a step of 0 is a duplicate and one of 128 or more a late frame
+        (reordered), neither a loss. Checked before any signature: a forged frame can only make
+        the link look lossy, which costs a repeat per setpoint and nothing else."""
+        for f in frames:
+            if f.compid != 1:
+                continue
+            if self._last_seq is not None:
+                step = (f.seq - self._last_seq) % 256
+                if step == 0 or step >= 128:
+                    continue
+                if step > 1:
+                    self.counters["downlink_frames_missed"] += step - 1
+                    self.link_loss_s = now
+            self._last_seq = f.seq
+
+    def lossy(self, now: float) -> bool:
+        """Whether the link lost a frame in the last LOSS_MEMORY_S."""
+        return now - self.link_loss_s < LOSS_MEMORY_S
 
     def _take_fixed(self, data: bytes, f: FrameHeader, now: float) -> bool:
         """A frame of the target's fast-decoded messages (``_FIXED``); True if it was taken."""
@@ -614,7 +652,12 @@ class MavlinkSession:
             self._send(self._codec.timesync_encode(0, ts1), _HEARTBEAT)
             period = TIMESYNC_PERIOD_S if len(self._round_trips) == RTT_WINDOW else TIMESYNC_PROBE_PERIOD_S
             self._next_timesync_s = now + period
-            while len(self._timesync_sent) > RTT_WINDOW:  # requests that were never answered
+            for ts1_sent, sent_s in list(self._timesync_sent.items()):
+                if now - sent_s > TIMESYNC_LOST_AFTER_S:  # never answered: lost either way
+                    del self._timesync_sent[ts1_sent]
+                    self.counters["timesync_unanswered"] += 1
+                    self.link_loss_s = now
+            while len(self._timesync_sent) > RTT_WINDOW:
                 del self._timesync_sent[min(self._timesync_sent)]
         for command, pending in list(self._pending.items()):
             if now < pending.deadline_s:
@@ -756,6 +799,7 @@ class MavlinkSession:
         self.last_heartbeat_s = now
         if not self.connected:
             self.connected = True
+            self._timesync_sent.clear()  # asked before anyone listened: no loss when unanswered
             self._events.append(VehicleConnected(message.get_srcSystem()))
             if not self._boot_seen:
                 self._boot_seen = True

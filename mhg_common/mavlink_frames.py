@@ -35,6 +35,8 @@ class FrameHeader(NamedTuple):
     sysid: int
     compid: int
     msgid: int
+    seq: int
+    """The sender's sequence number (one counter per sender and link, mod 256)."""
 
 
 def split_frames(data: bytes) -> list[FrameHeader] | None:
@@ -48,12 +50,13 @@ def split_frames(data: bytes) -> list[FrameHeader] | None:
             if i + _V2_HEADER > n or data[i + 2] & ~_KNOWN_IFLAGS:
                 return None
             end = i + _V2_HEADER + data[i + 1] + _CRC + (_SIGNATURE if data[i + 2] & _IFLAG_SIGNED else 0)
-            header = FrameHeader(i, end, data[i + 5], data[i + 6], int.from_bytes(data[i + 7 : i + 10], "little"))
+            msgid = int.from_bytes(data[i + 7 : i + 10], "little")
+            header = FrameHeader(i, end, data[i + 5], data[i + 6], msgid, data[i + 4])
         elif stx == _STX_V1:
             if i + _V1_HEADER > n:
                 return None
             end = i + _V1_HEADER + data[i + 1] + _CRC
-            header = FrameHeader(i, end, data[i + 3], data[i + 4], data[i + 5])
+            header = FrameHeader(i, end, data[i + 3], data[i + 4], data[i + 5], data[i + 2])
         else:
             return None
         if end > n:

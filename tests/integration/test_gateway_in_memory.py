@@ -202,6 +202,25 @@ def test_a_delayed_lossy_link_is_measured_and_flown_through() -> None:
     assert rms <= 0.02, f"figure-8 RMS {rms * 1000:.1f} mm"
 
 
+def test_a_link_that_loses_nothing_gets_no_repeats_and_one_that_starts_losing_does() -> None:
+    """Repeats hedge a lossy link; on one that loses nothing they only double the uplink and the
+    vehicle's work. The downlink starting to lose (the vehicle's sequence shows the gaps) turns
+    them on within the next ticks."""
+    s = _stack(loss=0.0, latency_s=0.0)
+    s.run(2.0)
+    s.command("start")
+    while s.t < 20.0 and s.gateway.supervisor.state is not State.TRACKING:
+        s.run(0.5)
+    s.run(3.0)
+    counters, link = s.gateway.counters, s.gateway.session.counters
+    assert s.gateway.supervisor.state is State.TRACKING and link["setpoints_sent"] > 100
+    assert counters["setpoints_repeated"] == 0 and not s.gateway.session.lossy(s.t)
+    vehicle = s.sim.vehicles[0]
+    vehicle.downlink.set_profile(LinkProfile(loss=0.2), s.t)
+    s.run(1.0)
+    assert link["downlink_frames_missed"] > 0 and counters["setpoints_repeated"] >= 10
+
+
 def test_a_radio_budget_turns_the_repeats_off() -> None:
     s = _stack(loss=0.0, latency_s=0.02)
     s.gateway.settings = dataclasses.replace(s.gateway.settings, uplink_rate_hz=16.0)
