@@ -92,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     """Fly the fleet once and print its records."""
     unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--rows", type=int, default=7)
-    parser.add_argument("--columns", type=int, default=7)
+    parser.add_argument("--rows", type=int, default=10, help="grid rows (default 10: the issue's 10 x 10)")
+    parser.add_argument("--columns", type=int, default=10)
     parser.add_argument("--plot", type=Path, default=Path("docs/fleet_figure8.png"))
     args = parser.parse_args(argv)
     count = args.rows * args.columns

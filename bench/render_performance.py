@@ -106,8 +106,10 @@ NOTES = {
         "loopback (mocap 200 Hz, 16 Hz control, link emulation off), each with its own fence (the cell "
         "around its slot) flying the paper's figure-8 above its slot at its own phase (starts spread "
         "over one period). Error is |truth - reference| at each tick of the figure-8; one row per "
-        "vehicle, then the fleet. The issue asks for 100 vehicles (10 x 10); the grid flown here is what "
-        "one gateway process keeps at rate on this 2-core machine today (see scale above).\n\n"
+        "vehicle, then the fleet. The grid is the issue's 10 x 10 (the default); the bench flies it once, "
+        "so the figures below are one run: README gives the three runs of the day it was regenerated. "
+        "The vehicles that start last fly their figure-8 while the whole fleet is airborne, on a fuller "
+        "host: they make the histogram's second hump.\n\n"
         "![The fleet's true paths and the per-vehicle RMS](fleet_figure8.png)"
     ),
     "qp_solvers": (
