@@ -57,19 +57,25 @@ class _Transport:
         return self.closed
 
 
+def _flown(loop: asyncio.AbstractEventLoop) -> tuple[GatewayCore, VehiclePort, _Transport, _Flown]:
+    """The demo vehicle as the daemon runs it, its vehicle's address known, its first step taken."""
+    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
+    core = GatewayCore(vehicle.settings, loop.time())
+    port = VehiclePort(core, loop)
+    port.vehicle_addr = ("127.0.0.1", 14580)
+    transport = _Transport()
+    flown = _Flown(vehicle, core, port, transport, loop.time)  # type: ignore[arg-type]
+    port.on_input = lambda: flown.step(loop)
+    flown.step(loop)
+    return core, port, transport, flown
+
+
 def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() -> None:
     """No scan of the fleet: a vehicle's core is run by its own loop timer at its next deadline
     (here the session's 1 Hz heartbeat), re-armed after every run and after every datagram."""
-    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
     loop = asyncio.new_event_loop()
     try:
-        core = GatewayCore(vehicle.settings, loop.time())
-        port = VehiclePort(core, loop)
-        port.vehicle_addr = ("127.0.0.1", 14580)
-        transport = _Transport()
-        flown = _Flown(vehicle, core, port, transport, loop.time)  # type: ignore[arg-type]
-        port.on_input = lambda: flown.step(loop)
-        flown.step(loop)
+        core, port, transport, flown = _flown(loop)
         assert flown.timer is not None and flown.timer_due_s <= core.get_timer()
         loop.run_until_complete(asyncio.sleep(2.2))
         heartbeats = [d for d, _ in transport.sent if d[7:10] == b"\x00\x00\x00"]
@@ -86,16 +92,9 @@ def test_each_vehicle_wakes_on_its_own_timer_and_sends_what_its_core_queued() ->
 def test_after_the_daemon_stops_a_late_input_arms_no_timer_and_sends_nothing() -> None:
     """Poses Zenoh queued on the loop before its session closed still arrive while asyncio.run
     winds down, after the sockets closed: they must neither re-arm a vehicle's timer nor send."""
-    (vehicle,) = load_gateway_config(ROOT / "configs" / "gateway" / "demo.toml").vehicles
     loop = asyncio.new_event_loop()
     try:
-        core = GatewayCore(vehicle.settings, loop.time())
-        port = VehiclePort(core, loop)
-        port.vehicle_addr = ("127.0.0.1", 14580)
-        transport = _Transport()
-        flown = _Flown(vehicle, core, port, transport, loop.time)  # type: ignore[arg-type]
-        port.on_input = lambda: flown.step(loop)
-        flown.step(loop)
+        core, port, transport, flown = _flown(loop)
         loop.run_until_complete(asyncio.sleep(0.05))
         assert len(transport.sent) == 1 and flown.timer is not None  # the first heartbeat
         flown.stop_timer()
