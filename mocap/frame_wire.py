@@ -69,8 +69,8 @@ def name_field(name: str) -> bytes:
 @functools.lru_cache(maxsize=64)
 def _name_column(names: tuple[str, ...]) -> np.ndarray:
     """The records' name column for ``names``: a source sends the same bodies frame after frame,
-    and encoding a 100-body fleet's names anew took a seventh of the simulated mocap's CPU. A few
-    sets recur (bodies left out while occluded), so a small cache holds them."""
+    and encoding a 100-body fleet's names anew drew a seventh of the simulated mocap's py-spy
+    samples. A few sets recur (bodies left out while occluded), so a small cache holds them."""
     column = np.array([name_field(n) for n in names], dtype="S20")
     column.flags.writeable = False
     return column
