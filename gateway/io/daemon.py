@@ -169,10 +169,24 @@ class _Liveness:
     routers_heard: bool = True
     """Whether the last round found a Zenoh router connected (what the ownership rule steps on)."""
 
+    on_stall: Callable[[float, float], None] | None = None
+    """What the daemon does about a stall (``check``): each owner yields, at (now, gap_s)."""
+
     def stalled_s(self, now: float) -> float:
         """How long since the last round, when that is past the limit; else 0."""
         gap = now - self.round_s
         return gap if gap > self.limit_s else 0.0
+
+    def check(self, now: float) -> None:
+        """Hand a stall past the limit to ``on_stall`` before anything acts on the time that passed.
+
+        The rounds call this, and so does every vehicle's timer and each mocap frame: when a
+        frozen process resumes, asyncio runs whichever is due first, and a vehicle's timer run
+        before the round would find the vehicle unheard for the whole freeze and stop it as
+        fallen silent, while the owner should have yielded to the standby flying it by then."""
+        if (gap := self.stalled_s(now)) and self.on_stall is not None:
+            self.round_s = now
+            self.on_stall(now, gap)
 
 
 @dataclass(eq=False)
@@ -282,6 +296,8 @@ class _Flown:
     def _on_timer(self, loop: asyncio.AbstractEventLoop) -> None:
         self.timer, self.timer_due_s = None, math.inf
         now = loop.time()
+        if self.liveness is not None:
+            self.liveness.check(now)
         if now >= self.core.get_timer():
             self.core.handle_timer(now)
         self.step(loop)
@@ -444,7 +460,9 @@ async def _fly(
     def handle_pose(v: _Flown, payload: bytes, encoding: str, superseded: int) -> None:
         if superseded:
             v.core.ingest.counters["superseded"] += superseded
-        v.core.receive_pose(payload, encoding, loop.time())
+        now = loop.time()
+        liveness.check(now)
+        v.core.receive_pose(payload, encoding, now)
         v.step(loop)  # a tick this pose ran goes out at once, not after the next wake-up
 
     def handle_frame(frame: WireFrame, vehicles: IntArray, body_rows: IntArray, superseded: int) -> None:
@@ -452,6 +470,7 @@ async def _fly(
             for i in vehicles.tolist():
                 flown[i].core.ingest.counters["superseded"] += superseded
         now = loop.time()
+        liveness.check(now)
         for i in fleet.receive_frame(frame, vehicles, body_rows, now, lambda i: flown[i].send(now)):
             flown[i].step(loop)  # the tick's records, the rest queued, its timer; a pose alone changes no deadline
 
@@ -590,6 +609,14 @@ async def _fly(
             )
     lease_s = config.zenoh.lease_s if config.zenoh.lease_s is not None else ZENOH_DEFAULT_LEASE_S
     liveness = _Liveness(loop.time(), 0.75 * lease_s)
+
+    def yield_after_stall(now: float, stall_s: float) -> None:
+        log.warning("the loop stalled %.2f s (past 3/4 of the Zenoh lease): yielding what it owns", stall_s)
+        for v in flown:
+            cast(Ownership, v.ownership).stalled(now, stall_s)
+            settle_ownership(v)
+
+    liveness.on_stall = yield_after_stall
     for v in flown:
         v.liveness = liveness
         prefix = f"gateway/{v.config.name}"
@@ -637,10 +664,7 @@ async def _fly(
                 # now), a signal's landing, autostart, what nothing else sent. Each vehicle's own
                 # traffic is handled by its own timer (_Flown.step).
                 liveness.routers_heard = _routers_heard(session, config.zenoh.mode)
-                if stall_s := liveness.stalled_s(now):
-                    log.warning("the loop stalled %.2f s (past 3/4 of the Zenoh lease): yielding what it owns", stall_s)
-                    for v in flown:
-                        cast(Ownership, v.ownership).stalled(now, stall_s)
+                liveness.check(now)
                 liveness.round_s = now
                 for v in flown:
                     settle_ownership(v)
