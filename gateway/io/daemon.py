@@ -47,6 +47,7 @@ import logging
 import math
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -70,6 +71,8 @@ from gateway.io.logs import for_vehicle
 from gateway.io.metrics import GatewayMetrics, serve, snapshot
 from gateway.io.pose_slot import PoseSlot
 from gateway.io.systemd import notify, watchdog_period_s
+from gateway.io.udp import RECEIVE_BUFFER_BYTES, bind_udp, drain
+from gateway.io.udp import receive_buffer_bytes as udp_buffer_bytes
 from gateway.io.zenoh_config import zenoh_config
 from gateway.latency import LatencyHistogram
 from gateway.ownership import Lost, Ownership, Role, Took, parse_token_key
@@ -136,16 +139,38 @@ class SharedPort(asyncio.DatagramProtocol):
     first vehicle, whose link counters count them (``other_systems``, ``bad_datagrams``). One
     vehicle on the port: each datagram is handed over whole, unsplit."""
 
-    def __init__(self, ports: list[tuple[int, VehiclePort]]) -> None:
+    def __init__(self, ports: list[tuple[int, VehiclePort]], drain_from: socket.socket | None = None) -> None:
         self._first = ports[0][1]
         self._by_sysid = dict(ports)
         self._all = [port for _, port in ports]
+        self._drain_from = drain_from
+        """The bound socket, read for what else waits after each datagram (gateway/io/udp.py);
+        None in lockstep, whose loop counts every datagram its transports hand over."""
+        self._sockname: Any = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self._sockname = transport.get_extra_info("sockname")
         for port in self._all:
             port.connection_made(transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self._route(data, addr)
+        if self._drain_from is not None:
+            try:
+                for more, sender in drain(self._drain_from):
+                    self._route(more, sender)
+            except OSError as err:
+                self.error_received(err)
+
+    def error_received(self, exc: Exception) -> None:
+        """A receive error on the socket (an ICMP error for an earlier send): counted on the
+        port's first vehicle, logged once per socket, the socket read on."""
+        counters = self._first.core.counters
+        if not counters["udp_receive_errors"]:
+            log.warning("UDP receive error on %s (counted as udp_receive_errors): %s", self._sockname, exc)
+        counters["udp_receive_errors"] += 1
+
+    def _route(self, data: bytes, addr: tuple[str | Any, int]) -> None:
         frames = split_frames(data) if len(self._all) > 1 else None
         if frames is None:
             self._first.datagram_received(data, addr)
@@ -397,11 +422,15 @@ async def _serve(
     for vehicle, port in zip(config.vehicles, ports, strict=True):
         by_port.setdefault(vehicle.local_port, []).append((vehicle, port))
     transports: dict[int, asyncio.DatagramTransport] = {}
+    granted: set[int] = set()
+    in_lockstep = isinstance(loop, lockstep.SimClockLoop)
     for number, on_port in by_port.items():
         try:
+            sock = bind_udp(config.bind_host, number)
+            granted.add(udp_buffer_bytes(sock))
+            demux = [(v.settings.target_sysid, port) for v, port in on_port]
             transports[number], _ = await loop.create_datagram_endpoint(
-                functools.partial(SharedPort, [(v.settings.target_sysid, port) for v, port in on_port]),
-                local_addr=(config.bind_host, number),
+                functools.partial(SharedPort, demux, None if in_lockstep else sock), sock=sock
             )
         except OSError as err:
             names = ", ".join(v.name for v, _ in on_port)
@@ -409,6 +438,11 @@ async def _serve(
             for transport in transports.values():
                 transport.close()
             return 3
+    log.info(
+        "UDP receive buffer per port: %d of the %d bytes asked (net.core.rmem_max caps it: docs/operations.md)",
+        min(granted),
+        RECEIVE_BUFFER_BYTES,
+    )
     rotate = int(config.service.log_rotate_mb * 1024 * 1024)
     for vehicle, port in zip(config.vehicles, ports, strict=True):
         where = None if log_dir is None else (log_dir if len(config.vehicles) == 1 else log_dir / vehicle.name)

@@ -1,0 +1,60 @@
+"""The gateway's UDP sockets: bound with a receive buffer sized for a fleet, read in bursts.
+
+A fleet's telemetry arrives in bursts: every vehicle_sim tick sends one datagram per vehicle
+due, and PX4 SITL instances 9 and up share one port. Linux's default receive buffer (about
+208 KiB, ``net.core.rmem_default``) overflowed at 100 vehicles while the loop ran a mocap frame's
+ticks: 51 481 datagrams dropped in one hover (``/proc/net/udp``'s drops column), each one a
+heartbeat, an acknowledgement or a state the gateway never saw. The socket asks for
+``RECEIVE_BUFFER_BYTES``; the kernel grants at most ``net.core.rmem_max`` (docs/operations.md).
+
+asyncio's datagram transport reads one datagram per readiness event, so a socket with a burst
+waiting costs one loop iteration (a select call and the ready queue) per datagram; ``drain``
+reads what else is already waiting, up to ``DRAIN_MAX`` datagrams, from inside the callback.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Iterator
+
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""What each socket asks for: about 40 ms of a 100-vehicle fleet's telemetry at its largest
+datagrams, a few of the loop's longest frames."""
+DRAIN_MAX = 64
+"""Datagrams read per readiness event at most, so one busy socket cannot hold the loop."""
+
+
+def bind_udp(host: str, port: int, receive_buffer_bytes: int = RECEIVE_BUFFER_BYTES) -> socket.socket:
+    """A non-blocking UDP socket bound to (host, port), asking for ``receive_buffer_bytes``.
+
+    Raises OSError as ``socket.bind`` does (the port taken, the address not local)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+        sock.bind((host, port))
+        sock.setblocking(False)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
+def receive_buffer_bytes(sock: socket.socket) -> int:
+    """The receive buffer the kernel granted, in the units asked (Linux reports twice what it
+    grants, the other half being its bookkeeping)."""
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 2
+
+
+def drain(sock: socket.socket, limit: int = DRAIN_MAX) -> Iterator[tuple[bytes, tuple[str, int]]]:
+    """The datagrams already waiting on ``sock`` (non-blocking), ``limit`` at most.
+
+    Stops at the first would-block. A receive error (an ICMP port-unreachable reported for an
+    earlier send) ends the burst too; it propagates to the caller, which counts it as asyncio's
+    transport would have (``error_received``)."""
+    for _ in range(limit):
+        try:
+            data, addr = sock.recvfrom(65536)
+        except BlockingIOError:
+            return
+        yield data, addr
