@@ -16,11 +16,12 @@ import contextlib
 import functools
 import json
 import logging
+import math
 import signal
 import struct
 import threading
 import time
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
@@ -64,6 +65,33 @@ class TruthEncoder:
         self._records["state"] = state
         header = TRUTH_HEADER.pack(1, 0, self._count, seq % 2**32, round(sim.time_s * 1e9))
         return header + self._records.tobytes()
+
+
+@dataclass
+class TruthCadence:
+    """When sim/truth is published: once a period, and only a state newer than the last one sent.
+
+    Behind real time the loop catches up by at most one period; before this, a truth already
+    due had the loop woken at once, over and over, and publish the same physics step again
+    (the mocap source counted 96 and 864 such ``truth_not_increasing`` frames in two hovers of
+    32 vehicles, each one a truth it could not use; none since)."""
+
+    period_s: float
+    next_s: float
+    published_state_s: float = -math.inf
+
+    def due(self, now: float, state_s: float) -> bool:
+        """Whether to publish the state of ``state_s`` at ``now`` (and, if so, that it was)."""
+        if now < self.next_s or state_s <= self.published_state_s:
+            return False
+        self.published_state_s = state_s
+        self.next_s = max(self.next_s + self.period_s, now - self.period_s)
+        return True
+
+    def wake_s(self, now: float) -> float:
+        """When the loop must wake for the next truth: never, once one is due, since only the
+        next physics step (the simulation's own timer) can then give it a newer state."""
+        return self.next_s if self.next_s > now else math.inf
 
 
 class _Port(asyncio.DatagramProtocol):
@@ -280,8 +308,7 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
         _describe(config.settings.downlink),
     )  # fmt: skip
     clock = None
-    truth_period = 1.0 / config.zenoh.truth_hz
-    next_truth = loop.time()
+    truth_cadence = TruthCadence(1.0 / config.zenoh.truth_hz, loop.time())
     seq = 0
     truth = TruthEncoder([v.name for v in config.vehicles])
     lag = _Lag(config.behind_margin_s)
@@ -317,15 +344,14 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
                 transport = ports[(vehicle, link)].transport
                 if transport is not None:
                     transport.sendto(data, addr)
-            if publishers and now >= next_truth:
+            if publishers and truth_cadence.due(now, sim.time_s):
                 for publisher in publishers:
                     publisher.put(truth.encode(seq, sim))
                 seq += 1
-                next_truth = max(next_truth + truth_period, now - truth_period)
             if clock is not None:
                 clock.stepped()  # after the truth and datagrams of this step, on the same session
                 continue
-            wake = min(sim.get_timer(), now + MAX_WAKE_S, next_truth if publishers else now + MAX_WAKE_S)
+            wake = min(sim.get_timer(), now + MAX_WAKE_S, truth_cadence.wake_s(now) if publishers else math.inf)
             wake = max(wake, loop.time())
             woken.clear()
             timer = loop.call_at(wake, woken.set)
