@@ -96,6 +96,17 @@ ZENOH_DEFAULT_LEASE_S = 10.0
 """Zenoh's transport lease when ``[zenoh] lease_s`` is not set."""
 ROUND_PERIOD_S = 0.05
 """How often the loop goes over every vehicle (autostart, shutdown progress, exit_when_landed)."""
+STATUSES_PER_S_MAX = 200.0
+"""The most statuses a process publishes a second, its whole fleet together (``status_period_s``)."""
+
+
+def status_period_s(status_hz: float, vehicles: int) -> float:
+    """Each vehicle's status period: ``1 / status_hz``, lengthened so the fleet's statuses stay
+    within ``STATUSES_PER_S_MAX`` a second (10 Hz up to 20 vehicles, 2 Hz at 100).
+
+    A status costs about 70 µs of the loop (its JSON and the Zenoh put); 100 vehicles at 10 Hz
+    were 7% of a core, 12% of a 64-vehicle gateway's py-spy samples, CPU taken from the ticks."""
+    return max(1.0 / status_hz, vehicles / STATUSES_PER_S_MAX)
 
 
 def wall_clock_10us() -> int:
@@ -680,7 +691,13 @@ async def _fly(
     watchdog = watchdog_period_s()
     next_watchdog = next_round = loop.time()
     # Statuses and summaries a slice of the fleet at a time: a fleet's burst would be a frame's wait.
-    statuses = Staggered(len(flown), 1.0 / life.status_hz, loop.time())
+    status_period = status_period_s(life.status_hz, len(flown))
+    if status_period > 1.0 / life.status_hz:
+        log.info(
+            "statuses at %.3g Hz per vehicle, not status_hz %g: %d vehicles, %g statuses a second at most",
+            1.0 / status_period, life.status_hz, len(flown), STATUSES_PER_S_MAX,
+        )  # fmt: skip
+    statuses = Staggered(len(flown), status_period, loop.time())
     summaries = Staggered(len(flown) if log_dir is not None else 0, SUMMARY_PERIOD_S, loop.time())
     ros_clock = RosClock()  # on the monotonic clock loop.time() reads
     fleet.poses.set_ros_clock(ros_clock.offset_ns())
@@ -717,7 +734,7 @@ async def _fly(
                         v.step(loop)
                 next_round = now + ROUND_PERIOD_S
             if now >= statuses.next_s:
-                statuses.set_period(1.0 / life.status_hz)  # SIGHUP may have changed it
+                statuses.set_period(status_period_s(life.status_hz, len(flown)))  # SIGHUP may have changed it
                 for i in statuses.due(now):
                     v = flown[i]
                     if i == 0:  # once a status period

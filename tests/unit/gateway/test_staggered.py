@@ -8,6 +8,7 @@ from collections import Counter
 
 import pytest
 
+from gateway.io.daemon import STATUSES_PER_S_MAX, status_period_s
 from gateway.staggered import Staggered
 
 
@@ -53,3 +54,14 @@ def test_no_items_is_never_due_and_bad_periods_are_refused() -> None:
     assert ring.next_s == pytest.approx(0.025)
     ring.due(0.025)
     assert ring.next_s == pytest.approx(0.275)
+
+
+def test_a_fleets_statuses_stay_within_the_process_budget() -> None:
+    """status_hz holds for a small fleet; a large one is slowed so the whole fleet stays in budget."""
+    assert status_period_s(10.0, 1) == pytest.approx(0.1)
+    assert status_period_s(10.0, 20) == pytest.approx(0.1)
+    assert status_period_s(10.0, 100) == pytest.approx(0.5)  # 2 Hz each
+    for vehicles in (1, 7, 20, 21, 64, 100, 256):
+        per_s = vehicles / status_period_s(10.0, vehicles)
+        assert per_s <= STATUSES_PER_S_MAX + 1e-9
+    assert status_period_s(0.5, 100) == pytest.approx(2.0)  # a slower status_hz is kept
