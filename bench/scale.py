@@ -1,7 +1,8 @@
 """Benchmark how many vehicles one gateway process flies within budget on this machine.
 
-For N = 1, 2, 4, 8, ... one gateway process flies N hovering vehicles (vehicle_sim and the mocap
-source in their own processes, mocap at 200 Hz, link emulation off; stack/fleet.py). N passes if
+For N = 1, 2, 4, 8, ..., 64 and 100 (``--max``) one gateway process flies N hovering vehicles
+(vehicle_sim and the mocap source in their own processes, mocap at 200 Hz without occlusions,
+link emulation off; stack/fleet.hovering says why). N passes if
 every vehicle's ticks still send their setpoints at >= 15.9 Hz (of the 16 Hz control rate; the
 half-period repeats not counted) and the p99
 pose-to-setpoint latency inside the gateway (pose arrival to the setpoint leaving its socket) is
@@ -23,7 +24,7 @@ Prints JSON Lines (DESIGN.md section 7):
   pure-Python additions; this shared host's speed swings by 2x within minutes),
   in_gateway_ms_p99_spread, cpu_ms_per_vehicle_second_spread                        case n=<N>
   max_vehicles, cpu_ms_per_vehicle_second                                                case sweep
-Run: python bench/scale.py [--max N] [--window S] [--runs R]
+Run: python bench/scale.py [--max N (100)] [--window S] [--runs R]
 """
 
 from __future__ import annotations
@@ -60,6 +61,12 @@ SPREAD = ("in_gateway_ms_p99", "cpu_ms_per_vehicle_second")
 """Figures whose spread over the runs (largest minus smallest) is printed beside the median."""
 
 
+def sweep_sizes(largest: int) -> list[int]:
+    """1, 2, 4, ... up to ``largest``, and ``largest`` itself (the issue's 100 is no power of 2)."""
+    sizes = [1 << k for k in range(largest.bit_length()) if 1 << k <= largest]
+    return sizes if sizes and sizes[-1] == largest else [*sizes, largest]
+
+
 def _figures(m: FleetMeasurement, count: int, host_ms: float) -> dict[str, float]:
     """One run's figures (FIGURES' names)."""
     return {
@@ -94,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     """Sweep N until the budget breaks; print a record per figure."""
     unwind_on_sigterm()
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--max", type=int, default=32, help="largest N tried")
+    parser.add_argument("--max", type=int, default=100, help="largest N tried (after the powers of 2 below it)")
     parser.add_argument("--window", type=float, default=8.0, help="seconds of hover measured per run")
     parser.add_argument("--runs", type=int, default=3, help="runs per N; each figure is their median")
     args = parser.parse_args(argv)
@@ -106,8 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         "runs": args.runs,
     }
     best, best_cpu = 0, float("nan")
-    count = 1
-    while count <= args.max:
+    for count in sweep_sizes(args.max):
         runs = _measured(count, args.runs, args.window)
         if runs is None:
             break
@@ -125,7 +131,6 @@ def main(argv: list[str] | None = None) -> int:
             best, best_cpu = count, median["cpu_ms_per_vehicle_second"]
         if not rates_hold:
             break
-        count *= 2
     _emit("sweep", "max_vehicles", float(best), "vehicles", note="largest N tried that passed", **context)
     _emit("sweep", "cpu_ms_per_vehicle_second", best_cpu, "ms", note="at max_vehicles (median)", **context)
     return 0

@@ -32,6 +32,7 @@ import zenoh
 
 from gateway.config import SITL_MAX_PORT_OFFSET
 from gateway.io.flight_log import read_flight_log
+from gateway.io.udp import bind_udp
 from gateway.latency import LatencyHistogram
 from mocap.wire import TRUTH_KEY
 from stack.launch import TruthRecorder, free_tcp_port, started, truth_subscriber, zenoh_client
@@ -139,8 +140,9 @@ def relays(links: list[tuple[int, int, int]]) -> Iterator[list[Relay]]:
 
     for sysid, vehicle_port, gateway_port in links:
         if vehicle_port not in listening:
-            vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            vehicle_side.bind(("127.0.0.1", vehicle_port))
+            # The gateway's buffer (gateway/io/udp.py): 91 vehicles on one port overflowed the
+            # default during take-off (8679 datagrams dropped here in a 100-vehicle hover).
+            vehicle_side = bind_udp("127.0.0.1", vehicle_port)
             listening[vehicle_port] = (vehicle_side, {})
             handler = functools.partial(on_vehicle, *listening[vehicle_port])
             selector.register(vehicle_side, selectors.EVENT_READ, handler)
@@ -267,8 +269,9 @@ connect = ["{endpoint}"]
 """
 
 
-def _mocap_config(names: list[str], endpoint: str, rate_hz: float) -> str:
+def _mocap_config(names: list[str], endpoint: str, rate_hz: float, occlusions: bool) -> str:
     bodies = "".join(f'[[bodies]]\nname = "{n}"\nvehicle = "{n}"\n\n' for n in names)
+    occlusion = "" if occlusions else "occlusion_rate_per_s = 0.0\n"
     return f"""[zenoh]
 mode = "client"
 connect = ["{endpoint}"]
@@ -283,7 +286,7 @@ kind = "sim"
 seed = 1
 rate_hz = {rate_hz}
 frame = "z_up"
-"""
+{occlusion}"""
 
 
 def _gateway_config(
@@ -331,13 +334,15 @@ def fleet_stack(
     slot_fences: bool = False,
     mission: str = "",
     record_truth: bool = True,
+    occlusions: bool = True,
 ) -> Iterator[FleetStack]:
     """Start the fleet stack; on exit, SIGTERM the gateway (it lands everything) and stop all by PID.
     The gateway's logs land in run_dir/gateway-log (per vehicle when count > 1). Vehicles stand
     ``spacing_m`` apart in rows of ``columns`` (default: one row); with ``slot_fences`` each has
     its own fence, the cell around its slot; ``mission`` is a gateway.toml [mission] table.
     ``record_truth``: record every vehicle's ``sim/truth`` (``FleetStack.truth``); off where nothing
-    reads it, since this process runs on the same cores as the stack it measures."""
+    reads it, since this process runs on the same cores as the stack it measures. ``occlusions``:
+    the simulated mocap's burst occlusions (its other artifacts stay)."""
     columns = count if columns is None else columns
     run_dir.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -350,7 +355,7 @@ def fleet_stack(
     # gateway's default ports, its vehicles 10 and up on one socket told apart by system id.
     gateway_ports = [gateway_base + min(i, SITL_MAX_PORT_OFFSET) for i in range(count)]
     (run_dir / "sim.toml").write_text(_sim_config(count, vehicle_base, relay_base, endpoint, spacing_m, columns))
-    (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz))
+    (run_dir / "mocap.toml").write_text(_mocap_config(names, endpoint, mocap_rate_hz, occlusions))
     (run_dir / "gateway.toml").write_text(
         _gateway_config(names, gateway_ports, endpoint, spacing_m, columns, slot_fences, mission)
     )
@@ -442,9 +447,14 @@ def hovering(run_dir: Path, count: int, mocap_rate_hz: float = 200.0) -> Iterato
     """The fleet stack with relays, ``count`` vehicles taken off and hovering for 2 s; RuntimeError
     if they do not all connect or take off. No truth is recorded: a hover's figures come from the
     gateway's logs and the relays, and this process runs on the cores it measures (at 32
-    vehicles the truth and a status subscriber per vehicle took 0.09 of its 0.19 cores)."""
+    vehicles the truth and a status subscriber per vehicle took 0.09 of its 0.19 cores).
+
+    The mocap has no occlusions here: its bursts (0.05 a second per body, 0.1 s mean) hide a body
+    for longer than the supervisor's 0.5 s with odds e^-5, about once in a 30 s flight of 100
+    vehicles, and that vehicle then lands by design (2 of 100 did in one hover); a capacity
+    figure must not fail on the mocap model. Its latency, jitter, noise, dropouts and outliers stay."""
     with fleet_stack(
-        run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0, record_truth=False
+        run_dir, count, relay=True, mocap_rate_hz=mocap_rate_hz, spacing_m=1.0, record_truth=False, occlusions=False
     ) as fleet:
         if not fleet.wait_for_state(fleet.names, {"connected"}, 30.0 + count):
             raise RuntimeError(f"{count} vehicles: not all connected (see {run_dir})")
