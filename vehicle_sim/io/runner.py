@@ -38,6 +38,8 @@ from vehicle_sim.sim import GCS_LINK, OFFBOARD_LINK, Simulation
 
 log = logging.getLogger("vehicle_sim")
 TRUTH_KEY = "sim/truth"
+STATE_TIME_TOLERANCE_S = 1e-9
+"""Physics step times are sums of floats: a truth instant within this of a step is that step's."""
 TRUTH_HEADER = struct.Struct("<BBHIq")
 TRUTH_RECORD = np.dtype([("name", "S20"), ("flags", "u1"), ("reserved", "u1", (3,)), ("state", "<f8", (18,))])
 TRUTH_ENCODING = "application/octet-stream;mpc-hil-gateway/truth-frame-v1"
@@ -69,29 +71,28 @@ class TruthEncoder:
 
 @dataclass
 class TruthCadence:
-    """When sim/truth is published: once a period, and only a state newer than the last one sent.
+    """Which physics steps sim/truth publishes: one per period of simulated time, each as soon
+    as the step is taken, never a step twice.
 
-    Behind real time the loop catches up by at most one period; before this, a truth already
-    due had the loop woken at once, over and over, and publish the same physics step again
-    (the mocap source counted 96 and 864 such ``truth_not_increasing`` frames in two hovers of
-    32 vehicles, each one a truth it could not use; none since)."""
+    Keyed on the state's time, not the loop's: the truth leaves right after the physics step
+    that reaches its instant. Keyed on the loop's clock, it left at a phase of its own, carrying
+    the last step's state up to one physics step (2.5 ms) old, a constant of the run that every
+    capture's latency carried; and behind real time a truth already due woke the loop again and
+    again to publish the same step (the mocap source counted 96 and 864 such
+    ``truth_not_increasing`` frames in two hovers of 32 vehicles). After a lag longer than a
+    period the schedule restarts from the present: only the newest state is there to send."""
 
     period_s: float
-    next_s: float
-    published_state_s: float = -math.inf
+    next_s: float = -math.inf
 
-    def due(self, now: float, state_s: float) -> bool:
-        """Whether to publish the state of ``state_s`` at ``now`` (and, if so, that it was)."""
-        if now < self.next_s or state_s <= self.published_state_s:
+    def due(self, state_s: float) -> bool:
+        """Whether to publish the state of ``state_s`` (and, if so, that it was)."""
+        if state_s < self.next_s - STATE_TIME_TOLERANCE_S:
             return False
-        self.published_state_s = state_s
-        self.next_s = max(self.next_s + self.period_s, now - self.period_s)
+        self.next_s += self.period_s
+        if self.next_s <= state_s + STATE_TIME_TOLERANCE_S:
+            self.next_s = state_s + self.period_s
         return True
-
-    def wake_s(self, now: float) -> float:
-        """When the loop must wake for the next truth: never, once one is due, since only the
-        next physics step (the simulation's own timer) can then give it a newer state."""
-        return self.next_s if self.next_s > now else math.inf
 
 
 class _Port(asyncio.DatagramProtocol):
@@ -308,7 +309,7 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
         _describe(config.settings.downlink),
     )  # fmt: skip
     clock = None
-    truth_cadence = TruthCadence(1.0 / config.zenoh.truth_hz, loop.time())
+    truth_cadence = TruthCadence(1.0 / config.zenoh.truth_hz)
     seq = 0
     truth = TruthEncoder([v.name for v in config.vehicles])
     lag = _Lag(config.behind_margin_s)
@@ -344,14 +345,14 @@ async def run(config: SimProcessConfig, lockstep: tuple[list[str], float] | None
                 transport = ports[(vehicle, link)].transport
                 if transport is not None:
                     transport.sendto(data, addr)
-            if publishers and truth_cadence.due(now, sim.time_s):
+            if publishers and truth_cadence.due(sim.time_s):
                 for publisher in publishers:
                     publisher.put(truth.encode(seq, sim))
                 seq += 1
             if clock is not None:
                 clock.stepped()  # after the truth and datagrams of this step, on the same session
                 continue
-            wake = min(sim.get_timer(), now + MAX_WAKE_S, truth_cadence.wake_s(now) if publishers else math.inf)
+            wake = min(sim.get_timer(), now + MAX_WAKE_S)  # the next physics step brings the next truth
             wake = max(wake, loop.time())
             woken.clear()
             timer = loop.call_at(wake, woken.set)

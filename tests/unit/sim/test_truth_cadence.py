@@ -1,32 +1,40 @@
-"""vehicle_sim publishes sim/truth once a period, never the same physics step twice."""
+"""vehicle_sim publishes sim/truth once a period of simulated time, as each step is taken, never a step twice."""
 
 from __future__ import annotations
 
-import math
-
 from vehicle_sim.io.runner import TruthCadence
 
-
-def test_truth_is_published_once_a_period_on_time() -> None:
-    cadence = TruthCadence(0.005, 0.0)
-    published = [t for t in (0.0, 0.0025, 0.005, 0.0075, 0.01) if cadence.due(t, t)]
-    assert published == [0.0, 0.005, 0.01]
-    assert cadence.wake_s(0.01) == 0.015
+DT = 1.0 / 400  # vehicle_sim's physics step
 
 
-def test_behind_real_time_no_step_is_published_twice_and_no_wake_spins() -> None:
-    """A loop woken late: the truth is due, but once the state it has is sent, the next one
-    waits for a newer physics step, not for a timer already past (which woke the loop at once)."""
-    cadence = TruthCadence(0.005, 0.0)
-    assert cadence.due(0.030, 0.030)  # 30 ms late: the state of 30 ms goes out
-    assert not cadence.due(0.0301, 0.030)  # woken again, no step since: nothing
-    assert cadence.wake_s(0.0301) == math.inf  # the simulation's timer wakes the loop instead
-    assert cadence.due(0.0326, 0.0325)  # the next physics step: catching up, at most a period behind
-    assert cadence.next_s >= 0.0326 - 0.005
+def _published(cadence: TruthCadence, states: list[float]) -> list[float]:
+    return [s for s in states if cadence.due(s)]
 
 
-def test_truth_waits_for_its_period_even_when_the_state_is_new() -> None:
-    cadence = TruthCadence(0.005, 0.0)
-    assert cadence.due(0.0, 0.0)
-    assert not cadence.due(0.0025, 0.0025)
-    assert cadence.wake_s(0.0025) == 0.005
+def test_truth_is_the_state_of_every_other_step_at_200_hz() -> None:
+    steps = [0.1 + k * DT for k in range(9)]  # a run starts at any instant of the loop's clock
+    assert _published(TruthCadence(0.005), steps) == steps[::2]
+
+
+def test_no_step_is_published_twice() -> None:
+    """The loop woken again before the next physics step has the same state: nothing goes out."""
+    cadence = TruthCadence(0.005)
+    assert cadence.due(1.0)
+    assert not cadence.due(1.0)
+    assert cadence.due(1.005)
+    assert not cadence.due(1.005)
+
+
+def test_a_rate_between_steps_keeps_its_average() -> None:
+    """300 Hz on 400 Hz steps: some periods hold one step, some two, on average 300 a second."""
+    steps = [k * DT for k in range(4001)]  # 10 s
+    assert len(_published(TruthCadence(1.0 / 300), steps)) == 3001
+
+
+def test_after_a_lag_the_schedule_restarts_from_the_present_without_a_burst() -> None:
+    """Behind real time the physics takes many steps at once; only the newest state is there."""
+    cadence = TruthCadence(0.005)
+    assert cadence.due(0.0)
+    assert cadence.due(0.05)  # 50 ms of steps in one go: one truth, of the newest
+    assert not cadence.due(0.05 + DT)
+    assert cadence.due(0.05 + 2 * DT)
