@@ -61,6 +61,14 @@ class AutopilotProfile:
         return self.mode_names.get(mode, f"{mode[0]}.{mode[1]}" if self.px4_modes else str(mode[0]))
 
 
+ATTITUDE_STREAM_HZ = 25.0
+"""The ATTITUDE_QUATERNION rate the gateway wants: asked of ArduPilot, and a PX4 that streams it
+faster (its onboard link: 50 Hz) is asked down to it (MavlinkSession, with trim_telemetry). The
+attitude telemetry is a fallback (a mocap gap of over 0.1 s) and the yaw offset's reference,
+learnt once a tick from a telemetry at most 50 ms old: 25 Hz keeps one always that fresh on a
+low-latency link. At 100 vehicles the 25 frames a second less per vehicle are 2500 datagrams a
+second the gateway and vehicle_sim no longer handle."""
+
 PX4 = AutopilotProfile(
     "px4",
     mav.MAV_AUTOPILOT_PX4,
@@ -106,7 +114,7 @@ ARDUPILOT = AutopilotProfile(
     },
     required_params=(RequiredParam("GUID_OPTIONS", set_bits=8), RequiredParam("ATC_ANGLE_BOOST", value=0.0)),
     requested_streams_hz=(
-        (mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
+        (mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, ATTITUDE_STREAM_HZ),
         (mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
     ),
     bytewise_params=False,

@@ -27,10 +27,12 @@ Theory of operation.
   * Telemetry trim (``trim_telemetry``, on by default): each stream the vehicle's autopilot sends
     that the session does not use is switched off with SET_MESSAGE_INTERVAL (511, interval -1),
     one command at a time (a 511's ACK does not say which message it was for), once per vehicle
-    boot: PX4's onboard link sends ~340 frames/s of which the gateway reads ~56, which at a fleet
-    is most of the gateway's and the vehicle's MAVLink work. Trims wait while the vehicle is
-    armed on a paced uplink: flight does not need them, and each would ride in a setpoint's
-    datagram and be lost with it. Off when the link is
+    boot: PX4's onboard link sends ~340 frames/s of which the gateway reads ~31, which at a fleet
+    is most of the gateway's and the vehicle's MAVLink work. A used stream sent faster than the
+    gateway needs (ATTITUDE_QUATERNION at PX4's onboard 50 Hz) is measured over its first second
+    and asked down to ``ATTITUDE_STREAM_HZ`` (25), once per boot; a slower one is never raised.
+    Trims wait while the vehicle is armed on a paced uplink: flight does not need them, and each
+    would ride in a setpoint's datagram and be lost with it. Off when the link is
     shared with other consumers (a MAVLink router), since stream rates are per link.
   * Commands: COMMAND_LONG with NaN in unused params; the ACK must come from the target and echo
     the command. Without one within 0.5 s the command is sent again, 3 retries (MAVSDK's timing);
@@ -90,7 +92,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
-from gateway.autopilots import PX4, AutopilotProfile, RequiredParam
+from gateway.autopilots import ATTITUDE_STREAM_HZ, PX4, AutopilotProfile, RequiredParam
 from mhg_common.mavlink_fixed import decode_fixed, encode_fixed, fixed_layout
 from mhg_common.mavlink_frames import FrameHeader, split_frames
 from mhg_common.mavlink_signing import Rejection, SigningState
@@ -119,8 +121,11 @@ In rate OFFBOARD the stamp stands still, so it soon is older."""
 _FIXED = {
     c.id: fixed_layout(c) for c in (mav.MAVLink_attitude_quaternion_message, mav.MAVLink_extended_sys_state_message)
 }
-"""The handled streams decoded without pymavlink's parser (mhg_common.mavlink_fixed): 55 of the
-56 frames a second of a trimmed onboard link."""
+"""The handled streams decoded without pymavlink's parser (mhg_common.mavlink_fixed): 30 of the
+31 frames a second of a trimmed onboard link."""
+STREAM_CAP_MARGIN = 1.2
+"""ATTITUDE_QUATERNION is asked down to ATTITUDE_STREAM_HZ only when measured above this many
+times it: a stream at the rate already, give or take a lost frame, is left alone."""
 NOT_STREAMS = frozenset({mav.MAVLINK_MSG_ID_COMMAND_LONG, mav.MAVLINK_MSG_ID_COMMAND_INT})
 """Unused messages that are not streams (the vehicle's own commands): never trimmed."""
 HEARTBEAT_PERIOD_S = 1.0
@@ -138,9 +143,9 @@ VEHICLE_TIMEOUT_S = 1.5
 uplink died with the downlink, the vehicle's failsafe already flies it when the gateway lets go;
 and well below the 3 s blackout of the fault matrix, so a stream resumed by a returning link cannot
 pull a vehicle out of its failsafe back into OFFBOARD before the gateway has seen it leave
-(PX4 returns to OFFBOARD when setpoints resume). A trimmed onboard link still sends about 56
-frames a second (ATTITUDE_QUATERNION 50, EXTENDED_SYS_STATE 5, HEARTBEAT 1), so 1.5 s of silence
-at 60% i.i.d. loss has odds of about 0.6⁸⁴ ≈ 10⁻¹⁹; PX4's normal-link streams (~36 frames/s),
+(PX4 returns to OFFBOARD when setpoints resume). A trimmed onboard link still sends about 31
+frames a second (ATTITUDE_QUATERNION 25, EXTENDED_SYS_STATE 5, HEARTBEAT 1), so 1.5 s of silence
+at 60% i.i.d. loss has odds of about 0.6⁴⁶ ≈ 10⁻¹⁰; PX4's normal-link streams (~36 frames/s),
 0.6⁵⁴ ≈ 10⁻¹²."""
 LOSS_MEMORY_S = 30.0
 """How long the link counts as lossy (``lossy``) after it was last seen losing a frame: a gap in
@@ -368,6 +373,8 @@ class MavlinkSession:
         self._trim_seen: set[int] = set()  # unused streams noticed since the vehicle booted
         self._interval_queue: deque[tuple[int, float]] = deque()  # (message id, interval in us; -1: off)
         self._interval_in_flight: tuple[int, float] | None = None
+        self._attitude_rate_from: tuple[float, int] | None = None  # (first frame's time, frames since)
+        self._attitude_rate_judged = False  # ATTITUDE_QUATERNION's rate decided on since the boot
         self.autopilot = autopilot
         self._params_wanted: dict[str, RequiredParam] = {}
         self._next_param_s = math.inf
@@ -516,6 +523,7 @@ class MavlinkSession:
             self._events.append(VehicleRestarted(self._boot_ms_high, boot_ms))
             self.counters["vehicle_restarts"] += 1
             self._trim_seen.clear()  # a rebooted autopilot streams its defaults again
+            self._attitude_rate_from, self._attitude_rate_judged = None, False
             self._attitude_setpoint = None  # stamped on the old boot's clock
             self._vehicle_booted(self._now_hint)
             self._boot_ms_high = boot_ms
@@ -853,6 +861,24 @@ class MavlinkSession:
     def _on_attitude_quaternion(self, message: Any, now: float) -> None:
         self.q_wxyz = (message.q1, message.q2, message.q3, message.q4)
         self.attitude_time_s = now
+        if self._trim and not self._attitude_rate_judged:
+            self._judge_attitude_rate(now)
+
+    def _judge_attitude_rate(self, now: float) -> None:
+        """Over the stream's first second since the boot: faster than ATTITUDE_STREAM_HZ (by
+        STREAM_CAP_MARGIN), ask for ATTITUDE_STREAM_HZ; either way, decided until the next boot."""
+        if self._attitude_rate_from is None:
+            self._attitude_rate_from = (now, 0)
+            return
+        since, frames = self._attitude_rate_from[0], self._attitude_rate_from[1] + 1
+        self._attitude_rate_from = (since, frames)
+        if now - since < 1.0:
+            return
+        self._attitude_rate_judged = True
+        if frames / (now - since) > STREAM_CAP_MARGIN * ATTITUDE_STREAM_HZ:
+            self.counters["stream_caps_asked"] += 1
+            self._interval_queue.append((mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 1e6 / ATTITUDE_STREAM_HZ))
+            self._advance_trim(now)
 
     def _on_attitude_target(self, message: Any, now: float) -> None:
         if message.get_srcComponent() != 1:

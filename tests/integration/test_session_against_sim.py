@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from gateway.autopilots import ARDUPILOT, PX4, AutopilotProfile
+from gateway.autopilots import ARDUPILOT, ATTITUDE_STREAM_HZ, PX4, AutopilotProfile
 from gateway.mavlink_session import (
     HANDLED_MESSAGES,
     HOLD,
@@ -424,6 +424,31 @@ def test_the_vehicle_streams_only_what_the_session_reads_once_trimmed() -> None:
     assert counters["streams_trimmed"] >= 8 and counters["stream_trim_refused"] == 0
     assert not untrimmed.session.counters["streams_trimmed"] and untrimmed.session.counters["not_decoded"] > 500
     assert loop.session.connected and loop.session.q_wxyz is not None  # what it reads still arrives
+
+
+def test_px4s_50_hz_attitude_is_asked_down_to_what_the_gateway_needs_once_per_boot() -> None:
+    loop = Loop()
+    loop.run(3.0)  # the trims, then the attitude stream's first second judged
+    assert loop.session.counters["stream_caps_asked"] == 1 and loop.session.counters["streams_requested"] >= 1
+    loop.received.clear()
+    loop.run(2.0)
+    attitude_hz = loop.received[mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION] / 2.0
+    assert attitude_hz == pytest.approx(ATTITUDE_STREAM_HZ, rel=0.1)
+    loop.run(3.0)
+    assert loop.session.counters["stream_caps_asked"] == 1  # decided for this boot
+    loop.sim = Simulation(list(s.spec for s in loop.sim.vehicles), SimSettings(), loop.t)  # rebooted: 50 Hz again
+    loop.run(3.0)
+    assert loop.session.counters["stream_caps_asked"] == 2
+
+
+def test_an_attitude_stream_at_the_rate_already_is_left_alone() -> None:
+    """ArduPilot is asked for 25 Hz on connect: measured at that, it is not asked again."""
+    loop = Loop(SimSettings(autopilot="ardupilot", params={"GUID_OPTIONS": 1.0}), autopilot=ARDUPILOT)
+    loop.run(4.0)
+    assert loop.session.counters["stream_caps_asked"] == 0
+    loop.received.clear()
+    loop.run(2.0)
+    assert loop.received[mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION] / 2.0 == pytest.approx(ATTITUDE_STREAM_HZ, rel=0.1)
 
 
 def test_trims_wait_while_armed_on_a_paced_uplink() -> None:
