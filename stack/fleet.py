@@ -85,7 +85,7 @@ def _message_id(frame: bytes) -> int | None:
 def _sender(datagram: bytes) -> int | None:
     """The system id in a datagram's first MAVLink header (2: magic 0xFD; 1: 0xFE), or None. The
     relay only needs to know whose telemetry it forwards: read from the header, not parsed (every
-    vehicle's 56 frames a second pass through this process, on the cores of the stack measured)."""
+    vehicle's 31 frames a second pass through this process, on the cores of the stack measured)."""
     if len(datagram) >= 6 and datagram[0] == 0xFD:
         return datagram[5]
     if len(datagram) >= 4 and datagram[0] == 0xFE:

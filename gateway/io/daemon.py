@@ -124,7 +124,7 @@ class VehiclePort(asyncio.DatagramProtocol):
         self.on_input: Callable[[], None] | None = None
         """Called after a datagram that left the core something to send (the daemon sends it and
         re-arms the core's timer); one that left nothing moved no deadline earlier (``has_output``),
-        and at a fleet's ~56 telemetry datagrams a second per vehicle the call is not free."""
+        and at a fleet's ~31 telemetry datagrams a second per vehicle the call is not free."""
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.DatagramTransport, transport)

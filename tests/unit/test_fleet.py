@@ -149,7 +149,7 @@ def test_sim_speed_bench_prints_json_lines() -> None:
     assert all(r["bench"] == "sim_speed" and r["value"] > 0 for r in records)
     speed = {r["case"]: r for r in records if r["metric"] == "realtime_factor"}
     assert all(r["vehicles_armed"] == int(r["case"][2:].split("/")[0]) for r in speed.values())
-    for n in (1, 3):  # the trim leaves what the gateway reads: ~56 of PX4's ~340 onboard frames a second
+    for n in (1, 3):  # the trim leaves what the gateway reads: ~31 of PX4's ~340 onboard frames a second
         assert (
             speed[f"n={n}/trimmed"]["telemetry_frames_per_vehicle_s"]
             < 0.3 * speed[f"n={n}/px4-default"]["telemetry_frames_per_vehicle_s"]
