@@ -1,11 +1,11 @@
 """Benchmark pose-to-setpoint latency end to end: real processes on loopback, link emulation off.
 
 For one vehicle and for N, one gateway process flies hovering vehicles from the simulated mocap at
-200 Hz (stack/fleet.py). A relay between each vehicle and the gateway stamps every
-SET_ATTITUDE_TARGET on arrival; the latency is that arrival time minus the capture time of the pose
-the setpoint was computed from (DESIGN.md section 7), all on the host's monotonic clock. The same
-figure measured inside the gateway right after ``sendto`` is the baseline: the difference is what
-the sockets and the relay add.
+200 Hz, without its occlusions (stack/fleet.hovering says why). A relay between each vehicle and
+the gateway stamps every SET_ATTITUDE_TARGET on arrival; the latency is that arrival time minus
+the capture time of the pose the setpoint was computed from (DESIGN.md section 7), all on the
+host's monotonic clock. The same figure measured inside the gateway right after ``sendto`` is the
+baseline: the difference is what the sockets and the relay add.
 
 Prints JSON Lines (DESIGN.md section 7):
   latency_ms_p50, latency_ms_p99, latency_ms_max   cases n=1 and n=<N>
@@ -16,9 +16,10 @@ Prints JSON Lines (DESIGN.md section 7):
   to_gateway_ms_p50, to_gateway_ms_p99              from the capture time to the pose's arrival at
                                                     the gateway: the simulated mocap's own 4-5 ms
                                                     (on purpose) and Zenoh's hop, reported apart
-  setpoints_from_stale_pose                         setpoints the timer ran while a body was
-                                                    occluded (left out of the figures above: they
-                                                    fly an ever older pose)
+  setpoints_from_stale_pose                         setpoints the timer ran when a pose was
+                                                    missing (a dropped frame, a rejected outlier;
+                                                    left out of the figures above: they fly an
+                                                    older pose)
 Each case is flown --runs times (3); each figure is the median of its runs (each record lists
 every run's value in ``each_run``).
 Run: python bench/latency.py [--fleet N] [--window S] [--runs R]

@@ -69,7 +69,8 @@ NOTES = {
         "the first 2 s, along that error."
     ),
     "latency": (
-        "Real processes on loopback, link emulation off, mocap at 200 Hz, hovering vehicles. latency_ms_* "
+        "Real processes on loopback, link emulation off, mocap at 200 Hz without its occlusions "
+        "(stack/fleet.hovering), hovering vehicles. latency_ms_* "
         "is DESIGN.md's pose-to-setpoint latency at the receiving socket: from the capture timestamp, so "
         "it includes the simulated mocap's own 4-5 ms latency, counted from the capture instant as a real "
         "system's is (vehicle_sim's lag in publishing truth on a loaded 2-core machine adds only where it "
@@ -79,7 +80,8 @@ NOTES = {
         "to_gateway_ms_* is the share before the gateway, from the capture time to the pose's arrival "
         "(the simulated mocap's own 4-5 ms, on purpose, and Zenoh's hop through the router). The "
         "others count setpoints a pose triggered only (setpoints_from_stale_pose: those "
-        "the timer ran through an occlusion). Each case is flown three times; each figure is the median "
+        "the timer ran when a pose was missing: a dropped frame, a rejected outlier). Each case is "
+        "flown three times; each figure is the median "
         "of its three runs (the JSON Lines list every run's value in each_run)."
     ),
     "scale": (
