@@ -9,12 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from gateway.config import load_gateway_config
-from gateway.core import GatewayCore
-from gateway.io.daemon import SharedPort, VehiclePort
+from gateway.io.daemon import SharedPort
 from gateway.io.udp import DRAIN_MAX, RECEIVE_BUFFER_BYTES, bind_udp, drain, receive_buffer_bytes
 
-from .test_vehicle_port import _heartbeat
+from .test_vehicle_port import _heartbeat, two_on_one_port
 
 RMEM_MAX = Path("/proc/sys/net/core/rmem_max")
 
@@ -67,13 +65,9 @@ def test_a_shared_port_hands_over_the_burst_waiting_behind_a_datagram(
 ) -> None:
     """asyncio hands over one datagram; the port reads the rest waiting and routes each by sysid."""
     sock, sender = bound
-    path = tmp_path / "gateway.toml"
-    path.write_text('[[vehicles]]\nname = "a"\nlocal_port = 14549\n[[vehicles]]\nname = "b"\nlocal_port = 14549\n')
-    a_config, b_config = load_gateway_config(path).vehicles
     loop = asyncio.new_event_loop()
     try:
-        a = VehiclePort(GatewayCore(a_config.settings, loop.time()), loop)
-        b = VehiclePort(GatewayCore(b_config.settings, loop.time()), loop)
+        a, b = two_on_one_port(tmp_path, loop)
         shared = SharedPort([(1, a), (2, b)], drain_from=sock)
         _send(sender, sock, [_heartbeat(2), _heartbeat(1), b"not frames"])
         shared.datagram_received(_heartbeat(1), sender.getsockname())  # what asyncio's read handed over

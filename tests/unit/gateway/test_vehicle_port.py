@@ -133,14 +133,21 @@ def test_only_a_datagram_that_left_something_to_send_runs_the_vehicle() -> None:
         loop.close()
 
 
-def test_vehicles_on_one_port_each_get_their_own_frames_and_their_own_address(tmp_path: Path) -> None:
+def two_on_one_port(tmp_path: Path, loop: asyncio.AbstractEventLoop) -> tuple[VehiclePort, VehiclePort]:
+    """Vehicles a (system id 1) and b (2) configured on one UDP port, each with its own core."""
     path = tmp_path / "gateway.toml"
     path.write_text('[[vehicles]]\nname = "a"\nlocal_port = 14549\n[[vehicles]]\nname = "b"\nlocal_port = 14549\n')
     a_config, b_config = load_gateway_config(path).vehicles
+    return (
+        VehiclePort(GatewayCore(a_config.settings, loop.time()), loop),
+        VehiclePort(GatewayCore(b_config.settings, loop.time()), loop),
+    )
+
+
+def test_vehicles_on_one_port_each_get_their_own_frames_and_their_own_address(tmp_path: Path) -> None:
     loop = asyncio.new_event_loop()
     try:
-        a = VehiclePort(GatewayCore(a_config.settings, loop.time()), loop)
-        b = VehiclePort(GatewayCore(b_config.settings, loop.time()), loop)
+        a, b = two_on_one_port(tmp_path, loop)
         shared = SharedPort([(1, a), (2, b)])
         shared.datagram_received(_heartbeat(2), ("127.0.0.1", 14590))
         assert (a.vehicle_addr, b.vehicle_addr) == (None, ("127.0.0.1", 14590))
