@@ -12,6 +12,7 @@ is obeyed, an unsigned or wrongly signed one ignored.
 from __future__ import annotations
 
 import asyncio
+import math
 import struct
 import threading
 import time
@@ -71,6 +72,18 @@ class _HeartbeatLog:
         self._thread.join(timeout=5.0)
 
 
+async def _known_position(telemetry: Any) -> Any:
+    """MAVSDK's position once it has one from the vehicle: before the first LOCAL_POSITION_NED its
+    telemetry holds NaN. A first read racing the stream's first frame failed this test in 10 of
+    15 runs on 2026-12-24, on 693ed54 as on the commits after it."""
+    for _ in range(40):
+        reading = await telemetry.position_velocity_ned()
+        if math.isfinite(reading.position.down_m):
+            return reading
+        await asyncio.sleep(0.05)
+    raise AssertionError("MAVSDK had no position from the vehicle within 2 s")
+
+
 def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: Path) -> None:
     from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk  # noqa: PLC0415 - loads the C++ core
     from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: PLC0415
@@ -100,7 +113,7 @@ def test_mavsdk_flies_offboard_rates_and_px4_fails_safe_when_it_stops(tmp_path: 
             await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.3))
             await offboard.start()
             await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.8))
-            start = await telemetry.position_velocity_ned()
+            start = await _known_position(telemetry)
             await asyncio.sleep(3.0)
             end = await telemetry.position_velocity_ned()
             result["climb_m"] = start.position.down_m - end.position.down_m
