@@ -13,6 +13,7 @@ import json
 import logging
 import signal
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable, Coroutine
 from typing import Any
@@ -176,6 +177,13 @@ class PosePublisher:
         self._tokens.clear()
 
 
+EPOLL_RESOLUTION_S = 0.001
+"""asyncio's timers wait in epoll, which rounds a timeout up to the millisecond, so a frame's
+timer fires up to this late. The simulated source wakes this much early and sleeps the rest
+precisely (off lockstep), so a frame leaves at its delivery time: the simulated latency is the
+one configured, not half a millisecond more on average and up to one more."""
+
+
 SourceRunner = Callable[
     [MocapConfig, zenoh.Session, PosePublisher, asyncio.Event, Counter[str]], Coroutine[Any, Any, None]
 ]
@@ -230,13 +238,17 @@ async def _run_sim(
     # two fresh tasks per wait, which cost more than the capture itself.
     stopping = asyncio.ensure_future(stop.wait())
     stopping.add_done_callback(lambda _: wake.set())
+    early_s = 0.0 if isinstance(loop, lockstep.SimClockLoop) else EPOLL_RESOLUTION_S  # a stepped clock is exact
     try:
         while not stop.is_set():
+            due = core.get_timer()
+            if due is not None and 0.0 < (rest := due - loop.time()) < early_s:
+                time.sleep(rest)  # the last of the wait, to the microsecond (the loop holds under 1 ms)
             for frame in core.frames_to_send(loop.time()):
                 publisher.publish(frame)
             due = core.get_timer()
             wake.clear()
-            timer = None if due is None else loop.call_at(due, wake.set)
+            timer = None if due is None else loop.call_at(due - early_s, wake.set)
             await wake.wait()
             if timer is not None:
                 timer.cancel()
