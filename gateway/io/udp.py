@@ -1,15 +1,17 @@
 """The gateway's UDP sockets: bound with a receive buffer sized for a fleet, read in bursts.
 
 A fleet's telemetry arrives in bursts: every vehicle_sim tick sends one datagram per vehicle
-due, and PX4 SITL instances 9 and up share one port. Linux's default receive buffer (about
-208 KiB, ``net.core.rmem_default``) overflowed at 100 vehicles while the loop ran a mocap frame's
-ticks: 51 481 datagrams dropped in one hover (``/proc/net/udp``'s drops column), each one a
-heartbeat, an acknowledgement or a state the gateway never saw. The socket asks for
-``RECEIVE_BUFFER_BYTES``; the kernel grants at most ``net.core.rmem_max`` (docs/operations.md).
-
-asyncio's datagram transport reads one datagram per readiness event, so a socket with a burst
-waiting costs one loop iteration (a select call and the ready queue) per datagram; ``drain``
-reads what else is already waiting, up to ``DRAIN_MAX`` datagrams, from inside the callback.
+due, and PX4 SITL instances 9 and up share one port. asyncio's datagram transport reads one
+datagram per readiness event, so a waiting burst costs one loop iteration (a select call and the
+ready queue) per datagram; ``drain`` reads what else is already waiting, up to ``DRAIN_MAX``,
+from inside the callback. Read that way, with Linux's default receive buffer (about 208 KiB,
+``net.core.rmem_default``), the daemon overflowed at 100 vehicles while the loop ran a mocap
+frame's ticks: tens of thousands of datagrams (heartbeats, acknowledgements, states) in one
+hover (``/proc/net/udp``'s drops column; an earlier session's measurement). The socket also asks
+for ``RECEIVE_BUFFER_BYTES``, the margin for the loop's longest frames; the kernel grants at most
+``net.core.rmem_max`` (docs/operations.md). The start of 100 untrimmed PX4 links (~340 frames a
+second each, until the trims land) still overflows either size: 1-5 thousand datagrams in some
+hovers of 2026-12-24, with 4 MiB and with the default alike; none in the hover after it.
 """
 
 from __future__ import annotations
