@@ -20,9 +20,9 @@ import socket
 from collections.abc import Iterator
 
 RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
-"""What each socket asks for. The kernel charges each small datagram about 1 KiB of buffer, so
-this holds about a second of a trimmed 100-vehicle fleet's telemetry (some 3100 datagrams a
-second), and a tenth of a second of its untrimmed start (PX4's ~340 frames a second each)."""
+"""What each socket asks for: twenty times Linux's usual default. The kernel charges each
+datagram its payload and its own bookkeeping, so how many datagrams this holds depends on the
+kernel; the drops column of ``/proc/net/udp`` says whether it was enough (docs/operations.md)."""
 DRAIN_MAX = 64
 """Datagrams read per readiness event at most, so one busy socket cannot hold the loop."""
 
